@@ -1,0 +1,433 @@
+//! Time for the daemons' fixed-rate cycles: the wall clock in deployment, or the simulator's
+//! lockstep clock in tests and benchmarks, behind one [`CycleTimer`].
+//!
+//! Lockstep protocol (every participant and the simulator use this module, nothing else):
+//! 1. The simulator publishes the sensor data of time `t`, then a [`SimClock`] tick with
+//!    `stamp_ns = t` on [`topics::SIM_CLOCK`], then notifies [`topics::SIM_CLOCK_EVENT`].
+//! 2. Each participant wakes, takes the newest tick it has not yet handled, runs the cycles due
+//!    at `t` (all messages it reads were published before the tick), and notifies
+//!    [`topics::SIM_ACK_EVENT`] with its [`Participant`] code as event id, exactly once per tick.
+//! 3. When every expected participant has acknowledged, the simulator integrates to `t + step`.
+//!
+//! Determinism needs one more rule, applied by consumers of commands: a command is used by the
+//! first cycle whose time is strictly later than the command's stamp, so a command computed at
+//! `t` takes effect at `t + step` whichever process the scheduler ran first.
+
+use std::fmt;
+use std::time::Duration;
+
+use crate::error::IpcError;
+use crate::ipc::{Ipc, Listener, Notifier, Publisher, ShutdownFlag, Subscriber};
+use crate::msg::SimClock;
+use crate::topics;
+
+/// A process taking part in lockstep simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Participant {
+    /// planner-service
+    Planner,
+    /// driver-shim
+    DriverShim,
+    /// A test or tool that wants to step with the simulation.
+    Tool,
+}
+
+impl Participant {
+    /// Every participant, in code order.
+    pub const ALL: [Participant; 3] = [Participant::Planner, Participant::DriverShim, Participant::Tool];
+
+    /// Event id the participant acknowledges with.
+    pub const fn code(self) -> usize {
+        match self {
+            Participant::Planner => 1,
+            Participant::DriverShim => 2,
+            Participant::Tool => 3,
+        }
+    }
+
+    /// Name used in logs and on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Participant::Planner => "planner",
+            Participant::DriverShim => "driver-shim",
+            Participant::Tool => "tool",
+        }
+    }
+
+    fn bit(self) -> u8 {
+        1 << self.code()
+    }
+}
+
+/// A set of participants.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ParticipantSet(u8);
+
+impl ParticipantSet {
+    /// The empty set.
+    pub const EMPTY: Self = Self(0);
+
+    /// The set of `members`.
+    pub fn of(members: &[Participant]) -> Self {
+        Self(members.iter().fold(0, |acc, p| acc | p.bit()))
+    }
+
+    /// Adds the participant acknowledging with event id `code`; false for an unknown code.
+    pub fn insert_code(&mut self, code: usize) -> bool {
+        match Participant::ALL.into_iter().find(|p| p.code() == code) {
+            Some(p) => {
+                self.0 |= p.bit();
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// True if every member of `other` is in `self`.
+    pub fn contains_all(self, other: Self) -> bool {
+        self.0 & other.0 == other.0
+    }
+
+    /// Members of `self` not in `other`.
+    pub fn minus(self, other: Self) -> Self {
+        Self(self.0 & !other.0)
+    }
+
+    /// True for the empty set.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+impl fmt::Display for ParticipantSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut first = true;
+        for p in Participant::ALL {
+            if self.0 & p.bit() != 0 {
+                write!(f, "{}{}", if first { "" } else { ", " }, p.name())?;
+                first = false;
+            }
+        }
+        if first { f.write_str("none") } else { Ok(()) }
+    }
+}
+
+/// Nanoseconds on `CLOCK_REALTIME`: the stamp of messages in deployment.
+pub fn wall_now_ns() -> u64 {
+    clock_ns(libc::CLOCK_REALTIME)
+}
+
+fn clock_ns(clock: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; clock_gettime only writes it.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until `deadline_ns` on `CLOCK_MONOTONIC` (absolute, so no drift accumulates).
+fn sleep_until_monotonic(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME. EINTR
+    // (a signal) simply returns early; the caller re-checks its shutdown flag.
+    unsafe {
+        libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, core::ptr::null_mut())
+    };
+}
+
+/// One due cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tick {
+    /// Time of the cycle on the timer's clock [ns]: wall time or simulated time.
+    pub now_ns: u64,
+    /// Cycles skipped because the previous one ran late (wall clock only).
+    pub skipped: u64,
+}
+
+enum Source {
+    Wall { next_mono_ns: u64 },
+    Lockstep(LockstepPort),
+}
+
+struct LockstepPort {
+    participant: Participant,
+    clock: Subscriber<SimClock>,
+    wake: Listener,
+    ack: Notifier,
+    last_tick: Option<u64>,
+    pending_ack: bool,
+    next_due_ns: Option<u64>,
+}
+
+/// Fixed-rate cycle timer of a daemon, on the wall clock or on the simulator's lockstep clock.
+pub struct CycleTimer {
+    period_ns: u64,
+    source: Source,
+}
+
+impl fmt::Debug for CycleTimer {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mode = match self.source {
+            Source::Wall { .. } => "wall",
+            Source::Lockstep(_) => "lockstep",
+        };
+        f.debug_struct("CycleTimer").field("period_ns", &self.period_ns).field("mode", &mode).finish()
+    }
+}
+
+/// How long a lockstep participant blocks before re-checking its shutdown flag.
+const LOCKSTEP_POLL: Duration = Duration::from_millis(50);
+
+impl CycleTimer {
+    /// A timer on the wall clock with the given period.
+    pub fn wall(period: Duration) -> Self {
+        let period_ns = period.as_nanos().max(1) as u64;
+        Self { period_ns, source: Source::Wall { next_mono_ns: clock_ns(libc::CLOCK_MONOTONIC) } }
+    }
+
+    /// A timer on the simulator's clock, taking part in lockstep as `participant`.
+    pub fn lockstep(ipc: &Ipc, participant: Participant, period: Duration) -> Result<Self, IpcError> {
+        let period_ns = period.as_nanos().max(1) as u64;
+        let port = LockstepPort {
+            participant,
+            clock: ipc.subscriber(&topics::SIM_CLOCK)?,
+            wake: ipc.listener(topics::SIM_CLOCK_EVENT)?,
+            ack: ipc.notifier(topics::SIM_ACK_EVENT)?,
+            last_tick: None,
+            pending_ack: false,
+            next_due_ns: None,
+        };
+        Ok(Self { period_ns, source: Source::Lockstep(port) })
+    }
+
+    /// The cycle period [ns].
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// True on the simulator's clock.
+    pub fn is_lockstep(&self) -> bool {
+        matches!(self.source, Source::Lockstep(_))
+    }
+
+    /// Blocks until the next cycle is due and returns it; `None` once `shutdown` is set.
+    ///
+    /// In lockstep, call [`CycleTimer::done`] after the cycle's work (before the next `wait`,
+    /// which acknowledges a forgotten tick itself so the simulation never stalls).
+    /// Allocation-free.
+    pub fn wait(&mut self, shutdown: &ShutdownFlag) -> Result<Option<Tick>, IpcError> {
+        let period_ns = self.period_ns;
+        match &mut self.source {
+            Source::Wall { next_mono_ns } => {
+                sleep_until_monotonic(*next_mono_ns);
+                if shutdown.is_set() {
+                    return Ok(None);
+                }
+                let now_mono = clock_ns(libc::CLOCK_MONOTONIC);
+                *next_mono_ns += period_ns;
+                let mut skipped = 0;
+                if now_mono >= *next_mono_ns {
+                    // Overran by more than a period: skip the missed cycles, keep the phase.
+                    skipped = (now_mono - *next_mono_ns) / period_ns + 1;
+                    *next_mono_ns += skipped * period_ns;
+                }
+                Ok(Some(Tick { now_ns: wall_now_ns(), skipped }))
+            }
+            Source::Lockstep(port) => port.wait(period_ns, shutdown),
+        }
+    }
+
+    /// Lockstep: acknowledges the current tick to the simulator. Wall clock: nothing.
+    pub fn done(&mut self) -> Result<(), IpcError> {
+        match &mut self.source {
+            Source::Wall { .. } => Ok(()),
+            Source::Lockstep(port) => port.acknowledge(),
+        }
+    }
+}
+
+impl LockstepPort {
+    fn acknowledge(&mut self) -> Result<(), IpcError> {
+        if self.pending_ack {
+            self.pending_ack = false;
+            self.ack.notify(self.participant.code())?;
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self, period_ns: u64, shutdown: &ShutdownFlag) -> Result<Option<Tick>, IpcError> {
+        self.acknowledge()?;
+        loop {
+            if shutdown.is_set() {
+                return Ok(None);
+            }
+            let mut newest: Option<SimClock> = None;
+            self.clock.drain(|c| {
+                if newest.is_none_or(|n| c.tick > n.tick) {
+                    newest = Some(*c);
+                }
+            })?;
+            if let Some(c) = newest.filter(|c| self.last_tick.is_none_or(|t| c.tick > t)) {
+                self.last_tick = Some(c.tick);
+                self.pending_ack = true;
+                let due = *self.next_due_ns.get_or_insert(c.stamp_ns);
+                if c.stamp_ns >= due {
+                    // Run on the tick grid: the next cycle is one period after this one's due
+                    // time, so a period that is not a multiple of the step does not drift.
+                    let mut next = due + period_ns;
+                    if next <= c.stamp_ns {
+                        next = c.stamp_ns + period_ns;
+                    }
+                    self.next_due_ns = Some(next);
+                    return Ok(Some(Tick { now_ns: c.stamp_ns, skipped: 0 }));
+                }
+                // Nothing due at this tick: acknowledge at once.
+                self.acknowledge()?;
+                continue;
+            }
+            self.wake.wait(LOCKSTEP_POLL, |_| {})?;
+        }
+    }
+}
+
+/// The simulator's side of lockstep: publishes ticks and waits for every participant.
+pub struct LockstepMaster {
+    clock: Publisher<SimClock>,
+    wake: Notifier,
+    acks: Listener,
+    expected: ParticipantSet,
+    step_ns: u64,
+    tick: u64,
+    ack_timeout: Duration,
+}
+
+impl fmt::Debug for LockstepMaster {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("LockstepMaster")
+            .field("expected", &self.expected)
+            .field("step_ns", &self.step_ns)
+            .field("tick", &self.tick)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Result of one lockstep tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickReport {
+    /// Participants that did not acknowledge within the timeout (empty normally).
+    pub missing: ParticipantSet,
+}
+
+impl LockstepMaster {
+    /// A master expecting `participants`, stepping `step` of simulated time per tick. A
+    /// participant that does not acknowledge within `ack_timeout` of wall time is reported
+    /// missing, and the simulation goes on without it (a crashed process must not hang a run).
+    pub fn new(
+        ipc: &Ipc,
+        participants: &[Participant],
+        step: Duration,
+        ack_timeout: Duration,
+    ) -> Result<Self, IpcError> {
+        Ok(Self {
+            clock: ipc.publisher(&topics::SIM_CLOCK)?,
+            wake: ipc.notifier(topics::SIM_CLOCK_EVENT)?,
+            acks: ipc.listener(topics::SIM_ACK_EVENT)?,
+            expected: ParticipantSet::of(participants),
+            step_ns: step.as_nanos() as u64,
+            tick: 0,
+            ack_timeout,
+        })
+    }
+
+    /// Simulated time per tick [ns].
+    pub fn step_ns(&self) -> u64 {
+        self.step_ns
+    }
+
+    /// Waits (up to `timeout`) until every participant has joined: publishes tick 0 at
+    /// `stamp_ns` and repeats it until all acknowledged. Returns those still missing.
+    pub fn start(
+        &mut self,
+        stamp_ns: u64,
+        timeout: Duration,
+        shutdown: &ShutdownFlag,
+    ) -> Result<ParticipantSet, IpcError> {
+        let started = std::time::Instant::now();
+        let mut acked = ParticipantSet::EMPTY;
+        // Ticks start at 1 so that a participant's "newer than the last tick" test is simple.
+        self.tick = 1;
+        while !acked.contains_all(self.expected) {
+            if shutdown.is_set() || started.elapsed() > timeout {
+                return Ok(self.expected.minus(acked));
+            }
+            self.publish(stamp_ns)?;
+            let round = std::time::Instant::now();
+            while round.elapsed() < Duration::from_millis(100) && !acked.contains_all(self.expected) {
+                self.acks.wait(Duration::from_millis(20), |id| {
+                    acked.insert_code(id);
+                })?;
+            }
+        }
+        Ok(ParticipantSet::EMPTY)
+    }
+
+    /// Publishes the next tick at `stamp_ns` and waits for every participant's acknowledgement.
+    pub fn tick(&mut self, stamp_ns: u64, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
+        self.tick += 1;
+        self.publish(stamp_ns)?;
+        let started = std::time::Instant::now();
+        let mut acked = ParticipantSet::EMPTY;
+        while !acked.contains_all(self.expected) {
+            let left = self.ack_timeout.saturating_sub(started.elapsed());
+            if left.is_zero() || shutdown.is_set() {
+                return Ok(TickReport { missing: self.expected.minus(acked) });
+            }
+            self.acks.wait(left.min(LOCKSTEP_POLL), |id| {
+                acked.insert_code(id);
+            })?;
+        }
+        Ok(TickReport { missing: ParticipantSet::EMPTY })
+    }
+
+    /// Stops waiting for `participants` (they were reported missing and are presumed dead).
+    pub fn forget(&mut self, participants: ParticipantSet) {
+        self.expected = self.expected.minus(participants);
+    }
+
+    fn publish(&mut self, stamp_ns: u64) -> Result<(), IpcError> {
+        let msg = SimClock { stamp_ns, tick: self.tick, step_ns: self.step_ns };
+        self.clock.publish(&msg)?;
+        self.wake.notify(0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn participant_sets_track_acknowledgements() {
+        let expected = ParticipantSet::of(&[Participant::Planner, Participant::DriverShim]);
+        let mut acked = ParticipantSet::EMPTY;
+        assert!(acked.insert_code(Participant::Planner.code()));
+        assert!(!acked.contains_all(expected));
+        assert_eq!(expected.minus(acked).to_string(), "driver-shim");
+        assert!(!acked.insert_code(42));
+        assert!(acked.insert_code(Participant::DriverShim.code()));
+        assert!(acked.contains_all(expected));
+        assert_eq!(ParticipantSet::EMPTY.to_string(), "none");
+    }
+
+    #[test]
+    fn wall_timer_returns_increasing_times_and_stops_on_shutdown() {
+        let mut t = CycleTimer::wall(Duration::from_millis(2));
+        let stop = ShutdownFlag::manual();
+        let a = t.wait(&stop).unwrap().unwrap();
+        let b = t.wait(&stop).unwrap().unwrap();
+        assert!(b.now_ns > a.now_ns);
+        stop.set();
+        assert_eq!(t.wait(&stop).unwrap(), None);
+    }
+}

@@ -1,0 +1,382 @@
+//! The one IPC layer of every process: nodes in a domain, topics with the project's QoS,
+//! publishing and draining, and an orderly shutdown on SIGINT/SIGTERM.
+//!
+//! Allocation behaviour (iceoryx2 0.10, measured in `tests/alloc.rs`): [`Publisher::publish`]
+//! makes one small heap allocation (iceoryx2 allocates the shared state of each loaned sample);
+//! [`Subscriber::drain`], [`Notifier::notify`] and [`Listener`] waits make none. A real-time
+//! thread serves that one allocation from the reserved pool of [`crate::rt`].
+
+use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use iceoryx2::config::Config;
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+
+use crate::domain::Domain;
+use crate::error::IpcError;
+use crate::msg::Message;
+use crate::topics::Topic;
+
+type Node2 = iceoryx2::node::Node<ipc::Service>;
+
+/// A process's membership of a domain: one iceoryx2 node.
+pub struct Ipc {
+    node: Node2,
+    domain: Domain,
+}
+
+impl core::fmt::Debug for Ipc {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Ipc").field("domain", &self.domain).finish_non_exhaustive()
+    }
+}
+
+/// What start-up cleanup found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CleanupReport {
+    /// Dead nodes whose resources were removed.
+    pub cleaned: usize,
+    /// Dead nodes that could not be removed (permissions, or being removed by another process).
+    pub failed: usize,
+}
+
+impl Ipc {
+    /// Joins `domain` as node `node_name`: creates the root directory (mode 0700, never shared
+    /// with other users), creates the node, and removes the resources of dead nodes (processes
+    /// that crashed or were killed) so that their topic slots are free again.
+    pub fn open(domain: &Domain, node_name: &str) -> Result<Self, IpcError> {
+        prepare_root(domain)?;
+        let config = iceoryx_config(domain)?;
+        let name = NodeName::new(node_name)
+            .map_err(|e| IpcError::Domain(format!("node name '{node_name}': {e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            // Signals are ours (see `ShutdownFlag`): iceoryx2 would report them only from its own
+            // wait calls, which the real-time loops do not use.
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|source| IpcError::Node {
+                node: node_name.to_owned(),
+                domain: domain.name().to_owned(),
+                source,
+            })?;
+        let ipc = Self { node, domain: domain.clone() };
+        let report = ipc.cleanup_dead_nodes();
+        if report.cleaned + report.failed > 0 {
+            tracing::warn!(
+                domain = domain.name(),
+                cleaned = report.cleaned,
+                failed = report.failed,
+                "removed resources of dead processes"
+            );
+        }
+        Ok(ipc)
+    }
+
+    /// The domain this node belongs to.
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    /// Removes the resources of every dead node of the domain.
+    pub fn cleanup_dead_nodes(&self) -> CleanupReport {
+        let state = self.node.try_cleanup_dead_nodes();
+        CleanupReport { cleaned: state.cleanups as usize, failed: state.failed_cleanups as usize }
+    }
+
+    /// Opens (or creates) `topic` and a publisher on it.
+    pub fn publisher<T: Message>(&self, topic: &Topic<T>) -> Result<Publisher<T>, IpcError> {
+        let service = self.pub_sub(topic)?;
+        let create = || service.publisher_builder().max_loaned_samples(2).create();
+        let port = match create() {
+            Ok(p) => p,
+            // A crashed predecessor may still hold its slot: free it and try once more.
+            Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                self.cleanup_dead_nodes();
+                create()
+                    .map_err(|source| IpcError::CreatePublisher { topic: topic.name, source })?
+            }
+            Err(source) => return Err(IpcError::CreatePublisher { topic: topic.name, source }),
+        };
+        Ok(Publisher { port, topic: topic.name })
+    }
+
+    /// Opens (or creates) `topic` and a subscriber on it.
+    pub fn subscriber<T: Message>(&self, topic: &Topic<T>) -> Result<Subscriber<T>, IpcError> {
+        let service = self.pub_sub(topic)?;
+        let create = || service.subscriber_builder().create();
+        let port = match create() {
+            Ok(p) => p,
+            Err(_) => {
+                self.cleanup_dead_nodes();
+                create()
+                    .map_err(|source| IpcError::CreateSubscriber { topic: topic.name, source })?
+            }
+        };
+        Ok(Subscriber { port, topic: topic.name })
+    }
+
+    /// A notifier on the event service `event`.
+    pub fn notifier(&self, event: &'static str) -> Result<Notifier, IpcError> {
+        let service = self.event(event)?;
+        let port = service
+            .notifier_builder()
+            .create()
+            .map_err(|source| IpcError::CreateNotifier { event, source })?;
+        Ok(Notifier { port, event })
+    }
+
+    /// A listener on the event service `event`.
+    pub fn listener(&self, event: &'static str) -> Result<Listener, IpcError> {
+        let service = self.event(event)?;
+        let port = service
+            .listener_builder()
+            .create()
+            .map_err(|source| IpcError::CreateListener { event, source })?;
+        Ok(Listener { port, event })
+    }
+
+    fn pub_sub<T: Message>(
+        &self,
+        topic: &Topic<T>,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError>
+    {
+        let name = service_name(topic.name)?;
+        let q = topic.qos;
+        let open = || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(q.max_publishers)
+                .max_subscribers(q.max_subscribers)
+                .max_nodes(q.max_nodes)
+                .history_size(q.history_size)
+                .subscriber_max_buffer_size(q.subscriber_buffer)
+                .enable_safe_overflow(q.safe_overflow)
+                .open_or_create()
+        };
+        match open() {
+            Ok(s) => Ok(s),
+            // Dead nodes can keep a service's node slots; clean up and retry once.
+            Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::ExceedsMaxNumberOfNodes,
+            )) => {
+                self.cleanup_dead_nodes();
+                open().map_err(|source| IpcError::OpenTopic {
+                    topic: topic.name,
+                    type_name: T::TYPE_NAME,
+                    source,
+                })
+            }
+            Err(source) => {
+                Err(IpcError::OpenTopic { topic: topic.name, type_name: T::TYPE_NAME, source })
+            }
+        }
+    }
+
+    fn event(
+        &self,
+        event: &'static str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        let name = service_name(event)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(8)
+            .max_listeners(8)
+            .max_nodes(16)
+            .open_or_create()
+            .map_err(|source| IpcError::OpenEvent { event, source })
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| IpcError::Domain(format!("service name '{name}': {e:?}")))
+}
+
+fn iceoryx_config(domain: &Domain) -> Result<Config, IpcError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(domain.prefix().as_bytes())
+        .map_err(|e| IpcError::Domain(format!("prefix '{}': {e:?}", domain.prefix())))?;
+    let root = domain.root().to_string_lossy();
+    let root = iceoryx2::prelude::Path::new(root.as_bytes())
+        .map_err(|e| IpcError::Domain(format!("root path '{root}': {e:?}")))?;
+    config.global.set_root_path(&root);
+    Ok(config)
+}
+
+fn prepare_root(domain: &Domain) -> Result<(), IpcError> {
+    let root = domain.root();
+    let err = |source| IpcError::RootDirectory { path: root.display().to_string(), source };
+    std::fs::DirBuilder::new().recursive(true).mode(0o700).create(root).map_err(err)?;
+    // `recursive` leaves an existing directory's mode alone: enforce it.
+    std::fs::set_permissions(root, std::fs::Permissions::from_mode(0o700)).map_err(err)
+}
+
+/// Publisher of one topic.
+pub struct Publisher<T: Message> {
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    topic: &'static str,
+}
+
+impl<T: Message> core::fmt::Debug for Publisher<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Publisher").field("topic", &self.topic).finish_non_exhaustive()
+    }
+}
+
+impl<T: Message> Publisher<T> {
+    /// Publishes a copy of `msg`; returns how many subscribers received it.
+    pub fn publish(&self, msg: &T) -> Result<usize, IpcError> {
+        self.publish_with(|slot| *slot = *msg)
+    }
+
+    /// Loans a sample, lets `fill` write the message in shared memory, and sends it. The sample
+    /// starts as `T::default()`. Use this for large messages to avoid a copy on the stack.
+    pub fn publish_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
+        let sample = self
+            .port
+            .loan_uninit()
+            .map_err(|source| IpcError::Loan { topic: self.topic, source })?;
+        let mut sample = sample.write_payload(T::default());
+        fill(sample.payload_mut());
+        sample.send().map_err(|source| IpcError::Send { topic: self.topic, source })
+    }
+
+    /// Service name of the topic.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+/// Subscriber of one topic.
+pub struct Subscriber<T: Message> {
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    topic: &'static str,
+}
+
+impl<T: Message> core::fmt::Debug for Subscriber<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Subscriber").field("topic", &self.topic).finish_non_exhaustive()
+    }
+}
+
+impl<T: Message> Subscriber<T> {
+    /// Calls `f` with every buffered message, oldest first, and returns how many there were.
+    /// The message is read in place in shared memory (no copy, no allocation).
+    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, IpcError> {
+        let mut n = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    n += 1;
+                    f(sample.payload());
+                }
+                Ok(None) => return Ok(n),
+                Err(source) => return Err(IpcError::Receive { topic: self.topic, source }),
+            }
+        }
+    }
+
+    /// Copies the newest buffered message into `out`, discarding older ones; false if none.
+    pub fn latest_into(&self, out: &mut T) -> Result<bool, IpcError> {
+        let mut got = false;
+        self.drain(|m| {
+            *out = *m;
+            got = true;
+        })?;
+        Ok(got)
+    }
+
+    /// Service name of the topic.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+}
+
+/// Notifier of an event service.
+pub struct Notifier {
+    port: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    event: &'static str,
+}
+
+impl core::fmt::Debug for Notifier {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Notifier").field("event", &self.event).finish_non_exhaustive()
+    }
+}
+
+impl Notifier {
+    /// Wakes every listener with event id `id`.
+    pub fn notify(&self, id: usize) -> Result<(), IpcError> {
+        self.port
+            .notify_with_custom_event_id(EventId::new(id))
+            .map(|_| ())
+            .map_err(|source| IpcError::Notify { event: self.event, source })
+    }
+}
+
+/// Listener of an event service.
+pub struct Listener {
+    port: iceoryx2::port::listener::Listener<ipc::Service>,
+    event: &'static str,
+}
+
+impl core::fmt::Debug for Listener {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Listener").field("event", &self.event).finish_non_exhaustive()
+    }
+}
+
+impl Listener {
+    /// Waits up to `timeout` for notifications and calls `f` with each event id received.
+    pub fn wait(&self, timeout: Duration, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
+        self.port
+            .timed_wait(|e| f(e.id.as_value()), timeout)
+            .map(|_| ())
+            .map_err(|source| IpcError::Wait { event: self.event, source })
+    }
+
+    /// Collects pending notifications without blocking.
+    pub fn poll(&self, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
+        self.port
+            .try_wait(|e| f(e.id.as_value()))
+            .map(|_| ())
+            .map_err(|source| IpcError::Wait { event: self.event, source })
+    }
+}
+
+/// Set by SIGINT or SIGTERM; every daemon loop checks it once per cycle and shuts down in order.
+#[derive(Debug, Clone)]
+pub struct ShutdownFlag(Arc<AtomicBool>);
+
+impl ShutdownFlag {
+    /// Installs the handler for SIGINT and SIGTERM (SIGHUP too: a daemon has no terminal).
+    pub fn install() -> Result<Self, IpcError> {
+        let flag = Arc::new(AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
+            signal_hook::flag::register(sig, Arc::clone(&flag)).map_err(IpcError::Signals)?;
+        }
+        Ok(Self(flag))
+    }
+
+    /// A flag no signal sets (in-process tests, tools).
+    pub fn manual() -> Self {
+        Self(Arc::new(AtomicBool::new(false)))
+    }
+
+    /// True once a shutdown was requested.
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+
+    /// Requests a shutdown.
+    pub fn set(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}

@@ -1,0 +1,785 @@
+//! The message types exchanged over shared memory: the stable contract between processes.
+//!
+//! Rules every type here follows, because a vendor's driver written in C or C++ writes them too:
+//! - `#[repr(C)]`, only fixed-size numeric fields and arrays, explicit `_reserved` padding so that
+//!   no byte of the layout is implicit; sizes and offsets are asserted in `tests/layout.rs` and in
+//!   the C header `include/pgap_messages.h`.
+//! - No Rust `enum` or `bool` fields: shared memory may hold any bit pattern, so enumerations are
+//!   `u32` codes with a checked conversion (`PlannerState::from_code`).
+//! - SI units (metres, radians, seconds as nanoseconds), REP-103 frames: x forward, y left, z up,
+//!   angles counter-clockwise. Timestamps are nanoseconds on the sender's clock: `CLOCK_REALTIME`
+//!   in deployment, simulated time in lockstep runs (see [`SimClock`]).
+//! - An explicit, versioned iceoryx2 type name (`pgap::LaserScan.v1`). A layout change is a new
+//!   name (`.v2`), never a silent edit: iceoryx2 only compares name, size and alignment.
+
+use core::fmt;
+
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+/// Largest number of beams a [`LaserScan`] carries: the 3840-beam lidar of the paper's benchmark.
+pub const MAX_BEAMS: usize = 3840;
+
+/// Largest number of poses a [`Trajectory`] carries.
+pub const MAX_TRAJECTORY_POSES: usize = 128;
+
+/// Planar pose in metres and radians (yaw counter-clockwise from +x).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[repr(C)]
+pub struct Pose2D {
+    /// [m]
+    pub x: f64,
+    /// [m]
+    pub y: f64,
+    /// [rad], counter-clockwise from the frame's x axis.
+    pub yaw: f64,
+}
+
+/// Body-frame planar velocity.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[repr(C)]
+pub struct Twist2D {
+    /// Forward velocity [m/s].
+    pub v_x: f64,
+    /// Leftward velocity [m/s] (zero for a differential-drive base).
+    pub v_y: f64,
+    /// Yaw rate [rad/s], counter-clockwise positive.
+    pub omega: f64,
+}
+
+/// One planar laser scan, published by the lidar driver (or the simulator) on `pgap/scan`.
+///
+/// Beam `i` (for `i < beam_count`) points at `angle_min + i * angle_increment` radians in the
+/// sensor frame, whose pose on the robot base is `mount_*`. A range is valid when it is finite and
+/// within `[range_min, range_max]`; anything else (NaN, +inf, negative, out of limits) means
+/// "no return" and is counted by the consumer, never trusted.
+#[derive(Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pgap::LaserScan.v1")]
+#[repr(C)]
+pub struct LaserScan {
+    /// Acquisition time of the scan [ns].
+    pub stamp_ns: u64,
+    /// Sequence number, incremented by one per scan by the publisher.
+    pub seq: u64,
+    /// Sensor position on the base, x [m].
+    pub mount_x: f32,
+    /// Sensor position on the base, y [m].
+    pub mount_y: f32,
+    /// Sensor heading on the base [rad].
+    pub mount_yaw: f32,
+    /// Angle of beam 0 in the sensor frame [rad].
+    pub angle_min: f32,
+    /// Angle between consecutive beams [rad], > 0 (beams are counter-clockwise).
+    pub angle_increment: f32,
+    /// Smallest valid range [m].
+    pub range_min: f32,
+    /// Largest valid range [m].
+    pub range_max: f32,
+    /// Number of valid entries at the start of `ranges` (1..=MAX_BEAMS).
+    pub beam_count: u32,
+    /// Ranges [m]; entries at and beyond `beam_count` are ignored.
+    pub ranges: [f32; MAX_BEAMS],
+}
+
+impl LaserScan {
+    /// An empty scan (zero beams); fill it in place before publishing.
+    pub const EMPTY: Self = Self {
+        stamp_ns: 0,
+        seq: 0,
+        mount_x: 0.0,
+        mount_y: 0.0,
+        mount_yaw: 0.0,
+        angle_min: 0.0,
+        angle_increment: 0.0,
+        range_min: 0.0,
+        range_max: 0.0,
+        beam_count: 0,
+        ranges: [0.0; MAX_BEAMS],
+    };
+
+    /// The valid part of `ranges` (at most [`MAX_BEAMS`] entries even if `beam_count` is larger).
+    pub fn valid_ranges(&self) -> &[f32] {
+        &self.ranges[..(self.beam_count as usize).min(MAX_BEAMS)]
+    }
+}
+
+impl Default for LaserScan {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl fmt::Debug for LaserScan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("LaserScan")
+            .field("stamp_ns", &self.stamp_ns)
+            .field("seq", &self.seq)
+            .field("angle_min", &self.angle_min)
+            .field("angle_increment", &self.angle_increment)
+            .field("range_min", &self.range_min)
+            .field("range_max", &self.range_max)
+            .field("beam_count", &self.beam_count)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Odometry of the base in the `odom` frame, published on `pgap/odom`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::Odometry.v1")]
+#[repr(C)]
+pub struct Odometry {
+    /// Time of the estimate [ns].
+    pub stamp_ns: u64,
+    /// Sequence number.
+    pub seq: u64,
+    /// Pose of the base in the odom frame.
+    pub pose: Pose2D,
+    /// Velocity of the base in its own frame.
+    pub twist: Twist2D,
+}
+
+/// Velocity command for the base in its own frame, published by the planner on `pgap/cmd_vel`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::VelocityCommand.v1")]
+#[repr(C)]
+pub struct VelocityCommand {
+    /// Time the command was computed [ns].
+    pub stamp_ns: u64,
+    /// Sequence number.
+    pub seq: u64,
+    /// Forward velocity [m/s].
+    pub v_x: f64,
+    /// Leftward velocity [m/s]; a differential-drive base ignores it.
+    pub v_y: f64,
+    /// Yaw rate [rad/s].
+    pub omega: f64,
+}
+
+/// Wheel angular velocities for a differential-drive base, published by the driver shim on
+/// `pgap/wheel_cmd` (consumed by the simulator's base model).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::WheelCommand.v1")]
+#[repr(C)]
+pub struct WheelCommand {
+    /// Time the command was computed [ns].
+    pub stamp_ns: u64,
+    /// Sequence number.
+    pub seq: u64,
+    /// Left wheel angular velocity [rad/s], positive drives the robot forward.
+    pub left_rad_s: f64,
+    /// Right wheel angular velocity [rad/s], positive drives the robot forward.
+    pub right_rad_s: f64,
+}
+
+/// What a [`NavGoal`] message asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GoalCommand {
+    /// Navigate to the pose in the message.
+    Navigate,
+    /// Cancel the goal with `goal_id` (or any goal when `goal_id` is 0) and stop.
+    Cancel,
+}
+
+impl GoalCommand {
+    /// Wire code of the command.
+    pub const fn code(self) -> u32 {
+        match self {
+            GoalCommand::Navigate => 0,
+            GoalCommand::Cancel => 1,
+        }
+    }
+
+    /// Checked conversion from the wire code.
+    pub const fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(GoalCommand::Navigate),
+            1 => Some(GoalCommand::Cancel),
+            _ => None,
+        }
+    }
+}
+
+/// Navigation goal (or cancellation), published by an operator, a mission layer or the scenario
+/// runner on `pgap/goal`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::NavGoal.v1")]
+#[repr(C)]
+pub struct NavGoal {
+    /// Time the goal was issued [ns].
+    pub stamp_ns: u64,
+    /// Caller-chosen identifier (non-zero), echoed in [`PlannerStatus::goal_id`].
+    pub goal_id: u64,
+    /// Goal position in the odom frame, x [m].
+    pub x: f64,
+    /// Goal position in the odom frame, y [m].
+    pub y: f64,
+    /// Goal heading [rad]; the Potential Gap planner ignores it (position goals).
+    pub yaw: f64,
+    /// Distance [m] within which the goal counts as reached; 0 means the planner's default.
+    pub tolerance: f64,
+    /// [`GoalCommand`] code: 0 navigate, 1 cancel.
+    pub command: u32,
+    /// Always zero.
+    pub _reserved: u32,
+}
+
+/// Planner state codes carried in [`PlannerStatus::state`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum PlannerState {
+    /// No goal; the planner commands zero velocity.
+    Idle,
+    /// Driving towards the goal.
+    Navigating,
+    /// Within tolerance of the goal; stopped.
+    GoalReached,
+    /// No feasible trajectory this cycle; stopped while replanning.
+    Blocked,
+    /// The goal was given up (see [`PlannerStatus::reason`]).
+    Aborted,
+    /// Scan or odometry too old; stopped until fresh data returns.
+    SensorStale,
+    /// Internal fault (configuration, IPC); stopped.
+    Fault,
+}
+
+impl PlannerState {
+    /// Every state, in code order.
+    pub const ALL: [PlannerState; 7] = [
+        PlannerState::Idle,
+        PlannerState::Navigating,
+        PlannerState::GoalReached,
+        PlannerState::Blocked,
+        PlannerState::Aborted,
+        PlannerState::SensorStale,
+        PlannerState::Fault,
+    ];
+
+    /// Wire code of the state.
+    pub const fn code(self) -> u32 {
+        match self {
+            PlannerState::Idle => 0,
+            PlannerState::Navigating => 1,
+            PlannerState::GoalReached => 2,
+            PlannerState::Blocked => 3,
+            PlannerState::Aborted => 4,
+            PlannerState::SensorStale => 5,
+            PlannerState::Fault => 6,
+        }
+    }
+
+    /// Checked conversion from the wire code.
+    pub const fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(PlannerState::Idle),
+            1 => Some(PlannerState::Navigating),
+            2 => Some(PlannerState::GoalReached),
+            3 => Some(PlannerState::Blocked),
+            4 => Some(PlannerState::Aborted),
+            5 => Some(PlannerState::SensorStale),
+            6 => Some(PlannerState::Fault),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name used in logs and result files.
+    pub const fn name(self) -> &'static str {
+        match self {
+            PlannerState::Idle => "idle",
+            PlannerState::Navigating => "navigating",
+            PlannerState::GoalReached => "goal_reached",
+            PlannerState::Blocked => "blocked",
+            PlannerState::Aborted => "aborted",
+            PlannerState::SensorStale => "sensor_stale",
+            PlannerState::Fault => "fault",
+        }
+    }
+}
+
+/// Why the planner is not navigating, carried in [`PlannerStatus::reason`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum StatusReason {
+    /// Nothing to report.
+    None,
+    /// The global planner found no path to the goal.
+    NoGlobalPath,
+    /// The robot made no progress for the configured time.
+    NoProgress,
+    /// No gap yielded a feasible trajectory for the configured time.
+    NoFeasibleGap,
+    /// The goal was malformed (NaN, infinite) or outside the planning grid.
+    InvalidGoal,
+    /// The goal was cancelled.
+    Cancelled,
+    /// A newer goal replaced this one.
+    Preempted,
+    /// The scan is older than the configured maximum age.
+    ScanStale,
+    /// The odometry is older than the configured maximum age.
+    OdometryStale,
+}
+
+impl StatusReason {
+    /// Every reason, in code order.
+    pub const ALL: [StatusReason; 9] = [
+        StatusReason::None,
+        StatusReason::NoGlobalPath,
+        StatusReason::NoProgress,
+        StatusReason::NoFeasibleGap,
+        StatusReason::InvalidGoal,
+        StatusReason::Cancelled,
+        StatusReason::Preempted,
+        StatusReason::ScanStale,
+        StatusReason::OdometryStale,
+    ];
+
+    /// Wire code of the reason.
+    pub const fn code(self) -> u32 {
+        match self {
+            StatusReason::None => 0,
+            StatusReason::NoGlobalPath => 1,
+            StatusReason::NoProgress => 2,
+            StatusReason::NoFeasibleGap => 3,
+            StatusReason::InvalidGoal => 4,
+            StatusReason::Cancelled => 5,
+            StatusReason::Preempted => 6,
+            StatusReason::ScanStale => 7,
+            StatusReason::OdometryStale => 8,
+        }
+    }
+
+    /// Checked conversion from the wire code.
+    pub const fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(StatusReason::None),
+            1 => Some(StatusReason::NoGlobalPath),
+            2 => Some(StatusReason::NoProgress),
+            3 => Some(StatusReason::NoFeasibleGap),
+            4 => Some(StatusReason::InvalidGoal),
+            5 => Some(StatusReason::Cancelled),
+            6 => Some(StatusReason::Preempted),
+            7 => Some(StatusReason::ScanStale),
+            8 => Some(StatusReason::OdometryStale),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name used in logs and result files.
+    pub const fn name(self) -> &'static str {
+        match self {
+            StatusReason::None => "none",
+            StatusReason::NoGlobalPath => "no_global_path",
+            StatusReason::NoProgress => "no_progress",
+            StatusReason::NoFeasibleGap => "no_feasible_gap",
+            StatusReason::InvalidGoal => "invalid_goal",
+            StatusReason::Cancelled => "cancelled",
+            StatusReason::Preempted => "preempted",
+            StatusReason::ScanStale => "scan_stale",
+            StatusReason::OdometryStale => "odometry_stale",
+        }
+    }
+}
+
+/// Planner state and per-cycle figures, published every planning cycle on `pgap/planner_status`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::PlannerStatus.v1")]
+#[repr(C)]
+pub struct PlannerStatus {
+    /// Cycle time [ns].
+    pub stamp_ns: u64,
+    /// Number of cycles run since start.
+    pub cycle: u64,
+    /// Goal the state refers to (0: none).
+    pub goal_id: u64,
+    /// [`PlannerState`] code.
+    pub state: u32,
+    /// [`StatusReason`] code.
+    pub reason: u32,
+    /// Compute time of this cycle (receive, plan, publish) [ns].
+    pub compute_ns: u64,
+    /// Worst compute time since start [ns].
+    pub worst_compute_ns: u64,
+    /// Cycles whose compute time exceeded the cycle period, since start.
+    pub deadline_overruns: u64,
+    /// Heap allocations made by the planning thread in this cycle (must be 0 after warm-up).
+    pub cycle_heap_allocs: u32,
+    /// Gaps found in this cycle (after simplification).
+    pub gaps: u32,
+    /// Heap allocations by the planning thread in all cycles after warm-up.
+    pub heap_allocs_after_warmup: u64,
+    /// Trajectories synthesised and scored in this cycle.
+    pub trajectories_evaluated: u32,
+    /// Of those, the collision-free ones.
+    pub trajectories_feasible: u32,
+    /// Scans rejected as malformed since start.
+    pub rejected_scans: u64,
+    /// Odometry messages rejected as malformed since start.
+    pub rejected_odometry: u64,
+    /// Goals rejected as malformed since start.
+    pub rejected_goals: u64,
+    /// Beams read as "no return" (NaN, inf, negative, out of limits) in the last scan.
+    pub invalid_beams: u32,
+    /// Global replans since the goal was set.
+    pub replans: u32,
+    /// Straight-line distance to the goal [m] (NaN without goal).
+    pub distance_to_goal: f64,
+}
+
+impl PlannerStatus {
+    /// Decoded state, `None` for an unknown code.
+    pub fn planner_state(&self) -> Option<PlannerState> {
+        PlannerState::from_code(self.state)
+    }
+
+    /// Decoded reason, `None` for an unknown code.
+    pub fn status_reason(&self) -> Option<StatusReason> {
+        StatusReason::from_code(self.reason)
+    }
+}
+
+/// Simulated time, published by the simulator on `pgap/sim/clock` in lockstep mode.
+///
+/// Every participant runs the cycles due at `stamp_ns`, then acknowledges the tick on the
+/// `pgap/sim/ack` event service; the simulator advances only when every participant has.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::SimClock.v1")]
+#[repr(C)]
+pub struct SimClock {
+    /// Simulated time [ns].
+    pub stamp_ns: u64,
+    /// Tick number, +1 per step.
+    pub tick: u64,
+    /// Simulated time between ticks [ns].
+    pub step_ns: u64,
+}
+
+/// One pose of a [`Trajectory`], single precision to keep the message small.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[repr(C)]
+pub struct TrajectoryPose {
+    /// [m]
+    pub x: f32,
+    /// [m]
+    pub y: f32,
+    /// [rad]
+    pub yaw: f32,
+}
+
+/// The trajectory the planner is executing, in the odom frame, on `pgap/trajectory`.
+#[derive(Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pgap::Trajectory.v1")]
+#[repr(C)]
+pub struct Trajectory {
+    /// Cycle time [ns].
+    pub stamp_ns: u64,
+    /// Goal the trajectory serves.
+    pub goal_id: u64,
+    /// Score J(T) of the trajectory (higher is better).
+    pub score: f32,
+    /// Number of valid entries in `poses`.
+    pub pose_count: u32,
+    /// Poses in the odom frame; entries at and beyond `pose_count` are ignored.
+    pub poses: [TrajectoryPose; MAX_TRAJECTORY_POSES],
+}
+
+impl Trajectory {
+    /// An empty trajectory.
+    pub const EMPTY: Self = Self {
+        stamp_ns: 0,
+        goal_id: 0,
+        score: 0.0,
+        pose_count: 0,
+        poses: [TrajectoryPose { x: 0.0, y: 0.0, yaw: 0.0 }; MAX_TRAJECTORY_POSES],
+    };
+
+    /// The valid poses.
+    pub fn valid_poses(&self) -> &[TrajectoryPose] {
+        &self.poses[..(self.pose_count as usize).min(MAX_TRAJECTORY_POSES)]
+    }
+}
+
+impl Default for Trajectory {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl fmt::Debug for Trajectory {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Trajectory")
+            .field("stamp_ns", &self.stamp_ns)
+            .field("goal_id", &self.goal_id)
+            .field("score", &self.score)
+            .field("poses", &self.valid_poses())
+            .finish()
+    }
+}
+
+/// Flags of [`DriveState::flags`].
+pub mod drive_flags {
+    /// A velocity, acceleration, jerk or wheel-speed limit changed the command this cycle.
+    pub const LIMITING: u32 = 1 << 0;
+    /// No fresh command within the timeout: the base is braking to, or held at, zero.
+    pub const WATCHDOG_TRIPPED: u32 = 1 << 1;
+    /// The emergency stop is latched.
+    pub const ESTOP_LATCHED: u32 = 1 << 2;
+    /// The last write to the motor back end failed.
+    pub const BACKEND_FAULT: u32 = 1 << 3;
+}
+
+/// The driver shim's own state, published every control cycle on `pgap/drive_state`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::DriveState.v1")]
+#[repr(C)]
+pub struct DriveState {
+    /// Control cycle time [ns].
+    pub stamp_ns: u64,
+    /// Control cycles since start.
+    pub cycle: u64,
+    /// Applied left wheel angular velocity [rad/s].
+    pub left_rad_s: f64,
+    /// Applied right wheel angular velocity [rad/s].
+    pub right_rad_s: f64,
+    /// Applied forward velocity [m/s].
+    pub v_x: f64,
+    /// Applied yaw rate [rad/s].
+    pub omega: f64,
+    /// Bit set of [`drive_flags`].
+    pub flags: u32,
+    /// Always zero.
+    pub _reserved: u32,
+    /// Commands rejected (non-finite, stale, from the future) since start.
+    pub rejected_commands: u64,
+    /// Failed writes to the motor back end since start.
+    pub backend_failures: u64,
+    /// Age of the command in use [ns] (u64::MAX when none was ever received).
+    pub command_age_ns: u64,
+}
+
+/// Emergency stop request on `pgap/estop`: engaging stops the base at once and latches until a
+/// release is received.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("pgap::EmergencyStop.v1")]
+#[repr(C)]
+pub struct EmergencyStop {
+    /// Time of the request [ns].
+    pub stamp_ns: u64,
+    /// 1 engages the stop, 0 releases it; any other value engages (fail safe).
+    pub engage: u32,
+    /// Identifier of the requesting source (free for the integrator).
+    pub source: u32,
+}
+
+impl EmergencyStop {
+    /// True unless the message is an explicit release (fail safe for unknown values).
+    pub fn engages(&self) -> bool {
+        self.engage != 0
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// serde for the fixed-capacity messages: only the valid prefix of the array is written, so that
+// recorded logs stay compact; the count itself is kept so malformed messages replay faithfully.
+
+mod wire {
+    use super::*;
+
+    #[derive(Serialize)]
+    pub(super) struct LaserScanRef<'a> {
+        pub stamp_ns: u64,
+        pub seq: u64,
+        pub mount_x: f32,
+        pub mount_y: f32,
+        pub mount_yaw: f32,
+        pub angle_min: f32,
+        pub angle_increment: f32,
+        pub range_min: f32,
+        pub range_max: f32,
+        pub beam_count: u32,
+        pub ranges: &'a [f32],
+    }
+
+    #[derive(Deserialize)]
+    pub(super) struct LaserScanOwned {
+        pub stamp_ns: u64,
+        pub seq: u64,
+        pub mount_x: f32,
+        pub mount_y: f32,
+        pub mount_yaw: f32,
+        pub angle_min: f32,
+        pub angle_increment: f32,
+        pub range_min: f32,
+        pub range_max: f32,
+        pub beam_count: u32,
+        pub ranges: heapless::Vec<f32, MAX_BEAMS>,
+    }
+
+    #[derive(Serialize)]
+    pub(super) struct TrajectoryRef<'a> {
+        pub stamp_ns: u64,
+        pub goal_id: u64,
+        pub score: f32,
+        pub pose_count: u32,
+        pub poses: &'a [TrajectoryPose],
+    }
+
+    #[derive(Deserialize)]
+    pub(super) struct TrajectoryOwned {
+        pub stamp_ns: u64,
+        pub goal_id: u64,
+        pub score: f32,
+        pub pose_count: u32,
+        pub poses: heapless::Vec<TrajectoryPose, MAX_TRAJECTORY_POSES>,
+    }
+}
+
+impl Serialize for LaserScan {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        wire::LaserScanRef {
+            stamp_ns: self.stamp_ns,
+            seq: self.seq,
+            mount_x: self.mount_x,
+            mount_y: self.mount_y,
+            mount_yaw: self.mount_yaw,
+            angle_min: self.angle_min,
+            angle_increment: self.angle_increment,
+            range_min: self.range_min,
+            range_max: self.range_max,
+            beam_count: self.beam_count,
+            ranges: self.valid_ranges(),
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for LaserScan {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let w = wire::LaserScanOwned::deserialize(deserializer)?;
+        let mut scan = LaserScan {
+            stamp_ns: w.stamp_ns,
+            seq: w.seq,
+            mount_x: w.mount_x,
+            mount_y: w.mount_y,
+            mount_yaw: w.mount_yaw,
+            angle_min: w.angle_min,
+            angle_increment: w.angle_increment,
+            range_min: w.range_min,
+            range_max: w.range_max,
+            beam_count: w.beam_count,
+            ..LaserScan::EMPTY
+        };
+        scan.ranges[..w.ranges.len()].copy_from_slice(&w.ranges);
+        Ok(scan)
+    }
+}
+
+impl Serialize for Trajectory {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        wire::TrajectoryRef {
+            stamp_ns: self.stamp_ns,
+            goal_id: self.goal_id,
+            score: self.score,
+            pose_count: self.pose_count,
+            poses: self.valid_poses(),
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for Trajectory {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let w = wire::TrajectoryOwned::deserialize(deserializer)?;
+        let mut t = Trajectory {
+            stamp_ns: w.stamp_ns,
+            goal_id: w.goal_id,
+            score: w.score,
+            pose_count: w.pose_count,
+            ..Trajectory::EMPTY
+        };
+        t.poses[..w.poses.len()].copy_from_slice(&w.poses);
+        Ok(t)
+    }
+}
+
+/// Implemented by every message type: what the IPC layer and the recorder need to know.
+pub trait Message:
+    ZeroCopySend + Copy + Default + fmt::Debug + Serialize + for<'de> Deserialize<'de> + 'static
+{
+    /// The versioned iceoryx2 type name.
+    const TYPE_NAME: &'static str;
+    /// Timestamp of the message [ns].
+    fn stamp_ns(&self) -> u64;
+}
+
+macro_rules! impl_message {
+    ($($t:ty => $name:literal),* $(,)?) => {$(
+        impl Message for $t {
+            const TYPE_NAME: &'static str = $name;
+            fn stamp_ns(&self) -> u64 {
+                self.stamp_ns
+            }
+        }
+    )*};
+}
+
+impl_message! {
+    LaserScan => "pgap::LaserScan.v1",
+    Odometry => "pgap::Odometry.v1",
+    VelocityCommand => "pgap::VelocityCommand.v1",
+    WheelCommand => "pgap::WheelCommand.v1",
+    NavGoal => "pgap::NavGoal.v1",
+    PlannerStatus => "pgap::PlannerStatus.v1",
+    SimClock => "pgap::SimClock.v1",
+    Trajectory => "pgap::Trajectory.v1",
+    DriveState => "pgap::DriveState.v1",
+    EmergencyStop => "pgap::EmergencyStop.v1",
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn type_name_of<T: ZeroCopySend>() -> &'static str {
+        // SAFETY: `type_name` only returns the static name given by the derive.
+        unsafe { <T as ZeroCopySend>::type_name() }
+    }
+
+    #[test]
+    fn message_trait_names_match_the_iceoryx2_type_names() {
+        assert_eq!(type_name_of::<LaserScan>(), LaserScan::TYPE_NAME);
+        assert_eq!(type_name_of::<Odometry>(), Odometry::TYPE_NAME);
+        assert_eq!(type_name_of::<VelocityCommand>(), VelocityCommand::TYPE_NAME);
+        assert_eq!(type_name_of::<WheelCommand>(), WheelCommand::TYPE_NAME);
+        assert_eq!(type_name_of::<NavGoal>(), NavGoal::TYPE_NAME);
+        assert_eq!(type_name_of::<PlannerStatus>(), PlannerStatus::TYPE_NAME);
+        assert_eq!(type_name_of::<SimClock>(), SimClock::TYPE_NAME);
+        assert_eq!(type_name_of::<Trajectory>(), Trajectory::TYPE_NAME);
+        assert_eq!(type_name_of::<DriveState>(), DriveState::TYPE_NAME);
+        assert_eq!(type_name_of::<EmergencyStop>(), EmergencyStop::TYPE_NAME);
+    }
+
+    #[test]
+    fn state_and_reason_codes_round_trip_and_reject_unknown_codes() {
+        for s in PlannerState::ALL {
+            assert_eq!(PlannerState::from_code(s.code()), Some(s));
+        }
+        for r in StatusReason::ALL {
+            assert_eq!(StatusReason::from_code(r.code()), Some(r));
+        }
+        assert_eq!(PlannerState::from_code(7), None);
+        assert_eq!(StatusReason::from_code(u32::MAX), None);
+        assert_eq!(GoalCommand::from_code(2), None);
+    }
+
+    #[test]
+    fn estop_with_unknown_engage_value_engages() {
+        let e = EmergencyStop { engage: 7, ..Default::default() };
+        assert!(e.engages());
+        assert!(!EmergencyStop::default().engages());
+    }
+
+    #[test]
+    fn valid_ranges_never_exceed_capacity() {
+        let scan = LaserScan { beam_count: u32::MAX, ..LaserScan::EMPTY };
+        assert_eq!(scan.valid_ranges().len(), MAX_BEAMS);
+    }
+}
