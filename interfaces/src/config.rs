@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use serde::Serialize;
 use serde::de::DeserializeOwned;
 use thiserror::Error;
 
@@ -67,6 +68,68 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
     parse_toml(&text, path)
 }
 
+/// Builds a configuration in layers: `defaults`, then the file (if any), then `KEY=VALUE`
+/// overrides such as `planner.sigma=0.4` or `clock.mode="lockstep"` (a value that is not valid
+/// TOML is taken as a string). Tables merge key by key; the result is deserialised once, so
+/// unknown or mistyped keys in any layer are errors naming the key.
+pub fn layered<T: Serialize + DeserializeOwned>(
+    defaults: &T,
+    file: Option<&Path>,
+    overrides: &[String],
+) -> Result<T, ConfigError> {
+    let origin = file.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("<defaults>"));
+    let parse_err = |message: String| ConfigError::Parse { path: origin.clone(), message };
+    let mut table = toml::Table::try_from(defaults).map_err(|e| parse_err(e.to_string()))?;
+    if let Some(path) = file {
+        let from_file: toml::Table = load_toml(path)?;
+        merge(&mut table, from_file);
+    }
+    for o in overrides {
+        let (key, value) = o
+            .split_once('=')
+            .ok_or_else(|| parse_err(format!("override '{o}' is not KEY=VALUE")))?;
+        let key = key.trim();
+        let value = value.trim();
+        let value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value.to_owned())),
+            Err(_) => toml::Value::String(value.to_owned()),
+        };
+        set_path(&mut table, key, value).map_err(|m| parse_err(format!("override '{o}': {m}")))?;
+    }
+    T::deserialize(table).map_err(|e| parse_err(e.to_string().trim_end().to_owned()))
+}
+
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let mut parts = key.split('.').peekable();
+    let mut cur = table;
+    while let Some(part) = parts.next() {
+        if part.is_empty() {
+            return Err(format!("'{key}' has an empty component"));
+        }
+        if parts.peek().is_none() {
+            cur.insert(part.to_owned(), value);
+            return Ok(());
+        }
+        let entry = cur.entry(part.to_owned()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(format!("'{part}' in '{key}' is not a table")),
+        };
+    }
+    Err("empty key".into())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,6 +149,42 @@ mod tests {
         assert!(msg.contains("demo.toml") && msg.contains("rate_hz"), "{msg}");
         let e = parse_toml::<Demo>("rate_hz = 1.0\nspeed = 2", Path::new("demo.toml")).unwrap_err();
         assert!(e.to_string().contains("speed"), "{e}");
+    }
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Nested {
+        rate_hz: f64,
+        name: String,
+        inner: Inner,
+    }
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Inner {
+        sigma: f64,
+        bins: u32,
+    }
+
+    #[test]
+    fn layers_apply_in_order_and_unknown_override_keys_are_errors() {
+        let defaults = Nested { rate_hz: 20.0, name: "a".into(), inner: Inner { sigma: 0.3, bins: 512 } };
+        let dir = std::env::temp_dir().join(format!("pgap-layered-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.toml");
+        std::fs::write(&file, "[inner]\nbins = 256\n").unwrap();
+        let c: Nested = layered(
+            &defaults,
+            Some(&file),
+            &["inner.sigma=0.5".into(), "name=robot one".into(), "rate_hz = 10".into()],
+        )
+        .unwrap();
+        assert_eq!(c, Nested { rate_hz: 10.0, name: "robot one".into(), inner: Inner { sigma: 0.5, bins: 256 } });
+        let e = layered(&defaults, None, &["inner.sigmaa=1".into()]).unwrap_err().to_string();
+        assert!(e.contains("sigmaa"), "{e}");
+        let e = layered(&defaults, None, &["inner.bins=\"many\"".into()]).unwrap_err().to_string();
+        assert!(e.contains("bins") || e.contains("integer"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

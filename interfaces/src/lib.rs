@@ -7,7 +7,8 @@
 //! - [`domain`], [`ipc`]: domains, nodes, publishers, subscribers, events, shutdown.
 //! - [`clock`]: fixed-rate cycles on the wall clock or the simulator's lockstep clock.
 //! - [`rt`]: the counting allocator with its reserved pool, and real-time process set-up.
-//! - [`config`]: TOML loading with errors that name the file and field.
+//! - [`config`]: TOML loading in layers (defaults, file, overrides), errors naming the field.
+//! - [`map`]: ROS map_server maps (YAML + PNG/PGM), for the simulator and the global planner.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
 #![warn(missing_docs)]
 
@@ -17,6 +18,7 @@ pub mod domain;
 pub mod error;
 pub mod ipc;
 pub mod logging;
+pub mod map;
 pub mod msg;
 pub mod rt;
 pub mod topics;
