@@ -1,0 +1,1 @@
+//! The Potential Gap local planner core.
