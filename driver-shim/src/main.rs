@@ -1,1 +1,283 @@
-fn main() {}
+//! driver-shim: the last process before the motors. Subscribes to velocity commands, applies the
+//! limits, the watchdog and the e-stop latch (the pure core of the library), and commands the
+//! wheels through a back end, at a fixed rate on the wall clock or the simulator's lockstep clock.
+
+mod backend;
+mod telemetry;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use driver_shim::config::{BackendKind, DEFAULT_CONFIG_TOML, ShimConfig};
+use driver_shim::{CoreConfig, DriveCore};
+use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
+use interfaces::domain::DomainArgs;
+use interfaces::rt::{self, AllocWindow, RtAllocator};
+use interfaces::{Ipc, ShutdownFlag, topics};
+
+use crate::backend::odrive_serial::OdriveSerial;
+use crate::backend::sim::SimBackend;
+use crate::backend::{Backend, BackendError};
+use crate::telemetry::{Reporter, Telemetry};
+
+#[global_allocator]
+static ALLOC: RtAllocator = RtAllocator;
+
+/// Cycles before allocations count against the "none per cycle" rule (first loans, lazily
+/// initialised state).
+const WARMUP_CYCLES: u64 = 100;
+
+/// How long the shutdown waits for the zero command to reach the motors.
+const STOP_TIMEOUT: Duration = Duration::from_millis(500);
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "driver-shim",
+    version,
+    about = "Turns velocity commands into wheel commands, with limits, a command watchdog and an e-stop latch",
+    long_about = "Turns velocity commands (pgap/cmd_vel) into wheel speeds for a differential-drive \
+        base, at a fixed rate, and publishes its state on pgap/drive_state.\n\n\
+        Every command passes the configured velocity, acceleration, jerk and wheel-speed limits. A \
+        command that is NaN, infinite, too old or stamped in the future is rejected and counted; \
+        without a fresh command for watchdog.cmd_timeout the base brakes to a stop; an engaging \
+        message on pgap/estop stops the wheels at once and latches until a release (engage = 0).\n\n\
+        Back ends: \"sim\" publishes pgap/wheel_cmd for the simulator, \"odrive\" drives an ODrive \
+        over a serial port (driver-shim/README.md).\n\n\
+        Examples:\n  \
+        driver-shim --print-default-config > shim.toml\n  \
+        driver-shim --config shim.toml --check-config\n  \
+        driver-shim --config shim.toml\n  \
+        driver-shim --set backend.kind=odrive --set backend.odrive.device=/dev/ttyACM0\n  \
+        driver-shim --lockstep --domain sim1          (with the simulator)"
+)]
+struct Cli {
+    /// Configuration file (TOML); every key is optional (see --print-default-config)
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override one configuration key, e.g. --set limits.max_linear_velocity=0.3 (repeatable)
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Run on the simulator's lockstep clock (pgap/sim/clock) instead of the wall clock
+    #[arg(long)]
+    lockstep: bool,
+    /// Print the default configuration, every key with unit and default, and exit
+    #[arg(long)]
+    print_default_config: bool,
+    /// Load and validate the configuration, print the effective values and exit
+    #[arg(long)]
+    check_config: bool,
+    #[command(flatten)]
+    domain: DomainArgs,
+}
+
+fn load_config(cli: &Cli) -> Result<ShimConfig> {
+    let config = interfaces::config::layered(&ShimConfig::default(), cli.config.as_deref(), &cli.set)?;
+    config.validate().with_context(|| match &cli.config {
+        Some(p) => format!("invalid configuration '{}'", p.display()),
+        None => "invalid configuration".to_owned(),
+    })?;
+    Ok(config)
+}
+
+fn main() -> ExitCode {
+    match real_main() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line with the whole cause chain, whatever RUST_BACKTRACE says.
+            eprintln!("driver-shim: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main() -> Result<()> {
+    let cli = Cli::parse();
+    if cli.print_default_config {
+        print!("{DEFAULT_CONFIG_TOML}");
+        return Ok(());
+    }
+    interfaces::logging::init();
+    let config = load_config(&cli)?;
+    if cli.check_config {
+        print!("{}", toml::to_string(&config).context("printing the configuration")?);
+        eprintln!("configuration OK");
+        return Ok(());
+    }
+    run(&cli, &config)
+}
+
+fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
+    let shutdown = ShutdownFlag::install()?;
+    let domain = cli.domain.resolve(&config.ipc)?;
+    let ipc = Ipc::open(&domain, "driver-shim")?;
+    // Subscribe to the e-stop first: its history hands a restarted shim a latched stop.
+    let estop = ipc.subscriber(&topics::ESTOP)?;
+    let commands = ipc.subscriber(&topics::CMD_VEL)?;
+    let state_pub = ipc.publisher(&topics::DRIVE_STATE)?;
+    let mut backend: Box<dyn Backend> = match config.backend.kind {
+        BackendKind::Sim => Box::new(SimBackend::new(ipc.publisher(&topics::WHEEL_CMD)?)),
+        BackendKind::Odrive => {
+            let o = &config.backend.odrive;
+            let (b, err) = OdriveSerial::new(o);
+            match err {
+                None => tracing::info!(device = %o.device.display(), baud = o.baud, "ODrive port open"),
+                Some(e) => tracing::warn!(
+                    device = %o.device.display(),
+                    error = %e,
+                    "cannot open the ODrive port; retrying every {} s", o.reopen_interval
+                ),
+            }
+            Box::new(b)
+        }
+    };
+    let period = Duration::from_nanos(config.period_ns());
+    let mut timer = if cli.lockstep {
+        if config.backend.kind != BackendKind::Sim {
+            tracing::warn!("lockstep with a real motor back end: the motors follow simulated time");
+        }
+        CycleTimer::lockstep(&ipc, Participant::DriverShim, period)?
+    } else {
+        CycleTimer::wall(period)
+    };
+    tracing::info!(
+        domain = domain.name(),
+        backend = backend.name(),
+        rate_hz = config.rate_hz,
+        clock = if timer.is_lockstep() { "lockstep" } else { "wall" },
+        "driver-shim running"
+    );
+
+    let telemetry = Arc::new(Telemetry::default());
+    let reporter = Reporter::start(Arc::clone(&telemetry)).context("starting the reporter thread")?;
+    for w in config.realtime.apply_to_current_thread() {
+        tracing::warn!("realtime: {w}");
+    }
+    rt::use_reserved_pool();
+
+    let mut core = DriveCore::new(CoreConfig::from_config(config));
+    let mut stats = LoopStats::default();
+    let mut last_now = wall_now_ns();
+    let result = loop {
+        let tick = match timer.wait(&shutdown) {
+            Ok(Some(t)) => t,
+            Ok(None) => break Ok(()),
+            Err(e) => break Err(anyhow::Error::new(e).context("waiting for the next cycle")),
+        };
+        let window = AllocWindow::start();
+        let started = Instant::now();
+        let now = tick.now_ns;
+        last_now = now;
+        stats.skipped += tick.skipped;
+
+        // --- the cycle: no allocation, no lock, no blocking call, no formatting ---
+        if estop.drain(|m| core.on_estop(m)).is_err() {
+            // Not knowing whether a stop was requested: do not keep driving.
+            core.inhibit();
+            stats.ipc_errors += 1;
+        }
+        if commands
+            .drain(|c| {
+                let _ = core.on_command(c, now);
+            })
+            .is_err()
+        {
+            stats.ipc_errors += 1;
+        }
+        let out = core.step(now);
+        let sent = backend.send(now, out.wheels);
+        if let Err(e) = sent {
+            stats.backend_failures += 1;
+            stats.backend_last_error = BackendError::to_code(Some(e));
+        }
+        let state = out.with_backend(sent.is_err(), stats.backend_failures);
+        if state_pub.publish(&state).is_err() {
+            stats.ipc_errors += 1;
+        }
+        if timer.done().is_err() {
+            stats.ipc_errors += 1;
+        }
+        // --- end of the cycle ---
+
+        let cycle_ns = started.elapsed().as_nanos() as u64;
+        let counters = core.counters();
+        stats.pool_allocs += window.pool_allocs();
+        if counters.cycles > WARMUP_CYCLES {
+            let heap = window.heap_allocs();
+            stats.heap_after_warmup += heap;
+            stats.worst_cycle_heap = stats.worst_cycle_heap.max(heap);
+            stats.worst_cycle_ns = stats.worst_cycle_ns.max(cycle_ns);
+        }
+        let t = &telemetry;
+        t.cycles.store(counters.cycles, Relaxed);
+        t.skipped_cycles.store(stats.skipped, Relaxed);
+        t.accepted.store(counters.accepted, Relaxed);
+        t.rejected_not_finite.store(counters.rejected_not_finite, Relaxed);
+        t.rejected_stale.store(counters.rejected_stale, Relaxed);
+        t.rejected_future.store(counters.rejected_future, Relaxed);
+        t.rejected_out_of_order.store(counters.rejected_out_of_order, Relaxed);
+        t.ignored_while_estopped.store(counters.ignored_while_estopped, Relaxed);
+        t.watchdog_trips.store(counters.watchdog_trips, Relaxed);
+        t.estop_engagements.store(counters.estop_engagements, Relaxed);
+        t.flags.store(u64::from(state.flags), Relaxed);
+        t.backend_failures.store(stats.backend_failures, Relaxed);
+        t.backend_error.store(BackendError::to_code(sent.err()), Relaxed);
+        t.backend_last_error.store(stats.backend_last_error, Relaxed);
+        t.ipc_errors.store(stats.ipc_errors, Relaxed);
+        t.heap_allocs_after_warmup.store(stats.heap_after_warmup, Relaxed);
+        t.worst_cycle_heap_allocs.store(stats.worst_cycle_heap, Relaxed);
+        t.pool_allocs.store(stats.pool_allocs, Relaxed);
+        t.worst_cycle_ns.store(stats.worst_cycle_ns, Relaxed);
+    };
+
+    // Orderly stop: zero to the motors (and in the published state) before anything else.
+    let stop_now = if timer.is_lockstep() { last_now } else { wall_now_ns() };
+    let stopped = backend.stop(stop_now, STOP_TIMEOUT);
+    let mut last = interfaces::msg::DriveState { stamp_ns: stop_now, ..Default::default() };
+    last.cycle = core.counters().cycles;
+    last.rejected_commands = core.counters().rejected();
+    last.backend_failures = stats.backend_failures + u64::from(stopped.is_err());
+    last.command_age_ns = u64::MAX;
+    if core.estop_latched() {
+        last.flags |= interfaces::msg::drive_flags::ESTOP_LATCHED;
+    }
+    let _ = state_pub.publish(&last);
+    drop(reporter);
+    match stopped {
+        Ok(()) => tracing::info!(backend = backend.name(), "zero command sent to the motors"),
+        Err(e) => tracing::error!(backend = backend.name(), error = %e, "could not send the zero command"),
+    }
+    let k = core.counters();
+    tracing::info!(
+        cycles = k.cycles,
+        heap_allocs_after_warmup = stats.heap_after_warmup,
+        worst_cycle_heap_allocs = stats.worst_cycle_heap,
+        pool_allocs = stats.pool_allocs,
+        worst_cycle_us = stats.worst_cycle_ns / 1000,
+        accepted = k.accepted,
+        rejected = k.rejected(),
+        backend_failures = stats.backend_failures,
+        "driver-shim stopped"
+    );
+    if result.is_ok() && stopped.is_err() {
+        bail!("the zero command did not reach the motors");
+    }
+    result
+}
+
+/// Counts kept by the loop itself (the core keeps the others).
+#[derive(Debug, Default)]
+struct LoopStats {
+    skipped: u64,
+    ipc_errors: u64,
+    backend_failures: u64,
+    backend_last_error: u64,
+    heap_after_warmup: u64,
+    worst_cycle_heap: u64,
+    pool_allocs: u64,
+    worst_cycle_ns: u64,
+}

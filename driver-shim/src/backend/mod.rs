@@ -1,0 +1,103 @@
+//! Motor back ends of the daemon (binary only: this is I/O, the library stays pure).
+//!
+//! Every back end is driven from the control cycle and must return at once: no blocking call,
+//! no allocation, no logging. Failures are returned as a small `Copy` error; the daemon counts
+//! them, flags them in `DriveState`, and the reporter thread logs them outside the cycle.
+
+pub mod odrive_serial;
+pub mod sim;
+
+use std::time::Duration;
+
+use driver_shim::WheelSpeeds;
+use nix::errno::Errno;
+use thiserror::Error;
+
+/// Why a back end could not take a command. `Copy` and allocation-free, so the control cycle can
+/// return and store it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum BackendError {
+    /// The port is closed after an earlier failure and the next attempt to reopen it is not due.
+    #[error("the serial port is closed, waiting to reopen it")]
+    NotOpen,
+    /// Opening or configuring the port failed.
+    #[error("cannot open or configure the serial port: {0}")]
+    Open(Errno),
+    /// The port did not accept the frame (its output buffer is full); the frame was dropped and
+    /// the next cycle sends a fresher one.
+    #[error("the serial port is not draining (output buffer full); setpoints dropped")]
+    Busy,
+    /// The port took part of the frame; the cut line is completed first in the next cycle.
+    #[error("the serial port took only part of a frame")]
+    ShortWrite,
+    /// Writing failed; the port was closed and will be reopened.
+    #[error("writing to the serial port failed: {0}")]
+    Io(Errno),
+    /// The wheel command could not be published.
+    #[error("cannot publish on pgap/wheel_cmd")]
+    Publish,
+}
+
+impl BackendError {
+    /// Packs the error into a `u64` for an atomic (0 is "none").
+    pub fn to_code(this: Option<Self>) -> u64 {
+        let (kind, errno) = match this {
+            None => (0, 0),
+            Some(BackendError::NotOpen) => (1, 0),
+            Some(BackendError::Open(e)) => (2, e as i32),
+            Some(BackendError::Busy) => (3, 0),
+            Some(BackendError::ShortWrite) => (4, 0),
+            Some(BackendError::Io(e)) => (5, e as i32),
+            Some(BackendError::Publish) => (6, 0),
+        };
+        (kind << 32) | u64::from(errno as u32)
+    }
+
+    /// Inverse of [`BackendError::to_code`].
+    pub fn from_code(code: u64) -> Option<Self> {
+        let errno = Errno::from_raw((code & 0xffff_ffff) as u32 as i32);
+        match code >> 32 {
+            1 => Some(BackendError::NotOpen),
+            2 => Some(BackendError::Open(errno)),
+            3 => Some(BackendError::Busy),
+            4 => Some(BackendError::ShortWrite),
+            5 => Some(BackendError::Io(errno)),
+            6 => Some(BackendError::Publish),
+            _ => None,
+        }
+    }
+}
+
+/// A motor back end.
+pub trait Backend {
+    /// Short name for logs ("sim", "odrive").
+    fn name(&self) -> &'static str;
+
+    /// Sends this cycle's wheel speeds [rad/s] at cycle time `now_ns`. Never blocks; a failure is
+    /// returned and the next call tries again.
+    fn send(&mut self, now_ns: u64, wheels: WheelSpeeds) -> Result<(), BackendError>;
+
+    /// Commands zero, waiting up to `timeout` for it to go out. Only for the orderly shutdown,
+    /// outside the control cycle.
+    fn stop(&mut self, now_ns: u64, timeout: Duration) -> Result<(), BackendError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_codes_round_trip() {
+        for e in [
+            None,
+            Some(BackendError::NotOpen),
+            Some(BackendError::Open(Errno::ENOENT)),
+            Some(BackendError::Busy),
+            Some(BackendError::ShortWrite),
+            Some(BackendError::Io(Errno::EIO)),
+            Some(BackendError::Publish),
+        ] {
+            assert_eq!(BackendError::from_code(BackendError::to_code(e)), e);
+        }
+    }
+}
