@@ -1,0 +1,162 @@
+//! The trajectory controller, the nonholonomic conversion and the safety projection operator
+//! (paper section II-D).
+
+use super::config::{Kinematics, PgConfig};
+use super::egocircle::Egocircle;
+use super::geom::{Pose, V2, unit, wrap};
+
+/// A velocity command in the robot frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Command {
+    /// Forward velocity [m/s].
+    pub v_x: f64,
+    /// Leftward velocity [m/s] (zero for a nonholonomic robot).
+    pub v_y: f64,
+    /// Yaw rate [rad/s].
+    pub omega: f64,
+}
+
+impl Command {
+    /// Zero velocity.
+    pub const STOP: Command = Command { v_x: 0.0, v_y: 0.0, omega: 0.0 };
+}
+
+/// Index of the trajectory pose nearest to the robot (at the origin, heading 0) by position plus
+/// 0.5 (1 - |q . q_ref|), the quaternion distance of the headings.
+pub fn nearest_pose(poses: &[Pose]) -> usize {
+    let mut best = (f64::INFINITY, 0);
+    for (i, p) in poses.iter().enumerate() {
+        let q = (0.5 * p.yaw).cos().abs();
+        let m = p.pos().norm() + 0.5 * (1.0 - q);
+        if m < best.0 {
+            best = (m, i);
+        }
+    }
+    best.1
+}
+
+/// The projection operator: removes the part of the planar velocity `u` that approaches the
+/// nearest obstacle, in proportion to psi(d) = (r_min/d - r_min/r_nom) / (1 - r_min/r_nom);
+/// at d = r_min the approaching component is cancelled, beyond r_nom nothing changes, and
+/// motion away from the obstacle is never touched.
+pub fn project(u: V2, ego: &Egocircle, cfg: &PgConfig) -> V2 {
+    let p = &cfg.projection;
+    if !p.enabled {
+        return u;
+    }
+    let (d, obstacle) = ego.nearest(V2::zeros(), p.r_nom);
+    let Some(obstacle) = obstacle else { return u };
+    let d = d.max(1e-3);
+    let psi = (p.r_min / d - p.r_min / p.r_nom) / (1.0 - p.r_min / p.r_nom);
+    let n = unit(-obstacle);
+    let along = u.dot(&n);
+    if psi >= 0.0 && along <= 0.0 { u - n * (psi * along) } else { u }
+}
+
+/// Tracks `poses` (robot frame): SE(2) error to the pose `lookahead_poses` after the nearest,
+/// u = (k_x x_e, k_y y_e, k_turn theta_e), the projection operator on the planar part, then the
+/// holonomic output or the nonholonomic conversion v = u1, omega = lambda_y u2 + u3, and finally
+/// the output limits (scaling all components together so the path's curvature is kept).
+pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
+    if poses.len() < 2 {
+        return Command::STOP;
+    }
+    let c = &cfg.control;
+    let near = nearest_pose(poses);
+    let target = poses[(near + c.lookahead_poses).min(poses.len() - 1)];
+    // The robot is the origin of the frame, so g_cur^-1 g_des is the target pose itself.
+    let e = Pose::new(target.x, target.y, wrap(target.yaw));
+    let u = V2::new(c.k_x * e.x, c.k_y * e.y);
+    let u3 = c.k_turn * e.yaw;
+    let projected = project(u, ego, cfg);
+    let l = &cfg.limits;
+    let cmd = match cfg.robot.kinematics {
+        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega: u3 },
+        Kinematics::Nonholonomic => {
+            // The correction may slow the robot down, never speed it up; no reversing.
+            let v = projected.x.min(u.x).max(0.0);
+            Command { v_x: v, v_y: 0.0, omega: c.lambda_y * projected.y + u3 }
+        }
+    };
+    let mut k: f64 = 1.0;
+    if cmd.v_x.abs() > l.max_v_x {
+        k = k.min(l.max_v_x / cmd.v_x.abs());
+    }
+    if cmd.v_y.abs() > l.max_v_y {
+        k = k.min(if l.max_v_y > 0.0 { l.max_v_y / cmd.v_y.abs() } else { 0.0 });
+    }
+    if cmd.omega.abs() > l.max_omega {
+        k = k.min(l.max_omega / cmd.omega.abs());
+    }
+    Command { v_x: cmd.v_x * k, v_y: cmd.v_y * k, omega: cmd.omega * k }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pg::config::PgConfig;
+
+    fn line(dx: f64, dy: f64, n: usize) -> Vec<Pose> {
+        (0..n).map(|i| Pose::new(dx * i as f64, dy * i as f64, dy.atan2(dx))).collect()
+    }
+
+    #[test]
+    fn a_straight_trajectory_ahead_gives_forward_motion() {
+        let cfg = PgConfig::default();
+        let e = Egocircle::new(512, 3.0);
+        let c = track(&line(0.05, 0.0, 40), &e, &cfg);
+        assert!((c.v_x - 0.2).abs() < 1e-9, "k_x * 2 poses of 0.05 m: {c:?}");
+        assert_eq!(c.omega, 0.0);
+    }
+
+    #[test]
+    fn nonholonomic_conversion_turns_towards_a_lateral_target() {
+        let cfg = PgConfig::default();
+        let e = Egocircle::new(512, 3.0);
+        let c = track(&line(0.0, 0.05, 40), &e, &cfg);
+        assert_eq!(c.v_y, 0.0);
+        assert!(c.omega > 0.0 && c.v_x >= 0.0);
+        let mut h = PgConfig::holonomic();
+        h.projection.enabled = false;
+        let c = track(&line(0.0, 0.05, 40), &e, &h);
+        assert!(c.v_y > 0.0);
+    }
+
+    #[test]
+    fn projection_reduces_motion_towards_an_obstacle_inside_r_nom_only() {
+        let cfg = PgConfig::default();
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 0.6, 0.2);
+        let towards = V2::new(0.4, 0.0);
+        let p = project(towards, &e, &cfg);
+        assert!(p.x < towards.x && p.x > 0.0, "reduced, not reversed at d > r_min: {p:?}");
+        let away = V2::new(-0.4, 0.1);
+        assert_eq!(project(away, &e, &cfg), away, "moving away is untouched");
+        let sideways = V2::new(0.0, 0.4);
+        assert!((project(sideways, &e, &cfg) - sideways).norm() < 1e-12);
+        // At r_min the approaching component is cancelled exactly.
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 0.36, 0.2);
+        assert!(project(towards, &e, &cfg).x.abs() < 1e-3);
+        // Beyond r_nom nothing changes.
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 1.2, 0.2);
+        assert_eq!(project(towards, &e, &cfg), towards);
+    }
+
+    #[test]
+    fn limits_scale_all_components_together() {
+        let mut cfg = PgConfig::default();
+        cfg.limits.max_omega = 0.2;
+        cfg.projection.enabled = false;
+        let e = Egocircle::new(512, 3.0);
+        let poses: Vec<Pose> = (0..40).map(|i| {
+            let a = i as f64 * 0.05;
+            Pose::new(a.sin(), 1.0 - a.cos(), a)
+        }).collect();
+        let free = { let mut c = cfg.clone(); c.limits.max_omega = 20.0; track(&poses, &e, &c) };
+        let lim = track(&poses, &e, &cfg);
+        assert!(lim.omega.abs() <= 0.2 + 1e-12);
+        assert!(((lim.omega / lim.v_x) - (free.omega / free.v_x)).abs() < 1e-9, "curvature kept");
+    }
+}

@@ -1,0 +1,619 @@
+//! The egocircle: the robot-centred polar model of nearby obstacles (perception space).
+//!
+//! N bins around the base origin; bin i is centred at angle -pi + i 2pi/N (counter-clockwise).
+//! Each bin keeps the nearest point seen in its direction (exact coordinates, so that carrying it
+//! along with the odometry loses nothing), or nothing: an empty bin reads `max_depth`.
+//!
+//! With a limited field of view, points seen earlier are moved by the odometry delta every update
+//! and kept while within `max_depth`; bins inside the current field of view take the new
+//! readings, including "no return" (free).
+
+use core::f64::consts::{PI, TAU};
+
+use interfaces::msg::LaserScan;
+use interfaces::validate;
+
+use super::config::Footprint;
+use super::geom::{Pose, V2, bearing, dir, rotate, wrap};
+
+/// What one update did with the scan.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ScanStats {
+    /// Beams that returned a usable range.
+    pub valid_beams: u32,
+    /// Beams read as "no return": NaN, +-inf, negative, below range_min or above range_max.
+    pub invalid_beams: u32,
+}
+
+/// The egocircle and its scratch buffers (all allocated at construction).
+#[derive(Debug, Clone)]
+pub struct Egocircle {
+    n: usize,
+    max_depth: f64,
+    bin_width: f64,
+    /// Nearest point per bin, robot frame; NaN when empty.
+    px: Vec<f64>,
+    py: Vec<f64>,
+    /// Range per bin (max_depth when empty).
+    range: Vec<f64>,
+    /// Range per bin reduced by the footprint (local-goal visibility only).
+    inflated: Vec<f64>,
+    min_range: f64,
+    // Scratch for one update.
+    next_px: Vec<f64>,
+    next_py: Vec<f64>,
+    scan_px: Vec<f64>,
+    scan_py: Vec<f64>,
+    observed: Vec<bool>,
+}
+
+impl Egocircle {
+    /// An empty egocircle of `bins` bins and depth `max_depth` [m].
+    pub fn new(bins: usize, max_depth: f64) -> Self {
+        let nan = vec![f64::NAN; bins];
+        Self {
+            n: bins,
+            max_depth,
+            bin_width: TAU / bins as f64,
+            px: nan.clone(),
+            py: nan.clone(),
+            range: vec![max_depth; bins],
+            inflated: vec![max_depth; bins],
+            min_range: max_depth,
+            next_px: nan.clone(),
+            next_py: nan.clone(),
+            scan_px: nan.clone(),
+            scan_py: nan,
+            observed: vec![false; bins],
+        }
+    }
+
+    /// Number of bins N.
+    #[inline]
+    pub fn bins(&self) -> usize {
+        self.n
+    }
+
+    /// Depth of an empty bin [m].
+    #[inline]
+    pub fn max_depth(&self) -> f64 {
+        self.max_depth
+    }
+
+    /// Angle between bins [rad].
+    #[inline]
+    pub fn bin_width(&self) -> f64 {
+        self.bin_width
+    }
+
+    /// Centre angle of bin `i` (any integer; wrapped).
+    #[inline]
+    pub fn angle(&self, i: isize) -> f64 {
+        -PI + self.wrap_index(i) as f64 * self.bin_width
+    }
+
+    /// Bin index of `angle` for any N; an angle of exactly +pi maps to bin 0, never to N.
+    #[inline]
+    pub fn index_of(&self, angle: f64) -> usize {
+        let k = ((angle + PI) / self.bin_width).round() as isize;
+        self.wrap_index(k)
+    }
+
+    /// `i` modulo N.
+    #[inline]
+    pub fn wrap_index(&self, i: isize) -> usize {
+        i.rem_euclid(self.n as isize) as usize
+    }
+
+    /// Range of bin `i` (wrapped) [m]; `max_depth` when empty.
+    #[inline]
+    pub fn range(&self, i: isize) -> f64 {
+        self.range[self.wrap_index(i)]
+    }
+
+    /// All ranges, bin order.
+    #[inline]
+    pub fn ranges(&self) -> &[f64] {
+        &self.range
+    }
+
+    /// True if bin `i` holds no obstacle.
+    #[inline]
+    pub fn is_empty_bin(&self, i: isize) -> bool {
+        self.px[self.wrap_index(i)].is_nan()
+    }
+
+    /// The obstacle point of bin `i`, if any.
+    #[inline]
+    pub fn point(&self, i: isize) -> Option<V2> {
+        let k = self.wrap_index(i);
+        (!self.px[k].is_nan()).then(|| V2::new(self.px[k], self.py[k]))
+    }
+
+    /// Smallest range of the whole egocircle (the radius of the free disc around the robot) [m].
+    #[inline]
+    pub fn min_range(&self) -> f64 {
+        self.min_range
+    }
+
+    /// Range of bin `i` reduced by the footprint's radius over the bins an obstacle subtends.
+    #[inline]
+    pub fn inflated_range(&self, i: isize) -> f64 {
+        self.inflated[self.wrap_index(i)]
+    }
+
+    /// True if `p` (robot frame) lies in the free space of the inflated egocircle, i.e. a disc
+    /// of the inflation radius could reach it in a straight line from the robot.
+    pub fn is_visible(&self, p: V2) -> bool {
+        let r = p.norm();
+        r < self.inflated_range(self.index_of(bearing(p)) as isize)
+    }
+
+    /// Removes every point (as after start-up).
+    pub fn clear(&mut self) {
+        self.px.fill(f64::NAN);
+        self.py.fill(f64::NAN);
+        self.refresh_ranges(0.0);
+    }
+
+    /// Moves the kept points by `delta` (the robot's new pose in its previous frame), then writes
+    /// the bins covered by `scan` with its readings. `inflation` [m] is the footprint radius of
+    /// the inflated copy.
+    pub fn update(&mut self, delta: &Pose, scan: Option<&LaserScan>, inflation: f64) -> ScanStats {
+        // Carry the kept points into the new robot frame.
+        self.next_px.fill(f64::NAN);
+        self.next_py.fill(f64::NAN);
+        let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
+        let inv = delta.inverse();
+        for k in 0..self.n {
+            if self.px[k].is_nan() {
+                continue;
+            }
+            let p = V2::new(self.px[k], self.py[k]);
+            let q = if moved { inv.apply(p) } else { p };
+            self.insert_next(q);
+        }
+        let mut stats = ScanStats::default();
+        if let Some(scan) = scan {
+            stats = self.ingest_scan(scan);
+            for k in 0..self.n {
+                if self.observed[k] {
+                    self.next_px[k] = self.scan_px[k];
+                    self.next_py[k] = self.scan_py[k];
+                }
+            }
+        }
+        core::mem::swap(&mut self.px, &mut self.next_px);
+        core::mem::swap(&mut self.py, &mut self.next_py);
+        self.refresh_ranges(inflation);
+        stats
+    }
+
+    fn insert_next(&mut self, q: V2) {
+        let r = q.norm();
+        if !(r < self.max_depth) || !r.is_finite() {
+            return;
+        }
+        let k = self.index_of(bearing(q));
+        let old = self.next_px[k];
+        if old.is_nan() || r < old.hypot(self.next_py[k]) {
+            self.next_px[k] = q.x;
+            self.next_py[k] = q.y;
+        }
+    }
+
+    /// Bins the scan into `scan_px/py` and marks the bins it covers in `observed`.
+    fn ingest_scan(&mut self, scan: &LaserScan) -> ScanStats {
+        self.scan_px.fill(f64::NAN);
+        self.scan_py.fill(f64::NAN);
+        self.observed.fill(false);
+        let mut stats = ScanStats::default();
+        if validate::check_scan(scan).is_err() {
+            return stats;
+        }
+        let mount = Pose::new(scan.mount_x as f64, scan.mount_y as f64, scan.mount_yaw as f64);
+        let m = mount.pos();
+        // Beyond this, a ray from the sensor is outside the egocircle whatever the mount offset.
+        let reach = self.max_depth + m.norm();
+        let mut prev: Option<(usize, f64)> = None;
+        for (i, &r) in scan.valid_ranges().iter().enumerate() {
+            let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+            let d = dir(mount.yaw + a);
+            let valid = validate::beam_is_valid(scan, r);
+            if valid {
+                stats.valid_beams += 1;
+            } else {
+                stats.invalid_beams += 1;
+            }
+            let (end, hit) = if valid { (m + d * r as f64, true) } else { (m + d * reach, false) };
+            let k = self.index_of(bearing(end));
+            let range = end.norm();
+            if hit && range < self.max_depth {
+                let old = self.scan_px[k];
+                if old.is_nan() || range < old.hypot(self.scan_py[k]) {
+                    self.scan_px[k] = end.x;
+                    self.scan_py[k] = end.y;
+                }
+            }
+            self.observed[k] = true;
+            // Bins between two consecutive beams (a lidar coarser than the egocircle) are
+            // covered too; they take the nearer of the two readings along their own bearing,
+            // which never invents free space.
+            let this_range = if hit { range } else { f64::INFINITY };
+            if let Some((pk, pr)) = prev {
+                let gap = self.wrap_index(k as isize - pk as isize);
+                if gap > 1 && gap < self.n / 4 {
+                    let near = pr.min(this_range);
+                    for s in 1..gap {
+                        let j = self.wrap_index(pk as isize + s as isize);
+                        self.observed[j] = true;
+                        if near < self.max_depth {
+                            let p = dir(self.angle(j as isize)) * near;
+                            let old = self.scan_px[j];
+                            if old.is_nan() || near < old.hypot(self.scan_py[j]) {
+                                self.scan_px[j] = p.x;
+                                self.scan_py[j] = p.y;
+                            }
+                        }
+                    }
+                }
+            }
+            prev = Some((k, this_range));
+        }
+        stats
+    }
+
+    fn refresh_ranges(&mut self, inflation: f64) {
+        let mut min_range = self.max_depth;
+        for k in 0..self.n {
+            let r = if self.px[k].is_nan() { self.max_depth } else { self.px[k].hypot(self.py[k]) };
+            self.range[k] = r;
+            min_range = min_range.min(r);
+        }
+        self.min_range = min_range;
+        self.inflated.copy_from_slice(&self.range);
+        if inflation <= 0.0 {
+            return;
+        }
+        for k in 0..self.n {
+            if self.px[k].is_nan() {
+                continue;
+            }
+            let r = self.range[k];
+            let reduced = (r - inflation).max(0.0);
+            let half = if r <= inflation { PI } else { (inflation / r).asin() };
+            let w = (half / self.bin_width).ceil() as isize;
+            let w = w.min(self.n as isize / 2);
+            for s in -w..=w {
+                let j = self.wrap_index(k as isize + s);
+                if self.inflated[j] > reduced {
+                    self.inflated[j] = reduced;
+                }
+            }
+        }
+    }
+
+    /// Distance from `q` (robot frame) to the nearest obstacle point, and that point, looking no
+    /// farther than `cap` [m]: `(cap, None)` when nothing is closer.
+    pub fn nearest(&self, q: V2, cap: f64) -> (f64, Option<V2>) {
+        let mut best = cap;
+        let mut best_p = None;
+        self.for_bins_near(q, cap, |k| {
+            let x = self.px[k];
+            if x.is_nan() {
+                return;
+            }
+            let d = (x - q.x).hypot(self.py[k] - q.y);
+            if d < best {
+                best = d;
+                best_p = Some(V2::new(x, self.py[k]));
+            }
+        });
+        (best, best_p)
+    }
+
+    /// Calls `f` with every bin that can hold a point within `radius` of `q`.
+    #[inline]
+    fn for_bins_near(&self, q: V2, radius: f64, mut f: impl FnMut(usize)) {
+        let rho = q.norm();
+        if rho <= radius + 1e-9 {
+            for k in 0..self.n {
+                f(k);
+            }
+            return;
+        }
+        let half = (radius / rho).asin();
+        // One extra bin: stored points lie up to half a bin off their bin's centre.
+        let w = (half / self.bin_width).ceil() as isize + 1;
+        if 2 * w + 1 >= self.n as isize {
+            for k in 0..self.n {
+                f(k);
+            }
+            return;
+        }
+        let c = self.index_of(bearing(q)) as isize;
+        for s in -w..=w {
+            f(self.wrap_index(c + s));
+        }
+    }
+
+    /// Perception-space collision check of the footprint at `pose` (robot frame), grown by
+    /// `margin`: the pose collides if an obstacle point lies inside the footprint, or if along
+    /// any bearing the footprint's far side lies beyond the measured range (the robot would be
+    /// behind, i.e. inside or past, the obstacle surface the egocircle sees). Empty bins impose
+    /// nothing: no obstacle is known there.
+    pub fn footprint_collides(&self, pose: &Pose, footprint: &Footprint, margin: f64) -> bool {
+        let q = pose.pos();
+        match *footprint {
+            Footprint::Circle { radius } => {
+                let r = radius + margin;
+                let r2 = r * r;
+                let rho = q.norm();
+                let phi = bearing(q);
+                let mut hit = false;
+                self.for_bins_near(q, r, |k| {
+                    if hit || self.px[k].is_nan() {
+                        return;
+                    }
+                    let (x, y) = (self.px[k], self.py[k]);
+                    if (x - q.x) * (x - q.x) + (y - q.y) * (y - q.y) < r2 {
+                        hit = true;
+                        return;
+                    }
+                    // Far intersection of the bin's bearing ray with the disc.
+                    let delta = wrap(self.angle(k as isize) - phi);
+                    let (s, c) = delta.sin_cos();
+                    let disc = r2 - rho * rho * s * s;
+                    if disc >= 0.0 {
+                        let t_far = rho * c + disc.sqrt();
+                        if t_far > 0.0 && t_far > self.range[k] {
+                            hit = true;
+                        }
+                    }
+                });
+                hit
+            }
+            Footprint::Rectangle { front, rear, half_width } => {
+                let (f, b, h) = (front + margin, rear + margin, half_width + margin);
+                let reach = f.max(b).hypot(h);
+                let mut hit = false;
+                self.for_bins_near(q, reach, |k| {
+                    if hit || self.px[k].is_nan() {
+                        return;
+                    }
+                    // Obstacle point in the footprint's frame.
+                    let local = rotate(V2::new(self.px[k], self.py[k]) - q, -pose.yaw);
+                    if local.x < f && local.x > -b && local.y.abs() < h {
+                        hit = true;
+                        return;
+                    }
+                    // Far intersection of the bin's bearing ray (from the robot) with the box.
+                    let o = rotate(-q, -pose.yaw);
+                    let d = rotate(dir(self.angle(k as isize)), -pose.yaw);
+                    if let Some(t_far) = ray_box_far(o, d, f, b, h) {
+                        if t_far > self.range[k] {
+                            hit = true;
+                        }
+                    }
+                });
+                hit
+            }
+        }
+    }
+
+    /// Test helper and tools: sets bin `i` to the point at `range` on its centre bearing
+    /// (`range >= max_depth` empties it), then refreshes the derived ranges.
+    pub fn set_bin(&mut self, i: isize, range: f64, inflation: f64) {
+        let k = self.wrap_index(i);
+        if range < self.max_depth {
+            let p = dir(self.angle(k as isize)) * range;
+            self.px[k] = p.x;
+            self.py[k] = p.y;
+        } else {
+            self.px[k] = f64::NAN;
+            self.py[k] = f64::NAN;
+        }
+        self.refresh_ranges(inflation);
+    }
+}
+
+/// Far parameter t > 0 where the ray `o + t d` leaves the box [-b, f] x [-h, h], if it meets it.
+fn ray_box_far(o: V2, d: V2, f: f64, b: f64, h: f64) -> Option<f64> {
+    let mut t0 = f64::NEG_INFINITY;
+    let mut t1 = f64::INFINITY;
+    for (oc, dc, lo, hi) in [(o.x, d.x, -b, f), (o.y, d.y, -h, h)] {
+        if dc.abs() < 1e-12 {
+            if oc < lo || oc > hi {
+                return None;
+            }
+        } else {
+            let (a, c) = ((lo - oc) / dc, (hi - oc) / dc);
+            t0 = t0.max(a.min(c));
+            t1 = t1.min(a.max(c));
+        }
+    }
+    (t0 <= t1 && t1 > 0.0).then_some(t1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A 360-degree scan with `beams` beams from the base origin, ranges from `f(angle)`.
+    pub(crate) fn full_scan(beams: usize, range_max: f32, f: impl Fn(f64) -> f32) -> LaserScan {
+        let mut s = LaserScan {
+            stamp_ns: 1,
+            angle_min: -core::f32::consts::PI,
+            angle_increment: core::f32::consts::TAU / beams as f32,
+            range_min: 0.05,
+            range_max,
+            beam_count: beams as u32,
+            ..LaserScan::EMPTY
+        };
+        for i in 0..beams {
+            let a = s.angle_min as f64 + i as f64 * s.angle_increment as f64;
+            s.ranges[i] = f(a);
+        }
+        s
+    }
+
+    #[test]
+    fn bin_indexing_wraps_for_any_n_and_pi_is_bin_zero() {
+        for n in [16usize, 17, 360, 512, 1000] {
+            let e = Egocircle::new(n, 3.0);
+            assert_eq!(e.index_of(PI), 0, "n = {n}");
+            assert_eq!(e.index_of(-PI), 0);
+            assert!(e.index_of(PI - 1e-12) < n);
+            for i in 0..n {
+                assert_eq!(e.index_of(e.angle(i as isize)), i);
+            }
+            assert_eq!(e.wrap_index(-1), n - 1);
+            assert_eq!(e.wrap_index(n as isize), 0);
+        }
+    }
+
+    #[test]
+    fn a_full_scan_fills_bins_with_the_nearest_return() {
+        let mut e = Egocircle::new(512, 3.0);
+        let scan = full_scan(3840, 5.0, |_| 2.0);
+        let stats = e.update(&Pose::default(), Some(&scan), 0.2);
+        assert_eq!(stats.valid_beams, 3840);
+        for i in 0..512 {
+            assert!((e.range(i) - 2.0).abs() < 1e-4, "bin {i}: {}", e.range(i));
+        }
+        assert!((e.min_range() - 2.0).abs() < 1e-4);
+        assert!((e.inflated_range(0) - 1.8).abs() < 1e-4);
+    }
+
+    #[test]
+    fn bad_ranges_are_no_return_and_counted() {
+        let mut e = Egocircle::new(64, 3.0);
+        let mut scan = full_scan(64, 5.0, |_| 1.0);
+        scan.ranges[3] = f32::NAN;
+        scan.ranges[4] = f32::INFINITY;
+        scan.ranges[5] = -2.0;
+        scan.ranges[6] = f32::NEG_INFINITY;
+        let stats = e.update(&Pose::default(), Some(&scan), 0.0);
+        assert_eq!(stats.invalid_beams, 4);
+        assert_eq!(stats.valid_beams, 60);
+        assert!(e.ranges().iter().all(|r| r.is_finite()));
+        assert_eq!(e.range(4), 3.0, "a no-return bin reads free");
+    }
+
+    #[test]
+    fn a_malformed_scan_header_changes_nothing_but_motion() {
+        let mut e = Egocircle::new(64, 3.0);
+        e.update(&Pose::default(), Some(&full_scan(64, 5.0, |_| 1.0)), 0.0);
+        let mut bad = full_scan(64, 5.0, |_| 0.5);
+        bad.angle_increment = -0.1;
+        e.update(&Pose::default(), Some(&bad), 0.0);
+        assert!((e.range(10) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn points_outside_the_field_of_view_are_carried_by_odometry() {
+        let mut e = Egocircle::new(512, 3.0);
+        // A post 1 m ahead, seen by a 360-degree scan.
+        let post = |a: f64| if a.abs() < 0.05 { 1.0 } else { f32::INFINITY };
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, post)), 0.0);
+        assert!((e.range(e.index_of(0.0) as isize) - 1.0).abs() < 1e-3);
+        // The robot turns 90 degrees left and sees nothing with a 60-degree lidar ahead.
+        let mut narrow = full_scan(640, 5.0, |_| f32::INFINITY);
+        narrow.angle_min = -(30f32.to_radians());
+        narrow.angle_increment = 60f32.to_radians() / 639.0;
+        e.update(&Pose::new(0.0, 0.0, PI / 2.0), Some(&narrow), 0.0);
+        // The post is now on the robot's right, outside the field of view, still 1 m away.
+        let k = e.index_of(-PI / 2.0) as isize;
+        let near = (-3..=3).map(|s| e.range(k + s)).fold(f64::INFINITY, f64::min);
+        assert!((near - 1.0).abs() < 1e-3, "post carried to the right: {near}");
+        // Ahead is in the field of view and free.
+        assert_eq!(e.range(e.index_of(0.0) as isize), 3.0);
+        // Driving 2.5 m away puts the post beyond max depth: it is dropped.
+        e.update(&Pose::new(0.0, 2.5, 0.0), None, 0.0);
+        assert_eq!(e.min_range(), 3.0);
+    }
+
+    #[test]
+    fn the_sensor_mount_offset_is_applied() {
+        let mut e = Egocircle::new(360, 3.0);
+        let mut scan = full_scan(360, 5.0, |a| if a.abs() < 0.01 { 1.0 } else { f32::INFINITY });
+        scan.mount_x = 0.5;
+        e.update(&Pose::default(), Some(&scan), 0.0);
+        assert!((e.range(e.index_of(0.0) as isize) - 1.5).abs() < 1e-4);
+    }
+
+    #[test]
+    fn nearest_point_and_disc_collision() {
+        let mut e = Egocircle::new(512, 3.0);
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |a| if a.abs() < 0.2 { 1.0 } else { f32::INFINITY })), 0.0);
+        let (d, p) = e.nearest(V2::new(0.5, 0.0), 1.0);
+        assert!((d - 0.5).abs() < 1e-3 && p.is_some());
+        let (d, p) = e.nearest(V2::new(-1.0, 0.0), 0.5);
+        assert_eq!((d, p), (0.5, None));
+        let disc = Footprint::Circle { radius: 0.2 };
+        assert!(!e.footprint_collides(&Pose::new(0.7, 0.0, 0.0), &disc, 0.0));
+        assert!(e.footprint_collides(&Pose::new(0.85, 0.0, 0.0), &disc, 0.0));
+        // Behind the wall, with no point inside the disc, the far-side test still rejects it.
+        assert!(e.footprint_collides(&Pose::new(1.5, 0.0, 0.0), &disc, 0.0));
+    }
+
+    #[test]
+    fn rectangle_footprint_collisions_follow_its_heading() {
+        let mut e = Egocircle::new(512, 3.0);
+        // A wall 0.5 m to the left, along the robot.
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |a| {
+            let s = a.sin();
+            if s > 0.05 { (0.5 / s) as f32 } else { f32::INFINITY }
+        })), 0.0);
+        let rect = Footprint::Rectangle { front: 0.6, rear: 0.1, half_width: 0.2 };
+        assert!(!e.footprint_collides(&Pose::new(0.0, 0.0, 0.0), &rect, 0.0));
+        assert!(e.footprint_collides(&Pose::new(0.0, 0.0, PI / 2.0), &rect, 0.0), "turned towards the wall");
+    }
+
+    proptest! {
+        /// Any finite or non-finite scan of any size gives finite egocircle values.
+        #[test]
+        fn any_scan_gives_finite_bins(
+            beams in 1usize..600,
+            fov in 0.2f32..6.28,
+            ranges in proptest::collection::vec(prop_oneof![
+                Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), -5.0f32..20.0
+            ], 600),
+            bins in 16usize..700,
+        ) {
+            let mut e = Egocircle::new(bins, 3.0);
+            let mut s = LaserScan {
+                angle_min: -fov / 2.0,
+                angle_increment: fov / beams as f32,
+                range_min: 0.05,
+                range_max: 10.0,
+                beam_count: beams as u32,
+                ..LaserScan::EMPTY
+            };
+            s.ranges[..beams].copy_from_slice(&ranges[..beams]);
+            let st = e.update(&Pose::new(0.1, 0.0, 0.05), Some(&s), 0.2);
+            prop_assert_eq!(st.valid_beams + st.invalid_beams, beams as u32);
+            for k in 0..bins as isize {
+                prop_assert!(e.range(k).is_finite() && e.range(k) > 0.0 && e.range(k) <= 3.0);
+                prop_assert!(e.inflated_range(k).is_finite());
+            }
+        }
+
+        /// The disc check agrees with geometry: a pose collides iff some obstacle point is
+        /// within the radius, or the disc reaches past a measured range along its bearing.
+        #[test]
+        fn a_disc_clear_of_every_point_and_in_front_of_the_surface_is_free(
+            wall in 0.6f64..2.5, x in -2.0f64..2.0, y in -2.0f64..2.0,
+        ) {
+            let mut e = Egocircle::new(512, 3.0);
+            e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| wall as f32)), 0.0);
+            let disc = Footprint::Circle { radius: 0.2 };
+            let far = V2::new(x, y).norm() + 0.2;
+            let collides = e.footprint_collides(&Pose::new(x, y, 0.0), &disc, 0.0);
+            // Inside the ring with margin for the bins' polygonal approximation: free.
+            if far < wall - 0.01 { prop_assert!(!collides); }
+            if far > wall + 0.01 { prop_assert!(collides); }
+        }
+    }
+}

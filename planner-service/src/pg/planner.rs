@@ -1,0 +1,296 @@
+//! One planning cycle: egocircle update, gaps, one trajectory per gap, scoring, switching, and
+//! the command. All buffers are allocated in [`Planner::new`]; [`Planner::plan`] never touches
+//! the heap.
+
+use interfaces::msg::LaserScan;
+
+use super::config::PgConfig;
+use super::control::{Command, nearest_pose, track};
+use super::egocircle::{Egocircle, ScanStats};
+use super::field::{GapField, integrate};
+use super::gap::{self, Gap};
+use super::geom::{FixedVec, Pose, V2};
+use super::manip::{self, PlanGap};
+use super::score::{Score, score};
+
+/// Inputs of one cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanInput<'a> {
+    /// A scan received since the last cycle, if any.
+    pub scan: Option<&'a LaserScan>,
+    /// The robot's pose in the odom frame.
+    pub pose: Pose,
+    /// The local goal in the odom frame (from the global path, or the goal itself).
+    pub local_goal: V2,
+}
+
+/// What the planner decided this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    /// Switched to the best new trajectory, through gap `gap` (index into [`Planner::gaps`]).
+    Switched {
+        /// The gap.
+        gap: usize,
+    },
+    /// Kept the executing trajectory: still feasible and no new one better by the margin.
+    Kept,
+    /// No feasible trajectory: the command is zero; the service replans or aborts.
+    NoFeasibleGap,
+}
+
+/// The result of one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanOutput {
+    /// Velocity command in the robot frame.
+    pub command: Command,
+    /// What was decided.
+    pub decision: Decision,
+    /// Raw gaps detected.
+    pub raw_gaps: u32,
+    /// Gaps after simplification and manipulation (one trajectory each).
+    pub gaps: u32,
+    /// Trajectories synthesised and scored.
+    pub trajectories: u32,
+    /// Of those, feasible.
+    pub feasible: u32,
+    /// Score of the best new trajectory (-inf if none is feasible).
+    pub best_score: f64,
+    /// Score of the executing trajectory after this cycle (-inf if none).
+    pub executing_score: f64,
+    /// What the scan update did.
+    pub scan: ScanStats,
+}
+
+impl Default for PlanOutput {
+    fn default() -> Self {
+        Self {
+            command: Command::STOP,
+            decision: Decision::NoFeasibleGap,
+            raw_gaps: 0,
+            gaps: 0,
+            trajectories: 0,
+            feasible: 0,
+            best_score: f64::NEG_INFINITY,
+            executing_score: f64::NEG_INFINITY,
+            scan: ScanStats::default(),
+        }
+    }
+}
+
+/// The Potential Gap planner with all its buffers.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    cfg: PgConfig,
+    ego: Egocircle,
+    raw: FixedVec<Gap>,
+    simplified: FixedVec<Gap>,
+    gaps: FixedVec<PlanGap>,
+    trajectories: Vec<FixedVec<Pose>>,
+    scores: FixedVec<Score>,
+    /// The executing trajectory, odom frame.
+    executing: FixedVec<Pose>,
+    /// The executing trajectory in the robot frame (scratch).
+    local: FixedVec<Pose>,
+    last_pose: Option<Pose>,
+    output: PlanOutput,
+}
+
+impl Planner {
+    /// A planner for `cfg` (which must be valid: see [`PgConfig::validate`]).
+    pub fn new(cfg: PgConfig) -> Self {
+        let n = cfg.egocircle.bins;
+        let max_gaps = cfg.gaps.max_gaps;
+        let max_poses = cfg.trajectory.max_poses;
+        Self {
+            ego: Egocircle::new(n, cfg.egocircle.max_depth),
+            // A raw gap needs at least one bin on each side: at most N of them.
+            raw: FixedVec::with_capacity(n),
+            simplified: FixedVec::with_capacity(n),
+            gaps: FixedVec::with_capacity(max_gaps),
+            trajectories: (0..max_gaps).map(|_| FixedVec::with_capacity(max_poses)).collect(),
+            scores: FixedVec::with_capacity(max_gaps),
+            executing: FixedVec::with_capacity(max_poses),
+            local: FixedVec::with_capacity(max_poses),
+            last_pose: None,
+            output: PlanOutput::default(),
+            cfg,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PgConfig {
+        &self.cfg
+    }
+
+    /// Forgets the executing trajectory (a new goal, a cancel).
+    pub fn reset_trajectory(&mut self) {
+        self.executing.clear();
+    }
+
+    /// Forgets everything, the egocircle included (after a sensor outage or an odometry jump).
+    pub fn reset(&mut self) {
+        self.executing.clear();
+        self.ego.clear();
+        self.last_pose = None;
+    }
+
+    /// The egocircle after the last cycle.
+    pub fn egocircle(&self) -> &Egocircle {
+        &self.ego
+    }
+
+    /// Raw gaps of the last cycle.
+    pub fn raw_gaps(&self) -> &[Gap] {
+        &self.raw
+    }
+
+    /// Manipulated gaps of the last cycle (one trajectory each, same order).
+    pub fn gaps(&self) -> &[PlanGap] {
+        &self.gaps
+    }
+
+    /// Trajectory `k` of the last cycle, robot frame at planning time.
+    pub fn trajectory(&self, k: usize) -> &[Pose] {
+        self.trajectories.get(k).map_or(&[], |t| t.as_slice())
+    }
+
+    /// Scores of the last cycle's trajectories.
+    pub fn scores(&self) -> &[Score] {
+        &self.scores
+    }
+
+    /// The executing trajectory, odom frame.
+    pub fn executing(&self) -> &[Pose] {
+        &self.executing
+    }
+
+    /// The last cycle's result.
+    pub fn output(&self) -> &PlanOutput {
+        &self.output
+    }
+
+    /// Moves the egocircle by the odometry and ingests `scan` without planning (keeps the
+    /// perception current while the robot is idle or stopped).
+    pub fn observe(&mut self, scan: Option<&LaserScan>, pose: Pose) -> ScanStats {
+        let delta = self.last_pose.map_or(Pose::default(), |l| l.relative(&pose));
+        self.last_pose = Some(pose);
+        let inflation = self.cfg.robot.footprint.circumscribed_radius();
+        self.ego.update(&delta, scan, inflation)
+    }
+
+    /// Runs one planning cycle.
+    pub fn plan(&mut self, input: &PlanInput<'_>) -> &PlanOutput {
+        let scan = self.observe(input.scan, input.pose);
+        let to_robot = input.pose.inverse();
+        let goal = to_robot.apply(input.local_goal);
+        self.find_gaps(goal);
+
+        // One trajectory per gap, scored.
+        let traj_cfg = &self.cfg.trajectory;
+        self.scores.clear();
+        let mut best: Option<usize> = None;
+        let mut feasible = 0u32;
+        for (k, g) in self.gaps.iter().enumerate() {
+            let field = GapField::new(g, traj_cfg.sigma);
+            let out = &mut self.trajectories[k];
+            integrate(&field, V2::zeros(), traj_cfg, out);
+            let s = score(out, &self.ego, goal, &self.cfg);
+            let _ = self.scores.push(s);
+            if s.feasible {
+                feasible += 1;
+                if best.is_none_or(|b| s.value > self.scores[b].value) {
+                    best = Some(k);
+                }
+            }
+        }
+
+        // The executing trajectory, in the robot frame, trimmed to the poses ahead.
+        self.local.clear();
+        for p in self.executing.iter() {
+            let _ = self.local.push(to_robot.compose(p));
+        }
+        if !self.local.is_empty() {
+            let near = nearest_pose(&self.local);
+            let keep = self.local.len() - near;
+            self.local.as_mut_slice().copy_within(near.., 0);
+            self.local.truncate(keep);
+        }
+        let min_len = self.cfg.control.lookahead_poses + 2;
+        let exec = if self.local.len() >= min_len { score(&self.local, &self.ego, goal, &self.cfg) } else { Score::NONE };
+
+        let best_score = best.map_or(f64::NEG_INFINITY, |b| self.scores[b].value);
+        let decision = match best {
+            Some(b) => {
+                // Switching rule: keep the executing trajectory unless the new one is better by
+                // more than the number of poses compared.
+                let margin = self.cfg.scoring.poses.min(self.local.len()) as f64;
+                if exec.feasible && best_score <= exec.value + margin {
+                    Decision::Kept
+                } else {
+                    Decision::Switched { gap: b }
+                }
+            }
+            None if exec.feasible => Decision::Kept,
+            None => Decision::NoFeasibleGap,
+        };
+
+        let (command, executing_score) = match decision {
+            Decision::Switched { gap } => {
+                self.executing.clear();
+                for p in self.trajectories[gap].iter() {
+                    let _ = self.executing.push(input.pose.compose(p));
+                }
+                (track(&self.trajectories[gap], &self.ego, &self.cfg), best_score)
+            }
+            Decision::Kept => {
+                // Store the trimmed trajectory back so it keeps shrinking as the robot advances.
+                self.executing.clear();
+                for p in self.local.iter() {
+                    let _ = self.executing.push(input.pose.compose(p));
+                }
+                (track(&self.local, &self.ego, &self.cfg), exec.value)
+            }
+            Decision::NoFeasibleGap => {
+                self.executing.clear();
+                (Command::STOP, f64::NEG_INFINITY)
+            }
+        };
+
+        self.output = PlanOutput {
+            command,
+            decision,
+            raw_gaps: self.raw.len() as u32,
+            gaps: self.gaps.len() as u32,
+            trajectories: self.scores.len() as u32,
+            feasible,
+            best_score,
+            executing_score,
+            scan,
+        };
+        &self.output
+    }
+
+    /// Gap detection, simplification and manipulation for the local goal `goal` (robot frame).
+    fn find_gaps(&mut self, goal: V2) {
+        let cfg = &self.cfg;
+        let r_ins = cfg.robot.inscribed_radius;
+        let tau_alpha = cfg.gaps.tau_alpha;
+        let has_endpoints = gap::detect(&self.ego, r_ins, tau_alpha, &mut self.raw);
+        if has_endpoints {
+            let merge_bins = ((cfg.gaps.merge_angle / self.ego.bin_width()).round() as usize).max(1);
+            gap::simplify(&self.ego, &self.raw, r_ins, merge_bins, cfg.gaps.merge_distance, tau_alpha, &mut self.simplified);
+        } else {
+            self.simplified.clear();
+            let _ = self.simplified.push(manip::open_space_gap(&self.ego, goal, cfg));
+        }
+        self.gaps.clear();
+        for g in self.simplified.iter() {
+            if self.gaps.is_full() {
+                break;
+            }
+            if let Some(pg) = manip::build(&self.ego, g, goal, cfg) {
+                let _ = self.gaps.push(pg);
+            }
+        }
+    }
+}
