@@ -38,6 +38,8 @@ pub struct ShimConfig {
     pub limits: LimitsConfig,
     /// Command freshness and timestamp checks.
     pub watchdog: WatchdogConfig,
+    /// Emergency-stop behaviour.
+    pub estop: EstopConfig,
     /// Where the wheel commands go.
     pub backend: BackendConfig,
     /// Domain and iceoryx2 root directory.
@@ -53,6 +55,7 @@ impl Default for ShimConfig {
             kinematics: KinematicsConfig::default(),
             limits: LimitsConfig::default(),
             watchdog: WatchdogConfig::default(),
+            estop: EstopConfig::default(),
             backend: BackendConfig::default(),
             ipc: IpcConfig::default(),
             realtime: RealtimeConfig::default(),
@@ -134,6 +137,23 @@ pub struct WatchdogConfig {
 impl Default for WatchdogConfig {
     fn default() -> Self {
         Self { cmd_timeout: 0.5, max_future_stamp: 0.1 }
+    }
+}
+
+/// `[estop]`: the emergency-stop latch.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstopConfig {
+    /// Start with the e-stop latched, so that the base moves only after a release message on
+    /// pgap/estop. Use it where an e-stop source is always present: a restarted shim then cannot
+    /// drive before it has heard from that source (iceoryx2 hands the latched message to a new
+    /// subscriber only when the source publishes again). Default false.
+    pub start_latched: bool,
+}
+
+impl Default for EstopConfig {
+    fn default() -> Self {
+        Self { start_latched: false }
     }
 }
 
@@ -393,6 +413,10 @@ max_wheel_speed = 20.0
 cmd_timeout = 0.5
 # Commands stamped further ahead of the shim's clock are rejected [s], 0..=10.
 max_future_stamp = 0.1
+
+[estop]
+# Start latched: the base moves only after a release (engage = 0) on pgap/estop.
+start_latched = false
 
 [backend]
 # "sim": publish WheelCommand on pgap/wheel_cmd for the simulator.

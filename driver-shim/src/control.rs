@@ -49,6 +49,8 @@ pub struct CoreConfig {
     pub cmd_timeout_ns: u64,
     /// Allowed lead of a command stamp over the cycle time [ns].
     pub max_future_ns: u64,
+    /// Start with the e-stop latched.
+    pub start_latched: bool,
 }
 
 impl CoreConfig {
@@ -62,6 +64,7 @@ impl CoreConfig {
             max_wheel_speed: c.limits.max_wheel_speed,
             cmd_timeout_ns: (c.watchdog.cmd_timeout * 1e9).round() as u64,
             max_future_ns: (c.watchdog.max_future_stamp * 1e9).round() as u64,
+            start_latched: c.estop.start_latched,
         }
     }
 }
@@ -182,7 +185,7 @@ pub struct DriveCore {
 }
 
 impl DriveCore {
-    /// A core at rest, without command, e-stop released.
+    /// A core at rest, without command, e-stop released (or latched with `start_latched`).
     pub fn new(cfg: CoreConfig) -> Self {
         Self {
             cfg,
@@ -194,7 +197,7 @@ impl DriveCore {
             active: None,
             last_accepted_ns: None,
             last_applied_ns: None,
-            estop_latched: false,
+            estop_latched: cfg.start_latched,
             inhibited: false,
             was_fresh: false,
             last_now_ns: None,

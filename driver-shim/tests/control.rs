@@ -354,3 +354,15 @@ fn an_inhibited_cycle_brakes_like_the_watchdog() {
     let s = drive(&mut c, t + PERIOD, t + 2 * PERIOD, 0.5, 0.0);
     assert!(!has(&s[0], drive_flags::WATCHDOG_TRIPPED));
 }
+
+#[test]
+fn with_start_latched_the_base_waits_for_a_release() {
+    let mut config = ShimConfig::default();
+    config.estop.start_latched = true;
+    let mut c = DriveCore::new(CoreConfig::from_config(&config));
+    let s = drive(&mut c, T0, T0 + 300 * MS, 0.3, 0.0);
+    assert!(s.iter().all(|s| s.v_x == 0.0 && has(s, drive_flags::ESTOP_LATCHED)));
+    c.on_estop(&engage(false));
+    let s = drive(&mut c, T0 + 300 * MS, T0 + 400 * MS, 0.3, 0.0);
+    assert!(s.last().unwrap().v_x > 0.0);
+}

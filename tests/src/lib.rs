@@ -13,6 +13,8 @@ use std::time::{Duration, Instant};
 
 use interfaces::Domain;
 
+pub mod shim;
+
 /// Directory holding the workspace's binaries (the profile directory of the test binary).
 pub fn bin_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("PGAP_BIN_DIR") {
