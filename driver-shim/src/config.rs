@@ -141,7 +141,7 @@ impl Default for WatchdogConfig {
 }
 
 /// `[estop]`: the emergency-stop latch.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstopConfig {
     /// Start with the e-stop latched, so that the base moves only after a release message on
@@ -149,12 +149,6 @@ pub struct EstopConfig {
     /// drive before it has heard from that source (iceoryx2 hands the latched message to a new
     /// subscriber only when the source publishes again). Default false.
     pub start_latched: bool,
-}
-
-impl Default for EstopConfig {
-    fn default() -> Self {
-        Self { start_latched: false }
-    }
 }
 
 /// Which motor back end receives the wheel commands.
@@ -526,7 +520,8 @@ mod tests {
 
     #[test]
     fn out_of_range_values_are_errors_naming_the_field() {
-        let cases: [(fn(&mut ShimConfig), &str); 13] = [
+        type Case = (fn(&mut ShimConfig), &'static str);
+        let cases: [Case; 13] = [
             (|c| c.rate_hz = 0.0, "rate_hz"),
             (|c| c.kinematics.wheel_radius = 0.0, "kinematics.wheel_radius"),
             (|c| c.kinematics.track_width = f64::NAN, "kinematics.track_width"),

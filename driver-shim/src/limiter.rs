@@ -75,7 +75,8 @@ impl SpeedLimiter {
         self.before = self.velocity;
         // NaN targets are rejected upstream; map one to a stop anyway rather than poison the state.
         let target = if target.is_nan() { 0.0 } else { target };
-        if !(dt > 0.0) {
+        // Also catches a NaN dt.
+        if dt.is_nan() || dt <= 0.0 {
             self.acceleration = 0.0;
             return (self.velocity, target != self.velocity);
         }
@@ -144,7 +145,7 @@ fn crossing_bound(speed: f64, decel: f64, accel: f64, dt: f64) -> f64 {
 /// `a * dt + dt * sum_{i >= 1} max(a - i * delta, 0) <= dv`. The gain is continuous and increasing
 /// in `a`, so bisection finds it; 64 halvings reach the resolution of f64.
 fn ramp_acceleration(dv: f64, delta: f64, dt: f64) -> f64 {
-    if !(dv > 0.0) {
+    if dv.is_nan() || dv <= 0.0 {
         return 0.0;
     }
     let gain = |a: f64| {

@@ -151,6 +151,13 @@ mod tests {
     }
 
     #[test]
+    fn the_readme_example_is_what_is_sent() {
+        // 0.35 m/s straight ahead on the default base: 10 rad/s per wheel.
+        let c = OdriveConfig { right_direction: -1, ..Default::default() };
+        assert_eq!(encode(&c, 10.0, 10.0), "v 0 1.5915 0\nv 1 -1.5915 0\nu 0\nu 1\n");
+    }
+
+    #[test]
     fn axes_direction_and_gear_ratio_are_applied() {
         let c = OdriveConfig { left_axis: 1, right_axis: 0, right_direction: -1, gear_ratio: 10.0, ..Default::default() };
         assert_eq!(encode(&c, TAU * 0.25, TAU * 0.25), "v 1 2.5000 0\nv 0 -2.5000 0\nu 1\nu 0\n");

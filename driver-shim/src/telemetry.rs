@@ -72,7 +72,7 @@ impl Reporter {
                 while !stop.load(Relaxed) {
                     std::thread::sleep(Duration::from_millis(100));
                     ticks += 1;
-                    if ticks % 10 == 0 {
+                    if ticks.is_multiple_of(10) {
                         let now = telemetry.snapshot();
                         report_changes(&prev, &now);
                         prev = now;

@@ -39,7 +39,7 @@ fn on_lockstep_time_commands_act_one_step_after_their_stamp_and_the_watchdog_is_
         let report = master.tick(t, &stop).unwrap();
         assert!(report.missing.is_empty(), "driver-shim missed tick {k}");
         probe.poll();
-        states.extend(probe.state_log.drain(..));
+        states.append(&mut probe.state_log);
     }
     let at = |k: u64| {
         *states.iter().find(|s| s.stamp_ns == T0 + k * STEP).unwrap_or_else(|| panic!("no state at tick {k}"))

@@ -174,7 +174,7 @@ fn with_start_latched_a_restarted_shim_does_not_drive_before_a_release() {
     let mut beat = 0u32;
     let mut heartbeat = |p: &mut ShimProbe, engage: bool| {
         beat += 1;
-        if beat % 10 == 0 {
+        if beat.is_multiple_of(10) {
             p.estop(engage);
         }
         p.send(0.3, 0.0);
