@@ -1,1 +1,139 @@
-fn main() {}
+//! planner-service: the Potential Gap local-planning daemon.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use interfaces::domain::DomainArgs;
+use interfaces::map::OccupancyMap;
+use interfaces::rt::RtAllocator;
+use planner_service::config::ServiceConfig;
+use planner_service::global::GlobalPlanner;
+use planner_service::pg::Preset;
+
+mod daemon;
+
+#[global_allocator]
+static ALLOC: RtAllocator = RtAllocator;
+
+/// The annotated default configuration (every parameter with unit, default and range); a test
+/// checks it matches the built-in defaults.
+const DEFAULT_CONFIG: &str = include_str!("../config/planner-service.toml");
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "planner-service",
+    version,
+    about = "Potential Gap local planner: scans and odometry in, velocity commands out",
+    long_about = "Potential Gap local planner daemon.\n\n\
+        Subscribes to pgap/scan, pgap/odom and pgap/goal, plans at a fixed rate (default 20 Hz) \
+        with a global planner on the known map (if any) and the Potential Gap local planner, and \
+        publishes pgap/cmd_vel, pgap/planner_status and pgap/trajectory over iceoryx2 shared \
+        memory.\n\n\
+        Configuration comes in layers: the preset's defaults, then --config FILE, then each \
+        --set KEY=VALUE. Start with `planner-service --print-default-config > planner.toml`.\n\n\
+        Examples:\n  planner-service --config /etc/pgap/planner-service.toml\n  \
+        planner-service --check-config --config planner.toml\n  \
+        planner-service --set global.known_map=\"/srv/maps/floor1.yaml\" --set rate_hz=10"
+)]
+struct Cli {
+    /// Configuration file (TOML); keys it leaves out keep the preset's defaults.
+    #[arg(long, short, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override one parameter after the file, e.g. --set planner.trajectory.sigma=0.4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Defaults to start from: the differential-drive robot or the ideal holonomic one.
+    #[arg(long, value_enum, default_value = "nonholonomic")]
+    preset: Preset,
+    /// Run on the simulator's lockstep clock (same as --set clock.mode="lockstep").
+    #[arg(long)]
+    lockstep: bool,
+    /// Print the default configuration with every parameter's unit and range, and exit.
+    #[arg(long)]
+    print_default_config: bool,
+    /// Load and validate the configuration and the known map, print a summary, and exit.
+    #[arg(long)]
+    check_config: bool,
+    #[command(flatten)]
+    domain: DomainArgs,
+}
+
+fn main() -> ExitCode {
+    interfaces::logging::init();
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("planner-service: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    if cli.print_default_config {
+        print!("{DEFAULT_CONFIG}");
+        return Ok(());
+    }
+    let mut sets = cli.sets.clone();
+    if cli.lockstep {
+        sets.push("clock.mode=\"lockstep\"".into());
+    }
+    let cfg = ServiceConfig::load(cli.preset, cli.config.as_deref(), &sets)?;
+    let known = match &cfg.global.known_map {
+        Some(path) => Some(OccupancyMap::load(path)?),
+        None => None,
+    };
+    // Without a map the planning window is centred on the odom origin, where odometry starts.
+    let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0)).context("building the global planner")?;
+    if cli.check_config {
+        let (w, h) = global.size();
+        println!(
+            "configuration OK: {} Hz, {} bins, {} m deep, kinematics {:?}; global grid {w} x {h} cells of {} m{}",
+            cfg.rate_hz,
+            cfg.planner.egocircle.bins,
+            cfg.planner.egocircle.max_depth,
+            cfg.planner.robot.kinematics,
+            global.resolution(),
+            match &cfg.global.known_map {
+                Some(p) => format!(" from {}", p.display()),
+                None => " (no known map)".into(),
+            }
+        );
+        return Ok(());
+    }
+    let domain = cli.domain.resolve(&cfg.ipc)?;
+    daemon::run(cfg, global, domain)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_annotated_default_configuration_is_the_built_in_default() {
+        let parsed: ServiceConfig = toml::from_str(DEFAULT_CONFIG).expect("the annotated defaults parse");
+        assert_eq!(parsed, ServiceConfig::default());
+        // Every key of the defaults appears in the file (nothing undocumented).
+        let table = toml::Table::try_from(ServiceConfig::default()).unwrap();
+        let text: toml::Table = toml::from_str(DEFAULT_CONFIG).unwrap();
+        fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+            for (k, v) in t {
+                let name = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                match v {
+                    toml::Value::Table(inner) => keys(inner, &name, out),
+                    _ => out.push(name),
+                }
+            }
+        }
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        keys(&table, "", &mut a);
+        keys(&text, "", &mut b);
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+    }
+}

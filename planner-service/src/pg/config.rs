@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {
-    /// Differential drive: radial extension and projection on, tau_GA = pi.
+    /// Differential drive: radial extension and projection on, tau_GA = 3 pi / 4.
     Nonholonomic,
     /// Fully actuated first-order robot: tau_GA = pi/2, wider merging, r_max 0.5 m.
     Holonomic,

@@ -1,0 +1,417 @@
+//! The daemon around the navigator (binary only): iceoryx2 ports through `interfaces::ipc`, the
+//! fixed-rate planning cycle, the global planner's thread, and the log thread.
+//!
+//! Threads:
+//! - planning (the main thread, real-time): receive, plan, publish, at `rate_hz`, with no heap
+//!   allocation, no lock, no blocking I/O and no log formatting;
+//! - global: runs the navigator's global requests (A* on the grid), exchanged through lock-free
+//!   triple buffers; in lockstep the planning thread waits for the answer before acknowledging the
+//!   tick, so the answer to the request of cycle k is used from cycle k + 1 in every run;
+//! - log: formats the events the planning thread queued in a fixed-capacity lock-free queue.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use heapless::spsc::Queue;
+use interfaces::clock::{CycleTimer, Participant};
+use interfaces::msg::{
+    LaserScan, MAX_TRAJECTORY_POSES, PlannerState, PlannerStatus, StatusReason, Trajectory, TrajectoryPose, VelocityCommand,
+};
+use interfaces::rt::{self, AllocWindow};
+use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
+use planner_service::config::{ClockMode, ServiceConfig};
+use planner_service::global::GlobalPlanner;
+use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, Navigator, run_global};
+use triple_buffer::triple_buffer;
+
+/// Cycles before allocations count as "after warm-up" (first-use initialisation in iceoryx2 and
+/// the OS happens in the first cycles).
+const WARMUP_CYCLES: u64 = 20;
+/// Capacity of the log queue [records].
+const LOG_QUEUE: usize = 512;
+
+struct Ports {
+    scan: Subscriber<interfaces::msg::LaserScan>,
+    odom: Subscriber<interfaces::msg::Odometry>,
+    goal: Subscriber<interfaces::msg::NavGoal>,
+    cmd: Publisher<VelocityCommand>,
+    status: Publisher<PlannerStatus>,
+    trajectory: Publisher<Trajectory>,
+}
+
+impl Ports {
+    fn open(ipc: &Ipc) -> Result<Self, IpcError> {
+        Ok(Self {
+            scan: ipc.subscriber(&topics::SCAN)?,
+            odom: ipc.subscriber(&topics::ODOM)?,
+            goal: ipc.subscriber(&topics::GOAL)?,
+            cmd: ipc.publisher(&topics::CMD_VEL)?,
+            status: ipc.publisher(&topics::PLANNER_STATUS)?,
+            trajectory: ipc.publisher(&topics::TRAJECTORY)?,
+        })
+    }
+}
+
+/// What the planning thread reports to the log thread.
+#[derive(Debug, Clone, Copy)]
+enum Record {
+    Nav(NavEvent),
+    /// An IPC call failed (`what` names it); the count is of all such failures.
+    IpcFailure { what: &'static str, failures: u64 },
+    /// The first cycle after warm-up that allocated on the heap.
+    HeapAllocation { cycle: u64, allocs: u64 },
+    /// Periodic figures.
+    Summary(Summary),
+    /// The global planner did not answer within the lockstep wait.
+    GlobalLate { seq: u64 },
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Summary {
+    cycles: u64,
+    worst_ns: u64,
+    overruns: u64,
+    heap_after_warmup: u64,
+    pool_allocs: u64,
+    state: Option<PlannerState>,
+}
+
+/// Runs the daemon until SIGINT or SIGTERM.
+pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<()> {
+    let shutdown = ShutdownFlag::install()?;
+    let ipc = Ipc::open(&domain, "planner-service")?;
+    let ports = Ports::open(&ipc)?;
+    let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
+    let timer = match cfg.clock.mode {
+        ClockMode::Wall => CycleTimer::wall(period),
+        ClockMode::Lockstep => CycleTimer::lockstep(&ipc, Participant::Planner, period)?,
+    };
+    tracing::info!(
+        domain = domain.name(),
+        rate_hz = cfg.rate_hz,
+        clock = ?cfg.clock.mode,
+        kinematics = ?cfg.planner.robot.kinematics,
+        "planner-service started"
+    );
+    let nav = Navigator::new(&cfg);
+    let (req_in, req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
+    let (res_in, res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
+    let mut queue: Box<Queue<Record, LOG_QUEUE>> = Box::new(Queue::new());
+    let (producer, consumer) = queue.split();
+    let threads_stop = AtomicBool::new(false);
+    let global_answered = AtomicU64::new(0);
+
+    std::thread::scope(|s| {
+        std::thread::Builder::new()
+            .name("pgap-global".into())
+            .spawn_scoped(s, || global_thread(global, req_out, res_in, &threads_stop, &global_answered))?;
+        std::thread::Builder::new().name("pgap-log".into()).spawn_scoped(s, || log_thread(consumer, &threads_stop))?;
+        let mut cycle = Cycle {
+            cfg: &cfg,
+            ports: &ports,
+            timer,
+            nav,
+            req_in,
+            res_out,
+            log: producer,
+            global_answered: &global_answered,
+            scan: Box::new(LaserScan::EMPTY),
+            trajectory: Box::new(Trajectory::EMPTY),
+            stats: Stats::default(),
+            seq: 0,
+        };
+        let result = cycle.run(&shutdown);
+        // Leave the base stopped whatever happened.
+        let _ = ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });
+        threads_stop.store(true, Ordering::Relaxed);
+        tracing::info!(
+            cycles = cycle.stats.cycles,
+            worst_us = cycle.stats.worst_ns / 1000,
+            overruns = cycle.stats.overruns,
+            heap_allocs_after_warmup = cycle.stats.heap_after_warmup,
+            "planner-service stopped"
+        );
+        result
+    })
+}
+
+#[derive(Debug, Default)]
+struct Stats {
+    cycles: u64,
+    worst_ns: u64,
+    overruns: u64,
+    heap_after_warmup: u64,
+    reported_allocation: bool,
+    carry_heap: u64,
+    pool_allocs: u64,
+    ipc_failures: u64,
+    last_summary_ns: u64,
+    last_state: Option<PlannerState>,
+}
+
+struct Cycle<'a, 'q> {
+    cfg: &'a ServiceConfig,
+    ports: &'a Ports,
+    timer: CycleTimer,
+    nav: Navigator,
+    req_in: triple_buffer::Input<GlobalRequest>,
+    res_out: triple_buffer::Output<GlobalResult>,
+    log: heapless::spsc::Producer<'q, Record>,
+    global_answered: &'a AtomicU64,
+    scan: Box<LaserScan>,
+    trajectory: Box<Trajectory>,
+    stats: Stats,
+    seq: u64,
+}
+
+impl Cycle<'_, '_> {
+    fn run(&mut self, shutdown: &ShutdownFlag) -> Result<()> {
+        for w in self.cfg.realtime.apply_to_current_thread() {
+            tracing::warn!("{w}");
+        }
+        rt::use_reserved_pool();
+        let period_ns = self.timer.period_ns();
+        while let Some(tick) = self.timer.wait(shutdown)? {
+            let window = AllocWindow::start();
+            let started = Instant::now();
+            let now = tick.now_ns;
+            let out = self.step(now);
+            self.publish(now, &out);
+            let compute_ns = started.elapsed().as_nanos() as u64;
+            self.stats.cycles += 1;
+            self.stats.worst_ns = self.stats.worst_ns.max(compute_ns);
+            if compute_ns > period_ns {
+                self.stats.overruns += 1;
+            }
+            self.stats.overruns += tick.skipped;
+            let heap = window.heap_allocs() + std::mem::take(&mut self.stats.carry_heap);
+            self.stats.pool_allocs += window.pool_allocs();
+            if self.stats.cycles > WARMUP_CYCLES {
+                self.stats.heap_after_warmup += heap;
+                if heap > 0 && !self.stats.reported_allocation {
+                    self.stats.reported_allocation = true;
+                    self.queue(Record::HeapAllocation { cycle: self.stats.cycles, allocs: heap });
+                }
+            }
+            // The status publish is the cycle's last act; what it allocates counts in the next.
+            let status_window = AllocWindow::start();
+            self.publish_status(now, &out, compute_ns, heap);
+            self.stats.carry_heap = status_window.heap_allocs();
+            self.after_cycle(now, &out);
+            self.timer.done()?;
+        }
+        Ok(())
+    }
+
+    fn queue(&mut self, r: Record) {
+        // A full queue drops the record: the log thread is behind, the cycle must not wait.
+        let _ = self.log.enqueue(r);
+    }
+
+    fn ipc_failed(&mut self, what: &'static str) {
+        self.stats.ipc_failures += 1;
+        let failures = self.stats.ipc_failures;
+        // Report the first failures and then every 1000th, not every cycle.
+        if failures <= 5 || failures % 1000 == 0 {
+            self.queue(Record::IpcFailure { what, failures });
+        }
+    }
+
+    /// Receive and plan.
+    fn step(&mut self, now: u64) -> NavOutput {
+        if self.res_out.update() {
+            self.nav.accept_global(self.res_out.peek_output_buffer());
+        }
+        let nav = &mut self.nav;
+        let mut failed = None;
+        if self.ports.goal.drain(|g| nav.on_goal(g, now)).is_err() {
+            failed = Some("receive pgap/goal");
+        }
+        let mut have_scan = false;
+        let scan = &mut self.scan;
+        if self
+            .ports
+            .scan
+            .drain(|s| {
+                if nav.check_scan(s, now).is_ok() {
+                    **scan = *s;
+                    have_scan = true;
+                }
+            })
+            .is_err()
+        {
+            failed = Some("receive pgap/scan");
+        }
+        if self.ports.odom.drain(|o| {
+            let _ = nav.take_odometry(o, now);
+        })
+        .is_err()
+        {
+            failed = Some("receive pgap/odom");
+        }
+        let out = self.nav.cycle(now, have_scan.then_some(&*self.scan));
+        if let Some(req) = self.nav.take_request() {
+            self.req_in.input_buffer_mut().assign_from(req);
+            self.req_in.publish();
+        }
+        if let Some(what) = failed {
+            self.ipc_failed(what);
+        }
+        out
+    }
+
+    fn publish(&mut self, now: u64, out: &NavOutput) {
+        self.seq += 1;
+        let cmd = VelocityCommand { stamp_ns: now, seq: self.seq, v_x: out.command.v_x, v_y: out.command.v_y, omega: out.command.omega };
+        if self.ports.cmd.publish(&cmd).is_err() {
+            self.ipc_failed("publish pgap/cmd_vel");
+        }
+        // The executing trajectory, thinned to the message's capacity.
+        let poses = self.nav.planner().executing();
+        let step = poses.len().div_ceil(MAX_TRAJECTORY_POSES).max(1);
+        let t = &mut self.trajectory;
+        t.stamp_ns = now;
+        t.goal_id = out.goal_id;
+        t.score = out.plan.executing_score as f32;
+        t.pose_count = 0;
+        for p in poses.iter().step_by(step).take(MAX_TRAJECTORY_POSES) {
+            t.poses[t.pose_count as usize] = TrajectoryPose { x: p.x as f32, y: p.y as f32, yaw: p.yaw as f32 };
+            t.pose_count += 1;
+        }
+        let t = &*self.trajectory;
+        if self.ports.trajectory.publish_with(|m| *m = *t).is_err() {
+            self.ipc_failed("publish pgap/trajectory");
+        }
+    }
+
+    fn publish_status(&mut self, now: u64, out: &NavOutput, compute_ns: u64, heap: u64) {
+        let s = PlannerStatus {
+            stamp_ns: now,
+            cycle: self.stats.cycles,
+            goal_id: out.goal_id,
+            state: out.state.code(),
+            reason: out.reason.code(),
+            compute_ns,
+            worst_compute_ns: self.stats.worst_ns,
+            deadline_overruns: self.stats.overruns,
+            cycle_heap_allocs: heap.min(u32::MAX as u64) as u32,
+            gaps: out.plan.gaps,
+            heap_allocs_after_warmup: self.stats.heap_after_warmup,
+            trajectories_evaluated: out.plan.trajectories,
+            trajectories_feasible: out.plan.feasible,
+            rejected_scans: self.nav.rejected_scans(),
+            rejected_odometry: self.nav.rejected_odometry(),
+            rejected_goals: self.nav.rejected_goals(),
+            invalid_beams: out.invalid_beams,
+            replans: self.nav.replans(),
+            distance_to_goal: out.distance_to_goal,
+        };
+        if self.ports.status.publish(&s).is_err() {
+            self.ipc_failed("publish pgap/planner_status");
+        }
+    }
+
+    /// Outside the measured cycle: hand events to the log thread, and in lockstep wait for the
+    /// global planner's answer so that it is used at the same cycle in every run.
+    fn after_cycle(&mut self, now: u64, out: &NavOutput) {
+        let log = &mut self.log;
+        self.nav.drain_events(|e| {
+            let _ = log.enqueue(Record::Nav(e));
+        });
+        if self.stats.last_state != Some(out.state) || now.saturating_sub(self.stats.last_summary_ns) >= 10_000_000_000 {
+            self.stats.last_state = Some(out.state);
+            self.stats.last_summary_ns = now;
+            let summary = Summary {
+                cycles: self.stats.cycles,
+                worst_ns: self.stats.worst_ns,
+                overruns: self.stats.overruns,
+                heap_after_warmup: self.stats.heap_after_warmup,
+                pool_allocs: self.stats.pool_allocs,
+                state: Some(out.state),
+            };
+            self.queue(Record::Summary(summary));
+        }
+        let awaiting = self.nav.awaiting();
+        if self.timer.is_lockstep() && awaiting != 0 {
+            let started = Instant::now();
+            while self.global_answered.load(Ordering::Acquire) < awaiting {
+                if started.elapsed() > Duration::from_secs(30) {
+                    self.queue(Record::GlobalLate { seq: awaiting });
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(50));
+            }
+        }
+    }
+}
+
+fn global_thread(
+    mut planner: GlobalPlanner,
+    mut requests: triple_buffer::Output<GlobalRequest>,
+    mut results: triple_buffer::Input<GlobalResult>,
+    stop: &AtomicBool,
+    answered: &AtomicU64,
+) {
+    let mut last = 0;
+    while !stop.load(Ordering::Relaxed) {
+        requests.update();
+        let req = requests.peek_output_buffer();
+        if req.seq != 0 && req.seq != last {
+            last = req.seq;
+            run_global(&mut planner, req, results.input_buffer_mut());
+            results.publish();
+            answered.store(last, Ordering::Release);
+        } else {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
+
+fn log_thread(mut records: heapless::spsc::Consumer<'_, Record>, stop: &AtomicBool) {
+    loop {
+        while let Some(r) = records.dequeue() {
+            log(r);
+        }
+        if stop.load(Ordering::Relaxed) {
+            while let Some(r) = records.dequeue() {
+                log(r);
+            }
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn log(r: Record) {
+    match r {
+        Record::Nav(e) => match e {
+            NavEvent::GoalAccepted { id, x, y } => tracing::info!(goal = id, x, y, "goal accepted"),
+            NavEvent::GoalRejected(why) => tracing::warn!(?why, "goal rejected"),
+            NavEvent::GoalReached { id } => tracing::info!(goal = id, "goal reached"),
+            NavEvent::GoalEnded { id, reason } => match reason {
+                StatusReason::Cancelled | StatusReason::Preempted => tracing::info!(goal = id, reason = reason.name(), "goal ended"),
+                _ => tracing::warn!(goal = id, reason = reason.name(), "goal aborted"),
+            },
+            NavEvent::ScanRejected(why) => tracing::warn!(?why, "scan rejected"),
+            NavEvent::OdometryRejected(why) => tracing::warn!(?why, "odometry rejected"),
+            NavEvent::OdometryReset => tracing::warn!("odometry jumped and stayed: taken as a reset, perception cleared"),
+            NavEvent::State { state, reason } => tracing::info!(state = state.name(), reason = reason.name(), "state"),
+            NavEvent::GlobalFailed(e) => tracing::warn!("global planning failed: {e}"),
+        },
+        Record::IpcFailure { what, failures } => tracing::error!(what, failures, "IPC call failed"),
+        Record::HeapAllocation { cycle, allocs } => {
+            tracing::error!(cycle, allocs, "heap allocation in the planning cycle after warm-up")
+        }
+        Record::Summary(s) => tracing::info!(
+            cycles = s.cycles,
+            worst_us = s.worst_ns / 1000,
+            overruns = s.overruns,
+            heap_allocs_after_warmup = s.heap_after_warmup,
+            pool_allocs = s.pool_allocs,
+            state = s.state.map(|x| x.name()),
+            "cycle figures"
+        ),
+        Record::GlobalLate { seq } => tracing::error!(seq, "global planner did not answer within 30 s"),
+    }
+}

@@ -1,0 +1,831 @@
+//! Navigation around the local planner: goals, input checks, stale sensors, global paths and
+//! local goals, progress and abort. Pure: time comes in as an argument, and global planning is
+//! an exchange of [`GlobalRequest`] and [`GlobalResult`] that the caller carries out (on another
+//! thread in the daemon, in-line in replay and tests).
+
+use interfaces::msg::{GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason};
+use interfaces::validate::{self, GoalError, OdometryError, ScanError, StampError, StampPolicy};
+
+use crate::config::ServiceConfig;
+use crate::global::{self, PlanError};
+use crate::pg::geom::{FixedVec, Pose, V2, dir};
+use crate::pg::{Command, Decision, PlanInput, PlanOutput, Planner};
+
+/// A buffer of fixed length whose clone keeps that length (so a triple buffer of it never
+/// allocates when written): `len` items of `data` are valid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bounded<T: Copy + Default> {
+    data: Vec<T>,
+    len: usize,
+}
+
+impl<T: Copy + Default> Bounded<T> {
+    /// An empty buffer for up to `capacity` items.
+    pub fn new(capacity: usize) -> Self {
+        Self { data: vec![T::default(); capacity], len: 0 }
+    }
+
+    /// The valid items.
+    pub fn as_slice(&self) -> &[T] {
+        &self.data[..self.len]
+    }
+
+    /// Removes every item.
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Appends `item`; false if full.
+    pub fn push(&mut self, item: T) -> bool {
+        if self.len < self.data.len() {
+            self.data[self.len] = item;
+            self.len += 1;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Replaces the contents with `items` (truncated to the capacity); false if truncated.
+    pub fn copy_from(&mut self, items: &[T]) -> bool {
+        let n = items.len().min(self.data.len());
+        self.data[..n].copy_from_slice(&items[..n]);
+        self.len = n;
+        n == items.len()
+    }
+}
+
+/// Points of a scan for the global planner: (point in the odom frame [m], is a return).
+pub type ScanPoint = ((f64, f64), bool);
+
+/// What the navigator asks the global planner to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GlobalRequest {
+    /// Increases with every request; 0 is "none".
+    pub seq: u64,
+    /// The goal it serves.
+    pub goal_id: u64,
+    /// Robot position, odom frame [m].
+    pub start: (f64, f64),
+    /// Goal position, odom frame [m].
+    pub goal: (f64, f64),
+    /// Origin of the rays in `points` [m].
+    pub sensor_origin: (f64, f64),
+    /// The egocircle's view: returns to mark, free rays to clear.
+    pub points: Bounded<ScanPoint>,
+}
+
+impl GlobalRequest {
+    /// An empty request with room for `points` scan points.
+    pub fn new(points: usize) -> Self {
+        Self { seq: 0, goal_id: 0, start: (0.0, 0.0), goal: (0.0, 0.0), sensor_origin: (0.0, 0.0), points: Bounded::new(points) }
+    }
+
+    /// Copies `other` into `self` without allocating (`clone_from` of a derived `Clone` would).
+    pub fn assign_from(&mut self, other: &Self) {
+        self.seq = other.seq;
+        self.goal_id = other.goal_id;
+        self.start = other.start;
+        self.goal = other.goal;
+        self.sensor_origin = other.sensor_origin;
+        self.points.copy_from(other.points.as_slice());
+    }
+}
+
+/// Outcome of a global plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GlobalOutcome {
+    /// A path was found.
+    Planned,
+    /// No path, with the planner's reason.
+    Failed(PlanError),
+}
+
+/// The global planner's answer to a [`GlobalRequest`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct GlobalResult {
+    /// The request answered (0: none yet).
+    pub request_seq: u64,
+    /// The goal it serves.
+    pub goal_id: u64,
+    /// What happened.
+    pub outcome: GlobalOutcome,
+    /// The path, start to goal, odom frame [m].
+    pub path: Bounded<(f64, f64)>,
+}
+
+impl GlobalResult {
+    /// An empty result with room for `points` path points.
+    pub fn new(points: usize) -> Self {
+        Self { request_seq: 0, goal_id: 0, outcome: GlobalOutcome::Failed(PlanError::NoPath), path: Bounded::new(points) }
+    }
+}
+
+/// Runs a request on `planner` and writes the answer into `out` (allocation-free).
+pub fn run_global(planner: &mut global::GlobalPlanner, req: &GlobalRequest, out: &mut GlobalResult) {
+    planner.update_obstacles(req.sensor_origin, req.points.as_slice().iter().copied());
+    out.request_seq = req.seq;
+    out.goal_id = req.goal_id;
+    match planner.plan(req.start, req.goal) {
+        Ok(path) => {
+            out.path.copy_from(path);
+            out.outcome = GlobalOutcome::Planned;
+        }
+        Err(e) => {
+            out.path.clear();
+            out.outcome = GlobalOutcome::Failed(e);
+        }
+    }
+}
+
+/// Something worth a log line, recorded in the cycle and logged outside it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NavEvent {
+    /// A new goal is being pursued.
+    GoalAccepted {
+        /// Goal id.
+        id: u64,
+        /// [m]
+        x: f64,
+        /// [m]
+        y: f64,
+    },
+    /// A goal message was refused.
+    GoalRejected(GoalRejection),
+    /// The goal was reached.
+    GoalReached {
+        /// Goal id.
+        id: u64,
+    },
+    /// The goal was given up or cancelled.
+    GoalEnded {
+        /// Goal id.
+        id: u64,
+        /// Why.
+        reason: StatusReason,
+    },
+    /// A scan was refused.
+    ScanRejected(ScanRejection),
+    /// An odometry message was refused.
+    OdometryRejected(OdometryRejection),
+    /// Odometry jumped and stayed there: accepted as a reset, perception cleared.
+    OdometryReset,
+    /// The state changed.
+    State {
+        /// New state.
+        state: PlannerState,
+        /// Why.
+        reason: StatusReason,
+    },
+    /// The global planner failed.
+    GlobalFailed(PlanError),
+}
+
+/// Why a goal was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GoalRejection {
+    /// Malformed.
+    Invalid(GoalError),
+    /// Stamped too far in the past or future.
+    Stamp(StampError),
+}
+
+/// Why a scan was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScanRejection {
+    /// Malformed header.
+    Invalid(ScanError),
+    /// Stale, from the future, or not newer than the last.
+    Stamp(StampError),
+}
+
+/// Why an odometry message was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OdometryRejection {
+    /// Not finite.
+    Invalid(OdometryError),
+    /// Stale, from the future, or not newer than the last.
+    Stamp(StampError),
+    /// Moved farther than `navigation.max_odom_jump` since the last message.
+    Jump,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ActiveGoal {
+    id: u64,
+    x: f64,
+    y: f64,
+    tolerance: f64,
+    best_distance: f64,
+    last_progress_ns: u64,
+}
+
+/// The result of one navigation cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavOutput {
+    /// Command for the base (robot frame).
+    pub command: Command,
+    /// State after the cycle.
+    pub state: PlannerState,
+    /// Why, where it matters.
+    pub reason: StatusReason,
+    /// Goal the state refers to.
+    pub goal_id: u64,
+    /// Distance to the goal [m] (NaN without one).
+    pub distance_to_goal: f64,
+    /// The local planner's figures (zero when it did not run).
+    pub plan: PlanOutput,
+    /// The local planner ran this cycle.
+    pub planned: bool,
+    /// Beams read as no return in the scan of this cycle.
+    pub invalid_beams: u32,
+}
+
+/// Navigation state and the local planner.
+#[derive(Debug)]
+pub struct Navigator {
+    cfg: crate::config::NavConfig,
+    replan_period_ns: u64,
+    lookahead: f64,
+    planner: Planner,
+    goal: Option<ActiveGoal>,
+    status_goal: u64,
+    state: PlannerState,
+    reason: StatusReason,
+    recent_ids: heapless::Deque<u64, 16>,
+    odom: Option<(u64, Pose)>,
+    jump_candidate: Option<Pose>,
+    scan_stamp: Option<u64>,
+    path: Bounded<(f64, f64)>,
+    have_path: bool,
+    global_failures: u32,
+    request: GlobalRequest,
+    request_due: bool,
+    last_request_ns: u64,
+    awaiting: u64,
+    blocked_since: Option<u64>,
+    rejected_scans: u64,
+    rejected_odometry: u64,
+    rejected_goals: u64,
+    replans: u32,
+    events: FixedVec<NavEvent>,
+}
+
+/// Capacity of the global path buffer [points].
+pub const MAX_PATH_POINTS: usize = 16_384;
+
+impl Navigator {
+    /// A navigator for `cfg` (validated).
+    pub fn new(cfg: &ServiceConfig) -> Self {
+        let bins = cfg.planner.egocircle.bins;
+        let lookahead = if cfg.navigation.lookahead > 0.0 { cfg.navigation.lookahead } else { 0.9 * cfg.planner.egocircle.max_depth };
+        Self {
+            cfg: cfg.navigation.clone(),
+            replan_period_ns: (cfg.global.replan_period * 1e9) as u64,
+            lookahead,
+            planner: Planner::new(cfg.planner.clone()),
+            goal: None,
+            status_goal: 0,
+            state: PlannerState::Idle,
+            reason: StatusReason::None,
+            recent_ids: heapless::Deque::new(),
+            odom: None,
+            jump_candidate: None,
+            scan_stamp: None,
+            path: Bounded::new(MAX_PATH_POINTS),
+            have_path: false,
+            global_failures: 0,
+            request: GlobalRequest::new(bins),
+            request_due: false,
+            last_request_ns: 0,
+            awaiting: 0,
+            blocked_since: None,
+            rejected_scans: 0,
+            rejected_odometry: 0,
+            rejected_goals: 0,
+            replans: 0,
+            events: FixedVec::with_capacity(64),
+        }
+    }
+
+    fn event(&mut self, e: NavEvent) {
+        let _ = self.events.push(e);
+    }
+
+    /// Events recorded since the last call (the daemon logs them outside the cycle).
+    pub fn drain_events(&mut self, mut f: impl FnMut(NavEvent)) {
+        for e in self.events.iter() {
+            f(*e);
+        }
+        self.events.clear();
+    }
+
+    /// The local planner.
+    pub fn planner(&self) -> &Planner {
+        &self.planner
+    }
+
+    /// The global path in use (odom frame).
+    pub fn path(&self) -> &[(f64, f64)] {
+        if self.have_path { self.path.as_slice() } else { &[] }
+    }
+
+    /// Scans rejected since start.
+    pub fn rejected_scans(&self) -> u64 {
+        self.rejected_scans
+    }
+
+    /// Odometry messages rejected since start.
+    pub fn rejected_odometry(&self) -> u64 {
+        self.rejected_odometry
+    }
+
+    /// Goals rejected since start.
+    pub fn rejected_goals(&self) -> u64 {
+        self.rejected_goals
+    }
+
+    /// Global replans requested for the current goal.
+    pub fn replans(&self) -> u32 {
+        self.replans
+    }
+
+    /// The latest accepted odometry pose.
+    pub fn pose(&self) -> Option<Pose> {
+        self.odom.map(|(_, p)| p)
+    }
+
+    fn stamp_policy(&self) -> StampPolicy {
+        StampPolicy { max_age_ns: (self.cfg.max_sensor_age * 1e9) as u64, max_future_ns: (self.cfg.max_future * 1e9) as u64 }
+    }
+
+    /// Checks a received scan; `Ok` if it may be used this cycle. Rejections are counted.
+    pub fn check_scan(&mut self, scan: &LaserScan, now_ns: u64) -> Result<(), ScanRejection> {
+        let r = validate::check_scan(scan)
+            .map_err(ScanRejection::Invalid)
+            .and_then(|_| self.stamp_policy().check(scan.stamp_ns, now_ns, self.scan_stamp).map_err(ScanRejection::Stamp));
+        match r {
+            Ok(()) => self.scan_stamp = Some(scan.stamp_ns),
+            Err(e) => {
+                self.rejected_scans += 1;
+                self.event(NavEvent::ScanRejected(e));
+            }
+        }
+        r
+    }
+
+    /// Checks and takes a received odometry message. Rejections are counted.
+    pub fn take_odometry(&mut self, odom: &Odometry, now_ns: u64) -> Result<(), OdometryRejection> {
+        let last = self.odom.map(|(s, _)| s);
+        let checked = validate::check_odometry(odom)
+            .map_err(OdometryRejection::Invalid)
+            .and_then(|_| self.stamp_policy().check(odom.stamp_ns, now_ns, last).map_err(OdometryRejection::Stamp));
+        if let Err(e) = checked {
+            self.rejected_odometry += 1;
+            self.event(NavEvent::OdometryRejected(e));
+            return Err(e);
+        }
+        let pose = Pose::new(odom.pose.x, odom.pose.y, odom.pose.yaw);
+        if let Some((_, prev)) = self.odom {
+            if (pose.pos() - prev.pos()).norm() > self.cfg.max_odom_jump {
+                // A single jump is rejected; a second message agreeing with the jumped pose means
+                // the odometry was reset: accept it, and forget what was seen in the old frame.
+                let agrees = self.jump_candidate.is_some_and(|c| (c.pos() - pose.pos()).norm() <= self.cfg.max_odom_jump);
+                if !agrees {
+                    self.jump_candidate = Some(pose);
+                    self.rejected_odometry += 1;
+                    self.event(NavEvent::OdometryRejected(OdometryRejection::Jump));
+                    return Err(OdometryRejection::Jump);
+                }
+                self.planner.reset();
+                self.have_path = false;
+                self.request_due = self.goal.is_some();
+                self.event(NavEvent::OdometryReset);
+            }
+        }
+        self.jump_candidate = None;
+        self.odom = Some((odom.stamp_ns, pose));
+        Ok(())
+    }
+
+    /// Handles a goal message (navigate or cancel). Rejections are counted. Re-sent goals (an
+    /// id seen recently) are ignored, so a sender may repeat a goal until it shows in the status.
+    pub fn on_goal(&mut self, goal: &NavGoal, now_ns: u64) {
+        let command = match validate::check_goal(goal) {
+            Ok(c) => c,
+            Err(e) => {
+                self.rejected_goals += 1;
+                self.event(NavEvent::GoalRejected(GoalRejection::Invalid(e)));
+                return;
+            }
+        };
+        let policy = StampPolicy { max_age_ns: (self.cfg.max_goal_age * 1e9) as u64, max_future_ns: (self.cfg.max_future * 1e9) as u64 };
+        if let Err(e) = policy.check(goal.stamp_ns, now_ns, None) {
+            self.rejected_goals += 1;
+            self.event(NavEvent::GoalRejected(GoalRejection::Stamp(e)));
+            return;
+        }
+        match command {
+            GoalCommand::Cancel => {
+                if let Some(g) = self.goal {
+                    if goal.goal_id == 0 || goal.goal_id == g.id {
+                        self.end_goal(StatusReason::Cancelled, PlannerState::Idle);
+                    }
+                }
+            }
+            GoalCommand::Navigate => {
+                if self.recent_ids.iter().any(|&id| id == goal.goal_id) {
+                    return;
+                }
+                if self.recent_ids.is_full() {
+                    self.recent_ids.pop_front();
+                }
+                let _ = self.recent_ids.push_back(goal.goal_id);
+                if self.goal.is_some() {
+                    self.end_goal(StatusReason::Preempted, PlannerState::Idle);
+                }
+                let tolerance = if goal.tolerance > 0.0 { goal.tolerance } else { self.cfg.goal_tolerance };
+                self.goal = Some(ActiveGoal {
+                    id: goal.goal_id,
+                    x: goal.x,
+                    y: goal.y,
+                    tolerance,
+                    best_distance: f64::INFINITY,
+                    last_progress_ns: now_ns,
+                });
+                self.status_goal = goal.goal_id;
+                self.planner.reset_trajectory();
+                self.have_path = false;
+                self.global_failures = 0;
+                self.replans = 0;
+                self.blocked_since = None;
+                self.request_due = true;
+                // An answer still outstanding for an older goal must not delay this one's plan.
+                self.awaiting = 0;
+                self.set_state(PlannerState::Navigating, StatusReason::None);
+                self.event(NavEvent::GoalAccepted { id: goal.goal_id, x: goal.x, y: goal.y });
+            }
+        }
+    }
+
+    fn set_state(&mut self, state: PlannerState, reason: StatusReason) {
+        if state != self.state || reason != self.reason {
+            self.state = state;
+            self.reason = reason;
+            self.event(NavEvent::State { state, reason });
+        }
+    }
+
+    fn end_goal(&mut self, reason: StatusReason, state: PlannerState) {
+        if let Some(g) = self.goal.take() {
+            self.event(NavEvent::GoalEnded { id: g.id, reason });
+            self.status_goal = g.id;
+        }
+        self.planner.reset_trajectory();
+        self.have_path = false;
+        self.awaiting = 0;
+        self.set_state(state, reason);
+    }
+
+    /// Takes the global planner's answer (ignored unless it is for the current goal).
+    pub fn accept_global(&mut self, result: &GlobalResult) {
+        if result.request_seq != 0 && result.request_seq == self.awaiting {
+            self.awaiting = 0;
+        }
+        let Some(g) = self.goal else { return };
+        if result.request_seq == 0 || result.goal_id != g.id {
+            return;
+        }
+        match result.outcome {
+            GlobalOutcome::Planned => {
+                self.path.copy_from(result.path.as_slice());
+                self.have_path = true;
+                self.global_failures = 0;
+            }
+            GlobalOutcome::Failed(e) => {
+                self.global_failures += 1;
+                self.event(NavEvent::GlobalFailed(e));
+                let give_up = matches!(e, PlanError::GoalOutsideGrid { .. }) || self.global_failures >= self.cfg.global_failures;
+                if give_up {
+                    let reason = match e {
+                        PlanError::GoalOutsideGrid { .. } | PlanError::GoalInObstacle { .. } => StatusReason::InvalidGoal,
+                        _ => StatusReason::NoGlobalPath,
+                    };
+                    self.end_goal(reason, PlannerState::Aborted);
+                }
+            }
+        }
+    }
+
+    /// The global request produced by the last cycle, if one is due: the caller runs it and
+    /// hands the answer to [`Navigator::accept_global`] before the next cycle.
+    pub fn take_request(&mut self) -> Option<&GlobalRequest> {
+        if self.request.seq != 0 && self.awaiting == self.request.seq && self.request_due {
+            self.request_due = false;
+            Some(&self.request)
+        } else {
+            None
+        }
+    }
+
+    /// Sequence of the request whose answer is outstanding (0: none).
+    pub fn awaiting(&self) -> u64 {
+        self.awaiting
+    }
+
+    /// Runs one cycle at `now_ns` with the newest accepted scan (if a new one arrived).
+    pub fn cycle(&mut self, now_ns: u64, scan: Option<&LaserScan>) -> NavOutput {
+        let max_age = (self.cfg.max_sensor_age * 1e9) as u64;
+        let stale = |stamp: Option<u64>| stamp.is_none_or(|s| now_ns.saturating_sub(s) > max_age);
+        let odom_stale = stale(self.odom.map(|(s, _)| s));
+        let scan_stale = stale(self.scan_stamp);
+        let mut out = NavOutput {
+            command: Command::STOP,
+            state: self.state,
+            reason: self.reason,
+            goal_id: self.status_goal,
+            distance_to_goal: f64::NAN,
+            plan: PlanOutput::default(),
+            planned: false,
+            invalid_beams: 0,
+        };
+
+        if odom_stale || scan_stale {
+            // Stop until fresh data returns; the goal stays, and its timers do not run.
+            if let Some(g) = &mut self.goal {
+                g.last_progress_ns = now_ns;
+            }
+            self.blocked_since = None;
+            let reason = if odom_stale { StatusReason::OdometryStale } else { StatusReason::ScanStale };
+            self.set_state(PlannerState::SensorStale, reason);
+            if let (Some((_, pose)), Some(scan)) = (self.odom, scan) {
+                out.invalid_beams = self.planner.observe(Some(scan), pose).invalid_beams;
+            }
+            out.state = self.state;
+            out.reason = self.reason;
+            return out;
+        }
+        let Some((_, pose)) = self.odom else { return out };
+
+        let Some(goal) = self.goal else {
+            // Idle or finished: keep perception current, command zero.
+            if self.state == PlannerState::SensorStale {
+                self.set_state(PlannerState::Idle, StatusReason::None);
+            }
+            out.invalid_beams = self.planner.observe(scan, pose).invalid_beams;
+            out.state = self.state;
+            out.reason = self.reason;
+            return out;
+        };
+        let goal_p = V2::new(goal.x, goal.y);
+        let distance = (goal_p - pose.pos()).norm();
+        out.distance_to_goal = distance;
+
+        if distance <= goal.tolerance {
+            self.end_goal(StatusReason::None, PlannerState::GoalReached);
+            self.event(NavEvent::GoalReached { id: goal.id });
+            out.invalid_beams = self.planner.observe(scan, pose).invalid_beams;
+            out.state = self.state;
+            out.reason = self.reason;
+            out.goal_id = goal.id;
+            return out;
+        }
+        if let Some(g) = &mut self.goal {
+            if distance < g.best_distance - self.cfg.progress_distance || g.best_distance.is_infinite() {
+                g.best_distance = distance;
+                g.last_progress_ns = now_ns;
+            } else if now_ns.saturating_sub(g.last_progress_ns) > (self.cfg.progress_timeout * 1e9) as u64 {
+                self.end_goal(StatusReason::NoProgress, PlannerState::Aborted);
+                out.state = self.state;
+                out.reason = self.reason;
+                return out;
+            }
+        }
+
+        // The local goal: the farthest clear global-path point within reach, else the goal's
+        // direction clamped to the reach.
+        let to_robot = pose.inverse();
+        let ego = self.planner.egocircle();
+        let local_goal = if self.have_path {
+            let path = self.path.as_slice();
+            let robot = (pose.x, pose.y);
+            global::local_goal(path, robot, self.lookahead, |p| ego.is_visible(to_robot.apply(V2::new(p.0, p.1))))
+                .or_else(|| global::local_goal(path, robot, self.lookahead, |_| true))
+                .map(|p| V2::new(p.0, p.1))
+        } else {
+            None
+        };
+        let local_goal = local_goal.unwrap_or_else(|| {
+            let d = goal_p - pose.pos();
+            if distance > self.lookahead { pose.pos() + d * (self.lookahead / distance) } else { goal_p }
+        });
+
+        let plan = *self.planner.plan(&PlanInput { scan, pose, local_goal });
+        out.plan = plan;
+        out.planned = true;
+        out.invalid_beams = plan.scan.invalid_beams;
+        out.command = plan.command;
+
+        let blocked = plan.decision == Decision::NoFeasibleGap;
+        let since_request = now_ns.saturating_sub(self.last_request_ns);
+        if blocked {
+            let since = *self.blocked_since.get_or_insert(now_ns);
+            if now_ns.saturating_sub(since) > (self.cfg.blocked_timeout * 1e9) as u64 {
+                self.end_goal(StatusReason::NoFeasibleGap, PlannerState::Aborted);
+                out.state = self.state;
+                out.reason = self.reason;
+                out.command = Command::STOP;
+                return out;
+            }
+            self.set_state(PlannerState::Blocked, StatusReason::NoFeasibleGap);
+            // Replan at once when blocked, but not more often than a quarter period.
+            if since_request >= self.replan_period_ns / 4 {
+                self.request_due = true;
+            }
+        } else {
+            self.blocked_since = None;
+            self.set_state(PlannerState::Navigating, StatusReason::None);
+        }
+        if since_request >= self.replan_period_ns {
+            self.request_due = true;
+        }
+        if self.request_due && self.awaiting == 0 {
+            self.fill_request(goal.id, pose, goal_p, now_ns);
+        } else {
+            self.request_due = false;
+        }
+        out.state = self.state;
+        out.reason = self.reason;
+        out
+    }
+
+    fn fill_request(&mut self, goal_id: u64, pose: Pose, goal: V2, now_ns: u64) {
+        let ego = self.planner.egocircle();
+        let r = &mut self.request;
+        r.seq += 1;
+        r.goal_id = goal_id;
+        r.start = (pose.x, pose.y);
+        r.goal = (goal.x, goal.y);
+        r.sensor_origin = (pose.x, pose.y);
+        r.points.clear();
+        for k in 0..ego.bins() as isize {
+            let (local, hit) = match ego.point(k) {
+                Some(p) => (p, true),
+                None => (dir(ego.angle(k)) * ego.max_depth(), false),
+            };
+            let w = pose.apply(local);
+            r.points.push(((w.x, w.y), hit));
+        }
+        self.awaiting = r.seq;
+        self.last_request_ns = now_ns;
+        self.replans += 1;
+        self.request_due = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ServiceConfig;
+    use interfaces::msg::{Pose2D, Twist2D};
+
+    const S: u64 = 1_000_000_000;
+
+    fn odom(t: u64, x: f64, y: f64) -> Odometry {
+        Odometry { stamp_ns: t, seq: 0, pose: Pose2D { x, y, yaw: 0.0 }, twist: Twist2D::default() }
+    }
+
+    fn empty_scan(t: u64) -> LaserScan {
+        let mut s = LaserScan {
+            stamp_ns: t,
+            angle_min: -core::f32::consts::PI,
+            angle_increment: core::f32::consts::TAU / 360.0,
+            range_min: 0.05,
+            range_max: 5.0,
+            beam_count: 360,
+            ..LaserScan::EMPTY
+        };
+        s.ranges[..360].fill(f32::INFINITY);
+        s
+    }
+
+    fn goal(id: u64, x: f64, y: f64, t: u64) -> NavGoal {
+        NavGoal { stamp_ns: t, goal_id: id, x, y, yaw: 0.0, tolerance: 0.0, command: 0, _reserved: 0 }
+    }
+
+    fn nav() -> Navigator {
+        Navigator::new(&ServiceConfig::default())
+    }
+
+    #[test]
+    fn without_sensors_the_state_is_sensor_stale_and_the_command_zero() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        let out = n.cycle(S, None);
+        assert_eq!(out.state, PlannerState::SensorStale);
+        assert_eq!(out.command, Command::STOP);
+    }
+
+    #[test]
+    fn a_stale_scan_stops_the_robot_until_fresh_data_returns() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        let scan = empty_scan(S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        n.check_scan(&scan, S).unwrap();
+        let out = n.cycle(S, Some(&scan));
+        assert_eq!(out.state, PlannerState::Navigating);
+        assert!(out.command.v_x > 0.0 || out.command.omega != 0.0);
+        // 0.4 s later only odometry is fresh.
+        let t = S + 400_000_000;
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let out = n.cycle(t, None);
+        assert_eq!((out.state, out.reason), (PlannerState::SensorStale, StatusReason::ScanStale));
+        assert_eq!(out.command, Command::STOP);
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        assert_eq!(n.cycle(t, Some(&scan)).state, PlannerState::Navigating);
+    }
+
+    #[test]
+    fn reaching_the_goal_stops_and_reports_it() {
+        let mut n = nav();
+        n.on_goal(&goal(7, 0.3, 0.0, S), S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let scan = empty_scan(S);
+        n.check_scan(&scan, S).unwrap();
+        let out = n.cycle(S, Some(&scan));
+        assert_eq!((out.state, out.goal_id), (PlannerState::GoalReached, 7));
+        assert_eq!(out.command, Command::STOP);
+        // The same goal re-sent is ignored.
+        n.on_goal(&goal(7, 0.3, 0.0, S), S);
+        assert_eq!(n.cycle(S, None).state, PlannerState::GoalReached);
+    }
+
+    #[test]
+    fn malformed_and_stale_inputs_are_rejected_and_counted() {
+        let mut n = nav();
+        n.on_goal(&goal(1, f64::NAN, 0.0, S), S);
+        n.on_goal(&goal(2, 1.0, 0.0, S + 60 * S), S);
+        assert_eq!(n.rejected_goals(), 2);
+        let mut bad = empty_scan(S);
+        bad.beam_count = 0;
+        assert!(n.check_scan(&bad, S).is_err());
+        assert!(n.check_scan(&empty_scan(S - 2 * S / 3), S).is_err(), "stale");
+        assert_eq!(n.rejected_scans(), 2);
+        assert!(n.take_odometry(&odom(S, f64::INFINITY, 0.0), S).is_err());
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        assert!(n.take_odometry(&odom(S - 1, 0.0, 0.0), S).is_err(), "backwards");
+        assert_eq!(n.rejected_odometry(), 2);
+    }
+
+    #[test]
+    fn an_odometry_jump_is_rejected_once_then_taken_as_a_reset() {
+        let mut n = nav();
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        assert_eq!(n.take_odometry(&odom(S + 10, 50.0, 0.0), S + 10), Err(OdometryRejection::Jump));
+        assert_eq!(n.pose().unwrap().x, 0.0);
+        n.take_odometry(&odom(S + 20, 50.01, 0.0), S + 20).unwrap();
+        assert_eq!(n.pose().unwrap().x, 50.01);
+    }
+
+    #[test]
+    fn repeated_global_failures_abort_the_goal_with_the_reason() {
+        let mut n = nav();
+        n.on_goal(&goal(3, 5.0, 0.0, S), S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let scan = empty_scan(S);
+        n.check_scan(&scan, S).unwrap();
+        for i in 0..3 {
+            let t = S + i * S;
+            n.take_odometry(&odom(t + 1, 0.0, 0.0), t + 1).unwrap();
+            let s = empty_scan(t + 1);
+            n.check_scan(&s, t + 1).unwrap();
+            n.cycle(t + 1, Some(&s));
+            let seq = n.take_request().expect("a request").seq;
+            let mut r = GlobalResult::new(16);
+            r.request_seq = seq;
+            r.goal_id = 3;
+            r.outcome = GlobalOutcome::Failed(PlanError::NoPath);
+            n.accept_global(&r);
+        }
+        let out = n.cycle(3 * S, None);
+        assert_eq!((out.state, out.reason), (PlannerState::Aborted, StatusReason::NoGlobalPath));
+    }
+
+    #[test]
+    fn cancel_stops_and_a_new_goal_preempts() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 5.0, 0.0, S), S);
+        n.on_goal(&goal(2, 5.0, 1.0, S), S);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        assert!(events.contains(&NavEvent::GoalEnded { id: 1, reason: StatusReason::Preempted }));
+        n.on_goal(&NavGoal { command: GoalCommand::Cancel.code(), stamp_ns: S, ..Default::default() }, S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let scan = empty_scan(S);
+        n.check_scan(&scan, S).unwrap();
+        let out = n.cycle(S, Some(&scan));
+        assert_eq!((out.state, out.reason, out.goal_id), (PlannerState::Idle, StatusReason::Cancelled, 2));
+    }
+}
