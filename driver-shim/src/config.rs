@@ -127,7 +127,8 @@ impl Default for LimitsConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct WatchdogConfig {
     /// A command older than this is rejected, and when the command in use becomes older the
-    /// base brakes to a stop at its deceleration limits [s], > 0. Default 0.5.
+    /// base brakes to a stop at its deceleration limits [s], at least two control periods and
+    /// at most 60. Default 0.5.
     pub cmd_timeout: f64,
     /// A command stamped further ahead of the shim's clock than this is rejected (clock skew
     /// allowance between processes) [s], >= 0. Default 0.1.
@@ -271,6 +272,13 @@ impl ShimConfig {
         positive("limits.max_wheel_speed", l.max_wheel_speed)?;
         let w = &self.watchdog;
         positive("watchdog.cmd_timeout", w.cmd_timeout)?;
+        if w.cmd_timeout * self.rate_hz < 2.0 {
+            return Err(ConfigError {
+                field: "watchdog.cmd_timeout",
+                value: w.cmd_timeout.to_string(),
+                requirement: "must cover at least two control periods (2 / rate_hz)",
+            });
+        }
         if w.cmd_timeout > 60.0 {
             return Err(ConfigError {
                 field: "watchdog.cmd_timeout",
@@ -403,7 +411,7 @@ max_wheel_speed = 20.0
 
 [watchdog]
 # Commands older than this are rejected; when the command in use gets older, the base brakes
-# to a stop at its deceleration limits [s], 0 < cmd_timeout <= 60.
+# to a stop at its deceleration limits [s], 2 / rate_hz <= cmd_timeout <= 60.
 cmd_timeout = 0.5
 # Commands stamped further ahead of the shim's clock are rejected [s], 0..=10.
 max_future_stamp = 0.1
@@ -521,7 +529,7 @@ mod tests {
     #[test]
     fn out_of_range_values_are_errors_naming_the_field() {
         type Case = (fn(&mut ShimConfig), &'static str);
-        let cases: [Case; 13] = [
+        let cases: [Case; 14] = [
             (|c| c.rate_hz = 0.0, "rate_hz"),
             (|c| c.kinematics.wheel_radius = 0.0, "kinematics.wheel_radius"),
             (|c| c.kinematics.track_width = f64::NAN, "kinematics.track_width"),
@@ -530,6 +538,7 @@ mod tests {
             (|c| c.limits.max_angular_jerk = Some(0.0), "limits.max_angular_jerk"),
             (|c| c.limits.max_wheel_speed = 0.0, "limits.max_wheel_speed"),
             (|c| c.watchdog.cmd_timeout = 0.0, "watchdog.cmd_timeout"),
+            (|c| c.watchdog.cmd_timeout = 0.015, "watchdog.cmd_timeout"),
             (|c| c.watchdog.max_future_stamp = -0.1, "watchdog.max_future_stamp"),
             (
                 |c| {

@@ -120,6 +120,8 @@ pub struct Counters {
     pub ignored_while_estopped: u64,
     /// Commands dropped because more were held than fit (newer ones replaced them).
     pub held_overflow: u64,
+    /// Times the cycle clock stepped back (wall-clock correction, restarted simulation).
+    pub clock_steps_back: u64,
     /// Times the watchdog tripped (transitions from a fresh command to none).
     pub watchdog_trips: u64,
     /// E-stop engagements (transitions to latched).
@@ -180,6 +182,8 @@ pub struct DriveCore {
     inhibited: bool,
     was_fresh: bool,
     last_now_ns: Option<u64>,
+    /// Latest cycle time seen by `on_command` or `step`, to notice a clock stepping back.
+    latest_now_ns: Option<u64>,
     applied: BodyVelocity,
     counters: Counters,
 }
@@ -201,6 +205,7 @@ impl DriveCore {
             inhibited: false,
             was_fresh: false,
             last_now_ns: None,
+            latest_now_ns: None,
             applied: BodyVelocity::ZERO,
             counters: Counters::default(),
         }
@@ -251,9 +256,22 @@ impl DriveCore {
         }
     }
 
+    /// Notices the cycle clock stepping back: stamps from before the step no longer order
+    /// anything, or every new command would be rejected as out of order until the clock caught
+    /// up. The command in use is then "from the future" and no longer fresh (see `step`).
+    fn note_time(&mut self, now_ns: u64) {
+        if self.latest_now_ns.is_some_and(|t| now_ns < t) {
+            self.last_accepted_ns = None;
+            self.held_len = 0;
+            self.counters.clock_steps_back += 1;
+        }
+        self.latest_now_ns = Some(now_ns);
+    }
+
     /// Validates a velocity command received in the cycle at `now_ns` and holds it until it is
     /// due. A rejected command is counted and changes nothing else.
     pub fn on_command(&mut self, cmd: &VelocityCommand, now_ns: u64) -> Result<(), Rejection> {
+        self.note_time(now_ns);
         if validate::check_velocity_command(cmd).is_err() {
             self.counters.rejected_not_finite += 1;
             return Err(Rejection::NotFinite);
@@ -294,6 +312,7 @@ impl DriveCore {
 
     /// Runs the cycle at `now_ns` (the timer's clock, the same clock as the command stamps).
     pub fn step(&mut self, now_ns: u64) -> CycleOutput {
+        self.note_time(now_ns);
         let dt_ns = match self.last_now_ns {
             None => self.cfg.period_ns,
             // The timer runs on a monotonic clock; only the stamps jump with the wall clock. A

@@ -222,6 +222,7 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
         t.rejected_out_of_order.store(counters.rejected_out_of_order, Relaxed);
         t.ignored_while_estopped.store(counters.ignored_while_estopped, Relaxed);
         t.watchdog_trips.store(counters.watchdog_trips, Relaxed);
+        t.clock_steps_back.store(counters.clock_steps_back, Relaxed);
         t.estop_engagements.store(counters.estop_engagements, Relaxed);
         t.flags.store(u64::from(state.flags), Relaxed);
         t.backend_failures.store(stats.backend_failures, Relaxed);

@@ -42,6 +42,7 @@ telemetry! {
     rejected_out_of_order: "Commands rejected as not newer than the last accepted one.",
     ignored_while_estopped: "Valid commands dropped while the e-stop was latched.",
     watchdog_trips: "Transitions from a fresh command to none.",
+    clock_steps_back: "Times the cycle clock stepped back.",
     estop_engagements: "Transitions to a latched e-stop.",
     flags: "drive_flags of the last cycle.",
     backend_failures: "Failed back-end writes.",
@@ -137,6 +138,9 @@ pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
     }
     if now.ipc_errors > prev.ipc_errors {
         tracing::warn!(errors = d(prev.ipc_errors, now.ipc_errors), total = now.ipc_errors, "IPC errors in the control cycle");
+    }
+    if now.clock_steps_back > prev.clock_steps_back {
+        tracing::warn!(total = now.clock_steps_back, "the cycle clock stepped back; command ordering restarted");
     }
     if now.skipped_cycles > prev.skipped_cycles {
         tracing::warn!(skipped = d(prev.skipped_cycles, now.skipped_cycles), "control cycles overran their period");

@@ -366,3 +366,14 @@ fn with_start_latched_the_base_waits_for_a_release() {
     let s = drive(&mut c, T0 + 300 * MS, T0 + 400 * MS, 0.3, 0.0);
     assert!(s.last().unwrap().v_x > 0.0);
 }
+
+#[test]
+fn after_the_clock_steps_back_new_commands_are_accepted_again() {
+    let mut c = core();
+    drive(&mut c, T0 + 10_000 * MS, T0 + 11_000 * MS, 0.4, 0.0);
+    // A restarted simulation (or a wall-clock correction) starts over at T0.
+    let s = drive(&mut c, T0, T0 + 1_000 * MS, 0.2, 0.0);
+    assert_eq!(c.counters().rejected(), 0, "not out of order: {:?}", c.counters());
+    assert_eq!(c.counters().clock_steps_back, 1);
+    assert_eq!(s.last().unwrap().v_x, 0.2);
+}

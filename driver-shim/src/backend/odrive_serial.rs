@@ -197,19 +197,12 @@ impl Backend for OdriveSerial {
         // Shutdown may retry at once, whatever the reopen interval says.
         self.next_open_ns = None;
         let deadline = Instant::now() + timeout;
-        let mut wrote_frame = false;
         loop {
-            let result = self.ensure_open(now_ns).and_then(|()| {
-                if wrote_frame {
-                    // Only the tail of the zero frame is left.
-                    self.frame = Frame::default();
-                }
-                self.flush_once(now_ns)
-            });
-            match result {
+            // After a short write the next attempt completes the cut line and then sends the
+            // whole zero frame again (its lines are idempotent), until one frame went out whole.
+            match self.ensure_open(now_ns).and_then(|()| self.flush_once(now_ns)) {
                 Ok(()) => return Ok(()),
-                Err(BackendError::ShortWrite) => wrote_frame = true,
-                Err(BackendError::Busy) => {}
+                Err(BackendError::ShortWrite | BackendError::Busy) => {}
                 Err(e) => {
                     if Instant::now() >= deadline {
                         return Err(e);
