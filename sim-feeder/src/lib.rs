@@ -1,0 +1,28 @@
+//! sim-feeder: the simulator of the Potential Gap stack, as an I/O-free library.
+//!
+//! - [`world`]: occupancy grid from a map_server map, exact ray casting, footprint geometry.
+//! - [`lidar`]: the simulated lidar (beam table, noise, REP-117 readings).
+//! - [`base`]: differential-drive, unicycle and holonomic base models, exact arc integration.
+//! - [`sim`]: the simulation stepped on a fixed time grid: command consumption, bumper,
+//!   odometry, clearance and path length.
+//! - [`scenario`]: the benchmark's scenario CSV.
+//! - [`report`]: outcomes, `result.json`, the SVG picture of a run.
+//! - [`config`]: the TOML configuration with its validation.
+//!
+//! Nothing here touches IPC or a clock; file reading happens only in the explicit `load`
+//! functions. The `sim-feeder` binary wraps this library with `interfaces::ipc`.
+#![warn(missing_docs)]
+
+pub mod base;
+pub mod config;
+pub mod error;
+pub mod lidar;
+pub mod report;
+pub mod scenario;
+pub mod sim;
+pub mod world;
+
+pub use config::SimConfig;
+pub use error::SimError;
+pub use sim::Sim;
+pub use world::World;

@@ -1,0 +1,727 @@
+//! The simulated world: an occupancy grid from a map_server map, with exact ray casting and exact
+//! footprint-versus-cell geometry.
+//!
+//! Only occupied cells are obstacles; free, unknown and out-of-map space is empty (a lidar sees
+//! nothing there and the robot may drive through it).
+//!
+//! Ray casting is an exact cell-by-cell traversal (Amanatides & Woo). It is accelerated, without
+//! changing any result, by a coarse grid of `2^BLOCK_SHIFT`-cell blocks: a ray inside a block
+//! without an occupied cell jumps straight to the cell the traversal would reach when leaving the
+//! block. Clearance queries are bounded from below by a Euclidean distance transform and refined
+//! exactly over the few cells that can matter.
+
+use std::path::Path;
+
+use interfaces::map::{OCCUPIED, OccupancyMap};
+use interfaces::msg::Pose2D;
+
+use crate::error::SimError;
+
+/// log2 of the block size of the acceleration grid [cells].
+pub const BLOCK_SHIFT: u32 = 3;
+
+/// The bumper footprint of the robot, centred on the base origin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Footprint {
+    /// A disc.
+    Circle {
+        /// [m]
+        radius: f64,
+    },
+    /// A rectangle aligned with the base.
+    Rectangle {
+        /// Extent along the base's x axis [m].
+        length: f64,
+        /// Extent along the base's y axis [m].
+        width: f64,
+    },
+}
+
+impl Footprint {
+    /// Radius of the smallest disc about the base origin that contains the footprint [m].
+    pub fn bounding_radius(&self) -> f64 {
+        match *self {
+            Footprint::Circle { radius } => radius,
+            Footprint::Rectangle { length, width } => (0.5 * length).hypot(0.5 * width),
+        }
+    }
+
+    /// Distance [m] between the footprint at `pose` and the axis-aligned square
+    /// `[x0, x1] x [y0, y1]`; exactly 0 when they touch or overlap.
+    pub fn distance_to_box(&self, pose: &Pose2D, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+        match *self {
+            Footprint::Circle { radius } => {
+                let d = point_box_distance(pose.x, pose.y, x0, y0, x1, y1);
+                if d <= radius { 0.0 } else { d - radius }
+            }
+            Footprint::Rectangle { length, width } => {
+                rect_box_distance(pose, 0.5 * length, 0.5 * width, x0, y0, x1, y1)
+            }
+        }
+    }
+}
+
+/// Distance from a point to an axis-aligned box (0 inside or on it).
+#[inline]
+fn point_box_distance(px: f64, py: f64, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+    let dx = (x0 - px).max(px - x1).max(0.0);
+    let dy = (y0 - py).max(py - y1).max(0.0);
+    dx.hypot(dy)
+}
+
+/// Distance between an oriented rectangle (half extents `a`, `b` about `pose`) and an
+/// axis-aligned box; 0 when they touch or overlap.
+fn rect_box_distance(pose: &Pose2D, a: f64, b: f64, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+    let (s, c) = pose.yaw.sin_cos();
+    let (bx, by) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let (hx, hy) = (0.5 * (x1 - x0), 0.5 * (y1 - y0));
+    let (dx, dy) = (bx - pose.x, by - pose.y);
+    // Separating axis test over the four edge normals; closed intervals, so touching overlaps.
+    let sep_x = dx.abs() > hx + a * c.abs() + b * s.abs();
+    let sep_y = dy.abs() > hy + a * s.abs() + b * c.abs();
+    let sep_u = (dx * c + dy * s).abs() > a + hx * c.abs() + hy * s.abs();
+    let sep_v = (-dx * s + dy * c).abs() > b + hx * s.abs() + hy * c.abs();
+    if !(sep_x || sep_y || sep_u || sep_v) {
+        return 0.0;
+    }
+    // Disjoint convex polygons: the distance is reached at a vertex of one of them.
+    let mut best = f64::INFINITY;
+    for (ca, cb) in [(a, b), (-a, b), (-a, -b), (a, -b)] {
+        let (px, py) = (pose.x + c * ca - s * cb, pose.y + s * ca + c * cb);
+        best = best.min(point_box_distance(px, py, x0, y0, x1, y1));
+    }
+    for (px, py) in [(x0, y0), (x1, y0), (x1, y1), (x0, y1)] {
+        let (qx, qy) = (px - pose.x, py - pose.y);
+        let (lx, ly) = (c * qx + s * qy, -s * qx + c * qy);
+        let ex = (lx.abs() - a).max(0.0);
+        let ey = (ly.abs() - b).max(0.0);
+        best = best.min(ex.hypot(ey));
+    }
+    best
+}
+
+/// An occupancy grid prepared for simulation.
+#[derive(Debug, Clone)]
+pub struct World {
+    map: OccupancyMap,
+    width: i64,
+    height: i64,
+    res: f64,
+    origin_x: f64,
+    origin_y: f64,
+    /// 1 for occupied cells, row-major, row 0 at the bottom.
+    occ: Vec<u8>,
+    blocks_w: i64,
+    blocks_h: i64,
+    /// 1 for blocks holding at least one occupied cell.
+    blocks: Vec<u8>,
+    /// Distance from each cell centre to the nearest occupied cell centre [cells]; infinite in a
+    /// map without obstacles.
+    edt: Vec<f32>,
+    has_obstacles: bool,
+}
+
+impl World {
+    /// Loads a map_server map (YAML + PNG/PGM) as a world.
+    pub fn load(yaml: &Path) -> Result<Self, SimError> {
+        Ok(Self::from_map(OccupancyMap::load(yaml)?))
+    }
+
+    /// A world from a map already in memory.
+    pub fn from_map(map: OccupancyMap) -> Self {
+        let (width, height) = (map.width() as i64, map.height() as i64);
+        let occ: Vec<u8> = map.cells().iter().map(|&c| u8::from(c == OCCUPIED)).collect();
+        let blocks_w = (width + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT;
+        let blocks_h = (height + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT;
+        let mut blocks = vec![0u8; (blocks_w * blocks_h) as usize];
+        for iy in 0..height {
+            for ix in 0..width {
+                if occ[(iy * width + ix) as usize] != 0 {
+                    blocks[((iy >> BLOCK_SHIFT) * blocks_w + (ix >> BLOCK_SHIFT)) as usize] = 1;
+                }
+            }
+        }
+        let edt = distance_transform(&occ, width as usize, height as usize);
+        let has_obstacles = occ.contains(&1);
+        let (origin_x, origin_y) = map.origin();
+        let res = map.resolution();
+        Self { map, width, height, res, origin_x, origin_y, occ, blocks_w, blocks_h, blocks, edt, has_obstacles }
+    }
+
+    /// The underlying map.
+    pub fn map(&self) -> &OccupancyMap {
+        &self.map
+    }
+
+    /// Cell size [m].
+    pub fn resolution(&self) -> f64 {
+        self.res
+    }
+
+    /// Lower-left and upper-right corners of the map [m].
+    pub fn bounds(&self) -> (f64, f64, f64, f64) {
+        (
+            self.origin_x,
+            self.origin_y,
+            self.origin_x + self.width as f64 * self.res,
+            self.origin_y + self.height as f64 * self.res,
+        )
+    }
+
+    /// True if cell (ix, iy) is an obstacle (never outside the map).
+    #[inline]
+    pub fn is_occupied(&self, ix: i64, iy: i64) -> bool {
+        ix >= 0 && iy >= 0 && ix < self.width && iy < self.height && self.occ[(iy * self.width + ix) as usize] != 0
+    }
+
+    /// True unless the block holds an occupied cell; blocks outside the map are empty.
+    #[inline]
+    fn block_empty(&self, bx: i64, by: i64) -> bool {
+        bx < 0 || by < 0 || bx >= self.blocks_w || by >= self.blocks_h || self.blocks[(by * self.blocks_w + bx) as usize] == 0
+    }
+
+    /// Distance [m] along the ray from (`ox`, `oy`) in the unit direction (`dx`, `dy`) to the
+    /// first occupied cell, if it lies within `max_range`; `f64::INFINITY` otherwise. A ray that
+    /// starts in an occupied cell returns 0.
+    pub fn cast(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
+        self.traverse::<true>(ox, oy, dx, dy, max_range)
+    }
+
+    /// [`World::cast`] without the block grid: the plain cell-by-cell traversal, slower and with
+    /// bit-identical results (the reference the tests and the benchmark compare against).
+    pub fn cast_plain(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
+        self.traverse::<false>(ox, oy, dx, dy, max_range)
+    }
+
+    fn traverse<const SKIP: bool>(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
+        const NONE: f64 = f64::INFINITY;
+        let inv_res = 1.0 / self.res;
+        // Grid units: one cell is 1, so t counts cells along the ray.
+        let u0 = (ox - self.origin_x) * inv_res;
+        let v0 = (oy - self.origin_y) * inv_res;
+        let t_max = max_range * inv_res;
+        let far = 1.0e9;
+        if !(u0.abs() < far && v0.abs() < far && dx.is_finite() && dy.is_finite() && t_max >= 0.0) {
+            return NONE;
+        }
+        if dx == 0.0 && dy == 0.0 {
+            return NONE;
+        }
+        let (sx, inv_dx) = step_of(dx);
+        let (sy, inv_dy) = step_of(dy);
+        // Time at which the ray leaves column ix / row iy, computed from the index alone (never
+        // accumulated) so that a jump over a block lands on exactly the traversal's state.
+        let tx = |ix: i64| -> f64 {
+            match sx {
+                1 => ((ix + 1) as f64 - u0) * inv_dx,
+                -1 => (ix as f64 - u0) * inv_dx,
+                _ => NONE,
+            }
+        };
+        let ty = |iy: i64| -> f64 {
+            match sy {
+                1 => ((iy + 1) as f64 - v0) * inv_dy,
+                -1 => (iy as f64 - v0) * inv_dy,
+                _ => NONE,
+            }
+        };
+        let (w, h) = (self.width, self.height);
+        let mut ix = u0.floor() as i64;
+        let mut iy = v0.floor() as i64;
+        let mut t_enter = 0.0f64;
+        loop {
+            if ix >= 0 && iy >= 0 && ix < w && iy < h {
+                if self.occ[(iy * w + ix) as usize] != 0 {
+                    return t_enter * self.res;
+                }
+            } else if (ix < 0 && sx <= 0) || (ix >= w && sx >= 0) || (iy < 0 && sy <= 0) || (iy >= h && sy >= 0) {
+                // Outside the map and not heading back in.
+                return NONE;
+            }
+            if SKIP {
+                let (bx, by) = (ix >> BLOCK_SHIFT, iy >> BLOCK_SHIFT);
+                if self.block_empty(bx, by) {
+                    let x_last = if sx > 0 { ((bx + 1) << BLOCK_SHIFT) - 1 } else { bx << BLOCK_SHIFT };
+                    let y_last = if sy > 0 { ((by + 1) << BLOCK_SHIFT) - 1 } else { by << BLOCK_SHIFT };
+                    let (tx_b, ty_b) = (tx(x_last), ty(y_last));
+                    // The traversal leaves through the x face exactly when it steps x out of the
+                    // last column before it steps y out of the last row (same tie rule as below).
+                    if tx_b < ty_b {
+                        t_enter = tx_b;
+                        if t_enter > t_max {
+                            return NONE;
+                        }
+                        iy = first_index(iy, y_last, sy, v0 + tx_b * dy, |r| ty(r) > tx_b);
+                        ix = x_last + sx;
+                    } else {
+                        t_enter = ty_b;
+                        if t_enter > t_max {
+                            return NONE;
+                        }
+                        ix = first_index(ix, x_last, sx, u0 + ty_b * dx, |c| tx(c) >= ty_b);
+                        iy = y_last + sy;
+                    }
+                    continue;
+                }
+            }
+            let (a, b) = (tx(ix), ty(iy));
+            if a < b {
+                t_enter = a;
+                ix += sx;
+            } else {
+                t_enter = b;
+                iy += sy;
+            }
+            if t_enter > t_max {
+                return NONE;
+            }
+        }
+    }
+
+    /// Lower bound [m] of the distance from point (x, y) to any occupied cell (infinite when the
+    /// map has none).
+    pub fn obstacle_distance_lower_bound(&self, x: f64, y: f64) -> f64 {
+        let (ix, iy) = self.map.cell_of(x, y);
+        if ix >= 0 && iy >= 0 && ix < self.width && iy < self.height {
+            // Centres: |p - q| >= d_c - h for the nearest occupied centre q, and a cell's points
+            // lie within h (half the cell diagonal) of its centre.
+            let d = self.edt[(iy * self.width + ix) as usize] as f64 * self.res;
+            (d - self.res * std::f64::consts::SQRT_2).max(0.0)
+        } else if !self.has_obstacles {
+            f64::INFINITY
+        } else {
+            let (x0, y0, x1, y1) = self.bounds();
+            point_box_distance(x, y, x0, y0, x1, y1)
+        }
+    }
+
+    /// Upper bound [m] of the distance from point (x, y) to the nearest occupied cell.
+    fn obstacle_distance_upper_bound(&self, x: f64, y: f64) -> f64 {
+        let (ix, iy) = self.map.cell_of(x, y);
+        let (cx, cy) = (ix.clamp(0, self.width - 1), iy.clamp(0, self.height - 1));
+        let d = self.edt[(cy * self.width + cx) as usize] as f64 * self.res;
+        if d.is_infinite() {
+            return d;
+        }
+        let (ccx, ccy) = self.map.cell_center(cx, cy);
+        d + (x - ccx).hypot(y - ccy)
+    }
+
+    /// Clearance [m] of the footprint at `pose`: the distance to the nearest occupied cell, 0 in
+    /// contact. Exact when below `cap`; returns `cap` when the clearance is at least `cap` (pass
+    /// `f64::INFINITY` for the exact value at any distance).
+    pub fn clearance(&self, fp: &Footprint, pose: &Pose2D, cap: f64) -> f64 {
+        let radius = fp.bounding_radius();
+        if self.obstacle_distance_lower_bound(pose.x, pose.y) - radius >= cap {
+            return cap;
+        }
+        // The centre lies inside the footprint, so the centre's distance bounds the clearance.
+        let ub = self.obstacle_distance_upper_bound(pose.x, pose.y);
+        if ub.is_infinite() {
+            return cap;
+        }
+        let limit = cap.min(ub + 1e-9);
+        let best = self.nearest_in_reach(fp, pose, radius + limit, limit);
+        best.min(cap)
+    }
+
+    /// True when the footprint at `pose` touches or overlaps an occupied cell.
+    pub fn collides(&self, fp: &Footprint, pose: &Pose2D) -> bool {
+        let radius = fp.bounding_radius();
+        if self.obstacle_distance_lower_bound(pose.x, pose.y) > radius {
+            return false;
+        }
+        self.contact_in_reach(fp, pose, radius)
+    }
+
+    /// Smallest footprint distance over the occupied cells within `reach` of the centre, or
+    /// `best` if none is closer; returns at the first contact.
+    fn nearest_in_reach(&self, fp: &Footprint, pose: &Pose2D, reach: f64, mut best: f64) -> f64 {
+        self.scan_reach(fp, pose, reach, |d| {
+            best = best.min(d);
+            d == 0.0
+        });
+        best
+    }
+
+    /// True if an occupied cell within `reach` of the centre touches the footprint.
+    fn contact_in_reach(&self, fp: &Footprint, pose: &Pose2D, reach: f64) -> bool {
+        let mut contact = false;
+        self.scan_reach(fp, pose, reach, |d| {
+            contact = d == 0.0;
+            contact
+        });
+        contact
+    }
+
+    /// Calls `visit` with the footprint distance of every occupied cell within `reach` of the
+    /// centre until it returns true.
+    fn scan_reach(&self, fp: &Footprint, pose: &Pose2D, reach: f64, mut visit: impl FnMut(f64) -> bool) {
+        let (ix0, iy0) = self.map.cell_of(pose.x - reach, pose.y - reach);
+        let (ix1, iy1) = self.map.cell_of(pose.x + reach, pose.y + reach);
+        let (ix0, iy0) = (ix0.max(0), iy0.max(0));
+        let (ix1, iy1) = (ix1.min(self.width - 1), iy1.min(self.height - 1));
+        for iy in iy0..=iy1 {
+            let row = &self.occ[(iy * self.width) as usize..((iy + 1) * self.width) as usize];
+            let y0 = self.origin_y + iy as f64 * self.res;
+            for ix in ix0..=ix1 {
+                if row[ix as usize] == 0 {
+                    continue;
+                }
+                let x0 = self.origin_x + ix as f64 * self.res;
+                if visit(fp.distance_to_box(pose, x0, y0, x0 + self.res, y0 + self.res)) {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// Direction of travel along one axis, and the inverse of the direction component.
+#[inline]
+fn step_of(d: f64) -> (i64, f64) {
+    if d > 0.0 {
+        (1, 1.0 / d)
+    } else if d < 0.0 {
+        (-1, 1.0 / d)
+    } else {
+        (0, 0.0)
+    }
+}
+
+/// First index from `from` towards `last` (inclusive, stepping `step`) for which the monotone
+/// predicate `pred` holds; one exists by construction. `estimate` is the coordinate where the
+/// answer is expected, so the search usually takes a step or two.
+#[inline]
+fn first_index(from: i64, last: i64, step: i64, estimate: f64, pred: impl Fn(i64) -> bool) -> i64 {
+    if step == 0 {
+        return from;
+    }
+    let (lo, hi) = if step > 0 { (from, last) } else { (last, from) };
+    let mut i = if estimate.is_finite() { (estimate.floor() as i64).clamp(lo, hi) } else { from };
+    while !pred(i) && i != last {
+        i += step;
+    }
+    while i != from && pred(i - step) {
+        i -= step;
+    }
+    i
+}
+
+/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher): distance from each cell
+/// centre to the nearest occupied cell centre, in cells.
+fn distance_transform(occ: &[u8], width: usize, height: usize) -> Vec<f32> {
+    const FAR: f64 = 1.0e20;
+    let mut sq = vec![FAR; width * height];
+    for (s, &o) in sq.iter_mut().zip(occ) {
+        if o != 0 {
+            *s = 0.0;
+        }
+    }
+    let n = width.max(height);
+    let mut f = vec![0.0f64; n];
+    let mut d = vec![0.0f64; n];
+    let mut v = vec![0usize; n];
+    let mut z = vec![0.0f64; n + 1];
+    for x in 0..width {
+        for y in 0..height {
+            f[y] = sq[y * width + x];
+        }
+        transform_1d(&f[..height], &mut d[..height], &mut v, &mut z);
+        for y in 0..height {
+            sq[y * width + x] = d[y];
+        }
+    }
+    for y in 0..height {
+        f[..width].copy_from_slice(&sq[y * width..(y + 1) * width]);
+        transform_1d(&f[..width], &mut d[..width], &mut v, &mut z);
+        sq[y * width..(y + 1) * width].copy_from_slice(&d[..width]);
+    }
+    sq.iter().map(|&s| if s >= FAR * 0.5 { f32::INFINITY } else { s.sqrt() as f32 }).collect()
+}
+
+/// One-dimensional squared distance transform: d[q] = min_p (q - p)^2 + f[p] (lower envelope of
+/// parabolas).
+fn transform_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    if n == 0 {
+        return;
+    }
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for q in 1..n {
+        let fq = f[q] + (q * q) as f64;
+        // z[0] is -inf, so the loop always stops at k = 0 at the latest.
+        let mut s = (fq - (f[v[k]] + (v[k] * v[k]) as f64)) / (2.0 * (q - v[k]) as f64);
+        while s <= z[k] {
+            k -= 1;
+            s = (fq - (f[v[k]] + (v[k] * v[k]) as f64)) / (2.0 * (q - v[k]) as f64);
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    let mut k = 0usize;
+    for (q, out) in d.iter_mut().enumerate() {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let p = v[k];
+        let diff = q as f64 - p as f64;
+        *out = diff * diff + f[p];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use interfaces::map::FREE;
+    use proptest::prelude::*;
+
+    /// A map of `w` x `h` cells of `res` metres with the origin at (0, 0).
+    fn empty(w: usize, h: usize, res: f64) -> OccupancyMap {
+        OccupancyMap::new(w, h, res, 0.0, 0.0, FREE)
+    }
+
+    /// True distance along a ray to the nearest occupied cell (slab test against every cell).
+    fn brute_force_cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
+        let m = world.map();
+        let res = m.resolution();
+        let mut best = f64::INFINITY;
+        for iy in 0..m.height() as i64 {
+            for ix in 0..m.width() as i64 {
+                if !world.is_occupied(ix, iy) {
+                    continue;
+                }
+                let (x0, y0) = (ix as f64 * res, iy as f64 * res);
+                let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+                for (o, d, lo, hi) in [(ox, dx, x0, x0 + res), (oy, dy, y0, y0 + res)] {
+                    if d == 0.0 {
+                        if o < lo || o > hi {
+                            t0 = f64::INFINITY;
+                        }
+                    } else {
+                        let (a, b) = ((lo - o) / d, (hi - o) / d);
+                        t0 = t0.max(a.min(b));
+                        t1 = t1.min(a.max(b));
+                    }
+                }
+                if t0 <= t1 && t0 < best {
+                    best = t0;
+                }
+            }
+        }
+        if best <= max_range { best } else { f64::INFINITY }
+    }
+
+    fn brute_force_clearance(world: &World, fp: &Footprint, pose: &Pose2D) -> f64 {
+        let m = world.map();
+        let res = m.resolution();
+        let mut best = f64::INFINITY;
+        for iy in 0..m.height() as i64 {
+            for ix in 0..m.width() as i64 {
+                if world.is_occupied(ix, iy) {
+                    let (x0, y0) = (ix as f64 * res, iy as f64 * res);
+                    best = best.min(fp.distance_to_box(pose, x0, y0, x0 + res, y0 + res));
+                }
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn a_ray_hits_a_wall_at_the_known_distance() {
+        // 10 m x 10 m at 0.05 m, wall cells from x = 7.0 m.
+        let mut m = empty(200, 200, 0.05);
+        for iy in 0..200 {
+            m.set(140, iy, OCCUPIED);
+        }
+        let w = World::from_map(m);
+        let r = w.cast(2.0, 5.0, 1.0, 0.0, 20.0);
+        assert!((r - 5.0).abs() < 1e-9, "{r}");
+        // At 60 degrees the slant distance is 5 / cos(60 deg) = 10.
+        let a = 60f64.to_radians();
+        let r = w.cast(2.0, 1.0, a.cos(), a.sin(), 20.0);
+        assert!((r - 10.0).abs() < 1e-9, "{r}");
+        assert_eq!(w.cast(2.0, 5.0, 1.0, 0.0, 4.9), f64::INFINITY, "beyond range: no return");
+        assert_eq!(w.cast(2.0, 5.0, -1.0, 0.0, 20.0), f64::INFINITY, "away from the wall");
+    }
+
+    #[test]
+    fn rays_at_a_disc_return_the_distance_to_its_cells() {
+        // A disc of radius 1 m at (5, 5) rasterised at 0.02 m: every ray from (1, 5) that hits
+        // it reads within one cell diagonal of the analytic circle.
+        let res = 0.02;
+        let mut m = empty(500, 500, res);
+        for iy in 0..500 {
+            for ix in 0..500 {
+                let (cx, cy) = m.cell_center(ix, iy);
+                if (cx - 5.0).hypot(cy - 5.0) <= 1.0 {
+                    m.set(ix, iy, OCCUPIED);
+                }
+            }
+        }
+        let w = World::from_map(m);
+        for k in -10..=10 {
+            let a = k as f64 * 0.02;
+            let (dx, dy) = (a.cos(), a.sin());
+            // Ray (1,5) + t d against the circle |p - (5,5)| = 1.
+            let (fx, fy) = (1.0 - 5.0, 0.0);
+            let b = fx * dx + fy * dy;
+            let c = fx * fx + fy * fy - 1.0;
+            let t = -b - (b * b - c).sqrt();
+            let r = w.cast(1.0, 5.0, dx, dy, 10.0);
+            assert!((r - t).abs() <= res * std::f64::consts::SQRT_2, "angle {a}: {r} vs {t}");
+            assert!((r - brute_force_cast(&w, 1.0, 5.0, dx, dy, 10.0)).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_ray_starting_in_an_obstacle_reads_zero_and_rays_outside_the_map_find_it() {
+        let mut m = empty(10, 10, 0.1);
+        m.set(5, 5, OCCUPIED);
+        let w = World::from_map(m);
+        assert_eq!(w.cast(0.55, 0.55, 1.0, 0.0, 5.0), 0.0);
+        // From outside the map (x < 0), heading in.
+        let r = w.cast(-1.0, 0.55, 1.0, 0.0, 5.0);
+        assert!((r - 1.5).abs() < 1e-9, "{r}");
+        assert_eq!(w.cast(-1.0, 0.55, -1.0, 0.0, 5.0), f64::INFINITY);
+        assert_eq!(w.cast(f64::NAN, 0.5, 1.0, 0.0, 5.0), f64::INFINITY);
+    }
+
+    #[test]
+    fn accelerated_casts_equal_plain_traversal_on_the_bundled_worlds() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds");
+        for name in ["dense_0.yaml", "office_3.yaml", "sector.yaml"] {
+            let w = World::load(&root.join(name)).unwrap();
+            let (x0, y0, x1, y1) = w.bounds();
+            let mut seed = 12345u64;
+            let mut rnd = || {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            for _ in 0..20_000 {
+                let (ox, oy) = (x0 - 1.0 + rnd() * (x1 - x0 + 2.0), y0 - 1.0 + rnd() * (y1 - y0 + 2.0));
+                let a = rnd() * std::f64::consts::TAU;
+                let (dx, dy) = (a.cos(), a.sin());
+                let fast = w.cast(ox, oy, dx, dy, 8.0);
+                let plain = w.cast_plain(ox, oy, dx, dy, 8.0);
+                assert_eq!(fast.to_bits(), plain.to_bits(), "{name}: ray ({ox}, {oy}) at {a}");
+            }
+            // Axis-aligned rays from cell corners: the traversal's tie rules matter here.
+            for k in 0..200 {
+                let (ox, oy) = (x0 + (k as f64 * 7.0).rem_euclid(x1 - x0), y0 + (k as f64 * 3.0).rem_euclid(y1 - y0));
+                let (ox, oy) = ((ox / w.resolution()).round() * w.resolution(), (oy / w.resolution()).round() * w.resolution());
+                for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.6, 0.8), (-0.8, -0.6)] {
+                    assert_eq!(
+                        w.cast(ox, oy, dx, dy, 8.0).to_bits(),
+                        w.cast_plain(ox, oy, dx, dy, 8.0).to_bits(),
+                        "{name}: ({ox}, {oy}) towards ({dx}, {dy})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_bumper_touches_at_exactly_the_contact_distance() {
+        // Dyadic sizes, so every coordinate is exact: wall cells span x in [1.0, 1.25].
+        let mut m = empty(8, 8, 0.25);
+        for iy in 0..8 {
+            m.set(4, iy, OCCUPIED);
+        }
+        let w = World::from_map(m);
+        let circle = Footprint::Circle { radius: 0.25 };
+        let at = |x: f64| Pose2D { x, y: 1.0, yaw: 0.3 };
+        assert!(w.collides(&circle, &at(0.75)), "touching is a collision");
+        assert!(!w.collides(&circle, &at(0.75 - 1e-12)));
+        assert_eq!(w.clearance(&circle, &at(0.75), f64::INFINITY), 0.0);
+        assert_eq!(w.clearance(&circle, &at(0.5), f64::INFINITY), 0.25);
+        let rect = Footprint::Rectangle { length: 0.5, width: 0.25 };
+        let at0 = |x: f64| Pose2D { x, y: 1.0, yaw: 0.0 };
+        assert!(w.collides(&rect, &at0(0.75)));
+        assert!(!w.collides(&rect, &at0(0.75 - 1e-12)));
+        // Turned by 90 degrees the rectangle's half extent towards the wall is 0.125.
+        let turned = |x: f64| Pose2D { x, y: 1.0, yaw: std::f64::consts::FRAC_PI_2 };
+        assert!(!w.collides(&rect, &turned(0.8)));
+        assert!(w.collides(&rect, &turned(0.875 + 1e-12)));
+        assert!((w.clearance(&rect, &turned(0.5), f64::INFINITY) - 0.375).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_distance_transform_matches_brute_force() {
+        let mut m = empty(23, 17, 1.0);
+        for (ix, iy) in [(3, 4), (20, 1), (11, 15), (12, 15)] {
+            m.set(ix, iy, OCCUPIED);
+        }
+        let w = World::from_map(m);
+        for iy in 0..17i64 {
+            for ix in 0..23i64 {
+                let want = [(3, 4), (20, 1), (11, 15), (12, 15)]
+                    .iter()
+                    .map(|&(x, y): &(i64, i64)| ((x - ix) as f64).hypot((y - iy) as f64))
+                    .fold(f64::INFINITY, f64::min);
+                let got = w.edt[(iy * 23 + ix) as usize] as f64;
+                assert!((got - want).abs() < 1e-5, "({ix}, {iy}): {got} vs {want}");
+            }
+        }
+        let none = World::from_map(empty(5, 5, 1.0));
+        assert!(none.edt.iter().all(|d| d.is_infinite()));
+        assert_eq!(none.clearance(&Footprint::Circle { radius: 0.2 }, &Pose2D::default(), f64::INFINITY), f64::INFINITY);
+    }
+
+    fn random_world(cells: &[bool], w: usize, res: f64) -> World {
+        let h = cells.len() / w;
+        let mut m = empty(w, h, res);
+        for (i, &c) in cells.iter().enumerate() {
+            if c {
+                m.set((i % w) as i64, (i / w) as i64, OCCUPIED);
+            }
+        }
+        World::from_map(m)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        #[test]
+        fn ray_casts_equal_the_true_distance_along_the_ray(
+            cells in proptest::collection::vec(proptest::bool::weighted(0.08), 24 * 24),
+            ox in -0.5f64..2.9, oy in -0.5f64..2.9, a in 0.0f64..std::f64::consts::TAU, max in 0.1f64..4.0,
+        ) {
+            let w = random_world(&cells, 24, 0.1);
+            let (dx, dy) = (a.cos(), a.sin());
+            let fast = w.cast(ox, oy, dx, dy, max);
+            let plain = w.cast_plain(ox, oy, dx, dy, max);
+            prop_assert_eq!(fast.to_bits(), plain.to_bits());
+            let truth = brute_force_cast(&w, ox, oy, dx, dy, max);
+            // Never shorter than the true distance, and equal to it up to rounding.
+            if truth.is_finite() {
+                prop_assert!(fast >= truth - 1e-9 && fast <= truth + 1e-9, "{} vs {}", fast, truth);
+            } else {
+                prop_assert!(fast.is_infinite() || (fast - max).abs() < 1e-9, "{} vs none", fast);
+            }
+        }
+
+        #[test]
+        fn clearance_and_bumper_agree_with_brute_force(
+            cells in proptest::collection::vec(proptest::bool::weighted(0.05), 20 * 20),
+            x in -0.5f64..2.5, y in -0.5f64..2.5, yaw in -3.2f64..3.2,
+            rect in any::<bool>(), r in 0.05f64..0.4, cap in 0.05f64..3.0,
+        ) {
+            let w = random_world(&cells, 20, 0.1);
+            let fp = if rect { Footprint::Rectangle { length: 2.0 * r, width: r } } else { Footprint::Circle { radius: r } };
+            let pose = Pose2D { x, y, yaw };
+            let truth = brute_force_clearance(&w, &fp, &pose);
+            let exact = w.clearance(&fp, &pose, f64::INFINITY);
+            prop_assert!((exact - truth).abs() < 1e-9 || (exact.is_infinite() && truth.is_infinite()), "{} vs {}", exact, truth);
+            let capped = w.clearance(&fp, &pose, cap);
+            prop_assert!((capped - truth.min(cap)).abs() < 1e-9, "{} vs {}", capped, truth.min(cap));
+            prop_assert_eq!(w.collides(&fp, &pose), truth == 0.0);
+            prop_assert!(w.obstacle_distance_lower_bound(x, y) - fp.bounding_radius() <= truth + 1e-9);
+        }
+    }
+}
