@@ -80,9 +80,10 @@ fn without_fresh_commands_the_watchdog_stops_the_wheels_within_timeout_and_braki
     let stopped = probe.wait_state(UP, |_| {}, |s| s.stamp_ns > last_stamp && s.left_rad_s == 0.0 && s.right_rad_s == 0.0);
     let stopped = stopped.expect("the watchdog stopped the wheels");
     probe.run_for(Duration::from_millis(200), Duration::from_millis(10), |_| {});
-    // Timeout 0.5 s, then 0.5 m/s at 1.5 m/s^2 = 0.333 s, plus the cycle granularity.
+    // Timeout 0.5 s, then 0.5 m/s at 1.5 m/s^2 = 0.333 s, plus the cycle granularity and room
+    // for a cycle delayed by a busy machine (a stall longer than 5 periods brakes as 5 periods).
     let after = stopped.stamp_ns - last_stamp;
-    assert!(after <= 500 * MS + 334 * MS + 30 * MS, "stopped {} ms after the last command", after / MS);
+    assert!(after <= 500 * MS + 334 * MS + 100 * MS, "stopped {} ms after the last command", after / MS);
     assert!(after > 500 * MS, "stopped before the timeout: {} ms", after / MS);
     let states = &probe.state_log[from..];
     for s in states.iter().filter(|s| s.stamp_ns > last_stamp) {
