@@ -8,6 +8,7 @@ use interfaces::config::{ConfigError, layered};
 use interfaces::rt::RealtimeConfig;
 use serde::{Deserialize, Serialize};
 
+use crate::dwa::DwaConfig;
 use crate::global::GlobalConfig;
 use crate::pg::{PgConfig, Preset};
 
@@ -27,6 +28,8 @@ pub enum ClockMode {
 pub enum LocalPlannerKind {
     /// Potential Gap.
     PotentialGap,
+    /// The dynamic window approach baseline (Nav2 DWB style).
+    Dwa,
 }
 
 /// `[navigation]`: goal handling and the safety rules around the local planner.
@@ -121,14 +124,16 @@ impl Default for ClockConfig {
 pub struct ServiceConfig {
     /// Planning cycle rate [Hz]. Default 20, range [1, 200].
     pub rate_hz: f64,
-    /// The local planner. Default "potential-gap".
+    /// The local planner: "potential-gap" or "dwa". Default "potential-gap".
     pub local_planner: LocalPlannerKind,
     /// Clock selection.
     pub clock: ClockConfig,
     /// Goal handling and safety rules.
     pub navigation: NavConfig,
-    /// The Potential Gap planner core.
+    /// The Potential Gap planner core (its robot, egocircle and limits also serve DWA).
     pub planner: PgConfig,
+    /// The DWA baseline (used when `local_planner = "dwa"`).
+    pub dwa: DwaConfig,
     /// The global planner.
     pub global: GlobalConfig,
     /// Domain and IPC root.
@@ -155,6 +160,7 @@ impl ServiceConfig {
             clock: ClockConfig::default(),
             navigation: NavConfig::default(),
             planner,
+            dwa: DwaConfig::default(),
             global,
             ipc: IpcConfig::default(),
             realtime: RealtimeConfig::default(),
@@ -176,6 +182,7 @@ impl ServiceConfig {
         }
         self.navigation.validate()?;
         self.planner.validate("planner")?;
+        self.dwa.validate()?;
         self.global.validate()?;
         self.realtime.validate()?;
         if self.global.robot_radius > self.planner.robot.footprint.circumscribed_radius() + 1e-9 {

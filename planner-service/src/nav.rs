@@ -6,10 +6,81 @@
 use interfaces::msg::{GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason};
 use interfaces::validate::{self, GoalError, OdometryError, ScanError, StampError, StampPolicy};
 
-use crate::config::ServiceConfig;
+use crate::config::{LocalPlannerKind, ServiceConfig};
+use crate::dwa::DwaPlanner;
 use crate::global::{self, PlanError};
+use crate::pg::egocircle::{Egocircle, ScanStats};
 use crate::pg::geom::{FixedVec, Pose, V2, dir};
 use crate::pg::{Command, Decision, PlanInput, PlanOutput, Planner};
+
+/// The local planner behind the navigator: Potential Gap, or the DWA baseline.
+#[derive(Debug)]
+pub enum LocalPlanner {
+    /// Potential Gap.
+    PotentialGap(Box<Planner>),
+    /// The dynamic window approach.
+    Dwa(Box<DwaPlanner>),
+}
+
+impl LocalPlanner {
+    /// The planner `cfg` selects.
+    pub fn new(cfg: &ServiceConfig) -> Self {
+        match cfg.local_planner {
+            LocalPlannerKind::PotentialGap => Self::PotentialGap(Box::new(Planner::new(cfg.planner.clone()))),
+            LocalPlannerKind::Dwa => {
+                Self::Dwa(Box::new(DwaPlanner::new(cfg.planner.clone(), cfg.dwa.clone(), 1.0 / cfg.rate_hz)))
+            }
+        }
+    }
+
+    /// Runs one planning cycle.
+    pub fn plan(&mut self, input: &PlanInput<'_>) -> PlanOutput {
+        match self {
+            Self::PotentialGap(p) => *p.plan(input),
+            Self::Dwa(p) => *p.plan(input),
+        }
+    }
+
+    /// Updates perception without planning.
+    pub fn observe(&mut self, scan: Option<&LaserScan>, pose: Pose) -> ScanStats {
+        match self {
+            Self::PotentialGap(p) => p.observe(scan, pose),
+            Self::Dwa(p) => p.observe(scan, pose),
+        }
+    }
+
+    /// The egocircle.
+    pub fn egocircle(&self) -> &Egocircle {
+        match self {
+            Self::PotentialGap(p) => p.egocircle(),
+            Self::Dwa(p) => p.egocircle(),
+        }
+    }
+
+    /// The executing trajectory, odom frame.
+    pub fn executing(&self) -> &[Pose] {
+        match self {
+            Self::PotentialGap(p) => p.executing(),
+            Self::Dwa(p) => p.executing(),
+        }
+    }
+
+    /// Forgets the executing trajectory.
+    pub fn reset_trajectory(&mut self) {
+        match self {
+            Self::PotentialGap(p) => p.reset_trajectory(),
+            Self::Dwa(p) => p.reset_trajectory(),
+        }
+    }
+
+    /// Forgets everything, perception included.
+    pub fn reset(&mut self) {
+        match self {
+            Self::PotentialGap(p) => p.reset(),
+            Self::Dwa(p) => p.reset(),
+        }
+    }
+}
 
 /// A buffer of fixed length whose clone keeps that length (so a triple buffer of it never
 /// allocates when written): `len` items of `data` are valid.
@@ -247,7 +318,8 @@ pub struct Navigator {
     cfg: crate::config::NavConfig,
     replan_period_ns: u64,
     lookahead: f64,
-    planner: Planner,
+    planner: LocalPlanner,
+    odom_twist: Command,
     goal: Option<ActiveGoal>,
     status_goal: u64,
     state: PlannerState,
@@ -283,7 +355,8 @@ impl Navigator {
             cfg: cfg.navigation.clone(),
             replan_period_ns: (cfg.global.replan_period * 1e9) as u64,
             lookahead,
-            planner: Planner::new(cfg.planner.clone()),
+            planner: LocalPlanner::new(cfg),
+            odom_twist: Command::STOP,
             goal: None,
             status_goal: 0,
             state: PlannerState::Idle,
@@ -321,7 +394,7 @@ impl Navigator {
     }
 
     /// The local planner.
-    pub fn planner(&self) -> &Planner {
+    pub fn planner(&self) -> &LocalPlanner {
         &self.planner
     }
 
@@ -405,6 +478,7 @@ impl Navigator {
         }
         self.jump_candidate = None;
         self.odom = Some((odom.stamp_ns, pose));
+        self.odom_twist = Command { v_x: odom.twist.v_x, v_y: odom.twist.v_y, omega: odom.twist.omega };
         Ok(())
     }
 
@@ -620,7 +694,7 @@ impl Navigator {
             if distance > self.lookahead { pose.pos() + d * (self.lookahead / distance) } else { goal_p }
         });
 
-        let plan = *self.planner.plan(&PlanInput { scan, pose, local_goal });
+        let plan = self.planner.plan(&PlanInput { scan, pose, local_goal, velocity: self.odom_twist });
         out.plan = plan;
         out.planned = true;
         out.invalid_beams = plan.scan.invalid_beams;

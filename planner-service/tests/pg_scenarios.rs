@@ -86,7 +86,7 @@ impl World {
 fn one_cycle(world: &World, cfg: PgConfig, goal: V2) -> Planner {
     let mut p = Planner::new(cfg);
     let scan = world.scan(&Pose::default(), 3840, 2.0 * PI);
-    p.plan(&PlanInput { scan: Some(&scan), pose: Pose::default(), local_goal: goal });
+    p.plan(&PlanInput { scan: Some(&scan), pose: Pose::default(), local_goal: goal, velocity: Default::default() });
     p
 }
 
@@ -180,7 +180,7 @@ fn drive(world: &World, cfg: PgConfig, start: Pose, goal: V2, fov: f64, beams: u
     let mut min_clear = f64::INFINITY;
     for _ in 0..(seconds / dt) as usize {
         let scan = world.scan(&pose, beams, fov);
-        let c = p.plan(&PlanInput { scan: Some(&scan), pose, local_goal: goal }).command;
+        let c = p.plan(&PlanInput { scan: Some(&scan), pose, local_goal: goal, velocity: Default::default() }).command;
         let (vx, vy) = match cfg.robot.kinematics {
             Kinematics::Holonomic => (c.v_x, c.v_y),
             Kinematics::Nonholonomic => (c.v_x, 0.0),
@@ -260,7 +260,7 @@ proptest! {
         let bad = s.ranges[..beams].iter().filter(|r| !(r.is_finite() && **r >= 0.05 && **r <= 5.0)).count();
         for k in 0..3 {
             let pose = Pose::new(0.05 * k as f64, 0.0, 0.02 * k as f64);
-            let out = *p.plan(&PlanInput { scan: Some(&s), pose, local_goal: V2::new(gx, gy) });
+            let out = *p.plan(&PlanInput { scan: Some(&s), pose, local_goal: V2::new(gx, gy), velocity: Default::default() });
             prop_assert!(out.command.v_x.is_finite() && out.command.v_y.is_finite() && out.command.omega.is_finite());
             prop_assert_eq!(out.scan.invalid_beams as usize, bad);
             prop_assert!(p.executing().iter().all(|q| q.is_finite()));

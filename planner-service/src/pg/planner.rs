@@ -22,6 +22,8 @@ pub struct PlanInput<'a> {
     pub pose: Pose,
     /// The local goal in the odom frame (from the global path, or the goal itself).
     pub local_goal: V2,
+    /// The robot's velocity from odometry (robot frame); used by velocity-space planners.
+    pub velocity: Command,
 }
 
 /// What the planner decided this cycle.

@@ -1,0 +1,327 @@
+//! The dynamic window approach (DWA), the baseline local planner users would otherwise pick, in
+//! the style of Nav2's DWB: velocity samples within the dynamic window reachable in one control
+//! period, forward rollouts of each, critics on obstacles, goal distance, goal alignment and
+//! speed, lowest total cost wins.
+//!
+//! It sees the world through the same egocircle as Potential Gap (same field of view handling,
+//! same perception-space collision check), and sits behind the same navigator, global planner and
+//! safety rules, so the two compare on the local planning alone. Allocation-free after
+//! construction.
+
+use interfaces::msg::LaserScan;
+use serde::{Deserialize, Serialize};
+
+use crate::pg::config::{Kinematics, PgConfig};
+use crate::pg::control::Command;
+use crate::pg::egocircle::{Egocircle, ScanStats};
+use crate::pg::geom::{FixedVec, Pose, V2, bearing, rotate, wrap};
+use crate::pg::{Decision, PlanInput, PlanOutput};
+
+/// `[dwa]`: the DWA baseline's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DwaConfig {
+    /// Forward velocity samples. Default 20, range 2..=100.
+    pub vx_samples: usize,
+    /// Lateral velocity samples (holonomic robots only). Default 5, range 1..=50.
+    pub vy_samples: usize,
+    /// Yaw rate samples. Default 20, range 2..=100.
+    pub omega_samples: usize,
+    /// Rollout duration [s]. Default 1.7, range (0, 10].
+    pub sim_time: f64,
+    /// Rollout step [s]. Default 0.1, range (0, 1].
+    pub sim_step: f64,
+    /// Forward acceleration limit of the dynamic window [m/s^2]. Default 1.0, range (0, 20].
+    pub acc_lim_x: f64,
+    /// Lateral acceleration limit [m/s^2]. Default 1.0, range (0, 20].
+    pub acc_lim_y: f64,
+    /// Yaw acceleration limit [rad/s^2]. Default 3.0, range (0, 50].
+    pub acc_lim_theta: f64,
+    /// Weight of the rollout end's distance to the local goal [1/m]. Default 24, range [0, 1000].
+    pub goal_distance_scale: f64,
+    /// Weight of the end heading's misalignment with the local goal [1/rad]. Default 8, range
+    /// [0, 1000].
+    pub goal_align_scale: f64,
+    /// Weight of the obstacle cost. Default 4, range [0, 1000].
+    pub obstacle_scale: f64,
+    /// Obstacles farther than this from a rollout pose cost nothing [m]. Default 0.6, range
+    /// (0, 5].
+    pub obstacle_range: f64,
+    /// Reward per unit of forward speed [s/m]. Default 2, range [0, 1000].
+    pub speed_scale: f64,
+}
+
+impl Default for DwaConfig {
+    fn default() -> Self {
+        Self {
+            vx_samples: 20,
+            vy_samples: 5,
+            omega_samples: 20,
+            sim_time: 1.7,
+            sim_step: 0.1,
+            acc_lim_x: 1.0,
+            acc_lim_y: 1.0,
+            acc_lim_theta: 3.0,
+            goal_distance_scale: 24.0,
+            goal_align_scale: 8.0,
+            obstacle_scale: 4.0,
+            obstacle_range: 0.6,
+            speed_scale: 2.0,
+        }
+    }
+}
+
+impl DwaConfig {
+    /// Checks every range; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let count = |name: &str, v: usize, lo: usize, hi: usize| {
+            if (lo..=hi).contains(&v) { Ok(()) } else { Err(format!("dwa.{name} = {v} is out of range: must be within {lo}..={hi}")) }
+        };
+        let real = |name: &str, v: f64, lo: f64, hi: f64, open: bool| {
+            let ok = v.is_finite() && (if open { v > lo } else { v >= lo }) && v <= hi;
+            if ok { Ok(()) } else { Err(format!("dwa.{name} = {v} is out of range: must be within {}{lo}, {hi}]", if open { "(" } else { "[" })) }
+        };
+        count("vx_samples", self.vx_samples, 2, 100)?;
+        count("vy_samples", self.vy_samples, 1, 50)?;
+        count("omega_samples", self.omega_samples, 2, 100)?;
+        real("sim_time", self.sim_time, 0.0, 10.0, true)?;
+        real("sim_step", self.sim_step, 0.0, 1.0, true)?;
+        real("acc_lim_x", self.acc_lim_x, 0.0, 20.0, true)?;
+        real("acc_lim_y", self.acc_lim_y, 0.0, 20.0, true)?;
+        real("acc_lim_theta", self.acc_lim_theta, 0.0, 50.0, true)?;
+        real("goal_distance_scale", self.goal_distance_scale, 0.0, 1000.0, false)?;
+        real("goal_align_scale", self.goal_align_scale, 0.0, 1000.0, false)?;
+        real("obstacle_scale", self.obstacle_scale, 0.0, 1000.0, false)?;
+        real("obstacle_range", self.obstacle_range, 0.0, 5.0, true)?;
+        real("speed_scale", self.speed_scale, 0.0, 1000.0, false)?;
+        if self.sim_step > self.sim_time {
+            return Err(format!("dwa.sim_step = {} exceeds dwa.sim_time = {}", self.sim_step, self.sim_time));
+        }
+        Ok(())
+    }
+}
+
+/// The DWA planner with its buffers.
+#[derive(Debug, Clone)]
+pub struct DwaPlanner {
+    pg: PgConfig,
+    cfg: DwaConfig,
+    period: f64,
+    ego: Egocircle,
+    rollout: FixedVec<Pose>,
+    best: FixedVec<Pose>,
+    /// The chosen rollout, odom frame.
+    executing: FixedVec<Pose>,
+    last_pose: Option<Pose>,
+    last_command: Command,
+    output: PlanOutput,
+}
+
+impl DwaPlanner {
+    /// A planner using the robot, egocircle, scoring margin and limits of `pg`, the DWA
+    /// parameters `cfg`, for a control period of `period` seconds.
+    pub fn new(pg: PgConfig, cfg: DwaConfig, period: f64) -> Self {
+        let steps = (cfg.sim_time / cfg.sim_step).ceil() as usize + 2;
+        Self {
+            ego: Egocircle::new(pg.egocircle.bins, pg.egocircle.max_depth),
+            rollout: FixedVec::with_capacity(steps),
+            best: FixedVec::with_capacity(steps),
+            executing: FixedVec::with_capacity(steps),
+            last_pose: None,
+            last_command: Command::STOP,
+            output: PlanOutput::default(),
+            period,
+            pg,
+            cfg,
+        }
+    }
+
+    /// The egocircle after the last cycle.
+    pub fn egocircle(&self) -> &Egocircle {
+        &self.ego
+    }
+
+    /// The chosen rollout, odom frame.
+    pub fn executing(&self) -> &[Pose] {
+        &self.executing
+    }
+
+    /// Forgets the chosen rollout.
+    pub fn reset_trajectory(&mut self) {
+        self.executing.clear();
+        self.last_command = Command::STOP;
+    }
+
+    /// Forgets everything, the egocircle included.
+    pub fn reset(&mut self) {
+        self.reset_trajectory();
+        self.ego.clear();
+        self.last_pose = None;
+    }
+
+    /// Moves the egocircle by the odometry and ingests `scan` without planning.
+    pub fn observe(&mut self, scan: Option<&LaserScan>, pose: Pose) -> ScanStats {
+        let delta = self.last_pose.map_or(Pose::default(), |l| l.relative(&pose));
+        self.last_pose = Some(pose);
+        self.ego.update(&delta, scan, self.pg.robot.footprint.circumscribed_radius())
+    }
+
+    /// Rolls out (v_x, v_y, omega) from the robot (origin) into `self.rollout`; false on
+    /// collision.
+    fn roll(&mut self, c: Command) -> bool {
+        self.rollout.clear();
+        let mut p = Pose::default();
+        let _ = self.rollout.push(p);
+        let steps = (self.cfg.sim_time / self.cfg.sim_step).round() as usize;
+        let dt = self.cfg.sim_step;
+        let margin = self.pg.scoring.collision_margin;
+        for _ in 0..steps {
+            // Exact arc for the unicycle part, the lateral velocity rotated along.
+            let v = V2::new(c.v_x, c.v_y);
+            let dth = c.omega * dt;
+            let step = if dth.abs() < 1e-9 {
+                v * dt
+            } else {
+                let (s, k) = (dth.sin(), 1.0 - dth.cos());
+                V2::new(v.x * s - v.y * k, v.x * k + v.y * s) / c.omega
+            };
+            let d = rotate(step, p.yaw);
+            p = Pose::new(p.x + d.x, p.y + d.y, wrap(p.yaw + dth));
+            if self.ego.footprint_collides(&p, &self.pg.robot.footprint, margin) {
+                return false;
+            }
+            let _ = self.rollout.push(p);
+        }
+        true
+    }
+
+    fn cost(&self, c: Command, goal: V2) -> f64 {
+        let cfg = &self.cfg;
+        let end = *self.rollout.last().unwrap_or(&Pose::default());
+        let to_goal = goal - end.pos();
+        let distance = to_goal.norm();
+        let align = if distance > 0.2 { wrap(bearing(to_goal) - end.yaw).abs() } else { 0.0 };
+        let r = self.pg.robot.footprint.inscribed_radius();
+        let mut obstacle = 0.0;
+        for p in self.rollout.iter().skip(1) {
+            let (d, _) = self.ego.nearest(p.pos(), cfg.obstacle_range);
+            if d < cfg.obstacle_range {
+                obstacle += (-3.0 * (d - r).max(0.0)).exp();
+            }
+        }
+        obstacle /= self.rollout.len().max(1) as f64;
+        cfg.goal_distance_scale * distance + cfg.goal_align_scale * align + cfg.obstacle_scale * obstacle
+            - cfg.speed_scale * c.v_x
+    }
+
+    /// Runs one cycle: samples the dynamic window around the current velocity, rolls each
+    /// sample out, and commands the cheapest collision-free one.
+    pub fn plan(&mut self, input: &PlanInput<'_>) -> &PlanOutput {
+        let scan = self.observe(input.scan, input.pose);
+        let goal = input.pose.inverse().apply(input.local_goal);
+        let lim = &self.pg.limits;
+        let holonomic = self.pg.robot.kinematics == Kinematics::Holonomic;
+        // The window: what the base can reach within one control period from its velocity.
+        let now = input.velocity;
+        let (ax, ay, at) = (self.cfg.acc_lim_x * self.period, self.cfg.acc_lim_y * self.period, self.cfg.acc_lim_theta * self.period);
+        let vx_min = if holonomic { -lim.max_v_x } else { 0.0 };
+        let vx = ((now.v_x - ax).max(vx_min), (now.v_x + ax).min(lim.max_v_x));
+        let vy = if holonomic { ((now.v_y - ay).max(-lim.max_v_y), (now.v_y + ay).min(lim.max_v_y)) } else { (0.0, 0.0) };
+        let om = ((now.omega - at).max(-lim.max_omega), (now.omega + at).min(lim.max_omega));
+        let samples = |lo: f64, hi: f64, n: usize, k: usize| if n <= 1 || hi <= lo { 0.5 * (lo + hi) } else { lo + (hi - lo) * k as f64 / (n - 1) as f64 };
+        let nvy = if holonomic { self.cfg.vy_samples } else { 1 };
+        let mut best: Option<(f64, Command)> = None;
+        let (mut evaluated, mut feasible) = (0u32, 0u32);
+        for i in 0..self.cfg.vx_samples {
+            for j in 0..nvy {
+                for k in 0..self.cfg.omega_samples {
+                    let c = Command {
+                        v_x: samples(vx.0, vx.1, self.cfg.vx_samples, i),
+                        v_y: samples(vy.0, vy.1, nvy, j),
+                        omega: samples(om.0, om.1, self.cfg.omega_samples, k),
+                    };
+                    evaluated += 1;
+                    if !self.roll(c) {
+                        continue;
+                    }
+                    feasible += 1;
+                    let cost = self.cost(c, goal);
+                    if best.is_none_or(|(b, _)| cost < b) {
+                        best = Some((cost, c));
+                        self.best.copy_from(&self.rollout);
+                    }
+                }
+            }
+        }
+        self.executing.clear();
+        let (command, decision, score) = match best {
+            Some((cost, c)) => {
+                for p in self.best.iter() {
+                    let _ = self.executing.push(input.pose.compose(p));
+                }
+                (c, Decision::Switched { gap: 0 }, -cost)
+            }
+            None => (Command::STOP, Decision::NoFeasibleGap, f64::NEG_INFINITY),
+        };
+        self.last_command = command;
+        self.output = PlanOutput {
+            command,
+            decision,
+            raw_gaps: 0,
+            gaps: 0,
+            trajectories: evaluated,
+            feasible,
+            best_score: score,
+            executing_score: score,
+            scan,
+        };
+        &self.output
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn planner() -> DwaPlanner {
+        DwaPlanner::new(PgConfig::default(), DwaConfig::default(), 0.05)
+    }
+
+    fn input(goal: V2, velocity: Command) -> PlanInput<'static> {
+        PlanInput { scan: None, pose: Pose::default(), local_goal: goal, velocity }
+    }
+
+    #[test]
+    fn defaults_validate_and_bad_values_name_the_field() {
+        DwaConfig::default().validate().unwrap();
+        let c = DwaConfig { sim_step: 0.0, ..DwaConfig::default() };
+        assert!(c.validate().unwrap_err().contains("dwa.sim_step"));
+    }
+
+    #[test]
+    fn in_open_space_it_accelerates_towards_the_goal_within_the_window() {
+        let mut p = planner();
+        let cruising = Command { v_x: 0.3, v_y: 0.0, omega: 0.0 };
+        let out = *p.plan(&input(V2::new(3.0, 0.0), cruising));
+        assert_eq!(out.decision, Decision::Switched { gap: 0 });
+        assert!(out.command.v_x >= 0.3 && out.command.v_x <= 0.3 + 0.05 + 1e-9, "{:?}", out.command);
+        assert!(out.command.omega.abs() < 0.2);
+    }
+
+    #[test]
+    fn a_wall_ahead_makes_it_turn_or_stop_but_never_hit_it() {
+        let mut p = planner();
+        for k in -60..=60 {
+            let i = p.ego.index_of(0.0) as isize + k;
+            let a = p.ego.angle(i);
+            if a.cos() > 0.1 {
+                p.ego.set_bin(i, 0.45 / a.cos(), 0.2);
+            }
+        }
+        let out = *p.plan(&input(V2::new(3.0, 0.0), Command { v_x: 0.2, v_y: 0.0, omega: 0.0 }));
+        if out.decision != Decision::NoFeasibleGap {
+            let end = p.executing().last().unwrap();
+            assert!(end.x < 0.45 - 0.2, "rollout stays clear of the wall: {end:?}");
+        }
+    }
+}
