@@ -81,6 +81,14 @@ pub enum IpcError {
         /// iceoryx2's reason.
         source: SendError,
     },
+    /// Connecting to new subscribers failed.
+    #[error("cannot update the connections of topic '{topic}': {source:?}")]
+    Connections {
+        /// Service name of the topic.
+        topic: &'static str,
+        /// iceoryx2's reason.
+        source: iceoryx2::port::update_connections::ConnectionFailure,
+    },
     /// Receiving failed.
     #[error("cannot receive on topic '{topic}': {source:?}")]
     Receive {

@@ -248,6 +248,14 @@ impl<T: Message> Publisher<T> {
         sample.send().map_err(|source| IpcError::Send { topic: self.topic, source })
     }
 
+    /// Connects subscribers that appeared since the last send and hands them the topic's history
+    /// (the last value of a latched topic such as `pgap/estop`) without publishing anew. A
+    /// process that holds a latched state calls this periodically, or simply re-publishes.
+    pub fn deliver_history(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.port.update_connections().map_err(|source| IpcError::Connections { topic: self.topic, source })
+    }
+
     /// Service name of the topic.
     pub fn topic(&self) -> &'static str {
         self.topic
