@@ -13,6 +13,98 @@ use crate::error::SimError;
 /// Angular resolution of the benchmark's sensors: 3840 beams over 360 degrees (and 640 over 60).
 pub const BEAMS_PER_DEGREE: f64 = 3840.0 / 360.0;
 
+/// The defaults as a commented TOML file (`sim-feeder --print-default-config`). A test checks it
+/// parses to exactly [`SimConfig::default`] and names every key.
+pub const DEFAULT_CONFIG_TOML: &str = r#"# sim-feeder configuration: every parameter with its unit and default.
+# Layers: these defaults, then --config FILE, then --set KEY=VALUE (e.g. --set lidar.noise_std=0.01).
+
+[ipc]
+# Domain name (letters, digits, '-', '_'; at most 24). PGAP_DOMAIN / --domain override it.
+domain = "pgap"
+# iceoryx2 root directory of the domain; default $XDG_RUNTIME_DIR/pgap/<domain> or
+# /run/pgap/<domain>. PGAP_IPC_ROOT / --ipc-root override it.
+# root_path = "/run/pgap/pgap"
+
+[realtime]
+# Lock all memory (mlockall) [bool].
+lock_memory = false
+# SCHED_FIFO priority of the simulation thread, 1..=99; 0 keeps the normal scheduler.
+fifo_priority = 0
+# CPU to pin the simulation thread to; unset: none.
+# cpu = 1
+
+[clock]
+# Lockstep (simulated time, waits for every participant each step) instead of real time [bool].
+# `sim-feeder run` always runs in lockstep; `serve --lockstep` sets this.
+lockstep = false
+# Simulated time per step [ms], 1..=100. Sensors are published on this grid.
+step_ms = 10
+# Lockstep: wall time a participant may take to acknowledge a step [s].
+ack_timeout_s = 10.0
+# Lockstep: wall time to wait for every participant to join [s].
+start_timeout_s = 60.0
+
+[lidar]
+# Number of beams, 2..=3840. Unset: round(fov_deg * 3840 / 360), i.e. 3840 for 360 degrees and
+# 640 for 60 (the benchmark's sensors).
+# beams = 3840
+# Field of view [deg], 60..=360, centred on the sensor's forward axis.
+fov_deg = 360.0
+# Smallest range [m]; closer returns read -inf.
+range_min = 0.05
+# Largest range [m]; no return within it reads +inf.
+range_max = 5.0
+# Scan rate [Hz], at most the step rate.
+rate_hz = 30.0
+# Standard deviation of the Gaussian range noise [m] (seeded).
+noise_std = 0.0
+# Sensor pose on the base: forward [m], left [m], heading [rad].
+mount_x = 0.0
+mount_y = 0.0
+mount_yaw = 0.0
+
+[base]
+# "diff-drive" (takes pgap/wheel_cmd), "unicycle" or "holonomic" (take pgap/cmd_vel).
+model = "diff-drive"
+# Wheel dynamics of diff-drive: "first-order" (speed = command) or "second-order".
+dynamics = "second-order"
+# Wheel radius [m] and track width [m]; must match the driver shim (Kobuki).
+wheel_radius = 0.035
+track_width = 0.23
+# Second order: largest wheel acceleration [rad/s^2] (1 m/s^2 at the rim).
+max_wheel_accel = 28.57
+# Second order: motor time constant [s].
+motor_time_constant = 0.05
+# Wheels go to zero when the command in use is older than this [s] (simulated time).
+command_timeout_s = 0.5
+# Integration substeps per step (exact arcs), 1..=1000.
+substeps = 10
+
+[odometry]
+# Publication rate [Hz], at most the step rate.
+rate_hz = 50.0
+# White noise on the measured forward/sideways speed [m/s] and yaw rate [rad/s], drawn once per
+# step (seeded); noise, scale error and bias act only while the base moves.
+linear_noise_std = 0.0
+angular_noise_std = 0.0
+# Scale error of the measured speeds [1] (0.01 reads 1 % fast) and yaw-rate bias [rad/s].
+linear_scale_error = 0.0
+angular_bias = 0.0
+
+[footprint]
+# Bumper: "circle" (radius [m]) or "rectangle" (length x width [m], centred, along the base).
+shape = "circle"
+radius = 0.2
+length = 0.4
+width = 0.4
+
+[run]
+# Success within this distance of the goal [m]; also the goal tolerance sent to the planner.
+goal_tolerance = 0.5
+# Timeout in simulated time [s].
+timeout_s = 600.0
+"#;
+
 /// The whole configuration of `sim-feeder`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -409,6 +501,29 @@ mod tests {
         let text = toml::to_string(&c).unwrap();
         let back: SimConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn the_printed_defaults_are_the_defaults_and_name_every_key() {
+        let parsed: SimConfig = toml::from_str(DEFAULT_CONFIG_TOML).unwrap();
+        assert_eq!(parsed, SimConfig::default());
+        let all = SimConfig {
+            ipc: IpcConfig { root_path: Some("/x".into()), ..Default::default() },
+            realtime: RealtimeConfig { cpu: Some(1), ..Default::default() },
+            lidar: LidarConfig { beams: Some(10), ..Default::default() },
+            ..Default::default()
+        };
+        let table = toml::Table::try_from(&all).unwrap();
+        for (section, v) in &table {
+            assert!(DEFAULT_CONFIG_TOML.contains(&format!("[{section}]")), "{section}");
+            for key in v.as_table().unwrap().keys() {
+                let documented = DEFAULT_CONFIG_TOML.lines().any(|l| {
+                    let l = l.trim_start_matches("# ");
+                    l.starts_with(&format!("{key} ="))
+                });
+                assert!(documented, "{section}.{key} is missing from DEFAULT_CONFIG_TOML");
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,285 @@
+//! Command line, configuration loading and dispatch of the `sim-feeder` binary.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use interfaces::clock::Participant;
+use interfaces::domain::DomainArgs;
+use sim_feeder::SimConfig;
+use sim_feeder::config::{DEFAULT_CONFIG_TOML, RobotModel};
+
+mod children;
+mod ports;
+mod run;
+mod serve;
+
+const ABOUT: &str = "Simulator of the Potential Gap stack: world, lidar, base, bumper; scenario runner";
+
+const LONG_ABOUT: &str = "\
+Simulator of the Potential Gap stack. It loads a ROS map_server map as the world, simulates a \
+lidar (pgap/scan), a base with odometry (pgap/odom) and a bumper, and either runs in real time or \
+in lockstep, where simulated time advances in fixed steps and the other daemons run their cycles \
+on it (deterministic, many times faster than real time).
+
+Two subcommands:
+  run    one benchmark scenario end to end: starts planner-service (and driver-shim for the \
+diff-drive robot) in a fresh isolated domain, publishes the goal, and reports exactly one outcome \
+(exit code 0 success, 1 error, 2 collision, 3 abort, 4 timeout).
+  serve  the simulator alone, as a daemon, for deployment-like runs and fault tests.
+
+Examples:
+  sim-feeder run --scenarios worlds/scenarios.csv --family sector --seed 0
+  sim-feeder run --scenarios worlds/scenarios.csv --family dense --seed 3 --fov 60 --robot unicycle
+  sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0 --lockstep --participants planner
+  sim-feeder --print-default-config > sim.toml";
+
+/// The command line.
+#[derive(Debug, Parser)]
+#[command(name = "sim-feeder", version, about = ABOUT, long_about = LONG_ABOUT)]
+pub struct Cli {
+    #[command(flatten)]
+    config: ConfigArgs,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+/// Configuration options shared by the subcommands.
+#[derive(Debug, Args)]
+struct ConfigArgs {
+    /// TOML configuration file, layered over the defaults (see --print-default-config)
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override one configuration value of the simulator, e.g. --sim-set lidar.noise_std=0.01
+    /// (repeatable; applied after --config)
+    #[arg(long = "sim-set", visible_alias = "set", global = true, value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Print every configuration parameter with its unit and default, and exit
+    #[arg(long, global = true)]
+    print_default_config: bool,
+    /// Check the configuration (and for `run` the scenario and its maps), and exit
+    #[arg(long, global = true)]
+    check_config: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run one scenario with planner-service (and driver-shim) and report its outcome
+    Run(RunArgs),
+    /// Run the simulator as a standalone daemon
+    Serve(ServeArgs),
+}
+
+/// Robot model on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Robot {
+    /// Differential drive with second-order wheel dynamics, driven through driver-shim
+    DiffDrive,
+    /// Ideal unicycle (v, omega) driven by pgap/cmd_vel
+    Unicycle,
+    /// Ideal holonomic base (v_x, v_y, omega) driven by pgap/cmd_vel
+    Holonomic,
+}
+
+impl Robot {
+    fn model(self) -> RobotModel {
+        match self {
+            Robot::DiffDrive => RobotModel::DiffDrive,
+            Robot::Unicycle => RobotModel::Unicycle,
+            Robot::Holonomic => RobotModel::Holonomic,
+        }
+    }
+}
+
+/// Options that select the robot and its lidar (shorthands for configuration keys).
+#[derive(Debug, Args)]
+struct RobotArgs {
+    /// Robot model [config: base.model; default diff-drive]
+    #[arg(long, value_enum)]
+    robot: Option<Robot>,
+    /// Lidar field of view in degrees, 60..=360 [config: lidar.fov_deg; default 360]
+    #[arg(long, value_name = "DEG")]
+    fov: Option<f64>,
+    /// Lidar beam count [config: lidar.beams; default: 3840 per 360 degrees of field of view]
+    #[arg(long, value_name = "N")]
+    lidar_beams: Option<u32>,
+}
+
+impl RobotArgs {
+    /// The options as configuration overrides, applied after --sim-set.
+    fn overrides(&self) -> Vec<String> {
+        let mut o = Vec::new();
+        if let Some(r) = self.robot {
+            o.push(format!("base.model=\"{}\"", r.model().name()));
+        }
+        if let Some(f) = self.fov {
+            o.push(format!("lidar.fov_deg={f:?}"));
+        }
+        if let Some(b) = self.lidar_beams {
+            o.push(format!("lidar.beams={b}"));
+        }
+        o
+    }
+}
+
+/// `sim-feeder run`.
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// Scenario CSV (columns family, seed, map, known_map, start_x, start_y, start_yaw, goal_x,
+    /// goal_y; map paths relative to the file)
+    #[arg(long, value_name = "FILE.csv")]
+    scenarios: PathBuf,
+    /// Scenario family (dense, campus, office, sector, ...)
+    #[arg(long, value_name = "F")]
+    family: String,
+    /// Scenario seed; also seeds the simulator's noise
+    #[arg(long, value_name = "S")]
+    seed: u64,
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Timeout in simulated seconds [config: run.timeout_s; default 600]
+    #[arg(long, value_name = "S")]
+    timeout: Option<f64>,
+    /// Output directory for result.json, run.svg and the children's logs [default: runs/<family>-<seed>]
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Attach to daemons already running in the domain given by --domain/--ipc-root (or
+    /// PGAP_DOMAIN/PGAP_IPC_ROOT) instead of starting them; nothing is spawned or cleaned up
+    #[arg(long)]
+    attach: bool,
+    /// With --attach: the lockstep participants to wait for, comma separated (planner,
+    /// driver-shim, tool) [default: planner, plus driver-shim for diff-drive]
+    #[arg(long, value_name = "LIST", requires = "attach", value_delimiter = ',', value_parser = parse_participant)]
+    participants: Vec<Participant>,
+    #[command(flatten)]
+    domain: DomainArgs,
+    /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
+    #[arg(long, value_name = "DIR")]
+    bin_dir: Option<PathBuf>,
+    /// Extra argument for planner-service (repeatable), e.g. --planner-arg=--set --planner-arg=pg.sigma=0.4
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    planner_arg: Vec<String>,
+    /// Extra argument for driver-shim (repeatable)
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    shim_arg: Vec<String>,
+}
+
+/// `sim-feeder serve`.
+#[derive(Debug, Args)]
+struct ServeArgs {
+    /// World map (map_server YAML)
+    #[arg(long, value_name = "FILE.yaml")]
+    map: PathBuf,
+    /// Start pose in the map frame: x [m], y [m], yaw [rad]
+    #[arg(long, value_name = "X,Y,YAW", default_value = "0,0,0", allow_hyphen_values = true)]
+    start: String,
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Lockstep mode: simulated time, waiting for --participants every step [config: clock.lockstep]
+    #[arg(long)]
+    lockstep: bool,
+    /// Lockstep participants, comma separated (planner, driver-shim, tool)
+    /// [default: planner, plus driver-shim for diff-drive]
+    #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = parse_participant)]
+    participants: Vec<Participant>,
+    /// Seed of the simulator's noise
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Stop after this much simulated time [s] (default: run until SIGINT/SIGTERM)
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    #[command(flatten)]
+    domain: DomainArgs,
+}
+
+fn parse_participant(s: &str) -> Result<Participant, String> {
+    Participant::ALL
+        .into_iter()
+        .find(|p| p.name() == s.trim())
+        .ok_or_else(|| format!("unknown participant '{s}' (planner, driver-shim, tool)"))
+}
+
+/// Default lockstep participants of a robot model.
+fn default_participants(model: RobotModel) -> Vec<Participant> {
+    match model {
+        RobotModel::DiffDrive => vec![Participant::Planner, Participant::DriverShim],
+        RobotModel::Unicycle | RobotModel::Holonomic => vec![Participant::Planner],
+    }
+}
+
+/// Loads the layered configuration with `extra` overrides last, and validates it.
+fn load_config(args: &ConfigArgs, extra: &[String]) -> Result<SimConfig> {
+    let mut overrides = args.set.clone();
+    overrides.extend_from_slice(extra);
+    let cfg: SimConfig = interfaces::config::layered(&SimConfig::default(), args.config.as_deref(), &overrides)?;
+    let origin = args.config.as_ref().map_or_else(|| "<defaults and overrides>".to_owned(), |p| p.display().to_string());
+    cfg.validate().with_context(|| format!("configuration {origin}"))?;
+    Ok(cfg)
+}
+
+/// Runs the command line; returns the process exit code.
+pub fn main(cli: Cli) -> Result<u8> {
+    if cli.config.print_default_config {
+        print!("{DEFAULT_CONFIG_TOML}");
+        return Ok(0);
+    }
+    let Some(command) = cli.command else {
+        bail!("no subcommand given: use `sim-feeder run ...` or `sim-feeder serve ...` (see --help)");
+    };
+    match command {
+        Command::Run(args) => {
+            let mut extra = args.robot.overrides();
+            if let Some(t) = args.timeout {
+                extra.push(format!("run.timeout_s={t:?}"));
+            }
+            extra.push("clock.lockstep=true".into());
+            let cfg = load_config(&cli.config, &extra)?;
+            run::run(&args, cfg, cli.config.check_config)
+        }
+        Command::Serve(args) => {
+            let mut extra = args.robot.overrides();
+            if args.lockstep {
+                extra.push("clock.lockstep=true".into());
+            }
+            let cfg = load_config(&cli.config, &extra)?;
+            serve::serve(&args, cfg, cli.config.check_config)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn robot_options_become_configuration_overrides() {
+        let cli = Cli::try_parse_from([
+            "sim-feeder", "run", "--scenarios", "s.csv", "--family", "dense", "--seed", "2", "--fov", "60",
+            "--robot", "holonomic", "--sim-set", "lidar.noise_std=0.01",
+        ])
+        .unwrap();
+        let Some(Command::Run(args)) = &cli.command else { panic!("run") };
+        let cfg = load_config(&cli.config, &args.robot.overrides()).unwrap();
+        assert_eq!(cfg.base.model, RobotModel::Holonomic);
+        assert_eq!(cfg.lidar.beam_count(), 640);
+        assert_eq!(cfg.lidar.noise_std, 0.01);
+        let cli = Cli::try_parse_from(["sim-feeder", "serve", "--map", "m.yaml", "--fov", "10"]).unwrap();
+        let Some(Command::Serve(args)) = &cli.command else { panic!("serve") };
+        let e = load_config(&cli.config, &args.robot.overrides()).unwrap_err();
+        assert!(format!("{e:#}").contains("lidar.fov_deg"), "{e:#}");
+    }
+
+    #[test]
+    fn participants_parse_by_name() {
+        assert_eq!(parse_participant("driver-shim"), Ok(Participant::DriverShim));
+        assert!(parse_participant("planer").is_err());
+        let cli = Cli::try_parse_from(["sim-feeder", "run", "--scenarios", "s.csv", "--family", "d", "--seed", "0", "--participants", "tool"]);
+        assert!(cli.is_err(), "--participants needs --attach");
+    }
+}

@@ -1,0 +1,68 @@
+//! The simulator's topics, shared by `serve` and `run`: sensor publishers and the command input
+//! of the simulated base, all through `interfaces::ipc`.
+
+use anyhow::Result;
+use interfaces::msg::{LaserScan, Odometry, VelocityCommand, WheelCommand};
+use interfaces::{Ipc, Publisher, Subscriber, topics};
+use sim_feeder::Sim;
+use sim_feeder::config::RobotModel;
+
+/// The simulated robot's side of the IPC.
+pub struct RobotPorts {
+    scan: Publisher<LaserScan>,
+    odom: Publisher<Odometry>,
+    input: Input,
+    /// Publishing failures (reported at the end, never logged per tick).
+    pub publish_failures: u64,
+    /// Receive failures.
+    pub receive_failures: u64,
+}
+
+enum Input {
+    Wheels(Subscriber<WheelCommand>),
+    Velocity(Subscriber<VelocityCommand>),
+}
+
+impl RobotPorts {
+    /// Opens the sensor topics and the command topic the base model takes (`pgap/wheel_cmd` for
+    /// the differential drive, `pgap/cmd_vel` otherwise).
+    pub fn open(ipc: &Ipc, model: RobotModel) -> Result<Self> {
+        let input = match model {
+            RobotModel::DiffDrive => Input::Wheels(ipc.subscriber(&topics::WHEEL_CMD)?),
+            RobotModel::Unicycle | RobotModel::Holonomic => Input::Velocity(ipc.subscriber(&topics::CMD_VEL)?),
+        };
+        Ok(Self {
+            scan: ipc.publisher(&topics::SCAN)?,
+            odom: ipc.publisher(&topics::ODOM)?,
+            input,
+            publish_failures: 0,
+            receive_failures: 0,
+        })
+    }
+
+    /// Hands every received command to the simulation (which validates and counts them).
+    pub fn receive_commands(&mut self, sim: &mut Sim) {
+        let r = match &self.input {
+            Input::Wheels(s) => s.drain(|c| {
+                let _ = sim.push_wheel_command(c);
+            }),
+            Input::Velocity(s) => s.drain(|c| {
+                let _ = sim.push_velocity_command(c);
+            }),
+        };
+        if r.is_err() {
+            self.receive_failures += 1;
+        }
+    }
+
+    /// Publishes the sensor data due at the simulation's current time.
+    pub fn publish_due(&mut self, sim: &mut Sim) {
+        let due = sim.take_due();
+        if due.scan && self.scan.publish_with(|s| sim.fill_scan(s)).is_err() {
+            self.publish_failures += 1;
+        }
+        if due.odom && self.odom.publish(&sim.odometry()).is_err() {
+            self.publish_failures += 1;
+        }
+    }
+}

@@ -1,0 +1,439 @@
+//! `sim-feeder run`: one scenario end to end, in lockstep, with exactly one outcome.
+//!
+//! Order of every exit path: the simulator's IPC node is closed, the children are stopped and
+//! reaped, then the run's private domain is removed; only then are the results written.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use interfaces::clock::{LockstepMaster, Participant};
+use interfaces::map::OccupancyMap;
+use interfaces::msg::{GoalCommand, NavGoal, PlannerState, PlannerStatus, StatusReason, Trajectory};
+use interfaces::{Domain, Ipc, ShutdownFlag, topics};
+use sim_feeder::config::RobotModel;
+use sim_feeder::report::{self, CollisionReport, Outcome, Picture, Point, RunResult};
+use sim_feeder::scenario::{self, Scenario};
+use sim_feeder::sim::SIM_START_NS;
+use sim_feeder::{Sim, SimConfig, World};
+
+use super::children::Children;
+use super::ports::RobotPorts;
+use super::{RunArgs, default_participants};
+
+/// Goal id the runner uses (echoed in the planner's status).
+const GOAL_ID: u64 = 1;
+/// One planner trajectory is kept for the picture per this much simulated time [ns].
+const TRAJECTORY_SAMPLE_NS: u64 = 1_000_000_000;
+/// How long the children get to stop after SIGTERM.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
+    let scenarios = scenario::load_scenarios(&args.scenarios)?;
+    let sc = scenario::find(&scenarios, &args.family, args.seed, &args.scenarios)?.clone();
+    let world = World::load(&sc.map)?;
+    let known_map = std::fs::canonicalize(&sc.known_map)
+        .with_context(|| format!("known map '{}' of scenario {} {}", sc.known_map.display(), sc.family, sc.seed))?;
+    // The planner loads it too; checking here gives the error before anything starts.
+    OccupancyMap::load(&known_map)?;
+    let mut sim = Sim::new(world, &cfg, sc.start, args.seed, SIM_START_NS)?;
+    if check_only {
+        println!("configuration and scenario {} {} are valid", sc.family, sc.seed);
+        return Ok(0);
+    }
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.family, sc.seed)));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create the output directory '{}'", out.display()))?;
+    let stop = ShutdownFlag::install()?;
+    for w in cfg.realtime.apply_to_current_thread() {
+        tracing::warn!("{w}");
+    }
+
+    let (domain, private) = if args.attach {
+        (args.domain.resolve(&cfg.ipc)?, false)
+    } else {
+        (private_domain()?, true)
+    };
+    let participants =
+        if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
+    tracing::info!(
+        domain = domain.name(),
+        scenario = %format!("{} {}", sc.family, sc.seed),
+        robot = cfg.base.model.name(),
+        participants = ?participants.iter().map(|p| p.name()).collect::<Vec<_>>(),
+        "starting run"
+    );
+
+    let mut children = Children::default();
+    let spawned = if private { spawn_children(args, &cfg, &known_map, &domain, &out, &mut children) } else { Ok(()) };
+    let watch = Watch::start(children, stop.clone());
+    let ended = match spawned {
+        Ok(()) => drive(&cfg, &sc, &domain, &participants, &mut sim, &stop, &watch.abort),
+        Err(e) => Ended::error(format!("{e:#}"), Vec::new(), 0, Duration::ZERO),
+    };
+    let (mut children, child_exit) = watch.finish();
+    children.stop(STOP_GRACE);
+    drop(children);
+    if private {
+        domain.remove_leftovers();
+    }
+    let mut ended = ended;
+    if let (Outcome::Error, Some(why)) = (ended.outcome, child_exit) {
+        ended.error = Some(match ended.error.take() {
+            Some(e) if e != ABORTED => format!("{e} ({why})"),
+            _ => why,
+        });
+    }
+    if let (Outcome::Error, true) = (ended.outcome, private) {
+        if let Some(e) = ended.error.as_mut() {
+            e.push_str(&format!(" [the children's logs are in {}]", out.display()));
+        }
+    }
+    let result = build_result(&cfg, &sc, &known_map, &sim, &ended);
+    write_outputs(&out, &result, &sim, &sc, &cfg, &ended.trajectories)?;
+    println!("{}", result.line());
+    Ok(result.outcome.exit_code())
+}
+
+/// A fresh domain for one run: a unique short name, its root under the temporary directory
+/// (unix socket paths are limited to about 100 bytes).
+fn private_domain() -> Result<Domain> {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+    let name = format!("sf{:x}{:05x}", std::process::id(), nanos & 0xfffff);
+    let domain = Domain::new(&name, std::env::temp_dir().join(format!("pgap-{name}")))?;
+    domain.remove_leftovers();
+    Ok(domain)
+}
+
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_owned()).to_string()
+}
+
+fn spawn_children(
+    args: &RunArgs,
+    cfg: &SimConfig,
+    known_map: &Path,
+    domain: &Domain,
+    out: &Path,
+    children: &mut Children,
+) -> Result<()> {
+    let bin_dir = match &args.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .context("cannot find the sim-feeder executable (use --bin-dir)")?
+            .parent()
+            .map(Path::to_path_buf)
+            .context("the sim-feeder executable has no directory (use --bin-dir)")?,
+    };
+    let preset = if cfg.base.model == RobotModel::Holonomic { "holonomic" } else { "nonholonomic" };
+    let mut planner = vec![
+        "--lockstep".to_owned(),
+        "--preset".to_owned(),
+        preset.to_owned(),
+        "--set".to_owned(),
+        format!("global.known_map={}", toml_string(&known_map.to_string_lossy())),
+    ];
+    planner.extend(args.planner_arg.iter().cloned());
+    if cfg.base.model == RobotModel::DiffDrive {
+        let mut shim = vec![
+            "--lockstep".to_owned(),
+            "--set".to_owned(),
+            "backend.kind=\"sim\"".to_owned(),
+            "--set".to_owned(),
+            format!("kinematics.wheel_radius={:?}", cfg.base.wheel_radius),
+            "--set".to_owned(),
+            format!("kinematics.track_width={:?}", cfg.base.track_width),
+        ];
+        shim.extend(args.shim_arg.iter().cloned());
+        children.spawn("driver-shim", &bin_dir, &shim, domain, out.join("driver-shim.log"))?;
+    }
+    children.spawn("planner-service", &bin_dir, &planner, domain, out.join("planner-service.log"))
+}
+
+/// Watches the children on a thread while the run goes on: a child that exits, or a shutdown
+/// request, sets `abort`, which makes the lockstep master stop waiting at once.
+struct Watch {
+    abort: ShutdownFlag,
+    done: Arc<AtomicBool>,
+    handle: JoinHandle<(Children, Option<String>)>,
+}
+
+impl Watch {
+    fn start(mut children: Children, stop: ShutdownFlag) -> Self {
+        let abort = ShutdownFlag::manual();
+        let done = Arc::new(AtomicBool::new(false));
+        let handle = std::thread::spawn({
+            let (abort, done) = (abort.clone(), Arc::clone(&done));
+            move || {
+                let mut exit = None;
+                while !done.load(Ordering::Relaxed) {
+                    if stop.is_set() {
+                        abort.set();
+                    }
+                    if exit.is_none() {
+                        exit = children.exited();
+                        if exit.is_some() {
+                            abort.set();
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                (children, exit)
+            }
+        });
+        Self { abort, done, handle }
+    }
+
+    fn finish(self) -> (Children, Option<String>) {
+        self.done.store(true, Ordering::Relaxed);
+        self.handle.join().unwrap_or_else(|_| (Children::default(), Some("the child watcher failed".into())))
+    }
+}
+
+/// Placeholder error of a run stopped by the watcher; replaced by the child's exit status.
+const ABORTED: &str = "aborted";
+
+/// How the simulation loop ended.
+struct Ended {
+    outcome: Outcome,
+    error: Option<String>,
+    trajectories: Vec<Vec<Point>>,
+    steps: u64,
+    wall: Duration,
+    planner_state: Option<PlannerState>,
+    planner_reason: Option<StatusReason>,
+}
+
+impl Ended {
+    fn error(message: String, trajectories: Vec<Vec<Point>>, steps: u64, wall: Duration) -> Self {
+        Self { outcome: Outcome::Error, error: Some(message), trajectories, steps, wall, planner_state: None, planner_reason: None }
+    }
+}
+
+/// What the loop learnt from the planner.
+#[derive(Default)]
+struct PlannerView {
+    acknowledged: bool,
+    aborted: bool,
+    state: Option<PlannerState>,
+    reason: Option<StatusReason>,
+    trajectories: Vec<Vec<Point>>,
+    next_trajectory_ns: u64,
+}
+
+impl PlannerView {
+    fn status(&mut self, s: &PlannerStatus) {
+        if s.goal_id != GOAL_ID {
+            return;
+        }
+        self.acknowledged = true;
+        self.state = s.planner_state();
+        self.reason = s.status_reason();
+        if self.state == Some(PlannerState::Aborted) {
+            self.aborted = true;
+        }
+    }
+
+    /// Keeps one trajectory per sampling period, moved from the odom frame into the map frame.
+    fn trajectory(&mut self, t: &Trajectory, sim: &Sim) {
+        if t.goal_id != GOAL_ID || sim.now_ns() < self.next_trajectory_ns {
+            return;
+        }
+        self.next_trajectory_ns = sim.now_ns() + TRAJECTORY_SAMPLE_NS;
+        let (truth, odom) = (sim.truth(), sim.odom_pose());
+        let (s, c) = (truth.yaw - odom.yaw).sin_cos();
+        let points = t
+            .valid_poses()
+            .iter()
+            .map(|p| (p.x as f64 - odom.x, p.y as f64 - odom.y))
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|(x, y)| Point { x: truth.x + c * x - s * y, y: truth.y + s * x + c * y })
+            .collect();
+        self.trajectories.push(points);
+    }
+}
+
+fn drive(
+    cfg: &SimConfig,
+    sc: &Scenario,
+    domain: &Domain,
+    participants: &[Participant],
+    sim: &mut Sim,
+    stop: &ShutdownFlag,
+    abort: &ShutdownFlag,
+) -> Ended {
+    let mut view = PlannerView::default();
+    let mut steps = 0;
+    let mut wall = Instant::now();
+    let r = drive_loop(cfg, sc, domain, participants, sim, stop, abort, &mut view, &mut steps, &mut wall);
+    let (outcome, error) = match r {
+        Ok(o) => (o, None),
+        // A signal also interrupts the lockstep wait, which the IPC layer reports as an error.
+        Err(_) if stop.is_set() => (Outcome::Error, Some("interrupted".to_owned())),
+        Err(e) => (Outcome::Error, Some(format!("{e:#}"))),
+    };
+    Ended {
+        outcome,
+        error,
+        trajectories: std::mem::take(&mut view.trajectories),
+        steps,
+        wall: wall.elapsed(),
+        planner_state: view.state,
+        planner_reason: view.reason,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive_loop(
+    cfg: &SimConfig,
+    sc: &Scenario,
+    domain: &Domain,
+    participants: &[Participant],
+    sim: &mut Sim,
+    stop: &ShutdownFlag,
+    abort: &ShutdownFlag,
+    view: &mut PlannerView,
+    steps: &mut u64,
+    wall: &mut Instant,
+) -> Result<Outcome> {
+    let ipc = Ipc::open(domain, "sim-feeder")?;
+    let mut robot = RobotPorts::open(&ipc, sim.model())?;
+    let goals = ipc.publisher(&topics::GOAL)?;
+    let status = ipc.subscriber(&topics::PLANNER_STATUS)?;
+    let trajectories = ipc.subscriber(&topics::TRAJECTORY)?;
+    let ack_timeout = Duration::from_secs_f64(cfg.clock.ack_timeout_s);
+    let mut master = LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?;
+    let goal = |stamp_ns| NavGoal {
+        stamp_ns,
+        goal_id: GOAL_ID,
+        x: sc.goal.0,
+        y: sc.goal.1,
+        yaw: 0.0,
+        tolerance: cfg.run.goal_tolerance,
+        command: GoalCommand::Navigate.code(),
+        _reserved: 0,
+    };
+
+    // The participants run their first cycle on the sensor data of the start time.
+    robot.publish_due(sim);
+    goals.publish(&goal(sim.now_ns()))?;
+    let missing = master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), abort)?;
+    if abort.is_set() {
+        return Err(stopped(stop));
+    }
+    if !missing.is_empty() {
+        bail!("lockstep participants {missing} did not join within {} s", cfg.clock.start_timeout_s);
+    }
+    *wall = Instant::now();
+    loop {
+        // Every participant has finished the tick at sim.now_ns(): its output is in our buffers.
+        robot.receive_commands(sim);
+        status.drain(|s| view.status(s))?;
+        trajectories.drain(|t| view.trajectory(t, sim))?;
+        let truth = sim.truth();
+        let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
+        if let Some(outcome) = report::judge(
+            sim.collision().is_some(),
+            to_goal,
+            cfg.run.goal_tolerance,
+            view.aborted,
+            sim.elapsed_s(),
+            cfg.run.timeout_s,
+        ) {
+            return Ok(outcome);
+        }
+        if abort.is_set() {
+            return Err(stopped(stop));
+        }
+        sim.step();
+        *steps += 1;
+        robot.publish_due(sim);
+        if !view.acknowledged {
+            // The planner may subscribe late and goals have no history: repeat until it answers.
+            goals.publish(&goal(sim.now_ns()))?;
+        }
+        let report = master.tick(sim.now_ns(), abort)?;
+        if abort.is_set() {
+            return Err(stopped(stop));
+        }
+        if !report.missing.is_empty() {
+            bail!(
+                "lockstep participants {} did not acknowledge the step at t = {:.2} s within {} s",
+                report.missing,
+                sim.elapsed_s(),
+                cfg.clock.ack_timeout_s
+            );
+        }
+    }
+}
+
+fn stopped(stop: &ShutdownFlag) -> anyhow::Error {
+    if stop.is_set() { anyhow::anyhow!("interrupted") } else { anyhow::anyhow!(ABORTED) }
+}
+
+fn build_result(cfg: &SimConfig, sc: &Scenario, known_map: &Path, sim: &Sim, e: &Ended) -> RunResult {
+    let stats = sim.stats();
+    let truth = sim.truth();
+    let wall_s = e.wall.as_secs_f64();
+    let sim_s = sim.elapsed_s();
+    RunResult {
+        outcome: e.outcome,
+        error: e.error.clone(),
+        family: sc.family.clone(),
+        seed: sc.seed,
+        fov_deg: cfg.lidar.fov_deg,
+        beams: cfg.lidar.beam_count(),
+        robot: cfg.base.model.name().to_owned(),
+        map: sc.map.display().to_string(),
+        known_map: known_map.display().to_string(),
+        start: [sc.start.x, sc.start.y, sc.start.yaw],
+        goal: Point { x: sc.goal.0, y: sc.goal.1 },
+        goal_tolerance_m: cfg.run.goal_tolerance,
+        scenario_extra: sc.extra.iter().map(|(k, v)| (k.clone(), serde_json::Value::String(v.clone()))).collect(),
+        sim_time_s: sim_s,
+        wall_time_s: wall_s,
+        realtime_factor: if wall_s > 0.0 { sim_s / wall_s } else { 0.0 },
+        path_length_m: stats.path_length_m,
+        min_clearance_m: stats.min_clearance_m.is_finite().then_some(stats.min_clearance_m),
+        collision: stats.collision.map(|c| CollisionReport::new(&c, sim.start_ns())),
+        final_pose: [truth.x, truth.y, truth.yaw],
+        final_distance_to_goal_m: (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1),
+        planner_state: e.planner_state.map(|s| s.name().to_owned()),
+        planner_reason: e.planner_reason.map(|r| r.name().to_owned()),
+        commands: stats.commands,
+        steps: e.steps,
+        path: report::path_rows(&sim.path()),
+    }
+}
+
+fn write_outputs(out: &Path, result: &RunResult, sim: &Sim, sc: &Scenario, cfg: &SimConfig, traj: &[Vec<Point>]) -> Result<()> {
+    let write = |name: &str, text: &str| {
+        let path = out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("cannot write '{}'", path.display()))
+    };
+    write("result.json", &result.to_json())?;
+    let title = format!(
+        "{} {} | {} | fov {} | {} | {:.1} s | {:.2} m",
+        sc.family,
+        sc.seed,
+        result.outcome.name(),
+        cfg.lidar.fov_deg,
+        result.robot,
+        result.sim_time_s,
+        result.path_length_m
+    );
+    let svg = report::render_svg(&Picture {
+        world: sim.world(),
+        path: &sim.path(),
+        start: result.start,
+        goal: result.goal,
+        goal_tolerance: cfg.run.goal_tolerance,
+        robot_radius: sim.footprint().bounding_radius(),
+        collision: result.collision.map(|c| Point { x: c.x, y: c.y }),
+        trajectories: traj,
+        title: &title,
+    });
+    write("run.svg", &svg)
+}

@@ -1,0 +1,158 @@
+//! `sim-feeder serve`: the simulator as a standalone daemon, in real time or in lockstep.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use interfaces::clock::{CycleTimer, LockstepMaster, ParticipantSet, wall_now_ns};
+use interfaces::msg::Pose2D;
+use interfaces::{Ipc, ShutdownFlag};
+use sim_feeder::sim::SIM_START_NS;
+use sim_feeder::{Sim, SimConfig, World};
+
+use super::ports::RobotPorts;
+use super::{ServeArgs, default_participants};
+
+fn parse_pose(s: &str) -> Result<Pose2D> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--start '{s}': expected X,Y,YAW in metres and radians"))?;
+    match v[..] {
+        [x, y, yaw] if v.iter().all(|c| c.is_finite()) => Ok(Pose2D { x, y, yaw }),
+        _ => bail!("--start '{s}': expected three finite numbers X,Y,YAW"),
+    }
+}
+
+pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
+    let start = parse_pose(&args.start)?;
+    let world = World::load(&args.map)?;
+    let start_ns = if cfg.clock.lockstep { SIM_START_NS } else { wall_now_ns() };
+    let mut sim = Sim::new(world, &cfg, start, args.seed, start_ns)?;
+    if let Some(c) = sim.collision() {
+        tracing::warn!(x = c.x, y = c.y, "the start pose touches an obstacle: the base will not move");
+    }
+    if check_only {
+        println!("configuration and map '{}' are valid", args.map.display());
+        return Ok(0);
+    }
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration {d}: must be a positive number of seconds");
+        }
+    }
+    let stop = ShutdownFlag::install()?;
+    for w in cfg.realtime.apply_to_current_thread() {
+        tracing::warn!("{w}");
+    }
+    let domain = args.domain.resolve(&cfg.ipc)?;
+    let ipc = Ipc::open(&domain, "sim-feeder")?;
+    let mut robot = RobotPorts::open(&ipc, sim.model())?;
+    let step = Duration::from_nanos(cfg.step_ns());
+    let end_ns = args.duration.map(|d| start_ns + (d * 1e9) as u64);
+    let wall = Instant::now();
+    let mut collision_reported = sim.collision().is_some();
+    let mut dropped = Vec::new();
+    let mut late_steps = 0u64;
+    tracing::info!(
+        domain = domain.name(),
+        map = %args.map.display(),
+        robot = cfg.base.model.name(),
+        lockstep = cfg.clock.lockstep,
+        beams = sim.lidar().beam_count(),
+        "simulator serving"
+    );
+
+    if cfg.clock.lockstep {
+        let participants =
+            if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
+        let mut master =
+            LockstepMaster::new(&ipc, &participants, step, Duration::from_secs_f64(cfg.clock.ack_timeout_s))?;
+        robot.publish_due(&mut sim);
+        let missing = match master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), &stop) {
+            // A signal interrupts the wait, which the IPC layer reports as an error.
+            Err(_) if stop.is_set() => ParticipantSet::EMPTY,
+            r => r?,
+        };
+        if !missing.is_empty() && !stop.is_set() {
+            tracing::warn!(%missing, "lockstep participants did not join; going on without them");
+            master.forget(missing);
+            dropped.push(missing.to_string());
+        }
+        while !stop.is_set() && end_ns.is_none_or(|e| sim.now_ns() < e) {
+            robot.receive_commands(&mut sim);
+            sim.step();
+            robot.publish_due(&mut sim);
+            let report = match master.tick(sim.now_ns(), &stop) {
+                Err(_) if stop.is_set() => break,
+                r => r?,
+            };
+            if !report.missing.is_empty() && !stop.is_set() {
+                // A crashed participant must not hang the simulation (interfaces::clock).
+                tracing::warn!(missing = %report.missing, t_s = sim.elapsed_s(), "participants stopped acknowledging; going on without them");
+                master.forget(report.missing);
+                dropped.push(report.missing.to_string());
+            }
+            report_collision(&sim, &mut collision_reported);
+        }
+    } else {
+        let mut timer = CycleTimer::wall(step);
+        robot.publish_due(&mut sim);
+        while let Some(tick) = timer.wait(&stop)? {
+            robot.receive_commands(&mut sim);
+            // Keep simulated time on the wall clock: integrate the steps a late cycle missed.
+            late_steps += tick.skipped;
+            for _ in 0..=tick.skipped {
+                sim.step();
+            }
+            robot.publish_due(&mut sim);
+            report_collision(&sim, &mut collision_reported);
+            if end_ns.is_some_and(|e| sim.now_ns() >= e) {
+                break;
+            }
+        }
+    }
+
+    let s = sim.stats();
+    let c = s.commands;
+    tracing::info!(
+        sim_time_s = sim.elapsed_s(),
+        wall_time_s = wall.elapsed().as_secs_f64(),
+        path_length_m = s.path_length_m,
+        min_clearance_m = s.min_clearance_m,
+        collided = s.collision.is_some(),
+        commands_accepted = c.accepted,
+        commands_rejected = c.not_finite + c.implausible + c.wrong_kind + c.out_of_order,
+        commands_overflowed = c.overflowed,
+        command_timeouts = c.timeouts,
+        late_steps,
+        publish_failures = robot.publish_failures,
+        receive_failures = robot.receive_failures,
+        dropped_participants = ?dropped,
+        "simulator stopped"
+    );
+    Ok(0)
+}
+
+/// Logs the first collision once (an event, not a per-tick message).
+fn report_collision(sim: &Sim, reported: &mut bool) {
+    if !*reported {
+        if let Some(c) = sim.collision() {
+            *reported = true;
+            tracing::warn!(x = c.x, y = c.y, t_s = (c.time_ns - sim.start_ns()) as f64 * 1e-9, "bumper hit: the base stopped");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn start_poses_parse_or_name_the_option() {
+        assert_eq!(parse_pose("-9, 6.2,0").unwrap(), Pose2D { x: -9.0, y: 6.2, yaw: 0.0 });
+        for bad in ["1,2", "1,2,x", "1,2,inf", ""] {
+            assert!(format!("{:#}", parse_pose(bad).unwrap_err()).contains("--start"), "{bad}");
+        }
+    }
+}
