@@ -26,6 +26,9 @@ pub struct Lidar {
     mount: Pose2D,
     /// (cos, sin) of each beam's angle in the sensor frame.
     beams: Vec<(f64, f64)>,
+    /// Scratch: beam directions in the world and ranges of the scan being cast.
+    world_dirs: Vec<(f64, f64)>,
+    hits: Vec<f64>,
     noise: Option<Normal<f64>>,
     rng: ChaCha8Rng,
 }
@@ -41,7 +44,8 @@ impl Lidar {
         let full_turn = cfg.fov_deg >= 360.0;
         let increment = if full_turn { std::f64::consts::TAU / n as f64 } else { fov / (n - 1) as f64 };
         let angle_min = if full_turn { -std::f64::consts::PI } else { -0.5 * fov };
-        let beams = (0..n).map(|i| (angle_min + i as f64 * increment).sin_cos()).map(|(s, c)| (c, s)).collect();
+        let beams: Vec<(f64, f64)> =
+            (0..n).map(|i| (angle_min + i as f64 * increment).sin_cos()).map(|(s, c)| (c, s)).collect();
         let noise = if cfg.noise_std > 0.0 {
             Some(Normal::new(0.0, cfg.noise_std).map_err(|e| SimError::Config(format!("lidar.noise_std: {e}")))?)
         } else {
@@ -55,6 +59,8 @@ impl Lidar {
             range_min: cfg.range_min,
             range_max: cfg.range_max,
             mount: Pose2D { x: cfg.mount_x, y: cfg.mount_y, yaw: cfg.mount_yaw },
+            world_dirs: vec![(0.0, 0.0); beams.len()],
+            hits: vec![0.0; beams.len()],
             beams,
             noise,
             rng,
@@ -91,10 +97,12 @@ impl Lidar {
     pub fn scan(&mut self, world: &World, base: &Pose2D, ranges: &mut [f32]) {
         let sensor = self.sensor_pose(base);
         let (s, c) = sensor.yaw.sin_cos();
-        for (&(bc, bs), out) in self.beams.iter().zip(ranges.iter_mut()) {
+        for (&(bc, bs), d) in self.beams.iter().zip(self.world_dirs.iter_mut()) {
             // Beam direction in the world: the sensor's rotation applied to the table entry.
-            let (dx, dy) = (c * bc - s * bs, s * bc + c * bs);
-            let hit = world.cast(sensor.x, sensor.y, dx, dy, self.range_max);
+            *d = (c * bc - s * bs, s * bc + c * bs);
+        }
+        world.cast_fan(sensor.x, sensor.y, &self.world_dirs, self.range_max, &mut self.hits);
+        for (&hit, out) in self.hits.iter().zip(ranges.iter_mut()) {
             *out = if hit.is_infinite() {
                 f32::INFINITY
             } else {

@@ -4,10 +4,12 @@
 //! Only occupied cells are obstacles; free, unknown and out-of-map space is empty (a lidar sees
 //! nothing there and the robot may drive through it).
 //!
-//! Ray casting is an exact cell-by-cell traversal (Amanatides & Woo). It is accelerated, without
-//! changing any result, by a coarse grid of `2^BLOCK_SHIFT`-cell blocks: a ray inside a block
-//! without an occupied cell jumps straight to the cell the traversal would reach when leaving the
-//! block. Clearance queries are bounded from below by a Euclidean distance transform and refined
+//! Ray casting is an exact cell-by-cell traversal (Amanatides & Woo). It is accelerated without
+//! changing any result: where the distance transform says the nearest obstacle is far, the ray
+//! jumps that far, and a ray in an empty block of `2^BLOCK_SHIFT` cells (or outside the map) jumps
+//! to where it leaves the block. A jump lands exactly on the state the cell-by-cell traversal
+//! reaches, because crossing times are computed from the cell index alone, never accumulated.
+//! Clearance queries are bounded from below by a Euclidean distance transform and refined
 //! exactly over the few cells that can matter.
 
 use std::path::Path;
@@ -19,6 +21,17 @@ use crate::error::SimError;
 
 /// log2 of the block size of the acceleration grid [cells].
 pub const BLOCK_SHIFT: u32 = 3;
+
+/// A ray jumps by the distance transform from cells at least this far [cells] from an obstacle
+/// (closer, single cell steps are cheaper).
+const MIN_JUMP_CLEARANCE: u8 = 4;
+/// Rays of a lidar scan are cast in bundles of at most this many neighbours.
+const FAN_BUNDLE: usize = 64;
+/// A bundle splits when it cannot advance at least this far [cells] at once.
+const MIN_BUNDLE_JUMP: f64 = 1.0;
+/// The jump is the centre-to-centre distance less a cell diagonal (the ray point and the obstacle
+/// may sit anywhere in their cells), less a margin for rounding [cells].
+const JUMP_MARGIN: f64 = std::f64::consts::SQRT_2 + 1e-6;
 
 /// The bumper footprint of the robot, centred on the base origin.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,6 +131,10 @@ pub struct World {
     /// Distance from each cell centre to the nearest occupied cell centre [cells]; infinite in a
     /// map without obstacles.
     edt: Vec<f32>,
+    /// What the ray caster reads, one byte per cell so a scan's cells stay in cache: the distance
+    /// transform rounded down and capped at 255 cells (a lower bound); 0 exactly for occupied
+    /// cells.
+    ray_grid: Vec<u8>,
     has_obstacles: bool,
 }
 
@@ -143,9 +160,10 @@ impl World {
         }
         let edt = distance_transform(&occ, width as usize, height as usize);
         let has_obstacles = occ.contains(&1);
+        let ray_grid = edt.iter().map(|&d| if d.is_finite() { d.min(255.0).floor() as u8 } else { 255 }).collect();
         let (origin_x, origin_y) = map.origin();
         let res = map.resolution();
-        Self { map, width, height, res, origin_x, origin_y, occ, blocks_w, blocks_h, blocks, edt, has_obstacles }
+        Self { map, width, height, res, origin_x, origin_y, occ, blocks_w, blocks_h, blocks, edt, ray_grid, has_obstacles }
     }
 
     /// The underlying map.
@@ -184,16 +202,106 @@ impl World {
     /// first occupied cell, if it lies within `max_range`; `f64::INFINITY` otherwise. A ray that
     /// starts in an occupied cell returns 0.
     pub fn cast(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
-        self.traverse::<true>(ox, oy, dx, dy, max_range)
+        self.traverse::<true>(ox, oy, dx, dy, max_range, 0.0)
+    }
+
+    /// [`World::cast`] for a fan of rays from one origin, `dirs` being unit directions, best in
+    /// angular order (a lidar scan: neighbours are bundled); writes each ray's distance to `out`. Neighbouring
+    /// rays share their jumps through free space as a bundle: where the distance transform
+    /// proves a cone around the bundle free, every ray of it is advanced at once; a bundle that
+    /// comes close to an obstacle splits in two. Results are bit-identical to casting each ray
+    /// alone.
+    pub fn cast_fan(&self, ox: f64, oy: f64, dirs: &[(f64, f64)], max_range: f64, out: &mut [f64]) {
+        let n = dirs.len().min(out.len());
+        let inv_res = 1.0 / self.res;
+        let (u0, v0) = ((ox - self.origin_x) * inv_res, (oy - self.origin_y) * inv_res);
+        let t_max = max_range * inv_res;
+        let mut lo = 0;
+        while lo < n {
+            let hi = (lo + FAN_BUNDLE).min(n);
+            self.bundle(ox, oy, u0, v0, &dirs[lo..hi], t_max, max_range, 0.0, &mut out[lo..hi]);
+            lo = hi;
+        }
+    }
+
+    /// Advances the bundle `dirs` from `t0` [cells], up to which all its rays are known to cross
+    /// only free cells, then splits it or casts its single ray.
+    #[allow(clippy::too_many_arguments)]
+    fn bundle(
+        &self,
+        ox: f64,
+        oy: f64,
+        u0: f64,
+        v0: f64,
+        dirs: &[(f64, f64)],
+        t_max: f64,
+        max_range: f64,
+        t0: f64,
+        out: &mut [f64],
+    ) {
+        if dirs.len() == 1 {
+            out[0] = self.traverse::<true>(ox, oy, dirs[0].0, dirs[0].1, max_range, t0);
+            return;
+        }
+        let (a, b) = (dirs[0], dirs[dirs.len() - 1]);
+        let (sx, sy) = (a.0 + b.0, a.1 + b.1);
+        // (sqrt rather than hypot: this runs per beam and level, and hypot is slow.)
+        let norm = (sx * sx + sy * sy).sqrt();
+        let mut t = t0;
+        if norm > 1e-3 && norm.is_finite() {
+            let c = (sx / norm, sy / norm);
+            // No ray of the bundle is farther than `k` (chord length) from the central direction,
+            // so at parameter t every ray point is within k t of the central ray's point.
+            let k2 = dirs.iter().map(|d| (d.0 - c.0) * (d.0 - c.0) + (d.1 - c.1) * (d.1 - c.1)).fold(0.0, f64::max);
+            let k = k2.sqrt() + 1e-12;
+            while k < 0.5 {
+                if t > t_max {
+                    out.fill(f64::INFINITY);
+                    return;
+                }
+                let r = self.free_radius(u0 + t * c.0, v0 + t * c.1);
+                // Free within r of the central point at t: a ray point at t' is within
+                // (t' - t) + k t' of it, so all rays are free before (r + t) / (1 + k).
+                let next = (r + t) / (1.0 + k);
+                if next - t < MIN_BUNDLE_JUMP {
+                    break;
+                }
+                t = next;
+            }
+        }
+        let mid = dirs.len() / 2;
+        let (left, right) = out.split_at_mut(mid);
+        self.bundle(ox, oy, u0, v0, &dirs[..mid], t_max, max_range, t, left);
+        self.bundle(ox, oy, u0, v0, &dirs[mid..], t_max, max_range, t, right);
+    }
+
+    /// Lower bound [cells] of the distance from grid point (u, v) to any occupied cell, less the
+    /// rounding margin (may be negative).
+    #[inline]
+    fn free_radius(&self, u: f64, v: f64) -> f64 {
+        if !(u.is_finite() && v.is_finite()) {
+            return 0.0;
+        }
+        let (ix, iy) = (floor_i64(u), floor_i64(v));
+        if ix >= 0 && iy >= 0 && ix < self.width && iy < self.height {
+            self.ray_grid[(iy * self.width + ix) as usize] as f64 - JUMP_MARGIN
+        } else {
+            // Every obstacle lies inside the map.
+            let dx = (-u).max(u - self.width as f64).max(0.0);
+            let dy = (-v).max(v - self.height as f64).max(0.0);
+            dx.hypot(dy) - 1e-6
+        }
     }
 
     /// [`World::cast`] without the block grid: the plain cell-by-cell traversal, slower and with
     /// bit-identical results (the reference the tests and the benchmark compare against).
     pub fn cast_plain(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
-        self.traverse::<false>(ox, oy, dx, dy, max_range)
+        self.traverse::<false>(ox, oy, dx, dy, max_range, 0.0)
     }
 
-    fn traverse<const SKIP: bool>(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {
+    /// The traversal, starting at the state it has at `t_start` [cells] (all crossings earlier
+    /// than it taken), for rays known to cross only free cells before then.
+    fn traverse<const SKIP: bool>(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64, t_start: f64) -> f64 {
         const NONE: f64 = f64::INFINITY;
         let inv_res = 1.0 / self.res;
         // Grid units: one cell is 1, so t counts cells along the ray.
@@ -226,12 +334,28 @@ impl World {
             }
         };
         let (w, h) = (self.width, self.height);
-        let mut ix = u0.floor() as i64;
-        let mut iy = v0.floor() as i64;
+        let mut ix = floor_i64(u0);
+        let mut iy = floor_i64(v0);
         let mut t_enter = 0.0f64;
+        if t_start > 0.0 {
+            if t_start > t_max {
+                return NONE;
+            }
+            let nx = first_at_or_after(ix, sx, u0 + t_start * dx, |c| tx(c) >= t_start);
+            let ny = first_at_or_after(iy, sy, v0 + t_start * dy, |r| ty(r) >= t_start);
+            if nx != ix {
+                t_enter = tx(nx - sx);
+            }
+            if ny != iy {
+                t_enter = t_enter.max(ty(ny - sy));
+            }
+            (ix, iy) = (nx, ny);
+        }
         loop {
-            if ix >= 0 && iy >= 0 && ix < w && iy < h {
-                if self.occ[(iy * w + ix) as usize] != 0 {
+            let inside = ix >= 0 && iy >= 0 && ix < w && iy < h;
+            let clear = if inside { self.ray_grid[(iy * w + ix) as usize] } else { 0 };
+            if inside {
+                if clear == 0 {
                     return t_enter * self.res;
                 }
             } else if (ix < 0 && sx <= 0) || (ix >= w && sx >= 0) || (iy < 0 && sy <= 0) || (iy >= h && sy >= 0) {
@@ -239,6 +363,26 @@ impl World {
                 return NONE;
             }
             if SKIP {
+                if clear >= MIN_JUMP_CLEARANCE {
+                    let jump = clear as f64 - JUMP_MARGIN;
+                    // No occupied cell lies within `jump` cells of the ray point at t_enter, so
+                    // every cell entered before t_enter + jump is free: move to the traversal's
+                    // state at that time (all crossings earlier than it taken).
+                    let target = t_enter + jump;
+                    if target > t_max {
+                        return NONE;
+                    }
+                    let nx = first_at_or_after(ix, sx, u0 + target * dx, |c| tx(c) >= target);
+                    let ny = first_at_or_after(iy, sy, v0 + target * dy, |r| ty(r) >= target);
+                    if nx != ix {
+                        t_enter = t_enter.max(tx(nx - sx));
+                    }
+                    if ny != iy {
+                        t_enter = t_enter.max(ty(ny - sy));
+                    }
+                    (ix, iy) = (nx, ny);
+                    continue;
+                }
                 let (bx, by) = (ix >> BLOCK_SHIFT, iy >> BLOCK_SHIFT);
                 if self.block_empty(bx, by) {
                     let x_last = if sx > 0 { ((bx + 1) << BLOCK_SHIFT) - 1 } else { bx << BLOCK_SHIFT };
@@ -377,6 +521,14 @@ impl World {
     }
 }
 
+/// `x.floor() as i64` without the library call that `floor` becomes on baseline x86-64 (no
+/// SSE4.1); exact for |x| < 2^53, saturating like `as` beyond.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x { i.saturating_sub(1) } else { i }
+}
+
 /// Direction of travel along one axis, and the inverse of the direction component.
 #[inline]
 fn step_of(d: f64) -> (i64, f64) {
@@ -398,8 +550,26 @@ fn first_index(from: i64, last: i64, step: i64, estimate: f64, pred: impl Fn(i64
         return from;
     }
     let (lo, hi) = if step > 0 { (from, last) } else { (last, from) };
-    let mut i = if estimate.is_finite() { (estimate.floor() as i64).clamp(lo, hi) } else { from };
+    let mut i = if estimate.is_finite() { floor_i64(estimate).clamp(lo, hi) } else { from };
     while !pred(i) && i != last {
+        i += step;
+    }
+    while i != from && pred(i - step) {
+        i -= step;
+    }
+    i
+}
+
+/// First index from `from` onwards (stepping `step`) for which the monotone predicate holds; it
+/// holds eventually. `estimate` is where the answer is expected.
+#[inline]
+fn first_at_or_after(from: i64, step: i64, estimate: f64, pred: impl Fn(i64) -> bool) -> i64 {
+    if step == 0 {
+        return from;
+    }
+    let e = if estimate.is_finite() { floor_i64(estimate) } else { from };
+    let mut i = if (e - from) * step < 0 { from } else { e };
+    while !pred(i) {
         i += step;
     }
     while i != from && pred(i - step) {
@@ -611,6 +781,20 @@ mod tests {
                 let plain = w.cast_plain(ox, oy, dx, dy, 8.0);
                 assert_eq!(fast.to_bits(), plain.to_bits(), "{name}: ray ({ox}, {oy}) at {a}");
             }
+            // Whole scans as the lidar casts them (bundled fans), against ray-by-ray traversal.
+            let mut out = vec![0.0; 3840];
+            for _ in 0..40 {
+                let (ox, oy) = (x0 + rnd() * (x1 - x0), y0 + rnd() * (y1 - y0));
+                let (yaw, fov) = (rnd() * 7.0, if rnd() < 0.5 { std::f64::consts::TAU } else { 1.0 + rnd() * 5.0 });
+                let n = if rnd() < 0.5 { 3840 } else { 640 };
+                let inc = if fov >= std::f64::consts::TAU { fov / n as f64 } else { fov / (n - 1) as f64 };
+                let dirs: Vec<(f64, f64)> =
+                    (0..n).map(|i| (yaw - 0.5 * fov + i as f64 * inc).sin_cos()).map(|(s, c)| (c, s)).collect();
+                w.cast_fan(ox, oy, &dirs, 5.0, &mut out[..n]);
+                for (i, &(dx, dy)) in dirs.iter().enumerate() {
+                    assert_eq!(out[i].to_bits(), w.cast_plain(ox, oy, dx, dy, 5.0).to_bits(), "{name}: fan from ({ox}, {oy}), beam {i}");
+                }
+            }
             // Axis-aligned rays from cell corners: the traversal's tie rules matter here.
             for k in 0..200 {
                 let (ox, oy) = (x0 + (k as f64 * 7.0).rem_euclid(x1 - x0), y0 + (k as f64 * 3.0).rem_euclid(y1 - y0));
@@ -649,6 +833,13 @@ mod tests {
         assert!(!w.collides(&rect, &turned(0.8)));
         assert!(w.collides(&rect, &turned(0.875 + 1e-12)));
         assert!((w.clearance(&rect, &turned(0.5), f64::INFINITY) - 0.375).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fast_floor_matches_floor() {
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -7e12, f64::NAN, 1e300, -1e300] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
     }
 
     #[test]
@@ -703,6 +894,22 @@ mod tests {
                 prop_assert!(fast >= truth - 1e-9 && fast <= truth + 1e-9, "{} vs {}", fast, truth);
             } else {
                 prop_assert!(fast.is_infinite() || (fast - max).abs() < 1e-9, "{} vs none", fast);
+            }
+        }
+
+        #[test]
+        fn fans_equal_ray_by_ray_traversal(
+            cells in proptest::collection::vec(proptest::bool::weighted(0.03), 64 * 64),
+            ox in -1.0f64..7.4, oy in -1.0f64..7.4, yaw in -3.2f64..3.2, fov in 0.1f64..6.3,
+            n in 2usize..300, max in 0.5f64..8.0,
+        ) {
+            let w = random_world(&cells, 64, 0.1);
+            let inc = fov / (n - 1) as f64;
+            let dirs: Vec<(f64, f64)> = (0..n).map(|i| (yaw + i as f64 * inc).sin_cos()).map(|(s, c)| (c, s)).collect();
+            let mut out = vec![0.0; n];
+            w.cast_fan(ox, oy, &dirs, max, &mut out);
+            for (i, &(dx, dy)) in dirs.iter().enumerate() {
+                prop_assert_eq!(out[i].to_bits(), w.cast_plain(ox, oy, dx, dy, max).to_bits(), "beam {}", i);
             }
         }
 
