@@ -10,11 +10,11 @@
 
 use core::f64::consts::{PI, TAU};
 
-use interfaces::msg::LaserScan;
+use interfaces::msg::{LaserScan, MAX_BEAMS};
 use interfaces::validate;
 
 use super::config::Footprint;
-use super::geom::{Pose, V2, bearing, dir, rotate, wrap};
+use super::geom::{Pose, V2, bearing, fast_atan2};
 
 /// What one update did with the scan.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -31,6 +31,9 @@ pub struct Egocircle {
     n: usize,
     max_depth: f64,
     bin_width: f64,
+    /// Direction of each bin's centre.
+    cos: Vec<f64>,
+    sin: Vec<f64>,
     /// Nearest point per bin, robot frame; NaN when empty.
     px: Vec<f64>,
     py: Vec<f64>,
@@ -39,22 +42,44 @@ pub struct Egocircle {
     /// Range per bin reduced by the footprint (local-goal visibility only).
     inflated: Vec<f64>,
     min_range: f64,
-    // Scratch for one update.
+    // Scratch for one update: the next points with their ranges, the scan's points per bin.
     next_px: Vec<f64>,
     next_py: Vec<f64>,
+    next_r: Vec<f64>,
     scan_px: Vec<f64>,
     scan_py: Vec<f64>,
+    scan_r: Vec<f64>,
     observed: Vec<bool>,
+    beams: BeamTable,
+    /// Bins holding a point within [`NEAR_RANGE`], for queries close to the robot.
+    near: Vec<u32>,
+}
+
+/// Queries whose disc lies within this range of the robot visit only the bins listed as near.
+const NEAR_RANGE: f64 = 1.5;
+
+/// Directions and bins of a scan's beams, rebuilt only when the scan geometry changes (never
+/// for a given lidar), so that ingesting a scan needs no trigonometry.
+#[derive(Debug, Clone)]
+struct BeamTable {
+    key: (u32, u32, u32, u32),
+    cos: Vec<f64>,
+    sin: Vec<f64>,
+    bin: Vec<u32>,
 }
 
 impl Egocircle {
     /// An empty egocircle of `bins` bins and depth `max_depth` [m].
     pub fn new(bins: usize, max_depth: f64) -> Self {
         let nan = vec![f64::NAN; bins];
+        let bin_width = TAU / bins as f64;
+        let angle = |i: usize| -PI + i as f64 * bin_width;
         Self {
             n: bins,
             max_depth,
-            bin_width: TAU / bins as f64,
+            bin_width,
+            cos: (0..bins).map(|i| angle(i).cos()).collect(),
+            sin: (0..bins).map(|i| angle(i).sin()).collect(),
             px: nan.clone(),
             py: nan.clone(),
             range: vec![max_depth; bins],
@@ -62,9 +87,18 @@ impl Egocircle {
             min_range: max_depth,
             next_px: nan.clone(),
             next_py: nan.clone(),
+            next_r: vec![f64::INFINITY; bins],
             scan_px: nan.clone(),
             scan_py: nan,
+            scan_r: vec![f64::INFINITY; bins],
             observed: vec![false; bins],
+            beams: BeamTable {
+                key: (u32::MAX, 0, 0, 0),
+                cos: Vec::with_capacity(MAX_BEAMS),
+                sin: Vec::with_capacity(MAX_BEAMS),
+                bin: Vec::with_capacity(MAX_BEAMS),
+            },
+            near: Vec::with_capacity(bins),
         }
     }
 
@@ -92,17 +126,36 @@ impl Egocircle {
         -PI + self.wrap_index(i) as f64 * self.bin_width
     }
 
+    /// Unit vector of bin `i`'s centre (any integer; wrapped).
+    #[inline]
+    pub fn direction(&self, i: isize) -> V2 {
+        let k = self.wrap_index(i);
+        V2::new(self.cos[k], self.sin[k])
+    }
+
     /// Bin index of `angle` for any N; an angle of exactly +pi maps to bin 0, never to N.
     #[inline]
     pub fn index_of(&self, angle: f64) -> usize {
-        let k = ((angle + PI) / self.bin_width).round() as isize;
+        let v = (angle + PI) / self.bin_width + 0.5;
+        // Truncation is floor for the usual non-negative case, and much cheaper than round().
+        let k = if v >= 0.0 { v as isize } else { v.floor() as isize };
         self.wrap_index(k)
     }
 
     /// `i` modulo N.
     #[inline]
     pub fn wrap_index(&self, i: isize) -> usize {
-        i.rem_euclid(self.n as isize) as usize
+        let n = self.n as isize;
+        // Almost every index is at most one turn off: avoid the division.
+        if (0..n).contains(&i) {
+            i as usize
+        } else if (-n..0).contains(&i) {
+            (i + n) as usize
+        } else if (n..2 * n).contains(&i) {
+            (i - n) as usize
+        } else {
+            i.rem_euclid(n) as usize
+        }
     }
 
     /// Range of bin `i` (wrapped) [m]; `max_depth` when empty.
@@ -163,15 +216,26 @@ impl Egocircle {
         // Carry the kept points into the new robot frame.
         self.next_px.fill(f64::NAN);
         self.next_py.fill(f64::NAN);
+        self.next_r.fill(f64::INFINITY);
         let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
         let inv = delta.inverse();
+        let (s, c) = inv.yaw.sin_cos();
         for k in 0..self.n {
             if self.px[k].is_nan() {
                 continue;
             }
-            let p = V2::new(self.px[k], self.py[k]);
-            let q = if moved { inv.apply(p) } else { p };
-            self.insert_next(q);
+            let (x, y) = (self.px[k], self.py[k]);
+            let (qx, qy) = if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) };
+            let r = (qx * qx + qy * qy).sqrt();
+            if !(r < self.max_depth) {
+                continue;
+            }
+            let j = self.index_of(fast_atan2(qy, qx));
+            if r < self.next_r[j] {
+                self.next_px[j] = qx;
+                self.next_py[j] = qy;
+                self.next_r[j] = r;
+            }
         }
         let mut stats = ScanStats::default();
         if let Some(scan) = scan {
@@ -189,16 +253,30 @@ impl Egocircle {
         stats
     }
 
-    fn insert_next(&mut self, q: V2) {
-        let r = q.norm();
-        if !(r < self.max_depth) || !r.is_finite() {
+    /// Rebuilds the beam table if the scan's geometry differs from the cached one.
+    fn prepare_beams(&mut self, scan: &LaserScan) {
+        let key = (scan.angle_min.to_bits(), scan.angle_increment.to_bits(), scan.beam_count, scan.mount_yaw.to_bits());
+        if self.beams.key == key {
             return;
         }
-        let k = self.index_of(bearing(q));
-        let old = self.next_px[k];
-        if old.is_nan() || r < old.hypot(self.next_py[k]) {
-            self.next_px[k] = q.x;
-            self.next_py[k] = q.y;
+        self.beams.key = key;
+        self.beams.cos.clear();
+        self.beams.sin.clear();
+        self.beams.bin.clear();
+        for i in 0..(scan.beam_count as usize).min(MAX_BEAMS) {
+            let a = scan.mount_yaw as f64 + scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+            let (s, c) = a.sin_cos();
+            self.beams.cos.push(c);
+            self.beams.sin.push(s);
+            self.beams.bin.push(self.index_of(a) as u32);
+        }
+    }
+
+    fn mark_scan_point(&mut self, k: usize, x: f64, y: f64, range: f64) {
+        if range < self.scan_r[k] {
+            self.scan_px[k] = x;
+            self.scan_py[k] = y;
+            self.scan_r[k] = range;
         }
     }
 
@@ -206,54 +284,52 @@ impl Egocircle {
     fn ingest_scan(&mut self, scan: &LaserScan) -> ScanStats {
         self.scan_px.fill(f64::NAN);
         self.scan_py.fill(f64::NAN);
+        self.scan_r.fill(f64::INFINITY);
         self.observed.fill(false);
         let mut stats = ScanStats::default();
         if validate::check_scan(scan).is_err() {
             return stats;
         }
-        let mount = Pose::new(scan.mount_x as f64, scan.mount_y as f64, scan.mount_yaw as f64);
-        let m = mount.pos();
+        self.prepare_beams(scan);
+        let (mx, my) = (scan.mount_x as f64, scan.mount_y as f64);
+        // A sensor at the base origin sees each beam in a fixed bin at its range.
+        let centred = mx == 0.0 && my == 0.0;
         // Beyond this, a ray from the sensor is outside the egocircle whatever the mount offset.
-        let reach = self.max_depth + m.norm();
+        let reach = self.max_depth + mx.hypot(my);
         let mut prev: Option<(usize, f64)> = None;
         for (i, &r) in scan.valid_ranges().iter().enumerate() {
-            let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
-            let d = dir(mount.yaw + a);
+            let (dc, ds) = (self.beams.cos[i], self.beams.sin[i]);
             let valid = validate::beam_is_valid(scan, r);
             if valid {
                 stats.valid_beams += 1;
             } else {
                 stats.invalid_beams += 1;
             }
-            let (end, hit) = if valid { (m + d * r as f64, true) } else { (m + d * reach, false) };
-            let k = self.index_of(bearing(end));
-            let range = end.norm();
-            if hit && range < self.max_depth {
-                let old = self.scan_px[k];
-                if old.is_nan() || range < old.hypot(self.scan_py[k]) {
-                    self.scan_px[k] = end.x;
-                    self.scan_py[k] = end.y;
-                }
+            let t = if valid { r as f64 } else { reach };
+            let (k, range, ex, ey) = if centred {
+                (self.beams.bin[i] as usize, t, dc * t, ds * t)
+            } else {
+                let (ex, ey) = (mx + dc * t, my + ds * t);
+                (self.index_of(fast_atan2(ey, ex)), (ex * ex + ey * ey).sqrt(), ex, ey)
+            };
+            if valid && range < self.max_depth {
+                self.mark_scan_point(k, ex, ey, range);
             }
             self.observed[k] = true;
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
             // covered too; they take the nearer of the two readings along their own bearing,
             // which never invents free space.
-            let this_range = if hit { range } else { f64::INFINITY };
+            let this_range = if valid { range } else { f64::INFINITY };
             if let Some((pk, pr)) = prev {
-                let gap = self.wrap_index(k as isize - pk as isize);
+                let gap = if k >= pk { k - pk } else { k + self.n - pk };
                 if gap > 1 && gap < self.n / 4 {
                     let near = pr.min(this_range);
                     for s in 1..gap {
                         let j = self.wrap_index(pk as isize + s as isize);
                         self.observed[j] = true;
                         if near < self.max_depth {
-                            let p = dir(self.angle(j as isize)) * near;
-                            let old = self.scan_px[j];
-                            if old.is_nan() || near < old.hypot(self.scan_py[j]) {
-                                self.scan_px[j] = p.x;
-                                self.scan_py[j] = p.y;
-                            }
+                            let (x, y) = (self.cos[j] * near, self.sin[j] * near);
+                            self.mark_scan_point(j, x, y, near);
                         }
                     }
                 }
@@ -265,10 +341,15 @@ impl Egocircle {
 
     fn refresh_ranges(&mut self, inflation: f64) {
         let mut min_range = self.max_depth;
+        self.near.clear();
         for k in 0..self.n {
-            let r = if self.px[k].is_nan() { self.max_depth } else { self.px[k].hypot(self.py[k]) };
+            let (x, y) = (self.px[k], self.py[k]);
+            let r = if x.is_nan() { self.max_depth } else { (x * x + y * y).sqrt() };
             self.range[k] = r;
             min_range = min_range.min(r);
+            if !x.is_nan() && r <= NEAR_RANGE {
+                self.near.push(k as u32);
+            }
         }
         self.min_range = min_range;
         self.inflated.copy_from_slice(&self.range);
@@ -293,47 +374,62 @@ impl Egocircle {
         }
     }
 
+    /// Calls `f` with every non-empty bin whose point may lie within `radius` of `q` or whose
+    /// ray may cross the disc of `radius` around `q` (`rho` = |q|): the bins within the disc's
+    /// angular span, and among those only the ones not farther than the disc's far side.
+    #[inline]
+    fn for_bins_near(&self, q: V2, rho: f64, radius: f64, mut f: impl FnMut(usize)) {
+        let mut visit = |k: usize| {
+            if !self.px[k].is_nan() && self.range[k] - rho <= radius {
+                f(k);
+            }
+        };
+        if rho <= radius + 1e-9 {
+            // The disc contains the robot: every bearing, but only points up to rho + radius.
+            if rho + radius <= NEAR_RANGE {
+                for &k in &self.near {
+                    visit(k as usize);
+                }
+            } else {
+                for k in 0..self.n {
+                    visit(k);
+                }
+            }
+            return;
+        }
+        let x = radius / rho;
+        // asin(x) by its series where that is enough (the extra bin below covers the error).
+        let half = if x < 0.7 { x * (1.0 + x * x * (1.0 / 6.0 + 0.1 * x * x)) } else { x.asin() };
+        // Rounded up, plus one bin: stored points lie up to half a bin off their bin's centre.
+        let w = (half / self.bin_width) as isize + 2;
+        if 2 * w + 1 >= self.n as isize {
+            for k in 0..self.n {
+                visit(k);
+            }
+            return;
+        }
+        let c = self.index_of(fast_atan2(q.y, q.x)) as isize;
+        for s in -w..=w {
+            visit(self.wrap_index(c + s));
+        }
+    }
+
     /// Distance from `q` (robot frame) to the nearest obstacle point, and that point, looking no
     /// farther than `cap` [m]: `(cap, None)` when nothing is closer.
     pub fn nearest(&self, q: V2, cap: f64) -> (f64, Option<V2>) {
-        let mut best = cap;
-        let mut best_p = None;
-        self.for_bins_near(q, cap, |k| {
-            let x = self.px[k];
-            if x.is_nan() {
-                return;
-            }
-            let d = (x - q.x).hypot(self.py[k] - q.y);
-            if d < best {
-                best = d;
-                best_p = Some(V2::new(x, self.py[k]));
+        let mut best2 = cap * cap;
+        let mut best = None;
+        self.for_bins_near(q, q.norm(), cap, |k| {
+            let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+            let d2 = dx * dx + dy * dy;
+            if d2 < best2 {
+                best2 = d2;
+                best = Some(k);
             }
         });
-        (best, best_p)
-    }
-
-    /// Calls `f` with every bin that can hold a point within `radius` of `q`.
-    #[inline]
-    fn for_bins_near(&self, q: V2, radius: f64, mut f: impl FnMut(usize)) {
-        let rho = q.norm();
-        if rho <= radius + 1e-9 {
-            for k in 0..self.n {
-                f(k);
-            }
-            return;
-        }
-        let half = (radius / rho).asin();
-        // One extra bin: stored points lie up to half a bin off their bin's centre.
-        let w = (half / self.bin_width).ceil() as isize + 1;
-        if 2 * w + 1 >= self.n as isize {
-            for k in 0..self.n {
-                f(k);
-            }
-            return;
-        }
-        let c = self.index_of(bearing(q)) as isize;
-        for s in -w..=w {
-            f(self.wrap_index(c + s));
+        match best {
+            Some(k) => (best2.sqrt(), Some(V2::new(self.px[k], self.py[k]))),
+            None => (cap, None),
         }
     }
 
@@ -343,62 +439,74 @@ impl Egocircle {
     /// behind, i.e. inside or past, the obstacle surface the egocircle sees). Empty bins impose
     /// nothing: no obstacle is known there.
     pub fn footprint_collides(&self, pose: &Pose, footprint: &Footprint, margin: f64) -> bool {
+        self.check_pose(pose, footprint, margin, 0.0).1
+    }
+
+    /// One pass for a trajectory pose: the distance from its position to the nearest obstacle
+    /// point (capped at `cap`), and the perception-space collision check of the footprint.
+    pub fn check_pose(&self, pose: &Pose, footprint: &Footprint, margin: f64, cap: f64) -> (f64, bool) {
         let q = pose.pos();
+        let rho = q.norm();
+        let mut best2 = cap * cap;
+        let mut hit = false;
         match *footprint {
             Footprint::Circle { radius } => {
                 let r = radius + margin;
                 let r2 = r * r;
-                let rho = q.norm();
-                let phi = bearing(q);
-                let mut hit = false;
-                self.for_bins_near(q, r, |k| {
-                    if hit || self.px[k].is_nan() {
+                self.for_bins_near(q, rho, cap.max(r), |k| {
+                    let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+                    let d2 = dx * dx + dy * dy;
+                    best2 = best2.min(d2);
+                    if hit {
                         return;
                     }
-                    let (x, y) = (self.px[k], self.py[k]);
-                    if (x - q.x) * (x - q.x) + (y - q.y) * (y - q.y) < r2 {
+                    if d2 < r2 {
                         hit = true;
                         return;
                     }
                     // Far intersection of the bin's bearing ray with the disc.
-                    let delta = wrap(self.angle(k as isize) - phi);
-                    let (s, c) = delta.sin_cos();
-                    let disc = r2 - rho * rho * s * s;
+                    let (c, s) = (self.cos[k], self.sin[k]);
+                    let along = c * q.x + s * q.y;
+                    let across = c * q.y - s * q.x;
+                    let disc = r2 - across * across;
                     if disc >= 0.0 {
-                        let t_far = rho * c + disc.sqrt();
+                        let t_far = along + disc.sqrt();
                         if t_far > 0.0 && t_far > self.range[k] {
                             hit = true;
                         }
                     }
                 });
-                hit
             }
             Footprint::Rectangle { front, rear, half_width } => {
                 let (f, b, h) = (front + margin, rear + margin, half_width + margin);
                 let reach = f.max(b).hypot(h);
-                let mut hit = false;
-                self.for_bins_near(q, reach, |k| {
-                    if hit || self.px[k].is_nan() {
+                let (sy, cy) = pose.yaw.sin_cos();
+                // The robot's origin in the footprint's frame.
+                let o = V2::new(-(cy * q.x + sy * q.y), sy * q.x - cy * q.y);
+                self.for_bins_near(q, rho, cap.max(reach), |k| {
+                    let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+                    best2 = best2.min(dx * dx + dy * dy);
+                    if hit {
                         return;
                     }
                     // Obstacle point in the footprint's frame.
-                    let local = rotate(V2::new(self.px[k], self.py[k]) - q, -pose.yaw);
-                    if local.x < f && local.x > -b && local.y.abs() < h {
+                    let (lx, ly) = (cy * dx + sy * dy, -sy * dx + cy * dy);
+                    if lx < f && lx > -b && ly.abs() < h {
                         hit = true;
                         return;
                     }
                     // Far intersection of the bin's bearing ray (from the robot) with the box.
-                    let o = rotate(-q, -pose.yaw);
-                    let d = rotate(dir(self.angle(k as isize)), -pose.yaw);
+                    let (c, s) = (self.cos[k], self.sin[k]);
+                    let d = V2::new(cy * c + sy * s, -sy * c + cy * s);
                     if let Some(t_far) = ray_box_far(o, d, f, b, h) {
                         if t_far > self.range[k] {
                             hit = true;
                         }
                     }
                 });
-                hit
             }
         }
+        (best2.sqrt().min(cap), hit)
     }
 
     /// Test helper and tools: sets bin `i` to the point at `range` on its centre bearing
@@ -406,9 +514,8 @@ impl Egocircle {
     pub fn set_bin(&mut self, i: isize, range: f64, inflation: f64) {
         let k = self.wrap_index(i);
         if range < self.max_depth {
-            let p = dir(self.angle(k as isize)) * range;
-            self.px[k] = p.x;
-            self.py[k] = p.y;
+            self.px[k] = self.cos[k] * range;
+            self.py[k] = self.sin[k] * range;
         } else {
             self.px[k] = f64::NAN;
             self.py[k] = f64::NAN;

@@ -14,7 +14,7 @@
 //! guarantee; see the property test below).
 
 use super::config::TrajectoryConfig;
-use super::geom::{FixedVec, Pose, V2, bearing, dir, perp_ccw, perp_cw, unit, wrap};
+use super::geom::{FixedVec, Pose, V2, angle_between, bearing, dir, perp_ccw, perp_cw, unit};
 use super::manip::PlanGap;
 
 /// The vector field of one gap.
@@ -23,9 +23,11 @@ pub struct GapField {
     origin: V2,
     p1: V2,
     p2: V2,
-    th1: f64,
-    th2: f64,
-    mid: f64,
+    /// Directions of the gap lines (bearings theta_1, theta_2 from the polar origin).
+    u1: V2,
+    u2: V2,
+    /// The bisector, for a start exactly at the polar origin.
+    mid: V2,
     goal: V2,
     direct: bool,
     inv_sigma: f64,
@@ -38,19 +40,32 @@ impl GapField {
             origin: gap.origin,
             p1: gap.p1,
             p2: gap.p2,
-            th1: gap.th1,
-            th2: gap.th2,
-            mid: 0.5 * (gap.th1 + gap.th2),
+            u1: dir(gap.th1),
+            u2: dir(gap.th2),
+            mid: dir(0.5 * (gap.th1 + gap.th2)),
             goal: gap.goal,
             direct: gap.direct,
             inv_sigma: 1.0 / sigma,
         }
     }
 
-    /// Bearing of `v` (from the polar origin) on the branch centred on the gap.
+    /// Direction `d` with its bearing clamped into the gap's cone [theta_1, theta_2] (which is
+    /// at most pi wide): itself inside, else the nearer gap line's direction.
     #[inline]
-    fn branch(&self, v: V2) -> f64 {
-        self.mid + wrap(bearing(v) - self.mid)
+    fn clamp_into_gap(&self, d: V2) -> V2 {
+        let n = d.norm();
+        if n < 1e-12 {
+            return self.mid;
+        }
+        let d = d / n;
+        let cross = |a: V2, b: V2| a.x * b.y - a.y * b.x;
+        if cross(self.u1, d) >= 0.0 && cross(d, self.u2) >= 0.0 {
+            d
+        } else if d.dot(&self.u1) >= d.dot(&self.u2) {
+            self.u1
+        } else {
+            self.u2
+        }
     }
 
     /// The field at `x`.
@@ -60,22 +75,23 @@ impl GapField {
         if self.direct {
             return unit(to_goal);
         }
+        let attract = self.clamp_into_gap(to_goal);
         let rel = x - self.origin;
         // At the polar origin itself the bearing is undefined: use the attractor's.
-        let phi_goal = self.branch(to_goal).clamp(self.th1, self.th2);
-        let th_x = if rel.norm_squared() < 1e-18 { phi_goal } else { self.branch(rel) };
-        let c1 = perp_ccw(unit(self.p1 - x)) * (-(th_x - self.th1).abs() * self.inv_sigma).exp();
-        let c2 = perp_cw(unit(self.p2 - x)) * (-(self.th2 - th_x).abs() * self.inv_sigma).exp();
-        c1 + c2 + dir(phi_goal)
+        let from = if rel.norm_squared() < 1e-18 { attract } else { rel };
+        let w1 = (-angle_between(from, self.u1) * self.inv_sigma).exp();
+        let w2 = (-angle_between(from, self.u2) * self.inv_sigma).exp();
+        let c1 = perp_ccw(unit(self.p1 - x)) * w1;
+        let c2 = perp_cw(unit(self.p2 - x)) * w2;
+        c1 + c2 + attract
     }
 
-    /// True once `x` is past the gap: beyond both endpoint ranges by `margin` and beyond the goal
-    /// (ranges from the polar origin).
-    #[inline]
-    fn passed(&self, x: V2, margin: f64) -> bool {
-        let r = (x - self.origin).norm();
+    /// Squared range from the polar origin beyond which `x` is past the gap: beyond both endpoint
+    /// ranges by `margin`, and beyond the goal.
+    fn passed_range2(&self, margin: f64) -> f64 {
         let curve = (self.p1 - self.origin).norm().max((self.p2 - self.origin).norm()) + margin;
-        r > curve && r > (self.goal - self.origin).norm()
+        let r = curve.max((self.goal - self.origin).norm());
+        r * r
     }
 }
 
@@ -104,12 +120,14 @@ pub fn integrate(field: &GapField, start: V2, cfg: &TrajectoryConfig, out: &mut 
     let spacing2 = cfg.pose_spacing * cfg.pose_spacing;
     let steps = (cfg.horizon / cfg.dt).ceil() as usize;
     let mut end = IntegrationEnd::Horizon;
+    let passed2 = field.passed_range2(cfg.pass_margin);
+    let reached2 = cfg.goal_reached * cfg.goal_reached;
     for _ in 0..steps {
-        if (field.goal - x).norm() < cfg.goal_reached {
+        if (field.goal - x).norm_squared() < reached2 {
             end = IntegrationEnd::ReachedGoal;
             break;
         }
-        if field.passed(x, cfg.pass_margin) {
+        if (x - field.origin).norm_squared() > passed2 {
             end = IntegrationEnd::PassedGap;
             break;
         }
@@ -149,6 +167,7 @@ pub fn set_headings(poses: &mut [Pose]) {
 mod tests {
     use super::*;
     use crate::pg::gap::Gap;
+    use crate::pg::geom::wrap;
     use core::f64::consts::PI;
     use proptest::prelude::*;
 

@@ -52,6 +52,34 @@ pub fn bearing(v: V2) -> f64 {
     v.y.atan2(v.x)
 }
 
+/// atan2 to within 1e-5 rad, several times faster than the libm one: for binning and for the
+/// circulation's weights, where that error is far below a bin or a meaningful weight change.
+#[inline]
+pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den, swap) = if ay > ax { (ax, ay, true) } else { (ay, ax, false) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let z = num / den;
+    let z2 = z * z;
+    // Minimax polynomial for atan on [0, 1].
+    let mut a = z * (0.999_977_26 + z2 * (-0.332_623_47 + z2 * (0.193_543_46 + z2 * (-0.116_432_87 + z2 * (0.052_653_32 - 0.011_721_20 * z2)))));
+    if swap {
+        a = core::f64::consts::FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 { -a } else { a }
+}
+
+/// Unsigned angle between two non-zero vectors [rad], in [0, pi].
+#[inline]
+pub fn angle_between(a: V2, b: V2) -> f64 {
+    fast_atan2((a.x * b.y - a.y * b.x).abs(), a.dot(&b))
+}
+
 /// A planar pose (position and heading).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pose {
@@ -237,6 +265,12 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn fast_atan2_is_within_1e5_rad(y in -100.0f64..100.0, x in -100.0f64..100.0) {
+            prop_assume!(x != 0.0 || y != 0.0);
+            prop_assert!((fast_atan2(y, x) - y.atan2(x)).abs() < 1e-5);
+        }
+
         #[test]
         fn wrap_lands_in_half_open_range(a in -1e4f64..1e4) {
             let w = wrap(a);

@@ -30,7 +30,8 @@ impl Score {
 #[inline]
 pub fn obstacle_cost(d: f64, cfg: &PgConfig) -> f64 {
     let s = &cfg.scoring;
-    if d > s.r_max {
+    // At r_max and beyond nothing is charged (distances are reported capped at r_max).
+    if d >= s.r_max {
         0.0
     } else {
         s.c_obs * (-s.w2 * (d - s.inflation_ratio * cfg.robot.inscribed_radius)).exp()
@@ -45,18 +46,15 @@ pub fn score(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfig) ->
     let Some(first) = poses.first() else { return Score::NONE };
     let s = &cfg.scoring;
     let r_infl = s.inflation_ratio * cfg.robot.inscribed_radius;
-    let cap = s.r_max.max(r_infl) + 0.05;
+    let cap = s.r_max.max(r_infl);
     let footprint = &cfg.robot.footprint;
-    let (d0, _) = ego.nearest(first.pos(), cap);
-    let start_collides = ego.footprint_collides(first, footprint, s.collision_margin);
+    let (d0, start_collides) = ego.check_pose(first, footprint, s.collision_margin, cap);
     let mut value = 0.0;
     for (i, p) in poses.iter().enumerate() {
-        let (d, _) = ego.nearest(p.pos(), cap);
+        let (d, collides) = if i == 0 { (d0, start_collides) } else { ego.check_pose(p, footprint, s.collision_margin, cap) };
         if i > 0 {
             let not_closer = d >= d0 - 1e-6;
-            if (d < r_infl && !not_closer)
-                || (ego.footprint_collides(p, footprint, s.collision_margin) && !(start_collides && not_closer))
-            {
+            if (d < r_infl && !not_closer) || (collides && !(start_collides && not_closer)) {
                 return Score { value: f64::NEG_INFINITY, feasible: false, collision_at: Some(i) };
             }
         }

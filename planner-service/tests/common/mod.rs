@@ -1,0 +1,1 @@
+pub mod world_scans;
