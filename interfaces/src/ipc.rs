@@ -342,12 +342,13 @@ impl core::fmt::Debug for Listener {
 }
 
 impl Listener {
-    /// Waits up to `timeout` for notifications and calls `f` with each event id received.
+    /// Waits up to `timeout` for notifications and calls `f` with each event id received. A
+    /// signal ends the wait early without error: the caller checks its [`ShutdownFlag`].
     pub fn wait(&self, timeout: Duration, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
-        self.port
-            .timed_wait(|e| f(e.id.as_value()), timeout)
-            .map(|_| ())
-            .map_err(|source| IpcError::Wait { event: self.event, source })
+        match self.port.timed_wait(|e| f(e.id.as_value()), timeout) {
+            Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(source) => Err(IpcError::Wait { event: self.event, source }),
+        }
     }
 
     /// Collects pending notifications without blocking.
