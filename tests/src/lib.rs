@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use interfaces::Domain;
 
 pub mod shim;
+pub mod sim;
 
 /// Directory holding the workspace's binaries (the profile directory of the test binary).
 pub fn bin_dir() -> PathBuf {

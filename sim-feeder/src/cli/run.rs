@@ -316,9 +316,11 @@ fn drive_loop(
         _reserved: 0,
     };
 
-    // The participants run their first cycle on the sensor data of the start time.
+    // The participants run their first cycle on the sensor data of the start time. The goal
+    // follows from the next step on: by then every participant has run a cycle, so its
+    // subscribers exist and the goal arrives at the same step in every run (goals have no
+    // history, so one published earlier could reach a slow starter or not).
     robot.publish_due(sim);
-    goals.publish(&goal(sim.now_ns()))?;
     let missing = master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), abort)?;
     if abort.is_set() {
         return Err(stopped(stop));

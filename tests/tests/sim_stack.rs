@@ -1,0 +1,65 @@
+//! `sim-feeder run` with the real daemons: the driver shim between a stand-in planner and the
+//! simulated differential drive, and the whole stack (planner-service, driver-shim, sim-feeder)
+//! spawned by the runner, twice, to check that lockstep makes it deterministic.
+
+use std::process::Stdio;
+
+use pgap_tests::TestDomain;
+use pgap_tests::sim::{Scratch, Script, attached_run_with, write_world};
+
+#[test]
+fn the_runner_drives_the_real_driver_shim_in_lockstep() {
+    let mut td = TestDomain::new("ssshim");
+    let dir = Scratch::new("shim");
+    let csv = write_world(&dir.0);
+    // Exactly the arguments the runner gives the shim it starts itself.
+    let mut shim = td.command("driver-shim");
+    shim.args([
+        "--lockstep",
+        "--set",
+        "backend.kind=\"sim\"",
+        "--set",
+        "kinematics.wheel_radius=0.035",
+        "--set",
+        "kinematics.track_width=0.23",
+    ])
+    .stdout(Stdio::null());
+    td.spawn(&mut shim);
+    let out = dir.0.join("out");
+    let (o, r) = attached_run_with(&td, &csv, 0, &out, Script::Drive, "diff-drive", "tool,driver-shim", &[]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(r["robot"], "diff-drive");
+    assert!(r["commands"]["accepted"].as_u64().unwrap() > 100, "the shim's wheel commands reached the base: {r}");
+    assert!(r["final_distance_to_goal_m"].as_f64().unwrap() <= 0.5);
+}
+
+#[test]
+fn the_three_real_processes_run_a_scenario_deterministically() {
+    let scenarios = pgap_tests::repo_root().join("worlds/scenarios.csv");
+    let dir = Scratch::new("stack");
+    let mut results = Vec::new();
+    for k in 0..2 {
+        let td = TestDomain::new("ssfull");
+        let out = dir.0.join(format!("run{k}"));
+        let o = td
+            .command("sim-feeder")
+            .args(["run", "--family", "sector", "--seed", "0", "--robot", "diff-drive", "--timeout", "30"])
+            .arg("--scenarios")
+            .arg(&scenarios)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let text = std::fs::read_to_string(out.join("result.json"))
+            .unwrap_or_else(|e| panic!("no result.json ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+        let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+        // Whatever the planner achieves, the run ends with a proper outcome, not an error.
+        assert!(matches!(o.status.code(), Some(0 | 2 | 3 | 4)), "{r}");
+        assert!(!r["planner_state"].is_null(), "the planner answered the goal: {r}");
+        assert!(r["path_length_m"].as_f64().unwrap() > 1.0, "the robot moved: {r}");
+        results.push(r);
+    }
+    for key in ["outcome", "path", "path_length_m", "min_clearance_m", "sim_time_s", "final_pose", "steps"] {
+        assert_eq!(results[0][key], results[1][key], "{key} differs between two runs of the same scenario");
+    }
+}
