@@ -45,7 +45,8 @@ fn scans(c: &mut Criterion) {
         });
     }
     // The same 3840-beam scan with the plain cell-by-cell traversal.
-    let beams: Vec<(f64, f64)> = (0..3840).map(|i| (-std::f64::consts::PI + i as f64 * std::f64::consts::TAU / 3840.0).sin_cos()).collect();
+    let beams: Vec<(f64, f64)> =
+        (0..3840).map(|i| (-std::f64::consts::PI + i as f64 * std::f64::consts::TAU / 3840.0).sin_cos()).collect();
     let mut k = 0;
     c.bench_function("dense_0 3840 beams 360 deg plain traversal", |b| {
         b.iter(|| {

@@ -193,9 +193,7 @@ impl Default for LidarConfig {
 impl LidarConfig {
     /// The beam count in use: `beams`, or the benchmark's resolution for `fov_deg`.
     pub fn beam_count(&self) -> u32 {
-        self.beams.unwrap_or_else(|| {
-            ((self.fov_deg * BEAMS_PER_DEGREE).round() as u32).clamp(2, MAX_BEAMS as u32)
-        })
+        self.beams.unwrap_or_else(|| ((self.fov_deg * BEAMS_PER_DEGREE).round() as u32).clamp(2, MAX_BEAMS as u32))
     }
 }
 
@@ -388,10 +386,10 @@ impl SimConfig {
         if !(l.fov_deg.is_finite() && (60.0..=360.0).contains(&l.fov_deg)) {
             return bad(format!("lidar.fov_deg = {}: must be within 60..=360 degrees", l.fov_deg));
         }
-        if let Some(b) = l.beams {
-            if !(2..=MAX_BEAMS as u32).contains(&b) {
-                return bad(format!("lidar.beams = {b}: must be 2..={MAX_BEAMS}"));
-            }
+        if let Some(b) = l.beams
+            && !(2..=MAX_BEAMS as u32).contains(&b)
+        {
+            return bad(format!("lidar.beams = {b}: must be 2..={MAX_BEAMS}"));
         }
         if !finite_nonneg(l.range_min) {
             return bad(format!("lidar.range_min = {}: must be a finite number of metres >= 0", l.range_min));
@@ -430,7 +428,10 @@ impl SimConfig {
             return bad(format!("base.motor_time_constant = {}: must be within [0, 10] s", b.motor_time_constant));
         }
         if !finite_pos(b.command_timeout_s) {
-            return bad(format!("base.command_timeout_s = {}: must be a positive number of seconds", b.command_timeout_s));
+            return bad(format!(
+                "base.command_timeout_s = {}: must be a positive number of seconds",
+                b.command_timeout_s
+            ));
         }
         if !(1..=1000).contains(&b.substeps) {
             return bad(format!("base.substeps = {}: must be 1..=1000", b.substeps));
@@ -528,7 +529,8 @@ mod tests {
 
     #[test]
     fn out_of_range_values_name_the_field() {
-        let cases: [(fn(&mut SimConfig), &str); 10] = [
+        type Case = (fn(&mut SimConfig), &'static str);
+        let cases: [Case; 10] = [
             (|c| c.lidar.fov_deg = 30.0, "lidar.fov_deg"),
             (|c| c.lidar.beams = Some(5000), "lidar.beams"),
             (|c| c.lidar.range_max = 0.01, "lidar.range_max"),

@@ -184,7 +184,8 @@ impl RunResult {
 
     /// `result.json` text.
     pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"outcome\":\"error\",\"error\":{:?}}}", e.to_string()))
+        serde_json::to_string_pretty(self)
+            .unwrap_or_else(|e| format!("{{\"outcome\":\"error\",\"error\":{:?}}}", e.to_string()))
     }
 }
 
@@ -244,7 +245,11 @@ pub fn render_svg(p: &Picture<'_>) -> String {
     );
     // World coordinates, y up.
     let _ = writeln!(s, r##"<g transform="scale(1,-1)">"##);
-    let _ = writeln!(s, r##"<rect x="{x0}" y="{y0}" width="{w}" height="{h}" fill="none" stroke="#bbb" stroke-width="{}"/>"##, 0.002 * w);
+    let _ = writeln!(
+        s,
+        r##"<rect x="{x0}" y="{y0}" width="{w}" height="{h}" fill="none" stroke="#bbb" stroke-width="{}"/>"##,
+        0.002 * w
+    );
     // Occupied cells in cell units, merged into horizontal runs.
     let _ = write!(s, r##"<path transform="translate({x0} {y0}) scale({res})" fill="black" d=""##);
     for iy in 0..m.height() as i64 {
@@ -329,8 +334,9 @@ mod tests {
 
     #[test]
     fn outcomes_have_the_documented_exit_codes_and_precedence() {
-        let codes: Vec<u8> =
-            [Outcome::Success, Outcome::Error, Outcome::Collision, Outcome::Abort, Outcome::Timeout].map(Outcome::exit_code).into();
+        let codes: Vec<u8> = [Outcome::Success, Outcome::Error, Outcome::Collision, Outcome::Abort, Outcome::Timeout]
+            .map(Outcome::exit_code)
+            .into();
         assert_eq!(codes, [0, 1, 2, 3, 4]);
         assert_eq!(judge(true, 0.1, 0.5, true, 700.0, 600.0), Some(Outcome::Collision));
         assert_eq!(judge(false, 0.5, 0.5, true, 700.0, 600.0), Some(Outcome::Success));
@@ -347,10 +353,8 @@ mod tests {
         }
         m.set(8, 0, OCCUPIED);
         let world = World::from_map(m);
-        let path = [
-            PathSample { t_s: 0.0, x: -0.4, y: 0.1, yaw: 0.0 },
-            PathSample { t_s: 1.0, x: 0.2, y: 0.2, yaw: 0.0 },
-        ];
+        let path =
+            [PathSample { t_s: 0.0, x: -0.4, y: 0.1, yaw: 0.0 }, PathSample { t_s: 1.0, x: 0.2, y: 0.2, yaw: 0.0 }];
         let traj = vec![vec![Point { x: 0.0, y: 0.0 }, Point { x: 0.1, y: 0.1 }]];
         let svg = render_svg(&Picture {
             world: &world,

@@ -42,10 +42,9 @@ pub fn parse_scenarios(text: &str, path: &Path) -> Result<Vec<Scenario>, SimErro
     let headers = reader.headers().map_err(|e| err(format!("header: {e}")))?.clone();
     let mut index = [0usize; 9];
     for (slot, name) in index.iter_mut().zip(REQUIRED_COLUMNS) {
-        *slot = headers
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| err(format!("missing column '{name}' (the header is: {})", headers.iter().collect::<Vec<_>>().join(","))))?;
+        *slot = headers.iter().position(|h| h == name).ok_or_else(|| {
+            err(format!("missing column '{name}' (the header is: {})", headers.iter().collect::<Vec<_>>().join(",")))
+        })?;
     }
     let mut out = Vec::new();
     for (i, record) in reader.records().enumerate() {
@@ -54,10 +53,9 @@ pub fn parse_scenarios(text: &str, path: &Path) -> Result<Vec<Scenario>, SimErro
         let field = |col: usize| record.get(index[col]).unwrap_or("");
         let number = |col: usize| -> Result<f64, SimError> {
             let v = field(col);
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| err(format!("line {line}, column '{}': '{v}' is not a finite number", REQUIRED_COLUMNS[col])))
+            v.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
+                err(format!("line {line}, column '{}': '{v}' is not a finite number", REQUIRED_COLUMNS[col]))
+            })
         };
         let seed = field(1)
             .parse::<u64>()
@@ -156,6 +154,8 @@ mod tests {
         for sc in &s {
             assert!(sc.map.exists() && sc.known_map.exists(), "{sc:?}");
         }
-        assert!(load_scenarios(Path::new("/nonexistent/s.csv")).unwrap_err().to_string().contains("/nonexistent/s.csv"));
+        assert!(
+            load_scenarios(Path::new("/nonexistent/s.csv")).unwrap_err().to_string().contains("/nonexistent/s.csv")
+        );
     }
 }

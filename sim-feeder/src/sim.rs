@@ -568,8 +568,8 @@ mod tests {
 
     #[test]
     fn sensors_are_due_on_the_tick_grid_at_their_rates() {
-        let mut sim = Sim::new(room(), &cfg(RobotModel::Unicycle), Pose2D { x: 2.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS)
-            .unwrap();
+        let mut sim =
+            Sim::new(room(), &cfg(RobotModel::Unicycle), Pose2D { x: 2.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS).unwrap();
         let (mut scans, mut odoms) = (Vec::new(), Vec::new());
         for _ in 0..100 {
             let due = sim.take_due();
@@ -616,7 +616,8 @@ mod tests {
     #[test]
     fn malformed_and_stale_commands_are_counted_and_never_move_the_base() {
         let mut sim =
-            Sim::new(room(), &cfg(RobotModel::Holonomic), Pose2D { x: 2.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS).unwrap();
+            Sim::new(room(), &cfg(RobotModel::Holonomic), Pose2D { x: 2.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS)
+                .unwrap();
         let t = sim.now_ns();
         assert_eq!(sim.push_velocity_command(&vel(t, f64::NAN, 0.0)), Err(CommandRejection::NotFinite));
         assert_eq!(sim.push_velocity_command(&vel(t, 1e6, 0.0)), Err(CommandRejection::Implausible));

@@ -163,7 +163,21 @@ impl World {
         let ray_grid = edt.iter().map(|&d| if d.is_finite() { d.min(255.0).floor() as u8 } else { 255 }).collect();
         let (origin_x, origin_y) = map.origin();
         let res = map.resolution();
-        Self { map, width, height, res, origin_x, origin_y, occ, blocks_w, blocks_h, blocks, edt, ray_grid, has_obstacles }
+        Self {
+            map,
+            width,
+            height,
+            res,
+            origin_x,
+            origin_y,
+            occ,
+            blocks_w,
+            blocks_h,
+            blocks,
+            edt,
+            ray_grid,
+            has_obstacles,
+        }
     }
 
     /// The underlying map.
@@ -195,7 +209,11 @@ impl World {
     /// True unless the block holds an occupied cell; blocks outside the map are empty.
     #[inline]
     fn block_empty(&self, bx: i64, by: i64) -> bool {
-        bx < 0 || by < 0 || bx >= self.blocks_w || by >= self.blocks_h || self.blocks[(by * self.blocks_w + bx) as usize] == 0
+        bx < 0
+            || by < 0
+            || bx >= self.blocks_w
+            || by >= self.blocks_h
+            || self.blocks[(by * self.blocks_w + bx) as usize] == 0
     }
 
     /// Distance [m] along the ray from (`ox`, `oy`) in the unit direction (`dx`, `dy`) to the
@@ -254,19 +272,22 @@ impl World {
             // so at parameter t every ray point is within k t of the central ray's point.
             let k2 = dirs.iter().map(|d| (d.0 - c.0) * (d.0 - c.0) + (d.1 - c.1) * (d.1 - c.1)).fold(0.0, f64::max);
             let k = k2.sqrt() + 1e-12;
-            while k < 0.5 {
-                if t > t_max {
-                    out.fill(f64::INFINITY);
-                    return;
+            // A wide bundle would hardly advance: split it at once.
+            if k < 0.5 {
+                loop {
+                    if t > t_max {
+                        out.fill(f64::INFINITY);
+                        return;
+                    }
+                    let r = self.free_radius(u0 + t * c.0, v0 + t * c.1);
+                    // Free within r of the central point at t: a ray point at t' is within
+                    // (t' - t) + k t' of it, so all rays are free before (r + t) / (1 + k).
+                    let next = (r + t) / (1.0 + k);
+                    if next - t < MIN_BUNDLE_JUMP {
+                        break;
+                    }
+                    t = next;
                 }
-                let r = self.free_radius(u0 + t * c.0, v0 + t * c.1);
-                // Free within r of the central point at t: a ray point at t' is within
-                // (t' - t) + k t' of it, so all rays are free before (r + t) / (1 + k).
-                let next = (r + t) / (1.0 + k);
-                if next - t < MIN_BUNDLE_JUMP {
-                    break;
-                }
-                t = next;
             }
         }
         let mid = dirs.len() / 2;
@@ -792,13 +813,18 @@ mod tests {
                     (0..n).map(|i| (yaw - 0.5 * fov + i as f64 * inc).sin_cos()).map(|(s, c)| (c, s)).collect();
                 w.cast_fan(ox, oy, &dirs, 5.0, &mut out[..n]);
                 for (i, &(dx, dy)) in dirs.iter().enumerate() {
-                    assert_eq!(out[i].to_bits(), w.cast_plain(ox, oy, dx, dy, 5.0).to_bits(), "{name}: fan from ({ox}, {oy}), beam {i}");
+                    assert_eq!(
+                        out[i].to_bits(),
+                        w.cast_plain(ox, oy, dx, dy, 5.0).to_bits(),
+                        "{name}: fan from ({ox}, {oy}), beam {i}"
+                    );
                 }
             }
             // Axis-aligned rays from cell corners: the traversal's tie rules matter here.
             for k in 0..200 {
                 let (ox, oy) = (x0 + (k as f64 * 7.0).rem_euclid(x1 - x0), y0 + (k as f64 * 3.0).rem_euclid(y1 - y0));
-                let (ox, oy) = ((ox / w.resolution()).round() * w.resolution(), (oy / w.resolution()).round() * w.resolution());
+                let (ox, oy) =
+                    ((ox / w.resolution()).round() * w.resolution(), (oy / w.resolution()).round() * w.resolution());
                 for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.6, 0.8), (-0.8, -0.6)] {
                     assert_eq!(
                         w.cast(ox, oy, dx, dy, 8.0).to_bits(),
@@ -861,7 +887,10 @@ mod tests {
         }
         let none = World::from_map(empty(5, 5, 1.0));
         assert!(none.edt.iter().all(|d| d.is_infinite()));
-        assert_eq!(none.clearance(&Footprint::Circle { radius: 0.2 }, &Pose2D::default(), f64::INFINITY), f64::INFINITY);
+        assert_eq!(
+            none.clearance(&Footprint::Circle { radius: 0.2 }, &Pose2D::default(), f64::INFINITY),
+            f64::INFINITY
+        );
     }
 
     fn random_world(cells: &[bool], w: usize, res: f64) -> World {

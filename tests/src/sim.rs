@@ -93,7 +93,8 @@ pub fn fake_planner(domain: Domain, stop: ShutdownFlag, script: Script) -> Vec<V
                 Script::Abort if tick.now_ns >= t0 + 1_000_000_000 => PlannerState::Aborted,
                 _ => PlannerState::Navigating,
             };
-            let status = PlannerStatus { stamp_ns: tick.now_ns, goal_id: g.goal_id, state: state.code(), ..Default::default() };
+            let status =
+                PlannerStatus { stamp_ns: tick.now_ns, goal_id: g.goal_id, state: state.code(), ..Default::default() };
             status_pub.publish(&status).unwrap();
             let (v, w) = match script {
                 Script::Drive => {
@@ -116,7 +117,14 @@ pub fn fake_planner(domain: Domain, stop: ShutdownFlag, script: Script) -> Vec<V
 
 /// Runs `sim-feeder run --attach` on family `room` with the unicycle robot and the stand-in
 /// planner as the only participant; returns the output and `result.json`.
-pub fn attached_run(td: &TestDomain, csv: &Path, seed: u64, out: &Path, script: Script, extra: &[&str]) -> (Output, serde_json::Value) {
+pub fn attached_run(
+    td: &TestDomain,
+    csv: &Path,
+    seed: u64,
+    out: &Path,
+    script: Script,
+    extra: &[&str],
+) -> (Output, serde_json::Value) {
     attached_run_with(td, csv, seed, out, script, "unicycle", "tool", extra)
 }
 

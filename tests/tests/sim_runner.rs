@@ -121,7 +121,10 @@ fn pid_alive(dir: &Path, name: &str) -> bool {
 fn leftovers(domain_name: &str, root: &str) -> Vec<String> {
     let mut found: Vec<String> = std::fs::read_dir("/dev/shm")
         .map(|d| {
-            d.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with(domain_name)).collect()
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(domain_name))
+                .collect()
         })
         .unwrap_or_default();
     if Path::new(root).exists() {
@@ -164,7 +167,10 @@ fn the_children_get_the_documented_arguments_and_a_dying_child_ends_the_run_clea
     let known = std::fs::canonicalize(dir.0.join("room.yaml")).unwrap();
     assert_eq!(
         args("planner-service"),
-        format!("--lockstep\n--preset\nnonholonomic\n--set\nglobal.known_map=\"{}\"\n--set\npg.sigma=0.4\n", known.display())
+        format!(
+            "--lockstep\n--preset\nnonholonomic\n--set\nglobal.known_map=\"{}\"\n--set\npg.sigma=0.4\n",
+            known.display()
+        )
     );
     assert_eq!(
         args("driver-shim"),
@@ -201,16 +207,20 @@ fn ctrl_c_stops_the_children_and_removes_the_domain() {
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    let env = pgap_tests::eventually(Duration::from_secs(30), || std::fs::read_to_string(bin.join("planner-service.env")).ok())
-        .expect("planner-service was started");
+    let env = pgap_tests::eventually(Duration::from_secs(30), || {
+        std::fs::read_to_string(bin.join("planner-service.env")).ok()
+    })
+    .expect("planner-service was started");
     let (name, root) = env.trim().split_once('|').map(|(a, b)| (a.to_owned(), b.to_owned())).unwrap();
     assert!(pgap_tests::eventually(Duration::from_secs(30), || Path::new(&root).exists().then_some(())).is_some());
     std::thread::sleep(Duration::from_millis(300));
     // SAFETY: sends SIGINT to our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-    let status = pgap_tests::eventually(Duration::from_secs(20), || child.try_wait().unwrap()).expect("the runner stopped");
+    let status =
+        pgap_tests::eventually(Duration::from_secs(20), || child.try_wait().unwrap()).expect("the runner stopped");
     assert_eq!(status.code(), Some(1));
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
     assert_eq!(r["outcome"], "error");
     assert!(r["error"].as_str().unwrap().contains("interrupted"), "{r}");
     assert_eq!(std::fs::read_to_string(bin.join("planner-service.args")).unwrap().lines().nth(2), Some("holonomic"));
@@ -236,8 +246,11 @@ fn bad_input_is_a_clear_error_before_anything_starts() {
     let (code, err) = run(&["--family", "room", "--seed", "0", "--sim-set", "base.substep=3"]);
     assert_eq!(code, Some(1));
     assert!(err.contains("substep"), "{err}");
-    std::fs::write(dir.0.join("room.yaml"), "image: room.pgm\nresolution: -1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\nfree_thresh: 0.2\n")
-        .unwrap();
+    std::fs::write(
+        dir.0.join("room.yaml"),
+        "image: room.pgm\nresolution: -1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\nfree_thresh: 0.2\n",
+    )
+    .unwrap();
     let (code, err) = run(&["--family", "room", "--seed", "0"]);
     assert_eq!(code, Some(1));
     assert!(err.contains("room.yaml") && err.contains("resolution"), "{err}");

@@ -27,7 +27,13 @@ fn the_runner_drives_the_real_driver_shim_in_lockstep() {
     td.spawn(&mut shim);
     let out = dir.0.join("out");
     let (o, r) = attached_run_with(&td, &csv, 0, &out, Script::Drive, "diff-drive", "tool,driver-shim", &[]);
-    assert_eq!(o.status.code(), Some(0), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert_eq!(r["robot"], "diff-drive");
     assert!(r["commands"]["accepted"].as_u64().unwrap() > 100, "the shim's wheel commands reached the base: {r}");
     assert!(r["final_distance_to_goal_m"].as_f64().unwrap() <= 0.5);

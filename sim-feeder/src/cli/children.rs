@@ -24,7 +24,14 @@ pub struct Children {
 
 impl Children {
     /// Starts `bin_dir/name args...` in `domain`, its stdout and stderr going to `log`.
-    pub fn spawn(&mut self, name: &'static str, bin_dir: &Path, args: &[String], domain: &Domain, log: PathBuf) -> Result<()> {
+    pub fn spawn(
+        &mut self,
+        name: &'static str,
+        bin_dir: &Path,
+        args: &[String],
+        domain: &Domain,
+        log: PathBuf,
+    ) -> Result<()> {
         let exe = bin_dir.join(name);
         if !exe.is_file() {
             bail!(

@@ -212,7 +212,8 @@ fn load_config(args: &ConfigArgs, extra: &[String]) -> Result<SimConfig> {
     let mut overrides = args.set.clone();
     overrides.extend_from_slice(extra);
     let cfg: SimConfig = interfaces::config::layered(&SimConfig::default(), args.config.as_deref(), &overrides)?;
-    let origin = args.config.as_ref().map_or_else(|| "<defaults and overrides>".to_owned(), |p| p.display().to_string());
+    let origin =
+        args.config.as_ref().map_or_else(|| "<defaults and overrides>".to_owned(), |p| p.display().to_string());
     cfg.validate().with_context(|| format!("configuration {origin}"))?;
     Ok(cfg)
 }
@@ -260,8 +261,20 @@ mod tests {
     #[test]
     fn robot_options_become_configuration_overrides() {
         let cli = Cli::try_parse_from([
-            "sim-feeder", "run", "--scenarios", "s.csv", "--family", "dense", "--seed", "2", "--fov", "60",
-            "--robot", "holonomic", "--sim-set", "lidar.noise_std=0.01",
+            "sim-feeder",
+            "run",
+            "--scenarios",
+            "s.csv",
+            "--family",
+            "dense",
+            "--seed",
+            "2",
+            "--fov",
+            "60",
+            "--robot",
+            "holonomic",
+            "--sim-set",
+            "lidar.noise_std=0.01",
         ])
         .unwrap();
         let Some(Command::Run(args)) = &cli.command else { panic!("run") };
@@ -279,7 +292,18 @@ mod tests {
     fn participants_parse_by_name() {
         assert_eq!(parse_participant("driver-shim"), Ok(Participant::DriverShim));
         assert!(parse_participant("planer").is_err());
-        let cli = Cli::try_parse_from(["sim-feeder", "run", "--scenarios", "s.csv", "--family", "d", "--seed", "0", "--participants", "tool"]);
+        let cli = Cli::try_parse_from([
+            "sim-feeder",
+            "run",
+            "--scenarios",
+            "s.csv",
+            "--family",
+            "d",
+            "--seed",
+            "0",
+            "--participants",
+            "tool",
+        ]);
         assert!(cli.is_err(), "--participants needs --attach");
     }
 }

@@ -51,11 +51,8 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
         tracing::warn!("{w}");
     }
 
-    let (domain, private) = if args.attach {
-        (args.domain.resolve(&cfg.ipc)?, false)
-    } else {
-        (private_domain()?, true)
-    };
+    let (domain, private) =
+        if args.attach { (args.domain.resolve(&cfg.ipc)?, false) } else { (private_domain()?, true) };
     let participants =
         if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
     tracing::info!(
@@ -86,10 +83,8 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
             _ => why,
         });
     }
-    if let (Outcome::Error, true) = (ended.outcome, private) {
-        if let Some(e) = ended.error.as_mut() {
-            e.push_str(&format!(" [the children's logs are in {}]", out.display()));
-        }
+    if let (Outcome::Error, true, Some(e)) = (ended.outcome, private, ended.error.as_mut()) {
+        e.push_str(&format!(" [the children's logs are in {}]", out.display()));
     }
     let result = build_result(&cfg, &sc, &known_map, &sim, &ended);
     write_outputs(&out, &result, &sim, &sc, &cfg, &ended.trajectories)?;
@@ -208,7 +203,15 @@ struct Ended {
 
 impl Ended {
     fn error(message: String, trajectories: Vec<Vec<Point>>, steps: u64, wall: Duration) -> Self {
-        Self { outcome: Outcome::Error, error: Some(message), trajectories, steps, wall, planner_state: None, planner_reason: None }
+        Self {
+            outcome: Outcome::Error,
+            error: Some(message),
+            trajectories,
+            steps,
+            wall,
+            planner_state: None,
+            planner_reason: None,
+        }
     }
 }
 
@@ -410,7 +413,14 @@ fn build_result(cfg: &SimConfig, sc: &Scenario, known_map: &Path, sim: &Sim, e: 
     }
 }
 
-fn write_outputs(out: &Path, result: &RunResult, sim: &Sim, sc: &Scenario, cfg: &SimConfig, traj: &[Vec<Point>]) -> Result<()> {
+fn write_outputs(
+    out: &Path,
+    result: &RunResult,
+    sim: &Sim,
+    sc: &Scenario,
+    cfg: &SimConfig,
+    traj: &[Vec<Point>],
+) -> Result<()> {
     let write = |name: &str, text: &str| {
         let path = out.join(name);
         std::fs::write(&path, text).with_context(|| format!("cannot write '{}'", path.display()))

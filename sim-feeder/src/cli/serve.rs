@@ -36,10 +36,10 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
         println!("configuration and map '{}' are valid", args.map.display());
         return Ok(0);
     }
-    if let Some(d) = args.duration {
-        if !(d.is_finite() && d > 0.0) {
-            bail!("--duration {d}: must be a positive number of seconds");
-        }
+    if let Some(d) = args.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        bail!("--duration {d}: must be a positive number of seconds");
     }
     let stop = ShutdownFlag::install()?;
     for w in cfg.realtime.apply_to_current_thread() {
@@ -136,11 +136,14 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
 
 /// Logs the first collision once (an event, not a per-tick message).
 fn report_collision(sim: &Sim, reported: &mut bool) {
-    if !*reported {
-        if let Some(c) = sim.collision() {
-            *reported = true;
-            tracing::warn!(x = c.x, y = c.y, t_s = (c.time_ns - sim.start_ns()) as f64 * 1e-9, "bumper hit: the base stopped");
-        }
+    if !*reported && let Some(c) = sim.collision() {
+        *reported = true;
+        tracing::warn!(
+            x = c.x,
+            y = c.y,
+            t_s = (c.time_ns - sim.start_ns()) as f64 * 1e-9,
+            "bumper hit: the base stopped"
+        );
     }
 }
 
