@@ -862,6 +862,17 @@ mod tests {
     }
 
     #[test]
+    fn worlds_load_through_the_shared_map_loader_and_bad_files_name_themselves() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds");
+        let w = World::load(&root.join("dense_0.yaml")).unwrap();
+        let (x0, y0, x1, y1) = w.bounds();
+        assert!((x1 - x0 - 1004.0 * 0.02).abs() < 1e-9 && (y1 - y0 - 1004.0 * 0.02).abs() < 1e-9);
+        assert!(w.is_occupied(0, 0) || w.is_occupied(1, 1) || w.is_occupied(2, 2), "the border wall");
+        let e = World::load(&root.join("no_such_world.yaml")).unwrap_err().to_string();
+        assert!(e.contains("no_such_world.yaml"), "{e}");
+    }
+
+    #[test]
     fn fast_floor_matches_floor() {
         for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -7e12, f64::NAN, 1e300, -1e300] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");

@@ -46,6 +46,7 @@ pub struct Cli {
 
 /// Configuration options shared by the subcommands.
 #[derive(Debug, Args)]
+#[command(next_help_heading = "Configuration")]
 struct ConfigArgs {
     /// TOML configuration file, layered over the defaults (see --print-default-config)
     #[arg(long, global = true, value_name = "FILE")]
@@ -93,6 +94,7 @@ impl Robot {
 
 /// Options that select the robot and its lidar (shorthands for configuration keys).
 #[derive(Debug, Args)]
+#[command(next_help_heading = "Robot and lidar")]
 struct RobotArgs {
     /// Robot model [config: base.model; default diff-drive]
     #[arg(long, value_enum)]
@@ -135,8 +137,6 @@ struct RunArgs {
     /// Scenario seed; also seeds the simulator's noise
     #[arg(long, value_name = "S")]
     seed: u64,
-    #[command(flatten)]
-    robot: RobotArgs,
     /// Timeout in simulated seconds [config: run.timeout_s; default 600]
     #[arg(long, value_name = "S")]
     timeout: Option<f64>,
@@ -152,15 +152,17 @@ struct RunArgs {
     #[arg(long, value_name = "LIST", requires = "attach", value_delimiter = ',', value_parser = parse_participant)]
     participants: Vec<Participant>,
     #[command(flatten)]
+    robot: RobotArgs,
+    #[command(flatten, next_help_heading = "IPC domain (with --attach)")]
     domain: DomainArgs,
     /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, value_name = "DIR", help_heading = "Child processes")]
     bin_dir: Option<PathBuf>,
     /// Extra argument for planner-service (repeatable), e.g. --planner-arg=--set --planner-arg=pg.sigma=0.4
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
     planner_arg: Vec<String>,
     /// Extra argument for driver-shim (repeatable)
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
     shim_arg: Vec<String>,
 }
 
@@ -173,8 +175,6 @@ struct ServeArgs {
     /// Start pose in the map frame: x [m], y [m], yaw [rad]
     #[arg(long, value_name = "X,Y,YAW", default_value = "0,0,0", allow_hyphen_values = true)]
     start: String,
-    #[command(flatten)]
-    robot: RobotArgs,
     /// Lockstep mode: simulated time, waiting for --participants every step [config: clock.lockstep]
     #[arg(long)]
     lockstep: bool,
@@ -189,6 +189,8 @@ struct ServeArgs {
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
     #[command(flatten)]
+    robot: RobotArgs,
+    #[command(flatten, next_help_heading = "IPC domain")]
     domain: DomainArgs,
 }
 
