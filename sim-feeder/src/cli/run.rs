@@ -24,8 +24,14 @@ use super::children::Children;
 use super::ports::RobotPorts;
 use super::{RunArgs, default_participants};
 
-/// Goal id the runner uses (echoed in the planner's status).
+/// Goal id of a run in its private domain (echoed in the planner's status).
 const GOAL_ID: u64 = 1;
+
+/// Goal id of a run: 1 in a private domain; with --attach one no earlier run used, so that a
+/// status latched from an earlier run (say "aborted" for goal 1) is not taken for this one's.
+fn goal_id(private: bool) -> u64 {
+    if private { GOAL_ID } else { (interfaces::clock::wall_now_ns() / 1000).max(2) }
+}
 /// One planner trajectory is kept for the picture per this much simulated time [ns].
 const TRAJECTORY_SAMPLE_NS: u64 = 1_000_000_000;
 /// How long the children get to stop after SIGTERM.
@@ -67,7 +73,7 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     let spawned = if private { spawn_children(args, &cfg, &known_map, &domain, &out, &mut children) } else { Ok(()) };
     let watch = Watch::start(children, stop.clone());
     let ended = match spawned {
-        Ok(()) => drive(&cfg, &sc, &domain, &participants, &mut sim, &stop, &watch.abort),
+        Ok(()) => drive(private, &cfg, &sc, &domain, &participants, &mut sim, &stop, &watch.abort),
         Err(e) => Ended::error(format!("{e:#}"), Vec::new(), 0, Duration::ZERO),
     };
     let (mut children, child_exit) = watch.finish();
@@ -218,6 +224,7 @@ impl Ended {
 /// What the loop learnt from the planner.
 #[derive(Default)]
 struct PlannerView {
+    goal_id: u64,
     acknowledged: bool,
     aborted: bool,
     state: Option<PlannerState>,
@@ -228,7 +235,7 @@ struct PlannerView {
 
 impl PlannerView {
     fn status(&mut self, s: &PlannerStatus) {
-        if s.goal_id != GOAL_ID {
+        if s.goal_id != self.goal_id {
             return;
         }
         self.acknowledged = true;
@@ -241,7 +248,7 @@ impl PlannerView {
 
     /// Keeps one trajectory per sampling period, moved from the odom frame into the map frame.
     fn trajectory(&mut self, t: &Trajectory, sim: &Sim) {
-        if t.goal_id != GOAL_ID || sim.now_ns() < self.next_trajectory_ns {
+        if t.goal_id != self.goal_id || sim.now_ns() < self.next_trajectory_ns {
             return;
         }
         self.next_trajectory_ns = sim.now_ns() + TRAJECTORY_SAMPLE_NS;
@@ -258,7 +265,9 @@ impl PlannerView {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn drive(
+    private: bool,
     cfg: &SimConfig,
     sc: &Scenario,
     domain: &Domain,
@@ -267,7 +276,7 @@ fn drive(
     stop: &ShutdownFlag,
     abort: &ShutdownFlag,
 ) -> Ended {
-    let mut view = PlannerView::default();
+    let mut view = PlannerView { goal_id: goal_id(private), ..Default::default() };
     let mut steps = 0;
     let mut wall = Instant::now();
     let r = drive_loop(cfg, sc, domain, participants, sim, stop, abort, &mut view, &mut steps, &mut wall);
@@ -308,9 +317,10 @@ fn drive_loop(
     let trajectories = ipc.subscriber(&topics::TRAJECTORY)?;
     let ack_timeout = Duration::from_secs_f64(cfg.clock.ack_timeout_s);
     let mut master = LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?;
+    let goal_id = view.goal_id;
     let goal = |stamp_ns| NavGoal {
         stamp_ns,
-        goal_id: GOAL_ID,
+        goal_id,
         x: sc.goal.0,
         y: sc.goal.1,
         yaw: 0.0,
