@@ -69,6 +69,8 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
         "starting run"
     );
 
+    // Declared before the children so that, also when unwinding, the children stop first.
+    let cleanup = PrivateDomain(private.then(|| domain.clone()));
     let mut children = Children::default();
     let spawned = if private { spawn_children(args, &cfg, &known_map, &domain, &out, &mut children) } else { Ok(()) };
     let watch = Watch::start(children, stop.clone());
@@ -79,9 +81,7 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     let (mut children, child_exit) = watch.finish();
     children.stop(STOP_GRACE);
     drop(children);
-    if private {
-        domain.remove_leftovers();
-    }
+    drop(cleanup);
     let mut ended = ended;
     if let (Outcome::Error, Some(why)) = (ended.outcome, child_exit) {
         ended.error = Some(match ended.error.take() {
@@ -153,12 +153,23 @@ fn spawn_children(
     children.spawn("planner-service", &bin_dir, &planner, domain, out.join("planner-service.log"))
 }
 
+/// Removes the run's private domain when dropped (after the children, see `run`).
+struct PrivateDomain(Option<Domain>);
+
+impl Drop for PrivateDomain {
+    fn drop(&mut self) {
+        if let Some(d) = &self.0 {
+            d.remove_leftovers();
+        }
+    }
+}
+
 /// Watches the children on a thread while the run goes on: a child that exits, or a shutdown
 /// request, sets `abort`, which makes the lockstep master stop waiting at once.
 struct Watch {
     abort: ShutdownFlag,
     done: Arc<AtomicBool>,
-    handle: JoinHandle<(Children, Option<String>)>,
+    handle: Option<JoinHandle<(Children, Option<String>)>>,
 }
 
 impl Watch {
@@ -184,12 +195,26 @@ impl Watch {
                 (children, exit)
             }
         });
-        Self { abort, done, handle }
+        Self { abort, done, handle: Some(handle) }
     }
 
-    fn finish(self) -> (Children, Option<String>) {
+    /// Stops watching and hands the children back, with the first exit seen.
+    fn finish(mut self) -> (Children, Option<String>) {
         self.done.store(true, Ordering::Relaxed);
-        self.handle.join().unwrap_or_else(|_| (Children::default(), Some("the child watcher failed".into())))
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            _ => (Children::default(), Some("the child watcher failed".into())),
+        }
+    }
+}
+
+impl Drop for Watch {
+    /// Unwinding past a running watch still stops the children (dropping them stops them).
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
     }
 }
 
