@@ -46,8 +46,8 @@ pub struct NavConfig {
     pub max_goal_age: f64,
     /// Goal tolerance when the goal message gives 0 [m]. Default 0.5, range (0, 10].
     pub goal_tolerance: f64,
-    /// The goal is aborted if the distance to it has not shrunk by `progress_distance` for this
-    /// long [s]. Default 60, range (0, 3600].
+    /// The goal is aborted if the distance still to go (along the global path, else straight)
+    /// has not shrunk by `progress_distance` for this long [s]. Default 60, range (0, 3600].
     pub progress_timeout: f64,
     /// Progress that resets the progress timer [m]. Default 0.3, range (0, 10].
     pub progress_distance: f64,

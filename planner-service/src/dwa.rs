@@ -122,8 +122,10 @@ impl DwaPlanner {
     /// parameters `cfg`, for a control period of `period` seconds.
     pub fn new(pg: PgConfig, cfg: DwaConfig, period: f64) -> Self {
         let steps = (cfg.sim_time / cfg.sim_step).ceil() as usize + 2;
+        let mut ego = Egocircle::new(pg.egocircle.bins, pg.egocircle.max_depth);
+        ego.set_self_radius(pg.robot.footprint.inscribed_radius() + pg.egocircle.unknown_free);
         Self {
-            ego: Egocircle::new(pg.egocircle.bins, pg.egocircle.max_depth),
+            ego,
             rollout: FixedVec::with_capacity(steps),
             best: FixedVec::with_capacity(steps),
             executing: FixedVec::with_capacity(steps),
@@ -274,6 +276,7 @@ impl DwaPlanner {
             best_score: score,
             executing_score: score,
             scan,
+            relaxed: false,
         };
         &self.output
     }
@@ -284,7 +287,9 @@ mod tests {
     use super::*;
 
     fn planner() -> DwaPlanner {
-        DwaPlanner::new(PgConfig::default(), DwaConfig::default(), 0.05)
+        let mut p = DwaPlanner::new(PgConfig::default(), DwaConfig::default(), 0.05);
+        p.ego.set_known_free(5.0, 0.2);
+        p
     }
 
     fn input(goal: V2, velocity: Command) -> PlanInput<'static> {

@@ -80,6 +80,14 @@ impl LocalPlanner {
             Self::Dwa(p) => p.reset(),
         }
     }
+
+    /// The Potential Gap planner, if that is the one in use (diagnostics).
+    pub fn potential_gap(&self) -> Option<&Planner> {
+        match self {
+            Self::PotentialGap(p) => Some(p),
+            Self::Dwa(_) => None,
+        }
+    }
 }
 
 /// A buffer of fixed length whose clone keeps that length (so a triple buffer of it never
@@ -287,7 +295,8 @@ struct ActiveGoal {
     x: f64,
     y: f64,
     tolerance: f64,
-    best_distance: f64,
+    /// Smallest distance still to go seen so far (along the global path when there is one).
+    best_to_go: f64,
     last_progress_ns: u64,
 }
 
@@ -329,13 +338,18 @@ pub struct Navigator {
     jump_candidate: Option<Pose>,
     scan_stamp: Option<u64>,
     path: Bounded<(f64, f64)>,
+    /// Path length from the start of `path` to each of its points [m].
+    path_length: Bounded<f64>,
     have_path: bool,
+    /// A new path arrived since the last cycle.
+    path_changed: bool,
     global_failures: u32,
     request: GlobalRequest,
     request_due: bool,
     last_request_ns: u64,
     awaiting: u64,
     blocked_since: Option<u64>,
+    local_goal: Option<V2>,
     rejected_scans: u64,
     rejected_odometry: u64,
     rejected_goals: u64,
@@ -366,13 +380,16 @@ impl Navigator {
             jump_candidate: None,
             scan_stamp: None,
             path: Bounded::new(MAX_PATH_POINTS),
+            path_length: Bounded::new(MAX_PATH_POINTS),
             have_path: false,
+            path_changed: false,
             global_failures: 0,
             request: GlobalRequest::new(bins),
             request_due: false,
             last_request_ns: 0,
             awaiting: 0,
             blocked_since: None,
+            local_goal: None,
             rejected_scans: 0,
             rejected_odometry: 0,
             rejected_goals: 0,
@@ -421,6 +438,11 @@ impl Navigator {
     /// Global replans requested for the current goal.
     pub fn replans(&self) -> u32 {
         self.replans
+    }
+
+    /// The local goal of the last planning cycle (odom frame).
+    pub fn local_goal(&self) -> Option<V2> {
+        self.local_goal
     }
 
     /// The latest accepted odometry pose.
@@ -524,7 +546,7 @@ impl Navigator {
                     x: goal.x,
                     y: goal.y,
                     tolerance,
-                    best_distance: f64::INFINITY,
+                    best_to_go: f64::INFINITY,
                     last_progress_ns: now_ns,
                 });
                 self.status_goal = goal.goal_id;
@@ -573,7 +595,18 @@ impl Navigator {
         match result.outcome {
             GlobalOutcome::Planned => {
                 self.path.copy_from(result.path.as_slice());
+                self.path_length.clear();
+                let mut total = 0.0;
+                let mut prev: Option<(f64, f64)> = None;
+                for &p in self.path.as_slice() {
+                    if let Some(q) = prev {
+                        total += (p.0 - q.0).hypot(p.1 - q.1);
+                    }
+                    self.path_length.push(total);
+                    prev = Some(p);
+                }
                 self.have_path = true;
+                self.path_changed = true;
                 self.global_failures = 0;
             }
             GlobalOutcome::Failed(e) => {
@@ -664,9 +697,17 @@ impl Navigator {
             out.goal_id = goal.id;
             return out;
         }
+        // Progress is measured along the global path: a route may lead away from the goal before
+        // it turns back. A new, longer path (a detour around something newly seen) becomes the
+        // new reference without restarting the timer.
+        let to_go = self.to_go_along_path(pose.pos()).unwrap_or(distance);
+        let new_path = core::mem::take(&mut self.path_changed);
         if let Some(g) = &mut self.goal {
-            if distance < g.best_distance - self.cfg.progress_distance || g.best_distance.is_infinite() {
-                g.best_distance = distance;
+            if new_path && to_go > g.best_to_go {
+                g.best_to_go = to_go;
+            }
+            if to_go < g.best_to_go - self.cfg.progress_distance || g.best_to_go.is_infinite() {
+                g.best_to_go = to_go;
                 g.last_progress_ns = now_ns;
             } else if now_ns.saturating_sub(g.last_progress_ns) > (self.cfg.progress_timeout * 1e9) as u64 {
                 self.end_goal(StatusReason::NoProgress, PlannerState::Aborted);
@@ -694,6 +735,7 @@ impl Navigator {
             if distance > self.lookahead { pose.pos() + d * (self.lookahead / distance) } else { goal_p }
         });
 
+        self.local_goal = Some(local_goal);
         let plan = self.planner.plan(&PlanInput { scan, pose, local_goal, velocity: self.odom_twist });
         out.plan = plan;
         out.planned = true;
@@ -731,6 +773,26 @@ impl Navigator {
         out.state = self.state;
         out.reason = self.reason;
         out
+    }
+
+    /// Distance still to go from `p` along the global path (from its nearest point), or `None`
+    /// without a path.
+    fn to_go_along_path(&self, p: V2) -> Option<f64> {
+        if !self.have_path {
+            return None;
+        }
+        let path = self.path.as_slice();
+        let lengths = self.path_length.as_slice();
+        let (mut best, mut at) = (f64::INFINITY, 0);
+        for (i, q) in path.iter().enumerate() {
+            let d = (q.0 - p.x).hypot(q.1 - p.y);
+            if d < best {
+                best = d;
+                at = i;
+            }
+        }
+        let total = *lengths.last()?;
+        Some(total - lengths[at] + best)
     }
 
     fn fill_request(&mut self, goal_id: u64, pose: Pose, goal: V2, now_ns: u64) {

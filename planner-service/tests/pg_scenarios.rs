@@ -131,7 +131,13 @@ fn a_fully_blocked_scan_has_no_feasible_gap_and_stops() {
     let p = one_cycle(&w, PgConfig::default(), V2::new(3.0, 0.0));
     let out = p.output();
     assert_eq!(out.decision, Decision::NoFeasibleGap, "{out:?}");
-    assert_eq!((out.command.v_x, out.command.v_y, out.command.omega), (0.0, 0.0, 0.0));
+    // No translation; at most a turn in place to look around.
+    assert_eq!((out.command.v_x, out.command.v_y), (0.0, 0.0));
+    let mut cfg = PgConfig::default();
+    cfg.control.look_omega = 0.0;
+    let p = one_cycle(&w, cfg, V2::new(3.0, 0.0));
+    let c = p.output().command;
+    assert_eq!((c.v_x, c.v_y, c.omega), (0.0, 0.0, 0.0), "without looking around it stops");
 }
 
 fn ring(r: f64, sides: usize) -> Vec<(V2, V2)> {

@@ -97,11 +97,15 @@ pub struct EgocircleConfig {
     pub bins: usize,
     /// Depth beyond which nothing is kept [m]; empty bins read this. Default 3.0, range (0.5, 30].
     pub max_depth: f64,
+    /// Space never observed (outside a narrow field of view) counts as free only this far
+    /// beyond the footprint's inscribed radius [m], for the collision check. Default 0.5, range
+    /// [0, 30].
+    pub unknown_free: f64,
 }
 
 impl Default for EgocircleConfig {
     fn default() -> Self {
-        Self { bins: 512, max_depth: 3.0 }
+        Self { bins: 512, max_depth: 3.0, unknown_free: 0.5 }
     }
 }
 
@@ -136,6 +140,9 @@ pub struct GapConfig {
     /// Gaps kept after simplification (the buffers are sized from it). Default 64, range
     /// 1..=1024.
     pub max_gaps: usize,
+    /// Add a straight trajectory to the local goal when it is visible in free space outside
+    /// every gap (a goal in front of a wall lies in no gap). Default true.
+    pub direct_goal: bool,
 }
 
 impl Default for GapConfig {
@@ -150,6 +157,7 @@ impl Default for GapConfig {
             eps2: 0.2,
             radial_extension: true,
             max_gaps: 64,
+            direct_goal: true,
         }
     }
 }
@@ -188,6 +196,10 @@ pub struct ScoringConfig {
     /// Poses closer than inflation_ratio * r_ins to an obstacle make a trajectory infeasible.
     /// Default 1.2, range [1, 3].
     pub inflation_ratio: f64,
+    /// When no trajectory is feasible at `inflation_ratio` (clutter), they are scored again at
+    /// this smaller ratio before giving up; equal to `inflation_ratio` disables it. Default 1.1,
+    /// range [1, inflation_ratio].
+    pub relaxed_inflation_ratio: f64,
     /// c_obs: obstacle cost weight (negative). Default -1, range [-100, 0].
     pub c_obs: f64,
     /// w1: weight of the final pose's distance to the local goal [1/m]. Default 10, range
@@ -203,11 +215,16 @@ pub struct ScoringConfig {
     /// Extra clearance added to the footprint in the perception-space collision check [m].
     /// Default 0.0, range [0, 1].
     pub collision_margin: f64,
+    /// Switching hysteresis: a new trajectory replaces the executing one only if it scores
+    /// higher by this much per pose compared. The reference's factor 1 (a margin of 30 with 30
+    /// poses, i.e. 3 m of end-point distance at w1 = 10) keeps a poor trajectory far too long.
+    /// Default 0.1, range [0, 10].
+    pub switch_margin: f64,
 }
 
 impl Default for ScoringConfig {
     fn default() -> Self {
-        Self { inflation_ratio: 1.2, c_obs: -1.0, w1: 10.0, w2: 3.0, r_max: 0.3, poses: 30, collision_margin: 0.0 }
+        Self { inflation_ratio: 1.2, relaxed_inflation_ratio: 1.1, c_obs: -1.0, w1: 10.0, w2: 3.0, r_max: 0.3, poses: 30, collision_margin: 0.0, switch_margin: 0.1 }
     }
 }
 
@@ -226,11 +243,21 @@ pub struct ControlConfig {
     /// lambda_y: lateral error to yaw rate in the nonholonomic conversion [rad/m]. Default 1,
     /// range [0, 50].
     pub lambda_y: f64,
+    /// The command is rolled forward this long and checked in perception space; its
+    /// translation is reduced if the body would hit an obstacle [s]; 0 disables. Default 0.6,
+    /// range [0, 5].
+    pub guard_horizon: f64,
+    /// Clearance added to the footprint for that check [m]. Default 0.02, range [0, 1].
+    pub guard_margin: f64,
+    /// With no feasible trajectory the robot turns in place at this rate to look around (a
+    /// narrow field of view uncovers unknown space) [rad/s]; 0 stops instead. Default 0.6,
+    /// range [0, 5].
+    pub look_omega: f64,
 }
 
 impl Default for ControlConfig {
     fn default() -> Self {
-        Self { lookahead_poses: 2, k_x: 2.0, k_y: 3.5, k_turn: 0.5, lambda_y: 1.0 }
+        Self { lookahead_poses: 2, k_x: 2.0, k_y: 3.5, k_turn: 0.5, lambda_y: 1.0, guard_horizon: 0.6, guard_margin: 0.02, look_omega: 0.6 }
     }
 }
 
@@ -331,6 +358,7 @@ impl PgConfig {
         let e = &self.egocircle;
         v.count("egocircle.bins", e.bins, 16, 8192);
         v.open("egocircle.max_depth", e.max_depth, 0.5, 30.0 + 1e-9);
+        v.closed("egocircle.unknown_free", e.unknown_free, 0.0, 30.0);
         let g = &self.gaps;
         v.open("gaps.tau_alpha", g.tau_alpha, PI / 2.0, PI);
         v.open("gaps.merge_angle", g.merge_angle, 0.0, 2.0 * PI + 1e-9);
@@ -349,18 +377,23 @@ impl PgConfig {
         v.count("trajectory.max_poses", t.max_poses, 8, 4096);
         let s = &self.scoring;
         v.closed("scoring.inflation_ratio", s.inflation_ratio, 1.0, 3.0);
+        v.closed("scoring.relaxed_inflation_ratio", s.relaxed_inflation_ratio, 1.0, s.inflation_ratio.max(1.0));
         v.closed("scoring.c_obs", s.c_obs, -100.0, 0.0);
         v.closed("scoring.w1", s.w1, 0.0, 1000.0);
         v.open("scoring.w2", s.w2, 0.0, 100.0 + 1e-9);
         v.open("scoring.r_max", s.r_max, 0.0, 5.0 + 1e-9);
         v.count("scoring.poses", s.poses, 1, 4096);
         v.closed("scoring.collision_margin", s.collision_margin, 0.0, 1.0);
+        v.closed("scoring.switch_margin", s.switch_margin, 0.0, 10.0);
         let c = &self.control;
         v.count("control.lookahead_poses", c.lookahead_poses, 0, 100);
         v.closed("control.k_x", c.k_x, 0.0, 50.0);
         v.closed("control.k_y", c.k_y, 0.0, 50.0);
         v.closed("control.k_turn", c.k_turn, 0.0, 50.0);
         v.closed("control.lambda_y", c.lambda_y, 0.0, 50.0);
+        v.closed("control.guard_horizon", c.guard_horizon, 0.0, 5.0);
+        v.closed("control.guard_margin", c.guard_margin, 0.0, 1.0);
+        v.closed("control.look_omega", c.look_omega, 0.0, 5.0);
         let p = &self.projection;
         v.open("projection.r_min", p.r_min, 0.0, 10.0);
         v.open("projection.r_nom", p.r_nom, 0.0, 10.0 + 1e-9);

@@ -88,7 +88,47 @@ pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
     if cmd.omega.abs() > l.max_omega {
         k = k.min(l.max_omega / cmd.omega.abs());
     }
-    Command { v_x: cmd.v_x * k, v_y: cmd.v_y * k, omega: cmd.omega * k }
+    let cmd = Command { v_x: cmd.v_x * k, v_y: cmd.v_y * k, omega: cmd.omega * k };
+    arc_guard(cmd, ego, cfg)
+}
+
+/// The last guard on the command: rolls the commanded velocity forward for
+/// `control.guard_horizon` and checks the footprint (grown by `control.guard_margin`) in
+/// perception space along the way. The projection operator assumes a fully actuated robot; a
+/// differential drive that tracks imperfectly can still swing its body into an obstacle beside
+/// it, which this catches. If the roll-out collides, the translation is scaled down (halved,
+/// quartered, stopped) until it does not, keeping the turn; a command that only moves away from
+/// the nearest obstacle is left alone.
+pub fn arc_guard(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
+    let c = &cfg.control;
+    if c.guard_horizon <= 0.0 || (cmd.v_x == 0.0 && cmd.v_y == 0.0) {
+        return cmd;
+    }
+    let fp = &cfg.robot.footprint;
+    let margin = c.guard_margin;
+    let (d0, _) = ego.check_pose(&Pose::default(), fp, margin, 1.0);
+    let safe = |k: f64| {
+        let (vx, vy, w) = (cmd.v_x * k, cmd.v_y * k, cmd.omega);
+        let steps = 8;
+        let dt = c.guard_horizon / steps as f64;
+        let mut p = Pose::default();
+        for _ in 0..steps {
+            let (s, co) = p.yaw.sin_cos();
+            p = Pose::new(p.x + (co * vx - s * vy) * dt, p.y + (s * vx + co * vy) * dt, p.yaw + w * dt);
+            let (d, hit) = ego.check_pose(&p, fp, margin, 1.0);
+            // Already too close: only moves that gain clearance are allowed.
+            if hit && d < d0 + 1e-4 {
+                return false;
+            }
+        }
+        true
+    };
+    for k in [1.0, 0.5, 0.25] {
+        if safe(k) {
+            return Command { v_x: cmd.v_x * k, v_y: cmd.v_y * k, omega: cmd.omega };
+        }
+    }
+    Command { v_x: 0.0, v_y: 0.0, omega: cmd.omega }
 }
 
 #[cfg(test)]
@@ -103,7 +143,7 @@ mod tests {
     #[test]
     fn a_straight_trajectory_ahead_gives_forward_motion() {
         let cfg = PgConfig::default();
-        let e = Egocircle::new(512, 3.0);
+        let e = Egocircle::known_open(512, 3.0);
         let c = track(&line(0.05, 0.0, 40), &e, &cfg);
         assert!((c.v_x - 0.2).abs() < 1e-9, "k_x * 2 poses of 0.05 m: {c:?}");
         assert_eq!(c.omega, 0.0);
@@ -112,7 +152,7 @@ mod tests {
     #[test]
     fn nonholonomic_conversion_turns_towards_a_lateral_target() {
         let cfg = PgConfig::default();
-        let e = Egocircle::new(512, 3.0);
+        let e = Egocircle::known_open(512, 3.0);
         let c = track(&line(0.0, 0.05, 40), &e, &cfg);
         assert_eq!(c.v_y, 0.0);
         assert!(c.omega > 0.0 && c.v_x >= 0.0);
@@ -125,7 +165,7 @@ mod tests {
     #[test]
     fn projection_reduces_motion_towards_an_obstacle_inside_r_nom_only() {
         let cfg = PgConfig::default();
-        let mut e = Egocircle::new(512, 3.0);
+        let mut e = Egocircle::known_open(512, 3.0);
         e.set_bin(e.index_of(0.0) as isize, 0.6, 0.2);
         let towards = V2::new(0.4, 0.0);
         let p = project(towards, &e, &cfg);
@@ -135,13 +175,30 @@ mod tests {
         let sideways = V2::new(0.0, 0.4);
         assert!((project(sideways, &e, &cfg) - sideways).norm() < 1e-12);
         // At r_min the approaching component is cancelled exactly.
-        let mut e = Egocircle::new(512, 3.0);
+        let mut e = Egocircle::known_open(512, 3.0);
         e.set_bin(e.index_of(0.0) as isize, 0.36, 0.2);
         assert!(project(towards, &e, &cfg).x.abs() < 1e-3);
         // Beyond r_nom nothing changes.
-        let mut e = Egocircle::new(512, 3.0);
+        let mut e = Egocircle::known_open(512, 3.0);
         e.set_bin(e.index_of(0.0) as isize, 1.2, 0.2);
         assert_eq!(project(towards, &e, &cfg), towards);
+    }
+
+    #[test]
+    fn the_arc_guard_stops_a_swing_into_an_obstacle_beside_the_robot() {
+        let cfg = PgConfig::default();
+        let mut e = Egocircle::known_open(512, 3.0);
+        // A post 0.35 m ahead and slightly right.
+        for k in -3..=3 {
+            e.set_bin(e.index_of(-0.2) as isize + k, 0.35, 0.2);
+        }
+        let forward_right = Command { v_x: 0.3, v_y: 0.0, omega: -0.5 };
+        let g = arc_guard(forward_right, &e, &cfg);
+        assert!(g.v_x < forward_right.v_x, "slowed: {g:?}");
+        assert_eq!(g.omega, forward_right.omega, "the turn is kept");
+        let away = Command { v_x: 0.3, v_y: 0.0, omega: 1.5 };
+        let e2 = { let mut e = Egocircle::known_open(512, 3.0); e.set_bin(e.index_of(-2.0) as isize, 0.5, 0.2); e };
+        assert_eq!(arc_guard(away, &e2, &cfg), away, "nothing in the way: untouched");
     }
 
     #[test]
@@ -149,7 +206,7 @@ mod tests {
         let mut cfg = PgConfig::default();
         cfg.limits.max_omega = 0.2;
         cfg.projection.enabled = false;
-        let e = Egocircle::new(512, 3.0);
+        let e = Egocircle::known_open(512, 3.0);
         let poses: Vec<Pose> = (0..40).map(|i| {
             let a = i as f64 * 0.05;
             Pose::new(a.sin(), 1.0 - a.cos(), a)

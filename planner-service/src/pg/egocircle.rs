@@ -7,6 +7,11 @@
 //! With a limited field of view, points seen earlier are moved by the odometry delta every update
 //! and kept while within `max_depth`; bins inside the current field of view take the new
 //! readings, including "no return" (free).
+//!
+//! Besides the obstacles the egocircle tracks how far each bearing is *known* to be free: up to
+//! the nearest return, or up to the sensor's range where it saw nothing, carried along with the
+//! odometry like the obstacles. A bearing never observed (behind a narrow field of view) is not
+//! free, only unknown, and the perception-space collision check keeps the footprint out of it.
 
 use core::f64::consts::{PI, TAU};
 
@@ -51,12 +56,30 @@ pub struct Egocircle {
     scan_r: Vec<f64>,
     observed: Vec<bool>,
     beams: BeamTable,
-    /// Bins holding a point within [`NEAR_RANGE`], for queries close to the robot.
+    /// Boundary of the space known to be free along each bin (robot frame): the nearest return,
+    /// or where the sensor's range ended; NaN where the bin was never observed.
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+    next_fx: Vec<f64>,
+    next_fy: Vec<f64>,
+    next_fr: Vec<f64>,
+    scan_fx: Vec<f64>,
+    scan_fy: Vec<f64>,
+    scan_fr: Vec<f64>,
+    /// Range up to which each bin is known free (an obstacle, the end of the free space, or
+    /// the robot's own radius for a bin never observed) [m].
+    limit: Vec<f64>,
+    /// Radius of the robot's own body: space it occupies is free even if never observed [m].
+    self_radius: f64,
+    /// Bins whose `limit` is within [`NEAR_RANGE`], for queries close to the robot.
     near: Vec<u32>,
 }
 
 /// Queries whose disc lies within this range of the robot visit only the bins listed as near.
 const NEAR_RANGE: f64 = 1.5;
+
+/// Free space is remembered up to this multiple of the egocircle depth.
+const FREE_DEPTH_FACTOR: f64 = 2.0;
 
 /// Directions and bins of a scan's beams, rebuilt only when the scan geometry changes (never
 /// for a given lidar), so that ingesting a scan needs no trigonometry.
@@ -98,8 +121,27 @@ impl Egocircle {
                 sin: Vec::with_capacity(MAX_BEAMS),
                 bin: Vec::with_capacity(MAX_BEAMS),
             },
+            fx: vec![f64::NAN; bins],
+            fy: vec![f64::NAN; bins],
+            next_fx: vec![f64::NAN; bins],
+            next_fy: vec![f64::NAN; bins],
+            next_fr: vec![f64::INFINITY; bins],
+            scan_fx: vec![f64::NAN; bins],
+            scan_fy: vec![f64::NAN; bins],
+            scan_fr: vec![f64::INFINITY; bins],
+            limit: vec![0.0; bins],
+            self_radius: 0.0,
             near: Vec::with_capacity(bins),
         }
+    }
+
+    /// An egocircle that has seen free space to twice its depth in every direction and no
+    /// obstacle (tools and tests that place obstacles with [`Egocircle::set_bin`]).
+    pub fn known_open(bins: usize, max_depth: f64) -> Self {
+        let mut e = Self::new(bins, max_depth);
+        // Just inside the memory's reach, so that the free space survives updates.
+        e.set_known_free(0.99 * FREE_DEPTH_FACTOR * max_depth, 0.0);
+        e
     }
 
     /// Number of bins N.
@@ -183,6 +225,25 @@ impl Egocircle {
         (!self.px[k].is_nan()).then(|| V2::new(self.px[k], self.py[k]))
     }
 
+    /// Sets how far around the robot space counts as free even where never observed [m]: the
+    /// robot's own body plus whatever margin the caller trusts.
+    pub fn set_self_radius(&mut self, radius: f64) {
+        self.self_radius = radius.max(0.0);
+        self.refresh_ranges(0.0);
+    }
+
+    /// Range up to which bin `i` is known free [m].
+    #[inline]
+    pub fn known_free(&self, i: isize) -> f64 {
+        self.limit[self.wrap_index(i)]
+    }
+
+    /// True if bin `i` was never observed (or not since the robot moved away from what it saw).
+    #[inline]
+    pub fn is_unknown(&self, i: isize) -> bool {
+        self.fx[self.wrap_index(i)].is_nan()
+    }
+
     /// Smallest range of the whole egocircle (the radius of the free disc around the robot) [m].
     #[inline]
     pub fn min_range(&self) -> f64 {
@@ -195,17 +256,19 @@ impl Egocircle {
         self.inflated[self.wrap_index(i)]
     }
 
-    /// True if `p` (robot frame) lies in the free space of the inflated egocircle, i.e. a disc
-    /// of the inflation radius could reach it in a straight line from the robot.
+    /// True if `p` (robot frame) lies in the known free space of the inflated egocircle, i.e. a
+    /// disc of the inflation radius could reach it in a straight line from the robot.
     pub fn is_visible(&self, p: V2) -> bool {
         let r = p.norm();
         r < self.inflated_range(self.index_of(bearing(p)) as isize)
     }
 
-    /// Removes every point (as after start-up).
+    /// Removes every point and all knowledge of free space (as after start-up).
     pub fn clear(&mut self) {
         self.px.fill(f64::NAN);
         self.py.fill(f64::NAN);
+        self.fx.fill(f64::NAN);
+        self.fy.fill(f64::NAN);
         self.refresh_ranges(0.0);
     }
 
@@ -213,28 +276,44 @@ impl Egocircle {
     /// the bins covered by `scan` with its readings. `inflation` [m] is the footprint radius of
     /// the inflated copy.
     pub fn update(&mut self, delta: &Pose, scan: Option<&LaserScan>, inflation: f64) -> ScanStats {
-        // Carry the kept points into the new robot frame.
-        self.next_px.fill(f64::NAN);
-        self.next_py.fill(f64::NAN);
-        self.next_r.fill(f64::INFINITY);
+        // Carry the kept points, and the boundaries of the known free space, into the new robot
+        // frame.
         let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
         let inv = delta.inverse();
         let (s, c) = inv.yaw.sin_cos();
+        let mv = |x: f64, y: f64| if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) };
+        self.next_px.fill(f64::NAN);
+        self.next_py.fill(f64::NAN);
+        self.next_r.fill(f64::INFINITY);
+        self.next_fx.fill(f64::NAN);
+        self.next_fy.fill(f64::NAN);
+        self.next_fr.fill(f64::INFINITY);
+        let free_depth = FREE_DEPTH_FACTOR * self.max_depth;
         for k in 0..self.n {
-            if self.px[k].is_nan() {
-                continue;
+            if !self.px[k].is_nan() {
+                let (qx, qy) = mv(self.px[k], self.py[k]);
+                let r = (qx * qx + qy * qy).sqrt();
+                if r < self.max_depth {
+                    let j = self.index_of(fast_atan2(qy, qx));
+                    if r < self.next_r[j] {
+                        self.next_px[j] = qx;
+                        self.next_py[j] = qy;
+                        self.next_r[j] = r;
+                    }
+                }
             }
-            let (x, y) = (self.px[k], self.py[k]);
-            let (qx, qy) = if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) };
-            let r = (qx * qx + qy * qy).sqrt();
-            if !(r < self.max_depth) {
-                continue;
-            }
-            let j = self.index_of(fast_atan2(qy, qx));
-            if r < self.next_r[j] {
-                self.next_px[j] = qx;
-                self.next_py[j] = qy;
-                self.next_r[j] = r;
+            if !self.fx[k].is_nan() {
+                let (qx, qy) = mv(self.fx[k], self.fy[k]);
+                let r = (qx * qx + qy * qy).sqrt();
+                if r < free_depth {
+                    // The nearest boundary landing in a bin is the conservative one.
+                    let j = self.index_of(fast_atan2(qy, qx));
+                    if r < self.next_fr[j] {
+                        self.next_fx[j] = qx;
+                        self.next_fy[j] = qy;
+                        self.next_fr[j] = r;
+                    }
+                }
             }
         }
         let mut stats = ScanStats::default();
@@ -244,11 +323,15 @@ impl Egocircle {
                 if self.observed[k] {
                     self.next_px[k] = self.scan_px[k];
                     self.next_py[k] = self.scan_py[k];
+                    self.next_fx[k] = self.scan_fx[k];
+                    self.next_fy[k] = self.scan_fy[k];
                 }
             }
         }
         core::mem::swap(&mut self.px, &mut self.next_px);
         core::mem::swap(&mut self.py, &mut self.next_py);
+        core::mem::swap(&mut self.fx, &mut self.next_fx);
+        core::mem::swap(&mut self.fy, &mut self.next_fy);
         self.refresh_ranges(inflation);
         stats
     }
@@ -280,11 +363,22 @@ impl Egocircle {
         }
     }
 
+    fn mark_free_boundary(&mut self, k: usize, x: f64, y: f64, range: f64) {
+        if range < self.scan_fr[k] {
+            self.scan_fx[k] = x;
+            self.scan_fy[k] = y;
+            self.scan_fr[k] = range;
+        }
+    }
+
     /// Bins the scan into `scan_px/py` and marks the bins it covers in `observed`.
     fn ingest_scan(&mut self, scan: &LaserScan) -> ScanStats {
         self.scan_px.fill(f64::NAN);
         self.scan_py.fill(f64::NAN);
         self.scan_r.fill(f64::INFINITY);
+        self.scan_fx.fill(f64::NAN);
+        self.scan_fy.fill(f64::NAN);
+        self.scan_fr.fill(f64::INFINITY);
         self.observed.fill(false);
         let mut stats = ScanStats::default();
         if validate::check_scan(scan).is_err() {
@@ -296,6 +390,8 @@ impl Egocircle {
         let centred = mx == 0.0 && my == 0.0;
         // Beyond this, a ray from the sensor is outside the egocircle whatever the mount offset.
         let reach = self.max_depth + mx.hypot(my);
+        // How far a beam without a return shows free space: the sensor's range, within memory.
+        let free_reach = (scan.range_max as f64).min(FREE_DEPTH_FACTOR * self.max_depth);
         let mut prev: Option<(usize, f64)> = None;
         for (i, &r) in scan.valid_ranges().iter().enumerate() {
             let (dc, ds) = (self.beams.cos[i], self.beams.sin[i]);
@@ -305,6 +401,9 @@ impl Egocircle {
             } else {
                 stats.invalid_beams += 1;
             }
+            // Only "nothing within range" (+inf or beyond range_max, REP-117) shows free space;
+            // NaN, negative and too-close readings say nothing about it.
+            let clear = !valid && (r == f32::INFINITY || (r.is_finite() && r > scan.range_max));
             let t = if valid { r as f64 } else { reach };
             let (k, range, ex, ey) = if centred {
                 (self.beams.bin[i] as usize, t, dc * t, ds * t)
@@ -314,6 +413,12 @@ impl Egocircle {
             };
             if valid && range < self.max_depth {
                 self.mark_scan_point(k, ex, ey, range);
+            }
+            if valid {
+                self.mark_free_boundary(k, ex, ey, range);
+            } else if clear {
+                let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
+                self.mark_free_boundary(k, fx, fy, (fx * fx + fy * fy).sqrt());
             }
             self.observed[k] = true;
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
@@ -331,6 +436,12 @@ impl Egocircle {
                             let (x, y) = (self.cos[j] * near, self.sin[j] * near);
                             self.mark_scan_point(j, x, y, near);
                         }
+                        // Free space between two beams: as far as the nearer free boundary.
+                        let free = self.scan_fr[pk].min(self.scan_fr[k]);
+                        if free.is_finite() {
+                            let (x, y) = (self.cos[j] * free, self.sin[j] * free);
+                            self.mark_free_boundary(j, x, y, free);
+                        }
                     }
                 }
             }
@@ -347,20 +458,30 @@ impl Egocircle {
             let r = if x.is_nan() { self.max_depth } else { (x * x + y * y).sqrt() };
             self.range[k] = r;
             min_range = min_range.min(r);
-            if !x.is_nan() && r <= NEAR_RANGE {
+            let free = if self.fx[k].is_nan() {
+                self.self_radius
+            } else {
+                (self.fx[k] * self.fx[k] + self.fy[k] * self.fy[k]).sqrt().max(self.self_radius)
+            };
+            let limit = if x.is_nan() { free } else { r.min(free) };
+            self.limit[k] = limit;
+            if limit <= NEAR_RANGE {
                 self.near.push(k as u32);
             }
         }
         self.min_range = min_range;
-        self.inflated.copy_from_slice(&self.range);
+        // The inflated copy shrinks around obstacles and around the edge of the known space.
+        for k in 0..self.n {
+            self.inflated[k] = self.range[k].min(self.limit[k]);
+        }
         if inflation <= 0.0 {
             return;
         }
         for k in 0..self.n {
-            if self.px[k].is_nan() {
+            let r = self.limit[k];
+            if self.px[k].is_nan() && r >= self.max_depth {
                 continue;
             }
-            let r = self.range[k];
             let reduced = (r - inflation).max(0.0);
             let half = if r <= inflation { PI } else { (inflation / r).asin() };
             let w = (half / self.bin_width).ceil() as isize;
@@ -374,13 +495,15 @@ impl Egocircle {
         }
     }
 
-    /// Calls `f` with every non-empty bin whose point may lie within `radius` of `q` or whose
-    /// ray may cross the disc of `radius` around `q` (`rho` = |q|): the bins within the disc's
-    /// angular span, and among those only the ones not farther than the disc's far side.
+    /// Calls `f` with every bin whose point may lie within `radius` of `q` or whose ray may cross
+    /// the disc of `radius` around `q` beyond its known free space (`rho` = |q|): the bins within
+    /// the disc's angular span, and among those only the ones not farther than its far side.
     #[inline]
     fn for_bins_near(&self, q: V2, rho: f64, radius: f64, mut f: impl FnMut(usize)) {
+        // A bin whose known-free range (at most its obstacle's range) lies beyond the disc can
+        // neither hold a point in the disc nor be crossed by it beyond what is known.
         let mut visit = |k: usize| {
-            if !self.px[k].is_nan() && self.range[k] - rho <= radius {
+            if self.limit[k] - rho <= radius {
                 f(k);
             }
         };
@@ -420,6 +543,9 @@ impl Egocircle {
         let mut best2 = cap * cap;
         let mut best = None;
         self.for_bins_near(q, q.norm(), cap, |k| {
+            if self.px[k].is_nan() {
+                return;
+            }
             let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
             let d2 = dx * dx + dy * dy;
             if d2 < best2 {
@@ -454,24 +580,26 @@ impl Egocircle {
                 let r = radius + margin;
                 let r2 = r * r;
                 self.for_bins_near(q, rho, cap.max(r), |k| {
-                    let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
-                    let d2 = dx * dx + dy * dy;
-                    best2 = best2.min(d2);
+                    if !self.px[k].is_nan() {
+                        let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+                        let d2 = dx * dx + dy * dy;
+                        best2 = best2.min(d2);
+                        if d2 < r2 {
+                            hit = true;
+                        }
+                    }
                     if hit {
                         return;
                     }
-                    if d2 < r2 {
-                        hit = true;
-                        return;
-                    }
-                    // Far intersection of the bin's bearing ray with the disc.
+                    // Far intersection of the bin's bearing ray with the disc, against the
+                    // bin's known free space.
                     let (c, s) = (self.cos[k], self.sin[k]);
                     let along = c * q.x + s * q.y;
                     let across = c * q.y - s * q.x;
                     let disc = r2 - across * across;
                     if disc >= 0.0 {
                         let t_far = along + disc.sqrt();
-                        if t_far > 0.0 && t_far > self.range[k] {
+                        if t_far > 0.0 && t_far > self.limit[k] {
                             hit = true;
                         }
                     }
@@ -484,22 +612,23 @@ impl Egocircle {
                 // The robot's origin in the footprint's frame.
                 let o = V2::new(-(cy * q.x + sy * q.y), sy * q.x - cy * q.y);
                 self.for_bins_near(q, rho, cap.max(reach), |k| {
-                    let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
-                    best2 = best2.min(dx * dx + dy * dy);
-                    if hit {
-                        return;
+                    if !self.px[k].is_nan() {
+                        let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+                        best2 = best2.min(dx * dx + dy * dy);
+                        // Obstacle point in the footprint's frame.
+                        let (lx, ly) = (cy * dx + sy * dy, -sy * dx + cy * dy);
+                        if lx < f && lx > -b && ly.abs() < h {
+                            hit = true;
+                        }
                     }
-                    // Obstacle point in the footprint's frame.
-                    let (lx, ly) = (cy * dx + sy * dy, -sy * dx + cy * dy);
-                    if lx < f && lx > -b && ly.abs() < h {
-                        hit = true;
+                    if hit {
                         return;
                     }
                     // Far intersection of the bin's bearing ray (from the robot) with the box.
                     let (c, s) = (self.cos[k], self.sin[k]);
                     let d = V2::new(cy * c + sy * s, -sy * c + cy * s);
                     if let Some(t_far) = ray_box_far(o, d, f, b, h) {
-                        if t_far > self.range[k] {
+                        if t_far > self.limit[k] {
                             hit = true;
                         }
                     }
@@ -516,9 +645,25 @@ impl Egocircle {
         if range < self.max_depth {
             self.px[k] = self.cos[k] * range;
             self.py[k] = self.sin[k] * range;
+            // The free space of the bin ends at its obstacle.
+            self.fx[k] = self.px[k];
+            self.fy[k] = self.py[k];
         } else {
             self.px[k] = f64::NAN;
             self.py[k] = f64::NAN;
+        }
+        self.refresh_ranges(inflation);
+    }
+
+    /// Test helper and tools: marks every bin known free up to `range` (obstacles stay).
+    pub fn set_known_free(&mut self, range: f64, inflation: f64) {
+        for k in 0..self.n {
+            self.fx[k] = self.cos[k] * range;
+            self.fy[k] = self.sin[k] * range;
+            if !self.px[k].is_nan() {
+                self.fx[k] = self.px[k];
+                self.fy[k] = self.py[k];
+            }
         }
         self.refresh_ranges(inflation);
     }

@@ -60,6 +60,33 @@ pub fn open_space_gap(ego: &Egocircle, local_goal: V2, cfg: &PgConfig) -> Gap {
     Gap { l, r, l_range: ego.max_depth(), r_range: ego.max_depth(), radial: n == 0 }
 }
 
+/// A straight way to the local goal when it lies in visible free space: the goal's own "gap".
+/// Gaps are openings in the obstacles, so a goal in front of a wall (the last metres of a route)
+/// lies in none of them; the paper's rule "when the goal is directly visible, flow straight to
+/// it" then needs this candidate. `None` if the goal is not visible or beyond the egocircle.
+pub fn direct_goal(ego: &Egocircle, local_goal: V2) -> Option<PlanGap> {
+    let r = local_goal.norm();
+    if !(r < ego.max_depth()) || !ego.is_visible(local_goal) {
+        return None;
+    }
+    let th = bearing(local_goal);
+    let k = ego.index_of(th);
+    let half = 0.5 * ego.bin_width();
+    Some(PlanGap {
+        source: Gap { l: k, r: ego.wrap_index(k as isize + 1), l_range: r, r_range: r, radial: false },
+        p1: local_goal,
+        p2: local_goal,
+        origin: V2::zeros(),
+        th1: th - half,
+        th2: th + half,
+        goal: local_goal,
+        direct: true,
+        closed: false,
+        converted: false,
+        extended: false,
+    })
+}
+
 /// Turns a simplified gap into a [`PlanGap`], or `None` if the manipulations leave too little
 /// of it (fewer than 3 bins after radial conversion).
 pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Option<PlanGap> {

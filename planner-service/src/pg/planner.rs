@@ -11,7 +11,7 @@ use super::field::{GapField, integrate};
 use super::gap::{self, Gap};
 use super::geom::{FixedVec, Pose, V2};
 use super::manip::{self, PlanGap};
-use super::score::{Score, score};
+use super::score::{Score, score_with};
 
 /// Inputs of one cycle.
 #[derive(Debug, Clone, Copy)]
@@ -61,6 +61,9 @@ pub struct PlanOutput {
     pub executing_score: f64,
     /// What the scan update did.
     pub scan: ScanStats,
+    /// Nothing was feasible at the nominal clearance; trajectories were scored at the relaxed
+    /// one.
+    pub relaxed: bool,
 }
 
 impl Default for PlanOutput {
@@ -75,6 +78,7 @@ impl Default for PlanOutput {
             best_score: f64::NEG_INFINITY,
             executing_score: f64::NEG_INFINITY,
             scan: ScanStats::default(),
+            relaxed: false,
         }
     }
 }
@@ -95,6 +99,8 @@ pub struct Planner {
     local: FixedVec<Pose>,
     last_pose: Option<Pose>,
     output: PlanOutput,
+    /// Direction of the last look-around turn (+1 counter-clockwise).
+    look_sign: f64,
 }
 
 impl Planner {
@@ -103,8 +109,10 @@ impl Planner {
         let n = cfg.egocircle.bins;
         let max_gaps = cfg.gaps.max_gaps;
         let max_poses = cfg.trajectory.max_poses;
+        let mut ego = Egocircle::new(n, cfg.egocircle.max_depth);
+        ego.set_self_radius(cfg.robot.footprint.inscribed_radius() + cfg.egocircle.unknown_free);
         Self {
-            ego: Egocircle::new(n, cfg.egocircle.max_depth),
+            ego,
             // A raw gap needs at least one bin on each side: at most N of them.
             raw: FixedVec::with_capacity(n),
             simplified: FixedVec::with_capacity(n),
@@ -115,6 +123,7 @@ impl Planner {
             local: FixedVec::with_capacity(max_poses),
             last_pose: None,
             output: PlanOutput::default(),
+            look_sign: 1.0,
             cfg,
         }
     }
@@ -196,12 +205,31 @@ impl Planner {
             let field = GapField::new(g, traj_cfg.sigma);
             let out = &mut self.trajectories[k];
             integrate(&field, V2::zeros(), traj_cfg, out);
-            let s = score(out, &self.ego, goal, &self.cfg);
+            let s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
             let _ = self.scores.push(s);
             if s.feasible {
                 feasible += 1;
                 if best.is_none_or(|b| s.value > self.scores[b].value) {
                     best = Some(k);
+                }
+            }
+        }
+
+        // Nothing feasible at the nominal clearance: among clutter the gaps may be just too
+        // narrow for it. Score again at the relaxed clearance; the footprint check and the arc
+        // guard still hold.
+        let mut relaxed = false;
+        if best.is_none() && self.cfg.scoring.relaxed_inflation_ratio < self.cfg.scoring.inflation_ratio {
+            relaxed = true;
+            let ratio = self.cfg.scoring.relaxed_inflation_ratio;
+            for k in 0..self.scores.len() {
+                let s = score_with(&self.trajectories[k], &self.ego, goal, &self.cfg, ratio);
+                self.scores[k] = s;
+                if s.feasible {
+                    feasible += 1;
+                    if best.is_none_or(|b| s.value > self.scores[b].value) {
+                        best = Some(k);
+                    }
                 }
             }
         }
@@ -218,14 +246,15 @@ impl Planner {
             self.local.truncate(keep);
         }
         let min_len = self.cfg.control.lookahead_poses + 2;
-        let exec = if self.local.len() >= min_len { score(&self.local, &self.ego, goal, &self.cfg) } else { Score::NONE };
+        let ratio = if relaxed { self.cfg.scoring.relaxed_inflation_ratio } else { self.cfg.scoring.inflation_ratio };
+        let exec = if self.local.len() >= min_len { score_with(&self.local, &self.ego, goal, &self.cfg, ratio) } else { Score::NONE };
 
         let best_score = best.map_or(f64::NEG_INFINITY, |b| self.scores[b].value);
         let decision = match best {
             Some(b) => {
-                // Switching rule: keep the executing trajectory unless the new one is better by
-                // more than the number of poses compared.
-                let margin = self.cfg.scoring.poses.min(self.local.len()) as f64;
+                // Switching rule: keep the executing trajectory unless the new one is better by a
+                // margin proportional to the number of poses compared.
+                let margin = self.cfg.scoring.switch_margin * self.cfg.scoring.poses.min(self.local.len()) as f64;
                 if exec.feasible && best_score <= exec.value + margin {
                     Decision::Kept
                 } else {
@@ -245,16 +274,21 @@ impl Planner {
                 (track(&self.trajectories[gap], &self.ego, &self.cfg), best_score)
             }
             Decision::Kept => {
-                // Store the trimmed trajectory back so it keeps shrinking as the robot advances.
+                let command = track(&self.local, &self.ego, &self.cfg);
+                // Store the trimmed trajectory back so it keeps shrinking as the robot advances,
+                // unless the arc guard had to stop the robot on it: then it leads nowhere, and
+                // the next cycle must choose afresh.
                 self.executing.clear();
-                for p in self.local.iter() {
-                    let _ = self.executing.push(input.pose.compose(p));
+                if !(command.v_x == 0.0 && command.v_y == 0.0 && self.local.len() > min_len) {
+                    for p in self.local.iter() {
+                        let _ = self.executing.push(input.pose.compose(p));
+                    }
                 }
-                (track(&self.local, &self.ego, &self.cfg), exec.value)
+                (command, exec.value)
             }
             Decision::NoFeasibleGap => {
                 self.executing.clear();
-                (Command::STOP, f64::NEG_INFINITY)
+                (self.look_around(goal), f64::NEG_INFINITY)
             }
         };
 
@@ -268,8 +302,33 @@ impl Planner {
             best_score,
             executing_score,
             scan,
+            relaxed,
         };
         &self.output
+    }
+
+    /// With no feasible trajectory, turn in place to look: towards the local goal if it lies
+    /// off the robot's heading, else on round in the last direction. A narrow field of view
+    /// then uncovers what it could not see (nothing is known free there), and the turn itself
+    /// is checked in perception space.
+    fn look_around(&mut self, goal: V2) -> Command {
+        let w = self.cfg.control.look_omega;
+        if w <= 0.0 {
+            return Command::STOP;
+        }
+        let bearing = goal.y.atan2(goal.x);
+        if bearing.abs() > 0.3 {
+            self.look_sign = bearing.signum();
+        }
+        let omega = w * self.look_sign;
+        let fp = &self.cfg.robot.footprint;
+        let turns_clear = (1..=4).all(|k| {
+            let p = Pose::new(0.0, 0.0, omega * 0.1 * k as f64);
+            let (d0, hit0) = self.ego.check_pose(&Pose::default(), fp, 0.0, 1.0);
+            let (d, hit) = self.ego.check_pose(&p, fp, 0.0, 1.0);
+            !hit || (hit0 && d >= d0)
+        });
+        if turns_clear { Command { v_x: 0.0, v_y: 0.0, omega } } else { Command::STOP }
     }
 
     /// Gap detection, simplification and manipulation for the local goal `goal` (robot frame).
@@ -292,6 +351,15 @@ impl Planner {
             }
             if let Some(pg) = manip::build(&self.ego, g, goal, cfg) {
                 let _ = self.gaps.push(pg);
+            }
+        }
+        if cfg.gaps.direct_goal && !self.gaps.iter().any(|g| g.direct) {
+            if let Some(pg) = manip::direct_goal(&self.ego, goal) {
+                if self.gaps.push(pg).is_err() {
+                    // Full: the direct way matters more than the last gap.
+                    let last = self.gaps.len() - 1;
+                    self.gaps[last] = pg;
+                }
             }
         }
     }

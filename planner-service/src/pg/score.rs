@@ -41,31 +41,53 @@ pub fn obstacle_cost(d: f64, cfg: &PgConfig) -> f64 {
 /// Checks and scores `poses` (robot frame) against the egocircle and `local_goal` (robot frame).
 ///
 /// A robot that already stands too close to an obstacle (its first pose fails a check) may still
-/// follow a trajectory that never brings it closer: otherwise it could never back out.
+/// follow a trajectory that backs out: one whose clearance never shrinks while it is too close
+/// and that is clear again within [`ESCAPE_LENGTH`]. Sliding along the obstacle is not backing
+/// out.
 pub fn score(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfig) -> Score {
+    score_with(poses, ego, local_goal, cfg, cfg.scoring.inflation_ratio)
+}
+
+/// [`score`] with the clearance threshold `inflation_ratio * r_ins` of the caller's choice (the
+/// planner relaxes it when nothing is feasible at the nominal ratio).
+pub fn score_with(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfig, inflation_ratio: f64) -> Score {
     let Some(first) = poses.first() else { return Score::NONE };
     let s = &cfg.scoring;
-    let r_infl = s.inflation_ratio * cfg.robot.inscribed_radius;
+    let r_infl = inflation_ratio * cfg.robot.inscribed_radius;
     let cap = s.r_max.max(r_infl);
     let footprint = &cfg.robot.footprint;
     let (d0, start_collides) = ego.check_pose(first, footprint, s.collision_margin, cap);
-    let mut value = 0.0;
-    for (i, p) in poses.iter().enumerate() {
-        let (d, collides) = if i == 0 { (d0, start_collides) } else { ego.check_pose(p, footprint, s.collision_margin, cap) };
-        if i > 0 {
-            let not_closer = d >= d0 - 1e-6;
-            if (d < r_infl && !not_closer) || (collides && !(start_collides && not_closer)) {
-                return Score { value: f64::NEG_INFINITY, feasible: false, collision_at: Some(i) };
+    let mut escaping = start_collides || d0 < r_infl;
+    let (mut prev_d, mut travelled) = (d0, 0.0);
+    let infeasible = |i| Score { value: f64::NEG_INFINITY, feasible: false, collision_at: Some(i) };
+    let mut value = obstacle_cost(d0, cfg);
+    for i in 1..poses.len() {
+        let p = &poses[i];
+        let (d, collides) = ego.check_pose(p, footprint, s.collision_margin, cap);
+        if escaping {
+            travelled += (p.pos() - poses[i - 1].pos()).norm();
+            if d < prev_d - 1e-6 || travelled > ESCAPE_LENGTH {
+                return infeasible(i);
             }
+            escaping = collides || d < r_infl;
+        } else if collides || d < r_infl {
+            return infeasible(i);
         }
+        prev_d = d;
         if i < s.poses {
             value += obstacle_cost(d, cfg);
         }
+    }
+    if escaping && poses.len() > 1 {
+        return infeasible(poses.len() - 1);
     }
     let end = poses[poses.len() - 1].pos();
     value -= s.w1 * (end - local_goal).norm();
     Score { value, feasible: true, collision_at: None }
 }
+
+/// A trajectory starting too close to an obstacle must be clear within this path length [m].
+pub const ESCAPE_LENGTH: f64 = 0.5;
 
 #[cfg(test)]
 mod tests {
@@ -90,7 +112,7 @@ mod tests {
     #[test]
     fn a_path_into_a_wall_is_infeasible_and_a_clear_one_scores_by_its_end() {
         let cfg = PgConfig::default();
-        let mut e = Egocircle::new(512, 3.0);
+        let mut e = Egocircle::known_open(512, 3.0);
         // A wall point 1.5 m ahead.
         for k in -8..=8 {
             e.set_bin(e.index_of(0.0) as isize + k, 1.5, 0.2);
@@ -106,13 +128,25 @@ mod tests {
     }
 
     #[test]
-    fn a_robot_too_close_may_back_away_but_not_approach() {
+    fn a_robot_too_close_may_back_away_but_not_approach_or_slide_along() {
         let cfg = PgConfig::default();
-        let mut e = Egocircle::new(512, 3.0);
+        let mut e = Egocircle::known_open(512, 3.0);
         e.set_bin(e.index_of(0.0) as isize, 0.22, 0.2);
         let away = straight(V2::zeros(), V2::new(-1.0, 0.0), 20);
         assert!(score(&away, &e, V2::new(-1.0, 0.0), &cfg).feasible);
         let closer = straight(V2::zeros(), V2::new(0.1, 0.0), 4);
         assert!(!score(&closer, &e, V2::new(0.1, 0.0), &cfg).feasible);
+        // A wall 0.22 m to the left, along the robot: driving along it never gets clear.
+        let mut wall = Egocircle::known_open(512, 3.0);
+        for k in 0..512 {
+            let a = wall.angle(k);
+            if a.sin() > 0.08 {
+                wall.set_bin(k, 0.22 / a.sin(), 0.2);
+            }
+        }
+        let along = straight(V2::zeros(), V2::new(2.0, 0.0), 40);
+        assert!(!score(&along, &wall, V2::new(2.0, 0.0), &cfg).feasible);
+        let off = straight(V2::zeros(), V2::new(0.5, -1.5), 40);
+        assert!(score(&off, &wall, V2::new(0.5, -1.5), &cfg).feasible);
     }
 }

@@ -1,0 +1,284 @@
+//! The whole stack in one process, without IPC: the simulator core, the navigator (with the
+//! global planner run in-line) and the driver shim's control core, stepped on the same tick grid
+//! and with the same message-ordering rules as the real lockstep run. A development tool for
+//! diagnosing and comparing configurations quickly; the real benchmark runs the real processes.
+
+use std::path::Path;
+
+use driver_shim::config::ShimConfig;
+use driver_shim::control::{CoreConfig, DriveCore};
+use interfaces::msg::{GoalCommand, LaserScan, NavGoal, VelocityCommand, WheelCommand};
+use interfaces::map::OccupancyMap;
+use planner_service::config::ServiceConfig;
+use planner_service::global::GlobalPlanner;
+use planner_service::nav::{GlobalResult, MAX_PATH_POINTS, Navigator, run_global};
+use sim_feeder::config::{RobotModel, SimConfig};
+use sim_feeder::report::{self, Outcome, Picture, Point};
+use sim_feeder::scenario::Scenario;
+use sim_feeder::{Sim, World};
+
+/// Simulated start time, as in `sim-feeder run`.
+const START_NS: u64 = 1_000_000_000;
+
+/// What one in-process run produced.
+#[derive(Debug, Clone)]
+pub struct InprocRun {
+    /// The outcome.
+    pub outcome: Outcome,
+    /// Simulated time [s].
+    pub sim_time_s: f64,
+    /// Driven path length [m].
+    pub path_len_m: f64,
+    /// Smallest footprint clearance [m].
+    pub min_clearance_m: f64,
+    /// The planner's last state and reason.
+    pub planner: String,
+    /// The picture, with the last global path drawn.
+    pub svg: String,
+}
+
+/// Runs `sc` with `planner` (the planner-service configuration) and `sim` (the simulator's).
+pub fn run(sc: &Scenario, planner: &ServiceConfig, sim_cfg: &SimConfig, seed: u64) -> anyhow::Result<InprocRun> {
+    run_with_snapshots(sc, planner, sim_cfg, seed, &[], &mut |_, _| {})
+}
+
+/// [`run`], calling `snap(time_s, svg)` with a [`snapshot_svg`] at the first planning cycle at or
+/// after each of `at_s` (simulated seconds since the start).
+pub fn run_with_snapshots(
+    sc: &Scenario,
+    planner: &ServiceConfig,
+    sim_cfg: &SimConfig,
+    seed: u64,
+    at_s: &[f64],
+    snap: &mut dyn FnMut(f64, String),
+) -> anyhow::Result<InprocRun> {
+    let mut snaps: Vec<f64> = at_s.to_vec();
+    snaps.sort_by(f64::total_cmp);
+    let mut snaps = snaps.into_iter().peekable();
+    // PGAP_TRACE=a,b prints every planning cycle between a and b simulated seconds.
+    let trace: Option<(f64, f64)> = std::env::var("PGAP_TRACE").ok().and_then(|v| {
+        let (a, b) = v.split_once(',')?;
+        Some((a.parse().ok()?, b.parse().ok()?))
+    });
+    let world = World::load(&sc.map)?;
+    let known = OccupancyMap::load(&sc.known_map)?;
+    let mut sim = Sim::new(world, sim_cfg, sc.start, seed, START_NS)?;
+    let mut global = GlobalPlanner::new(&planner.global, Some(&known), (0.0, 0.0))?;
+    let mut nav = Navigator::new(planner);
+    let mut result = GlobalResult::new(MAX_PATH_POINTS);
+    let mut shim = DriveCore::new(CoreConfig::from_config(&ShimConfig::default()));
+    let mut scan = Box::new(LaserScan::EMPTY);
+    let period_ns = (1e9 / planner.rate_hz) as u64;
+    let mut next_plan = START_NS;
+    let mut seq = 0;
+    let goal = NavGoal {
+        stamp_ns: START_NS,
+        goal_id: 1,
+        x: sc.goal.0,
+        y: sc.goal.1,
+        yaw: 0.0,
+        tolerance: sim_cfg.run.goal_tolerance,
+        command: GoalCommand::Navigate.code(),
+        _reserved: 0,
+    };
+    let mut have_scan;
+    let mut scan_pending = false;
+    let mut aborted = false;
+    let mut planner_state = String::new();
+    let mut pending_result = false;
+    let mut last_path: Vec<(f64, f64)> = Vec::new();
+    loop {
+        let now = sim.now_ns();
+        let due = sim.take_due();
+        // Like the daemon, the planner takes the newest scan received since its last cycle.
+        if due.scan {
+            sim.fill_scan(&mut scan);
+            scan_pending = true;
+        }
+        if due.odom {
+            let o = sim.odometry();
+            let _ = nav.take_odometry(&o, now);
+        }
+        if now >= next_plan {
+            next_plan += period_ns;
+            if pending_result {
+                nav.accept_global(&result);
+                pending_result = false;
+            }
+            if seq == 0 {
+                nav.on_goal(&NavGoal { stamp_ns: now, ..goal }, now);
+            }
+            have_scan = scan_pending && nav.check_scan(&scan, now).is_ok();
+            scan_pending = false;
+            let out = nav.cycle(now, have_scan.then_some(&*scan));
+            if trace.is_some_and(|(a, b)| sim.elapsed_s() >= a && sim.elapsed_s() <= b) {
+                let t = sim.truth();
+                let lg = nav.local_goal().unwrap_or_default();
+                let near = nav.planner().egocircle().nearest(planner_service::pg::V2::zeros(), 2.0).0;
+                let truth_clear = sim.world().clearance(sim.footprint(), &t, 2.0);
+                eprintln!(
+                    "t={:.2} truth=({:.2},{:.2},{:.2}) ego_d={near:.3} true_clear={truth_clear:.3} cmd=({:.3},{:.3}) {:?} gaps={} feas={} best={:.1} exec={:.1} lg=({:.2},{:.2}) state={}",
+                    sim.elapsed_s(), t.x, t.y, t.yaw, out.command.v_x, out.command.omega, out.plan.decision, out.plan.gaps,
+                    out.plan.feasible, out.plan.best_score, out.plan.executing_score, lg.x, lg.y, out.state.name()
+                );
+            }
+            if let Some(req) = nav.take_request() {
+                run_global(&mut global, req, &mut result);
+                pending_result = true;
+                if !result.path.as_slice().is_empty() {
+                    last_path.clear();
+                    last_path.extend_from_slice(result.path.as_slice());
+                }
+            }
+            if let Some(&t) = snaps.peek() {
+                if sim.elapsed_s() >= t {
+                    snaps.next();
+                    snap(sim.elapsed_s(), snapshot_svg(sim.world(), &nav, sim.truth(), &last_path));
+                    if std::env::var_os("PGAP_EXPLAIN").is_some() {
+                        if let Some(pg) = nav.planner().potential_gap() {
+                            let cfg = pg.config();
+                            for (i, sc) in pg.scores().iter().enumerate() {
+                                if let Some(at) = sc.collision_at {
+                                    let t = pg.trajectory(i);
+                                    let show: Vec<String> = t.iter().take(at + 1).map(|p| {
+                                        let (d, hit) = pg.egocircle().check_pose(p, &cfg.robot.footprint, cfg.scoring.collision_margin, 1.0);
+                                        format!("({:.2},{:.2}) d={d:.3}{}", p.x, p.y, if hit { " HIT" } else { "" })
+                                    }).collect();
+                                    eprintln!("gap {i} infeasible at pose {at}: {}", show.join(" | "));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            seq += 1;
+            let cmd = VelocityCommand { stamp_ns: now, seq, v_x: out.command.v_x, v_y: out.command.v_y, omega: out.command.omega };
+            planner_state = format!("{}/{}", out.state.name(), out.reason.name());
+            aborted = out.state == interfaces::msg::PlannerState::Aborted;
+            match sim.model() {
+                RobotModel::DiffDrive => {
+                    let _ = shim.on_command(&cmd, now);
+                }
+                _ => {
+                    let _ = sim.push_velocity_command(&cmd);
+                }
+            }
+        }
+        if sim.model() == RobotModel::DiffDrive {
+            let w = shim.step(now).wheels;
+            let _ = sim.push_wheel_command(&WheelCommand { stamp_ns: now, seq, left_rad_s: w.left, right_rad_s: w.right });
+        }
+        let truth = sim.truth();
+        let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
+        if let Some(outcome) =
+            report::judge(sim.collision().is_some(), to_goal, sim_cfg.run.goal_tolerance, aborted, sim.elapsed_s(), sim_cfg.run.timeout_s)
+        {
+            let stats = sim.stats();
+            let path = sim.path();
+            let title = format!("{} {} | {} (in-process) | {:.1} s | {}", sc.family, sc.seed, outcome.name(), sim.elapsed_s(), planner_state);
+            let collision = sim.collision().map(|c| Point { x: c.x, y: c.y });
+            let global_path: Vec<Point> = last_path.iter().map(|&(x, y)| Point { x, y }).collect();
+            let mut svg = report::render_svg(&Picture {
+                world: sim.world(),
+                path: &path,
+                start: [sc.start.x, sc.start.y, sc.start.yaw],
+                goal: Point { x: sc.goal.0, y: sc.goal.1 },
+                goal_tolerance: sim_cfg.run.goal_tolerance,
+                robot_radius: sim.footprint().bounding_radius(),
+                collision,
+                trajectories: &[],
+                title: &title,
+            });
+            // The global path on top, dashed.
+            if let Some(end) = svg.rfind("</svg>") {
+                let pts: Vec<String> = global_path.iter().map(|p| format!("{:.3},{:.3}", p.x, -p.y)).collect();
+                svg.insert_str(
+                    end,
+                    &format!(r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.06" stroke-dasharray="0.2 0.15"/>"##, pts.join(" ")),
+                );
+            }
+            return Ok(InprocRun {
+                outcome,
+                sim_time_s: sim.elapsed_s(),
+                path_len_m: stats.path_length_m,
+                min_clearance_m: stats.min_clearance_m,
+                planner: planner_state,
+                svg,
+            });
+        }
+        sim.step();
+    }
+}
+
+/// Loads the scenarios of `csv`.
+pub fn scenarios(csv: &Path) -> anyhow::Result<Vec<Scenario>> {
+    Ok(sim_feeder::scenario::load_scenarios(csv)?)
+}
+
+/// A close-up SVG of the planner's view at one cycle: world cells around the robot, the
+/// egocircle's points, every gap (gap lines from its polar origin, the curve, its goal), every
+/// trajectory (green feasible, red not), the local goal and the global path. World frame.
+pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose2D, path: &[(f64, f64)]) -> String {
+    use std::fmt::Write as _;
+    let Some(pose) = nav.pose() else { return String::new() };
+    // Draw in the world frame: odom == map in these runs (no drift configured).
+    let (cx, cy) = (truth.x, truth.y);
+    let r = 4.0;
+    let mut s = String::new();
+    let _ = writeln!(s, r##"<svg xmlns="http://www.w3.org/2000/svg" width="800" height="800" viewBox="{} {} {} {}">"##, cx - r, -cy - r, 2.0 * r, 2.0 * r);
+    let _ = writeln!(s, r##"<rect x="{}" y="{}" width="{}" height="{}" fill="white"/>"##, cx - r, -cy - r, 2.0 * r, 2.0 * r);
+    let m = world.map();
+    let res = m.resolution();
+    let (ix0, iy0) = m.cell_of(cx - r, cy - r);
+    let (ix1, iy1) = m.cell_of(cx + r, cy + r);
+    for iy in iy0..=iy1 {
+        for ix in ix0..=ix1 {
+            if m.is_occupied(ix, iy) {
+                let (x, y) = m.cell_center(ix, iy);
+                let _ = write!(s, r##"<rect x="{:.3}" y="{:.3}" width="{res}" height="{res}" fill="#999"/>"##, x - res / 2.0, -y - res / 2.0);
+            }
+        }
+    }
+    let pts: Vec<String> = path.iter().map(|p| format!("{:.3},{:.3}", p.0, -p.1)).collect();
+    let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.03" stroke-dasharray="0.1 0.08"/>"##, pts.join(" "));
+    let w = |p: planner_service::pg::V2| pose.apply(p);
+    if let Some(pg) = nav.planner().potential_gap() {
+        let ego = pg.egocircle();
+        for k in 0..ego.bins() as isize {
+            if let Some(p) = ego.point(k) {
+                let q = w(p);
+                let _ = write!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.025" fill="blue"/>"##, q.x, -q.y);
+            }
+        }
+        for (i, g) in pg.gaps().iter().enumerate() {
+            let (o, a, b, goal) = (w(g.origin), w(g.p1), w(g.p2), w(g.goal));
+            let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="orange" stroke-width="0.02"/>"##, o.x, -o.y, a.x, -a.y);
+            let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="orange" stroke-width="0.02"/>"##, o.x, -o.y, b.x, -b.y);
+            let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="darkorange" stroke-width="0.04"/>"##, a.x, -a.y, b.x, -b.y);
+            let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.05" fill="darkorange"/>"##, goal.x, -goal.y);
+            let sc = pg.scores().get(i);
+            let color = if sc.is_some_and(|s| s.feasible) { "green" } else { "red" };
+            let t: Vec<String> = pg.trajectory(i).iter().map(|p| { let q = w(p.pos()); format!("{:.3},{:.3}", q.x, -q.y) }).collect();
+            let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="{color}" stroke-width="0.025"/>"##, t.join(" "));
+            if let Some(at) = sc.and_then(|s| s.collision_at) {
+                if let Some(p) = pg.trajectory(i).get(at) {
+                    let q = w(p.pos());
+                    let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="red" stroke-width="0.01"/>"##, q.x, -q.y);
+                }
+            }
+            if let Some(sc) = sc {
+                let _ = writeln!(s, r##"<text x="{:.3}" y="{:.3}" font-size="0.15">{i}: {:.1}{}{}</text>"##, goal.x, -goal.y, sc.value, if g.converted { " c" } else { "" }, if g.direct { " d" } else { "" });
+            }
+        }
+        let ex: Vec<String> = pg.executing().iter().map(|p| format!("{:.3},{:.3}", p.x, -p.y)).collect();
+        let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="black" stroke-width="0.015"/>"##, ex.join(" "));
+    }
+    if let Some(lg) = nav.local_goal() {
+        let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.08" fill="none" stroke="magenta" stroke-width="0.03"/>"##, lg.x, -lg.y);
+    }
+    let (sy, cyaw) = truth.yaw.sin_cos();
+    let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="black" stroke-width="0.02"/>"##, truth.x, -truth.y);
+    let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="black" stroke-width="0.03"/>"##, truth.x, -truth.y, truth.x + 0.3 * cyaw, -(truth.y + 0.3 * sy));
+    s.push_str("</svg>\n");
+    s
+}
