@@ -375,8 +375,20 @@ impl LockstepMaster {
 
     /// Publishes the next tick at `stamp_ns` and waits for every participant's acknowledgement.
     pub fn tick(&mut self, stamp_ns: u64, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
+        self.publish_tick(stamp_ns)?;
+        self.wait_acks(shutdown)
+    }
+
+    /// Publishes the next tick at `stamp_ns` without waiting: the simulator may work on the step
+    /// after it (which must not depend on this tick's outputs) while the participants run, and
+    /// then calls [`LockstepMaster::wait_acks`].
+    pub fn publish_tick(&mut self, stamp_ns: u64) -> Result<(), IpcError> {
         self.tick += 1;
-        self.publish(stamp_ns)?;
+        self.publish(stamp_ns)
+    }
+
+    /// Waits for every participant's acknowledgement of the last published tick.
+    pub fn wait_acks(&mut self, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
         let started = std::time::Instant::now();
         let mut acked = ParticipantSet::EMPTY;
         while !acked.contains_all(self.expected) {

@@ -5,8 +5,8 @@
 //! - planning (the main thread, real-time): receive, plan, publish, at `rate_hz`, with no heap
 //!   allocation, no lock, no blocking I/O and no log formatting;
 //! - global: runs the navigator's global requests (A* on the grid), exchanged through lock-free
-//!   triple buffers; in lockstep the planning thread waits for the answer before acknowledging the
-//!   tick, so the answer to the request of cycle k is used from cycle k + 1 in every run;
+//!   triple buffers; in lockstep the planning thread waits for the answer at the start of its
+//!   next cycle, so the answer to the request of cycle k is used from cycle k + 1 in every run;
 //! - log: formats the events the planning thread queued in a fixed-capacity lock-free queue.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -173,6 +173,7 @@ impl Cycle<'_, '_> {
         rt::use_reserved_pool();
         let period_ns = self.timer.period_ns();
         while let Some(tick) = self.timer.wait(shutdown)? {
+            self.await_global_in_lockstep();
             let window = AllocWindow::start();
             let started = Instant::now();
             let now = tick.now_ns;
@@ -312,8 +313,7 @@ impl Cycle<'_, '_> {
         }
     }
 
-    /// Outside the measured cycle: hand events to the log thread, and in lockstep wait for the
-    /// global planner's answer so that it is used at the same cycle in every run.
+    /// Outside the measured cycle: hand events to the log thread and periodic figures.
     fn after_cycle(&mut self, now: u64, out: &NavOutput) {
         let log = &mut self.log;
         self.nav.drain_events(|e| {
@@ -332,6 +332,11 @@ impl Cycle<'_, '_> {
             };
             self.queue(Record::Summary(summary));
         }
+    }
+
+    /// In lockstep, the answer to the global request of one cycle is used at the next, in every
+    /// run: wait for it (the global thread had the simulated time in between to compute it).
+    fn await_global_in_lockstep(&mut self) {
         let awaiting = self.nav.awaiting();
         if self.timer.is_lockstep() && awaiting != 0 {
             let started = Instant::now();

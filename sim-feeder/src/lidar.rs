@@ -101,7 +101,7 @@ impl Lidar {
             // Beam direction in the world: the sensor's rotation applied to the table entry.
             *d = (c * bc - s * bs, s * bc + c * bs);
         }
-        world.cast_fan(sensor.x, sensor.y, &self.world_dirs, self.range_max, &mut self.hits);
+        world.cast_fan_parallel(sensor.x, sensor.y, &self.world_dirs, self.range_max, &mut self.hits);
         for (&hit, out) in self.hits.iter().zip(ranges.iter_mut()) {
             *out = if hit.is_infinite() {
                 f32::INFINITY

@@ -242,6 +242,20 @@ impl World {
         }
     }
 
+    /// [`World::cast_fan`] split in two halves of whole bundles cast in parallel on rayon's pool:
+    /// the same rays are cast the same way, so the results are identical.
+    pub fn cast_fan_parallel(&self, ox: f64, oy: f64, dirs: &[(f64, f64)], max_range: f64, out: &mut [f64]) {
+        let n = dirs.len().min(out.len());
+        if n < 8 * FAN_BUNDLE {
+            self.cast_fan(ox, oy, dirs, max_range, out);
+            return;
+        }
+        let half = (n / 2).div_ceil(FAN_BUNDLE) * FAN_BUNDLE;
+        let (d0, d1) = dirs[..n].split_at(half);
+        let (o0, o1) = out[..n].split_at_mut(half);
+        rayon::join(|| self.cast_fan(ox, oy, d0, max_range, o0), || self.cast_fan(ox, oy, d1, max_range, o1));
+    }
+
     /// Advances the bundle `dirs` from `t0` [cells], up to which all its rays are known to cross
     /// only free cells, then splits it or casts its single ray.
     #[allow(clippy::too_many_arguments)]

@@ -21,7 +21,7 @@ use sim_feeder::sim::SIM_START_NS;
 use sim_feeder::{Sim, SimConfig, World};
 
 use super::children::Children;
-use super::ports::RobotPorts;
+use super::ports::{Prepared, RobotPorts};
 use super::{RunArgs, default_participants};
 
 /// Goal id of a run in its private domain (echoed in the planner's status).
@@ -367,8 +367,15 @@ fn drive_loop(
         bail!("lockstep participants {missing} did not join within {} s", cfg.clock.start_timeout_s);
     }
     *wall = Instant::now();
+    // Pipelined: the motion over [t, t + step] uses only commands stamped before t, so the step
+    // after a tick (and its ray casting) is computed while the participants run that tick.
+    sim.step();
+    *steps += 1;
+    let mut next = Prepared::default();
+    RobotPorts::prepare_due(sim, &mut next);
     loop {
-        // Every participant has finished the tick at sim.now_ns(): its output is in our buffers.
+        // Every participant has finished the last tick: its output is in our buffers, and the
+        // simulation is one step ahead of it.
         robot.receive_commands(sim);
         status.drain(|s| view.status(s))?;
         trajectories.drain(|t| view.trajectory(t, sim))?;
@@ -387,14 +394,16 @@ fn drive_loop(
         if abort.is_set() {
             return Err(stopped(stop));
         }
-        sim.step();
-        *steps += 1;
-        robot.publish_due(sim);
+        robot.publish_prepared(&next);
         if !view.acknowledged {
             // The planner may subscribe late and goals have no history: repeat until it answers.
             goals.publish(&goal(sim.now_ns()))?;
         }
-        let report = master.tick(sim.now_ns(), abort)?;
+        master.publish_tick(sim.now_ns())?;
+        sim.step();
+        *steps += 1;
+        RobotPorts::prepare_due(sim, &mut next);
+        let report = master.wait_acks(abort)?;
         if abort.is_set() {
             return Err(stopped(stop));
         }
