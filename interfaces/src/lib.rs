@@ -9,6 +9,7 @@
 //! - [`rt`]: the counting allocator with its reserved pool, and real-time process set-up.
 //! - [`config`]: TOML loading in layers (defaults, file, overrides), errors naming the field.
 //! - [`map`]: ROS map_server maps (YAML + PNG/PGM), for the simulator and the global planner.
+//! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
 #![warn(missing_docs)]
 
@@ -17,6 +18,7 @@ pub mod config;
 pub mod domain;
 pub mod error;
 pub mod ipc;
+pub mod log;
 pub mod logging;
 pub mod map;
 pub mod msg;

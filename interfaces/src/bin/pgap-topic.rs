@@ -4,6 +4,7 @@
 //! names of the message types (docs/INTERFACES.md).
 
 use std::io::Write;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -62,6 +63,22 @@ enum Command {
         /// Wait up to this many seconds for a subscriber before the first message.
         #[arg(long, default_value_t = 2.0)]
         wait_subscriber: f64,
+    },
+    /// Record every topic into a log file (the .pgaplog format, see docs/INTERFACES.md) until
+    /// interrupted; `planner-service replay FILE` feeds it back through the planner.
+    Record {
+        /// Output file.
+        file: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// planner-service's arguments in the recorded run, kept in the header for replay
+        /// (repeatable, e.g. --planner-arg=--preset --planner-arg=holonomic).
+        #[arg(long = "planner-arg", allow_hyphen_values = true)]
+        planner_args: Vec<String>,
+        /// Free text kept in the header.
+        #[arg(long, default_value = "")]
+        note: String,
     },
 }
 
@@ -132,7 +149,73 @@ fn main() -> Result<()> {
             }
             with_topic!(id, go)
         }
+        Command::Record { file, duration, planner_args, note } => {
+            let ipc = Ipc::open(&domain, "pgap-recorder")?;
+            let stop = ShutdownFlag::install()?;
+            let mut header = interfaces::log::LogHeader::new("pgap-topic record", domain.name());
+            header.planner_args = planner_args;
+            header.note = note;
+            record(&ipc, &file, &header, duration.map(Duration::from_secs_f64), &stop)
+        }
     }
+}
+
+/// Drains every topic each millisecond into the log; losses (a subscriber buffer overflowing
+/// between two drains) show as gaps in the messages' sequence numbers.
+fn record(
+    ipc: &Ipc,
+    file: &std::path::Path,
+    header: &interfaces::log::LogHeader,
+    duration: Option<Duration>,
+    stop: &ShutdownFlag,
+) -> Result<()> {
+    use interfaces::log::LogWriter;
+    let mut log = LogWriter::create(file, header).with_context(|| format!("cannot create '{}'", file.display()))?;
+    let scan = ipc.subscriber(&topics::SCAN)?;
+    let odom = ipc.subscriber(&topics::ODOM)?;
+    let cmd = ipc.subscriber(&topics::CMD_VEL)?;
+    let wheel = ipc.subscriber(&topics::WHEEL_CMD)?;
+    let goal = ipc.subscriber(&topics::GOAL)?;
+    let status = ipc.subscriber(&topics::PLANNER_STATUS)?;
+    let traj = ipc.subscriber(&topics::TRAJECTORY)?;
+    let drive = ipc.subscriber(&topics::DRIVE_STATE)?;
+    let estop = ipc.subscriber(&topics::ESTOP)?;
+    let clock = ipc.subscriber(&topics::SIM_CLOCK)?;
+    let started = Instant::now();
+    let mut frames = 0u64;
+    let mut failure: Option<anyhow::Error> = None;
+    while !stop.is_set() && duration.is_none_or(|d| started.elapsed() < d) {
+        let now = interfaces::clock::wall_now_ns();
+        macro_rules! take {
+            ($sub:expr, $id:expr) => {
+                $sub.drain(|m| {
+                    if failure.is_none() {
+                        match log.write($id, now, m) {
+                            Ok(()) => frames += 1,
+                            Err(e) => failure = Some(e.into()),
+                        }
+                    }
+                })?;
+            };
+        }
+        take!(clock, TopicId::SimClock);
+        take!(scan, TopicId::Scan);
+        take!(odom, TopicId::Odom);
+        take!(goal, TopicId::Goal);
+        take!(cmd, TopicId::CmdVel);
+        take!(wheel, TopicId::WheelCmd);
+        take!(status, TopicId::PlannerStatus);
+        take!(traj, TopicId::Trajectory);
+        take!(drive, TopicId::DriveState);
+        take!(estop, TopicId::Estop);
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    log.flush()?;
+    eprintln!("pgap-topic: recorded {frames} messages into {}", file.display());
+    Ok(())
 }
 
 

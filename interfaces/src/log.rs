@@ -1,0 +1,411 @@
+//! The record/replay log format (`.pgaplog`): every message of a run, in arrival order, compact
+//! and versioned. Written by `pgap-topic record`, by the scenario runner for failed runs and by
+//! planner-service's flight recorder; read by `planner-service replay`.
+//!
+//! Layout (all integers little-endian):
+//! ```text
+//! file   = magic header frame*
+//! magic  = "PGAPLOG\0"                       8 bytes
+//! header = len:u32  postcard(LogHeader)      the header's version is FORMAT_VERSION
+//! frame  = len:u32  topic:u8  recv_ns:u64  postcard(message)
+//!          len counts the bytes after itself (9 + message bytes, at most MAX_FRAME_BYTES)
+//! ```
+//! `topic` is a [`TopicId`] code and says which message type follows; `recv_ns` is when the
+//! recorder received (or published) it, on the recorder's clock. Messages are postcard-encoded
+//! with the serde form of `interfaces::msg` (fixed-capacity arrays write only their valid part).
+//! A reader stops cleanly at the end of the file; a truncated last frame (a recorder killed
+//! mid-write) is reported as such, everything before it is usable.
+
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::msg::*;
+use crate::topics::TopicId;
+
+/// First bytes of every log.
+pub const MAGIC: [u8; 8] = *b"PGAPLOG\0";
+/// Version of the format this code writes and reads.
+pub const FORMAT_VERSION: u16 = 1;
+/// Largest frame accepted [bytes] (a 3840-beam scan takes about 15 KB).
+pub const MAX_FRAME_BYTES: u32 = 1 << 20;
+/// Largest header accepted [bytes].
+pub const MAX_HEADER_BYTES: u32 = 1 << 20;
+
+/// What a log says about itself.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LogHeader {
+    /// [`FORMAT_VERSION`] of the writer.
+    pub version: u16,
+    /// When the log was started [ns since the Unix epoch].
+    pub created_unix_ns: u64,
+    /// Who wrote it ("pgap-topic record", "sim-feeder run", "planner-service flight recorder").
+    pub producer: String,
+    /// The domain recorded.
+    pub domain: String,
+    /// planner-service's command-line arguments in the recorded run (for replay), if known.
+    pub planner_args: Vec<String>,
+    /// Free text (scenario, reason of a flight-recorder dump, ...).
+    pub note: String,
+}
+
+impl LogHeader {
+    /// A header for `producer` now, with the current format version.
+    pub fn new(producer: &str, domain: &str) -> Self {
+        Self {
+            version: FORMAT_VERSION,
+            created_unix_ns: crate::clock::wall_now_ns(),
+            producer: producer.to_owned(),
+            domain: domain.to_owned(),
+            planner_args: Vec::new(),
+            note: String::new(),
+        }
+    }
+}
+
+/// A decoded message of any topic.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LogMessage {
+    /// `pgap/scan`
+    Scan(Box<LaserScan>),
+    /// `pgap/odom`
+    Odom(Odometry),
+    /// `pgap/cmd_vel`
+    CmdVel(VelocityCommand),
+    /// `pgap/wheel_cmd`
+    WheelCmd(WheelCommand),
+    /// `pgap/goal`
+    Goal(NavGoal),
+    /// `pgap/planner_status`
+    PlannerStatus(PlannerStatus),
+    /// `pgap/trajectory`
+    Trajectory(Box<Trajectory>),
+    /// `pgap/drive_state`
+    DriveState(DriveState),
+    /// `pgap/estop`
+    Estop(EmergencyStop),
+    /// `pgap/sim/clock`
+    SimClock(SimClock),
+}
+
+impl LogMessage {
+    /// The topic the message belongs to.
+    pub fn topic(&self) -> TopicId {
+        match self {
+            LogMessage::Scan(_) => TopicId::Scan,
+            LogMessage::Odom(_) => TopicId::Odom,
+            LogMessage::CmdVel(_) => TopicId::CmdVel,
+            LogMessage::WheelCmd(_) => TopicId::WheelCmd,
+            LogMessage::Goal(_) => TopicId::Goal,
+            LogMessage::PlannerStatus(_) => TopicId::PlannerStatus,
+            LogMessage::Trajectory(_) => TopicId::Trajectory,
+            LogMessage::DriveState(_) => TopicId::DriveState,
+            LogMessage::Estop(_) => TopicId::Estop,
+            LogMessage::SimClock(_) => TopicId::SimClock,
+        }
+    }
+}
+
+/// One frame of a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// When the recorder received it [ns].
+    pub recv_ns: u64,
+    /// The message.
+    pub message: LogMessage,
+}
+
+/// A log could not be written or read.
+#[derive(Debug, Error)]
+pub enum LogError {
+    /// The file could not be read or written.
+    #[error("log I/O: {0}")]
+    Io(#[from] std::io::Error),
+    /// Not a pgap log.
+    #[error("not a pgap log (bad magic bytes)")]
+    BadMagic,
+    /// Written by a newer format.
+    #[error("log format version {0} is not supported (this build reads version {FORMAT_VERSION})")]
+    UnsupportedVersion(u16),
+    /// A length field is out of bounds or a message does not decode.
+    #[error("corrupt log at byte {offset}: {reason}")]
+    Corrupt {
+        /// Byte offset of the frame.
+        offset: u64,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The file ends inside a frame (the writer was stopped mid-frame).
+    #[error("log truncated at byte {offset} (the recorder stopped mid-frame)")]
+    Truncated {
+        /// Byte offset of the incomplete frame.
+        offset: u64,
+    },
+}
+
+/// Writes a log.
+pub struct LogWriter<W: Write> {
+    out: W,
+    buf: Vec<u8>,
+}
+
+impl LogWriter<BufWriter<std::fs::File>> {
+    /// Creates (or truncates) the file at `path` and writes the header.
+    pub fn create(path: &Path, header: &LogHeader) -> Result<Self, LogError> {
+        Self::new(BufWriter::new(std::fs::File::create(path)?), header)
+    }
+}
+
+impl<W: Write> LogWriter<W> {
+    /// Writes the magic and `header` to `out`.
+    pub fn new(mut out: W, header: &LogHeader) -> Result<Self, LogError> {
+        out.write_all(&MAGIC)?;
+        let bytes = postcard::to_allocvec(header).map_err(|e| LogError::Corrupt { offset: 8, reason: e.to_string() })?;
+        out.write_all(&(bytes.len() as u32).to_le_bytes())?;
+        out.write_all(&bytes)?;
+        Ok(Self { out, buf: Vec::with_capacity(32 * 1024) })
+    }
+
+    /// Appends one message of `topic` received at `recv_ns`.
+    pub fn write<T: Message>(&mut self, topic: TopicId, recv_ns: u64, msg: &T) -> Result<(), LogError> {
+        self.buf.clear();
+        self.buf.extend_from_slice(&[0; 4]);
+        self.buf.push(topic.code());
+        self.buf.extend_from_slice(&recv_ns.to_le_bytes());
+        let body = postcard::to_extend(msg, std::mem::take(&mut self.buf))
+            .map_err(|e| LogError::Corrupt { offset: 0, reason: e.to_string() })?;
+        self.buf = body;
+        let len = (self.buf.len() - 4) as u32;
+        self.buf[..4].copy_from_slice(&len.to_le_bytes());
+        self.out.write_all(&self.buf)?;
+        Ok(())
+    }
+
+    /// Appends a decoded message.
+    pub fn write_message(&mut self, recv_ns: u64, m: &LogMessage) -> Result<(), LogError> {
+        match m {
+            LogMessage::Scan(x) => self.write(TopicId::Scan, recv_ns, &**x),
+            LogMessage::Odom(x) => self.write(TopicId::Odom, recv_ns, x),
+            LogMessage::CmdVel(x) => self.write(TopicId::CmdVel, recv_ns, x),
+            LogMessage::WheelCmd(x) => self.write(TopicId::WheelCmd, recv_ns, x),
+            LogMessage::Goal(x) => self.write(TopicId::Goal, recv_ns, x),
+            LogMessage::PlannerStatus(x) => self.write(TopicId::PlannerStatus, recv_ns, x),
+            LogMessage::Trajectory(x) => self.write(TopicId::Trajectory, recv_ns, &**x),
+            LogMessage::DriveState(x) => self.write(TopicId::DriveState, recv_ns, x),
+            LogMessage::Estop(x) => self.write(TopicId::Estop, recv_ns, x),
+            LogMessage::SimClock(x) => self.write(TopicId::SimClock, recv_ns, x),
+        }
+    }
+
+    /// Flushes buffered frames to the underlying writer.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.out.flush()?;
+        Ok(())
+    }
+
+    /// Flushes and returns the underlying writer.
+    pub fn into_inner(mut self) -> Result<W, LogError> {
+        self.out.flush()?;
+        Ok(self.out)
+    }
+}
+
+/// Reads a log frame by frame.
+pub struct LogReader<R: Read> {
+    input: R,
+    header: LogHeader,
+    offset: u64,
+    buf: Vec<u8>,
+    done: bool,
+}
+
+impl LogReader<BufReader<std::fs::File>> {
+    /// Opens the log at `path` and reads its header.
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        Self::new(BufReader::new(std::fs::File::open(path)?))
+    }
+}
+
+/// Reads exactly `buf.len()` bytes; `Ok(false)` at a clean end of input before the first byte.
+fn read_full(r: &mut impl Read, buf: &mut [u8]) -> Result<bool, std::io::Error> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) if got == 0 => return Ok(false),
+            Ok(0) => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(true)
+}
+
+impl<R: Read> LogReader<R> {
+    /// Reads the magic and the header from `input`.
+    pub fn new(mut input: R) -> Result<Self, LogError> {
+        let mut magic = [0u8; 8];
+        if !read_full(&mut input, &mut magic)? || magic != MAGIC {
+            return Err(LogError::BadMagic);
+        }
+        let mut len = [0u8; 4];
+        if !read_full(&mut input, &mut len)? {
+            return Err(LogError::Truncated { offset: 8 });
+        }
+        let len = u32::from_le_bytes(len);
+        if len > MAX_HEADER_BYTES {
+            return Err(LogError::Corrupt { offset: 8, reason: format!("header length {len} exceeds {MAX_HEADER_BYTES}") });
+        }
+        let mut bytes = vec![0u8; len as usize];
+        if !read_full(&mut input, &mut bytes).map_err(|_| LogError::Truncated { offset: 12 })? {
+            return Err(LogError::Truncated { offset: 12 });
+        }
+        let header: LogHeader =
+            postcard::from_bytes(&bytes).map_err(|e| LogError::Corrupt { offset: 12, reason: format!("header: {e}") })?;
+        if header.version > FORMAT_VERSION {
+            return Err(LogError::UnsupportedVersion(header.version));
+        }
+        Ok(Self { input, header, offset: 12 + len as u64, buf: Vec::with_capacity(32 * 1024), done: false })
+    }
+
+    /// The log's header.
+    pub fn header(&self) -> &LogHeader {
+        &self.header
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>, LogError> {
+        let at = self.offset;
+        let mut len = [0u8; 4];
+        match read_full(&mut self.input, &mut len) {
+            Ok(false) => return Ok(None),
+            Ok(true) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(LogError::Truncated { offset: at }),
+            Err(e) => return Err(e.into()),
+        }
+        let len = u32::from_le_bytes(len);
+        if !(9..=MAX_FRAME_BYTES).contains(&len) {
+            return Err(LogError::Corrupt { offset: at, reason: format!("frame length {len}") });
+        }
+        self.buf.resize(len as usize, 0);
+        match read_full(&mut self.input, &mut self.buf) {
+            Ok(true) => {}
+            Ok(false) => return Err(LogError::Truncated { offset: at }),
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(LogError::Truncated { offset: at }),
+            Err(e) => return Err(e.into()),
+        }
+        self.offset += 4 + len as u64;
+        let topic = TopicId::from_code(self.buf[0])
+            .ok_or_else(|| LogError::Corrupt { offset: at, reason: format!("unknown topic code {}", self.buf[0]) })?;
+        let recv_ns = u64::from_le_bytes(self.buf[1..9].try_into().expect("8 bytes"));
+        let body = &self.buf[9..];
+        let corrupt = |e: postcard::Error| LogError::Corrupt { offset: at, reason: format!("{}: {e}", topic.name()) };
+        let message = match topic {
+            TopicId::Scan => LogMessage::Scan(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
+            TopicId::Odom => LogMessage::Odom(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::CmdVel => LogMessage::CmdVel(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::WheelCmd => LogMessage::WheelCmd(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::Goal => LogMessage::Goal(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::PlannerStatus => LogMessage::PlannerStatus(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::Trajectory => LogMessage::Trajectory(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
+            TopicId::DriveState => LogMessage::DriveState(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::Estop => LogMessage::Estop(postcard::from_bytes(body).map_err(corrupt)?),
+            TopicId::SimClock => LogMessage::SimClock(postcard::from_bytes(body).map_err(corrupt)?),
+        };
+        Ok(Some(Frame { recv_ns, message }))
+    }
+}
+
+impl<R: Read> Iterator for LogReader<R> {
+    type Item = Result<Frame, LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        match self.next_frame() {
+            Ok(Some(f)) => Some(Ok(f)),
+            Ok(None) => {
+                self.done = true;
+                None
+            }
+            Err(e) => {
+                self.done = true;
+                Some(Err(e))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn sample_log() -> Vec<u8> {
+        let mut h = LogHeader::new("test", "d1");
+        h.planner_args = vec!["--lockstep".into()];
+        let mut w = LogWriter::new(Vec::new(), &h).unwrap();
+        let mut scan = LaserScan { stamp_ns: 5, beam_count: 3, angle_increment: 0.1, range_max: 5.0, ..LaserScan::EMPTY };
+        scan.ranges[..3].copy_from_slice(&[1.0, f32::INFINITY, 2.5]);
+        w.write(TopicId::Scan, 10, &scan).unwrap();
+        w.write(TopicId::Odom, 11, &Odometry { stamp_ns: 6, ..Default::default() }).unwrap();
+        w.write(TopicId::CmdVel, 12, &VelocityCommand { stamp_ns: 7, v_x: 0.25, ..Default::default() }).unwrap();
+        w.write(TopicId::SimClock, 13, &SimClock { stamp_ns: 8, tick: 2, step_ns: 10 }).unwrap();
+        w.into_inner().unwrap()
+    }
+
+    #[test]
+    fn a_log_reads_back_what_was_written() {
+        let bytes = sample_log();
+        let r = LogReader::new(&bytes[..]).unwrap();
+        assert_eq!(r.header().producer, "test");
+        assert_eq!(r.header().planner_args, vec!["--lockstep".to_string()]);
+        let frames: Vec<Frame> = r.map(|f| f.unwrap()).collect();
+        assert_eq!(frames.len(), 4);
+        assert_eq!(frames[0].recv_ns, 10);
+        match &frames[0].message {
+            LogMessage::Scan(s) => assert_eq!(s.valid_ranges(), &[1.0, f32::INFINITY, 2.5]),
+            m => panic!("{m:?}"),
+        }
+        assert_eq!(frames[2].message, LogMessage::CmdVel(VelocityCommand { stamp_ns: 7, v_x: 0.25, ..Default::default() }));
+        assert_eq!(frames[3].message.topic(), TopicId::SimClock);
+    }
+
+    #[test]
+    fn bad_magic_and_newer_versions_are_refused() {
+        assert!(matches!(LogReader::new(&b"NOTALOG!...."[..]), Err(LogError::BadMagic)));
+        let mut h = LogHeader::new("test", "d");
+        h.version = FORMAT_VERSION + 1;
+        let bytes = LogWriter::new(Vec::new(), &h).unwrap().into_inner().unwrap();
+        assert!(matches!(LogReader::new(&bytes[..]), Err(LogError::UnsupportedVersion(_))));
+    }
+
+    #[test]
+    fn a_truncated_last_frame_is_reported_after_the_good_ones() {
+        let bytes = sample_log();
+        let cut = &bytes[..bytes.len() - 5];
+        let items: Vec<_> = LogReader::new(cut).unwrap().collect();
+        assert_eq!(items.len(), 4);
+        assert!(items[..3].iter().all(|f| f.is_ok()));
+        assert!(matches!(items[3], Err(LogError::Truncated { .. })));
+    }
+
+    proptest! {
+        /// Any bytes after a valid header give frames or one error, never a panic.
+        #[test]
+        fn garbage_never_panics(tail in proptest::collection::vec(any::<u8>(), 0..2000)) {
+            let mut bytes = LogWriter::new(Vec::new(), &LogHeader::new("t", "d")).unwrap().into_inner().unwrap();
+            bytes.extend_from_slice(&tail);
+            let r = LogReader::new(&bytes[..]).unwrap();
+            let mut errors = 0;
+            for f in r {
+                if f.is_err() {
+                    errors += 1;
+                }
+            }
+            prop_assert!(errors <= 1);
+        }
+    }
+}
