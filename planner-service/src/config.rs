@@ -9,6 +9,7 @@ use interfaces::rt::RealtimeConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::dwa::DwaConfig;
+use crate::flight::FlightRecorderConfig;
 use crate::global::GlobalConfig;
 use crate::pg::{PgConfig, Preset};
 
@@ -140,6 +141,8 @@ pub struct ServiceConfig {
     pub ipc: IpcConfig,
     /// Optional real-time set-up of the planning thread.
     pub realtime: RealtimeConfig,
+    /// The flight recorder.
+    pub flight_recorder: FlightRecorderConfig,
 }
 
 impl Default for ServiceConfig {
@@ -164,6 +167,7 @@ impl ServiceConfig {
             global,
             ipc: IpcConfig::default(),
             realtime: RealtimeConfig::default(),
+            flight_recorder: FlightRecorderConfig::default(),
         }
     }
 
@@ -185,6 +189,7 @@ impl ServiceConfig {
         self.dwa.validate()?;
         self.global.validate()?;
         self.realtime.validate()?;
+        self.flight_recorder.validate()?;
         if self.global.robot_radius > self.planner.robot.footprint.circumscribed_radius() + 1e-9 {
             return Err(format!(
                 "global.robot_radius = {} exceeds the footprint's circumscribed radius {}",

@@ -9,6 +9,7 @@
 //!   next cycle, so the answer to the request of cycle k is used from cycle k + 1 in every run;
 //! - log: formats the events the planning thread queued in a fixed-capacity lock-free queue.
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
@@ -21,6 +22,7 @@ use interfaces::msg::{
 use interfaces::rt::{self, AllocWindow};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
 use planner_service::config::{ClockMode, ServiceConfig};
+use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, Navigator, run_global};
 use triple_buffer::triple_buffer;
@@ -65,6 +67,8 @@ enum Record {
     Summary(Summary),
     /// The global planner did not answer within the lockstep wait.
     GlobalLate { seq: u64 },
+    /// The flight recorder handed its ring to the writer.
+    Incident(Incident),
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -102,11 +106,34 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
     let threads_stop = AtomicBool::new(false);
     let global_answered = AtomicU64::new(0);
 
+    // Flight recorder: two rings reserved now; one records, the other may be with the writer.
+    let fr = &cfg.flight_recorder;
+    let cycles = if fr.enabled { (fr.seconds * cfg.rate_hz).ceil() as usize } else { 0 };
+    let mut to_writer: Queue<Handoff, 2> = Queue::new();
+    let mut from_writer: Queue<Box<FlightRecorder>, 2> = Queue::new();
+    let (ring_out, ring_in) = to_writer.split();
+    let (spare_out, spare_in) = from_writer.split();
+    let mut spare_out = spare_out;
+    let active = if fr.enabled {
+        let _ = spare_out.enqueue(Box::new(FlightRecorder::new(cycles)));
+        Some(Box::new(FlightRecorder::new(cycles)))
+    } else {
+        None
+    };
+    let signal = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&signal))?;
+    let incident_dir = fr.resolved_directory();
+    let planner_args: Vec<String> = std::env::args().skip(1).collect();
+    let domain_name = domain.name().to_owned();
+
     std::thread::scope(|s| {
         std::thread::Builder::new()
             .name("pgap-global".into())
             .spawn_scoped(s, || global_thread(global, req_out, res_in, &threads_stop, &global_answered))?;
         std::thread::Builder::new().name("pgap-log".into()).spawn_scoped(s, || log_thread(consumer, &threads_stop))?;
+        std::thread::Builder::new().name("pgap-recorder".into()).spawn_scoped(s, || {
+            recorder_thread(ring_in, spare_out, &threads_stop, &incident_dir, &planner_args, &domain_name)
+        })?;
         let mut cycle = Cycle {
             cfg: &cfg,
             ports: &ports,
@@ -120,6 +147,16 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             trajectory: Box::new(Trajectory::EMPTY),
             stats: Stats::default(),
             seq: 0,
+            flight: Flight {
+                active,
+                to_writer: ring_out,
+                from_writer: spare_in,
+                signal,
+                command: VelocityCommand::default(),
+                last_v_x: 0.0,
+                last_state: None,
+                sudden_stop_speed: fr.sudden_stop_speed,
+            },
         };
         let result = cycle.run(&shutdown);
         // Leave the base stopped whatever happened.
@@ -163,6 +200,39 @@ struct Cycle<'a, 'q> {
     trajectory: Box<Trajectory>,
     stats: Stats,
     seq: u64,
+    flight: Flight<'q>,
+}
+
+/// Why the flight recorder wrote a log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Incident {
+    Aborted(StatusReason),
+    SuddenStop,
+    Signal,
+}
+
+impl Incident {
+    fn name(self) -> String {
+        match self {
+            Incident::Aborted(r) => format!("aborted-{}", r.name()),
+            Incident::SuddenStop => "sudden-stop".into(),
+            Incident::Signal => "signal".into(),
+        }
+    }
+}
+
+type Handoff = (Box<FlightRecorder>, Incident, Option<interfaces::msg::NavGoal>);
+
+/// The planning thread's side of the flight recorder.
+struct Flight<'q> {
+    active: Option<Box<FlightRecorder>>,
+    to_writer: heapless::spsc::Producer<'q, Handoff>,
+    from_writer: heapless::spsc::Consumer<'q, Box<FlightRecorder>>,
+    signal: Arc<AtomicBool>,
+    command: VelocityCommand,
+    last_v_x: f64,
+    last_state: Option<PlannerState>,
+    sudden_stop_speed: f64,
 }
 
 impl Cycle<'_, '_> {
@@ -225,8 +295,20 @@ impl Cycle<'_, '_> {
             self.nav.accept_global(self.res_out.peek_output_buffer());
         }
         let nav = &mut self.nav;
+        // The flight recorder keeps a copy of every input the cycle drains.
+        let mut rec = self.flight.active.as_mut().map(|f| f.begin(now));
         let mut failed = None;
-        if self.ports.goal.drain(|g| nav.on_goal(g, now)).is_err() {
+        if self
+            .ports
+            .goal
+            .drain(|g| {
+                if let Some(r) = rec.as_mut() {
+                    r.goal(g);
+                }
+                nav.on_goal(g, now)
+            })
+            .is_err()
+        {
             failed = Some("receive pgap/goal");
         }
         let mut have_scan = false;
@@ -235,6 +317,9 @@ impl Cycle<'_, '_> {
             .ports
             .scan
             .drain(|s| {
+                if let Some(r) = rec.as_mut() {
+                    r.scan(s);
+                }
                 if nav.check_scan(s, now).is_ok() {
                     **scan = *s;
                     have_scan = true;
@@ -244,10 +329,16 @@ impl Cycle<'_, '_> {
         {
             failed = Some("receive pgap/scan");
         }
-        if self.ports.odom.drain(|o| {
-            let _ = nav.take_odometry(o, now);
-        })
-        .is_err()
+        if self
+            .ports
+            .odom
+            .drain(|o| {
+                if let Some(r) = rec.as_mut() {
+                    r.odometry(o);
+                }
+                let _ = nav.take_odometry(o, now);
+            })
+            .is_err()
         {
             failed = Some("receive pgap/odom");
         }
@@ -265,6 +356,7 @@ impl Cycle<'_, '_> {
     fn publish(&mut self, now: u64, out: &NavOutput) {
         self.seq += 1;
         let cmd = VelocityCommand { stamp_ns: now, seq: self.seq, v_x: out.command.v_x, v_y: out.command.v_y, omega: out.command.omega };
+        self.flight.command = cmd;
         if self.ports.cmd.publish(&cmd).is_err() {
             self.ipc_failed("publish pgap/cmd_vel");
         }
@@ -308,6 +400,11 @@ impl Cycle<'_, '_> {
             replans: self.nav.replans(),
             distance_to_goal: out.distance_to_goal,
         };
+        if let Some(f) = self.flight.active.as_mut() {
+            if let Some(r) = f.records_mut_last() {
+                r.outputs(&self.flight.command, &s);
+            }
+        }
         if self.ports.status.publish(&s).is_err() {
             self.ipc_failed("publish pgap/planner_status");
         }
@@ -319,6 +416,7 @@ impl Cycle<'_, '_> {
         self.nav.drain_events(|e| {
             let _ = log.enqueue(Record::Nav(e));
         });
+        self.check_incident(out);
         if self.stats.last_state != Some(out.state) || now.saturating_sub(self.stats.last_summary_ns) >= 10_000_000_000 {
             self.stats.last_state = Some(out.state);
             self.stats.last_summary_ns = now;
@@ -332,6 +430,37 @@ impl Cycle<'_, '_> {
             };
             self.queue(Record::Summary(summary));
         }
+    }
+
+    /// Hands the flight recorder's ring to the writer on an incident: a goal aborted, a sudden
+    /// stop from speed while navigating, or SIGUSR1. Recording goes on in the spare ring.
+    fn check_incident(&mut self, out: &NavOutput) {
+        let f = &mut self.flight;
+        let moving = f.last_v_x >= f.sudden_stop_speed;
+        let braked = f.command.v_x == 0.0 && moving;
+        f.last_v_x = f.command.v_x;
+        let reason = if out.state == PlannerState::Aborted && f.last_state != Some(PlannerState::Aborted) {
+            Some(Incident::Aborted(out.reason))
+        } else if braked && matches!(out.state, PlannerState::Navigating | PlannerState::Blocked) {
+            Some(Incident::SuddenStop)
+        } else if f.signal.swap(false, Ordering::Relaxed) {
+            Some(Incident::Signal)
+        } else {
+            None
+        };
+        f.last_state = Some(out.state);
+        let Some(reason) = reason else { return };
+        let Some(ring) = f.active.take() else {
+            // Both rings are with the writer: this incident overlaps the last one's window.
+            return;
+        };
+        let goal = self.nav.active_goal();
+        if let Err((ring, _, _)) = f.to_writer.enqueue((ring, reason, goal)) {
+            f.active = Some(ring);
+            return;
+        }
+        f.active = f.from_writer.dequeue();
+        let _ = self.log.enqueue(Record::Incident(reason));
     }
 
     /// In lockstep, the answer to the global request of one cycle is used at the next, in every
@@ -370,6 +499,41 @@ fn global_thread(
         } else {
             std::thread::sleep(Duration::from_micros(500));
         }
+    }
+}
+
+/// Writes the rings the planning thread hands over as incident logs, and hands them back.
+fn recorder_thread(
+    mut rings: heapless::spsc::Consumer<'_, Handoff>,
+    mut spares: heapless::spsc::Producer<'_, Box<FlightRecorder>>,
+    stop: &AtomicBool,
+    dir: &std::path::Path,
+    planner_args: &[String],
+    domain: &str,
+) {
+    loop {
+        while let Some((mut ring, reason, goal)) = rings.dequeue() {
+            let mut header = interfaces::log::LogHeader::new("planner-service flight recorder", domain);
+            header.planner_args = planner_args.to_vec();
+            header.note = format!("incident: {}", reason.name());
+            let path = dir.join(format!("incident-{}-{}.pgaplog", header.created_unix_ns, reason.name()));
+            let written = std::fs::create_dir_all(dir)
+                .map_err(interfaces::log::LogError::from)
+                .and_then(|()| std::fs::File::create(&path).map_err(interfaces::log::LogError::from))
+                .and_then(|f| ring.write_log(std::io::BufWriter::new(f), &header, goal).map(|_| ()));
+            match written {
+                Ok(()) => tracing::warn!(path = %path.display(), cycles = ring.len(), "flight recorder log written"),
+                Err(e) => tracing::error!(path = %path.display(), "cannot write the flight recorder log: {e}"),
+            }
+            ring.clear();
+            if spares.enqueue(ring).is_err() {
+                tracing::error!("flight recorder: no room to return a ring");
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -418,5 +582,6 @@ fn log(r: Record) {
             "cycle figures"
         ),
         Record::GlobalLate { seq } => tracing::error!(seq, "global planner did not answer within 30 s"),
+        Record::Incident(i) => tracing::warn!(reason = %i.name(), "incident: writing the flight recorder's log"),
     }
 }

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
-use clap::Parser;
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
 use interfaces::domain::DomainArgs;
 use interfaces::map::OccupancyMap;
 use interfaces::rt::RtAllocator;
@@ -58,6 +58,21 @@ struct Cli {
     check_config: bool,
     #[command(flatten)]
     domain: DomainArgs,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Feed a recorded log (.pgaplog) through the planner in-process and compare its commands
+    /// with the recorded ones; exits 0 if every command is reproduced, 1 at the first difference.
+    ///
+    /// The configuration is rebuilt from the planner arguments stored in the log's header; the
+    /// options given here (--config, --set, --preset) apply on top of them.
+    Replay {
+        /// The log.
+        log: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -74,6 +89,9 @@ fn main() -> ExitCode {
 
 fn run() -> Result<()> {
     let cli = Cli::parse();
+    if let Some(Command::Replay { log }) = &cli.command {
+        return replay(&cli, log);
+    }
     if cli.print_default_config {
         print!("{DEFAULT_CONFIG}");
         return Ok(());
@@ -107,6 +125,63 @@ fn run() -> Result<()> {
     }
     let domain = cli.domain.resolve(&cfg.ipc)?;
     daemon::run(cfg, global, domain)
+}
+
+/// `planner-service replay LOG`.
+fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
+    let reader = interfaces::log::LogReader::open(path).with_context(|| format!("cannot open log '{}'", path.display()))?;
+    let header = reader.header().clone();
+    let mut frames = Vec::new();
+    for f in reader {
+        match f {
+            Ok(f) => frames.push(f),
+            Err(interfaces::log::LogError::Truncated { offset }) => {
+                eprintln!("planner-service: the log ends mid-frame at byte {offset}; replaying what precedes it");
+                break;
+            }
+            Err(e) => return Err(e).with_context(|| format!("reading '{}'", path.display())),
+        }
+    }
+    // The recorded run's own arguments, then this command line's on top.
+    let recorded = Cli::try_parse_from(std::iter::once("planner-service".to_owned()).chain(header.planner_args.iter().cloned()))
+        .with_context(|| format!("the log's planner arguments {:?} do not parse", header.planner_args))?;
+    let preset = if cli.preset != Preset::Nonholonomic { cli.preset } else { recorded.preset };
+    let file = cli.config.clone().or(recorded.config.clone());
+    let mut sets = recorded.sets.clone();
+    sets.extend(cli.sets.iter().cloned());
+    let cfg = ServiceConfig::load(preset, file.as_deref(), &sets)?;
+    let known = match &cfg.global.known_map {
+        Some(p) => Some(OccupancyMap::load(p)?),
+        None => None,
+    };
+    let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0))?;
+    let report = planner_service::replay::replay(&frames, &cfg, global);
+    println!(
+        "replayed {} cycles of '{}' ({}): {} of {} recorded commands reproduced exactly",
+        report.cycles,
+        path.display(),
+        if header.note.is_empty() { header.producer.as_str() } else { header.note.as_str() },
+        report.identical,
+        report.compared
+    );
+    if let Some(d) = report.first_divergence {
+        println!(
+            "first divergence at cycle {} (t = {:.3} s): recorded (v_x {}, v_y {}, omega {}), replayed (v_x {}, v_y {}, omega {})",
+            d.cycle,
+            d.stamp_ns as f64 * 1e-9,
+            d.recorded.0,
+            d.recorded.1,
+            d.recorded.2,
+            d.replayed.0,
+            d.replayed.1,
+            d.replayed.2
+        );
+        std::process::exit(1);
+    }
+    if report.compared == 0 {
+        bail!("the log holds no planning cycle with a recorded command (pgap/planner_status and pgap/cmd_vel)");
+    }
+    Ok(())
 }
 
 #[cfg(test)]

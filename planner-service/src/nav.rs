@@ -440,6 +440,11 @@ impl Navigator {
         self.replans
     }
 
+    /// The goal being pursued, as a navigate message (flight recorder logs start with it).
+    pub fn active_goal(&self) -> Option<NavGoal> {
+        self.goal.map(|g| NavGoal { stamp_ns: 0, goal_id: g.id, x: g.x, y: g.y, yaw: 0.0, tolerance: g.tolerance, command: 0, _reserved: 0 })
+    }
+
     /// The local goal of the last planning cycle (odom frame).
     pub fn local_goal(&self) -> Option<V2> {
         self.local_goal

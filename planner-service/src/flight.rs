@@ -1,0 +1,277 @@
+//! The flight recorder: the last seconds of the planner's inputs and outputs, kept per cycle in
+//! memory reserved at start-up, and turned into a `.pgaplog` when something goes wrong so a field
+//! incident can be replayed offline (`planner-service replay`).
+//!
+//! Recording is a copy of the messages the cycle drained into a preallocated ring slot: no
+//! allocation, no lock. Writing the log happens elsewhere (the daemon hands the whole ring to a
+//! writer thread and records into a second one meanwhile).
+
+use interfaces::log::{LogError, LogHeader, LogWriter};
+use interfaces::msg::{LaserScan, NavGoal, Odometry, PlannerStatus, VelocityCommand};
+use interfaces::topics::TopicId;
+use serde::{Deserialize, Serialize};
+
+/// Scans kept per cycle (a 30 Hz lidar gives at most 2 per 20 Hz cycle).
+pub const SCANS_PER_CYCLE: usize = 2;
+/// Odometry messages kept per cycle.
+pub const ODOM_PER_CYCLE: usize = 8;
+/// Goal messages kept per cycle.
+pub const GOALS_PER_CYCLE: usize = 4;
+
+/// `[flight_recorder]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlightRecorderConfig {
+    /// Keep the last `seconds` of inputs and outputs and write them on an incident. Default true.
+    pub enabled: bool,
+    /// How much to keep [s]. Default 10, range (0, 120].
+    pub seconds: f64,
+    /// Where incident logs go. Default: `$STATE_DIRECTORY/incidents` under systemd (the unit's
+    /// `StateDirectory=pgap`), else `$XDG_STATE_HOME/pgap/incidents`, else
+    /// `~/.local/state/pgap/incidents`.
+    pub directory: Option<std::path::PathBuf>,
+    /// An incident is also a stop from at least this forward speed to zero within one cycle
+    /// while navigating (the planner had to brake: blocked, or the arc guard) [m/s]. Default
+    /// 0.15, range (0, 10].
+    pub sudden_stop_speed: f64,
+}
+
+impl Default for FlightRecorderConfig {
+    fn default() -> Self {
+        Self { enabled: true, seconds: 10.0, directory: None, sudden_stop_speed: 0.15 }
+    }
+}
+
+impl FlightRecorderConfig {
+    /// Checks the ranges; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.seconds.is_finite() && self.seconds > 0.0 && self.seconds <= 120.0) {
+            return Err(format!("flight_recorder.seconds = {} is out of range: must be within (0, 120]", self.seconds));
+        }
+        if !(self.sudden_stop_speed.is_finite() && self.sudden_stop_speed > 0.0 && self.sudden_stop_speed <= 10.0) {
+            return Err(format!(
+                "flight_recorder.sudden_stop_speed = {} is out of range: must be within (0, 10]",
+                self.sudden_stop_speed
+            ));
+        }
+        Ok(())
+    }
+
+    /// The directory incident logs go to.
+    pub fn resolved_directory(&self) -> std::path::PathBuf {
+        if let Some(d) = &self.directory {
+            return d.clone();
+        }
+        let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(std::path::PathBuf::from);
+        if let Some(d) = env("STATE_DIRECTORY") {
+            return d.join("incidents");
+        }
+        if let Some(d) = env("XDG_STATE_HOME") {
+            return d.join("pgap").join("incidents");
+        }
+        env("HOME").unwrap_or_else(|| ".".into()).join(".local/state/pgap/incidents")
+    }
+}
+
+/// One planning cycle's inputs and outputs.
+#[derive(Debug, Clone)]
+pub struct CycleRecord {
+    /// Cycle time [ns].
+    pub now_ns: u64,
+    scans: [LaserScan; SCANS_PER_CYCLE],
+    n_scans: usize,
+    odometry: [Odometry; ODOM_PER_CYCLE],
+    n_odometry: usize,
+    goals: [NavGoal; GOALS_PER_CYCLE],
+    n_goals: usize,
+    /// Inputs that did not fit.
+    pub dropped: u32,
+    command: VelocityCommand,
+    status: PlannerStatus,
+}
+
+impl CycleRecord {
+    fn empty() -> Self {
+        Self {
+            now_ns: 0,
+            scans: [LaserScan::EMPTY; SCANS_PER_CYCLE],
+            n_scans: 0,
+            odometry: [Odometry::default(); ODOM_PER_CYCLE],
+            n_odometry: 0,
+            goals: [NavGoal::default(); GOALS_PER_CYCLE],
+            n_goals: 0,
+            dropped: 0,
+            command: VelocityCommand::default(),
+            status: PlannerStatus::default(),
+        }
+    }
+
+    /// Keeps a scan the cycle received (the newest ones if more arrive).
+    pub fn scan(&mut self, s: &LaserScan) {
+        if self.n_scans < SCANS_PER_CYCLE {
+            self.scans[self.n_scans] = *s;
+            self.n_scans += 1;
+        } else {
+            self.scans.rotate_left(1);
+            self.scans[SCANS_PER_CYCLE - 1] = *s;
+            self.dropped += 1;
+        }
+    }
+
+    /// Keeps an odometry message.
+    pub fn odometry(&mut self, o: &Odometry) {
+        if self.n_odometry < ODOM_PER_CYCLE {
+            self.odometry[self.n_odometry] = *o;
+            self.n_odometry += 1;
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// Keeps a goal message.
+    pub fn goal(&mut self, g: &NavGoal) {
+        if self.n_goals < GOALS_PER_CYCLE {
+            self.goals[self.n_goals] = *g;
+            self.n_goals += 1;
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// The cycle's outputs.
+    pub fn outputs(&mut self, command: &VelocityCommand, status: &PlannerStatus) {
+        self.command = *command;
+        self.status = *status;
+    }
+}
+
+/// A ring of cycle records.
+#[derive(Debug)]
+pub struct FlightRecorder {
+    slots: Vec<CycleRecord>,
+    next: usize,
+    len: usize,
+}
+
+impl FlightRecorder {
+    /// A recorder of `cycles` cycles (allocated here, once).
+    pub fn new(cycles: usize) -> Self {
+        Self { slots: (0..cycles.max(1)).map(|_| CycleRecord::empty()).collect(), next: 0, len: 0 }
+    }
+
+    /// Starts the record of the cycle at `now_ns`, overwriting the oldest. Allocation-free.
+    pub fn begin(&mut self, now_ns: u64) -> &mut CycleRecord {
+        let i = self.next;
+        self.next = (self.next + 1) % self.slots.len();
+        self.len = (self.len + 1).min(self.slots.len());
+        let r = &mut self.slots[i];
+        r.now_ns = now_ns;
+        r.n_scans = 0;
+        r.n_odometry = 0;
+        r.n_goals = 0;
+        r.dropped = 0;
+        r
+    }
+
+    /// The record of the current cycle (the last begun), to add its outputs.
+    pub fn records_mut_last(&mut self) -> Option<&mut CycleRecord> {
+        if self.len == 0 {
+            return None;
+        }
+        let n = self.slots.len();
+        Some(&mut self.slots[(self.next + n - 1) % n])
+    }
+
+    /// Forgets everything recorded.
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.next = 0;
+    }
+
+    /// Cycles held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True if nothing is held.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The records, oldest first.
+    pub fn records(&self) -> impl Iterator<Item = &CycleRecord> {
+        let n = self.slots.len();
+        let first = (self.next + n - self.len) % n;
+        (0..self.len).map(move |k| &self.slots[(first + k) % n])
+    }
+
+    /// Writes the records as a log: per cycle its goals, scans and odometry (stamped with the
+    /// cycle time, in the order the daemon drains them), then its status and command. The
+    /// active goal, if the first record has none, is written first so a replay has it.
+    pub fn write_log<W: std::io::Write>(&self, out: W, header: &LogHeader, active_goal: Option<NavGoal>) -> Result<W, LogError> {
+        let mut log = LogWriter::new(out, header)?;
+        if let (Some(g), Some(first)) = (active_goal, self.records().next()) {
+            log.write(TopicId::Goal, first.now_ns, &NavGoal { stamp_ns: first.now_ns, ..g })?;
+        }
+        for r in self.records() {
+            for g in &r.goals[..r.n_goals] {
+                log.write(TopicId::Goal, r.now_ns, g)?;
+            }
+            for s in &r.scans[..r.n_scans] {
+                log.write(TopicId::Scan, r.now_ns, s)?;
+            }
+            for o in &r.odometry[..r.n_odometry] {
+                log.write(TopicId::Odom, r.now_ns, o)?;
+            }
+            log.write(TopicId::PlannerStatus, r.now_ns, &r.status)?;
+            log.write(TopicId::CmdVel, r.now_ns, &r.command)?;
+        }
+        log.into_inner()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use interfaces::log::{LogMessage, LogReader};
+
+    #[test]
+    fn the_ring_keeps_the_newest_cycles_in_order() {
+        let mut f = FlightRecorder::new(3);
+        for t in 1..=5u64 {
+            let r = f.begin(t);
+            r.odometry(&Odometry { stamp_ns: t, ..Default::default() });
+            r.outputs(&VelocityCommand { stamp_ns: t, v_x: t as f64, ..Default::default() }, &PlannerStatus { stamp_ns: t, ..Default::default() });
+        }
+        let times: Vec<u64> = f.records().map(|r| r.now_ns).collect();
+        assert_eq!(times, vec![3, 4, 5]);
+    }
+
+    #[test]
+    fn the_log_holds_every_recorded_cycle_and_the_active_goal() {
+        let mut f = FlightRecorder::new(10);
+        for t in 1..=4u64 {
+            let r = f.begin(t * 50);
+            let mut s = LaserScan { stamp_ns: t * 50, beam_count: 2, angle_increment: 0.1, range_max: 5.0, ..LaserScan::EMPTY };
+            s.ranges[0] = 1.5;
+            r.scan(&s);
+            r.outputs(&VelocityCommand { stamp_ns: t * 50, ..Default::default() }, &PlannerStatus { stamp_ns: t * 50, ..Default::default() });
+        }
+        let goal = NavGoal { goal_id: 9, x: 1.0, y: 2.0, ..Default::default() };
+        let bytes = f.write_log(Vec::new(), &LogHeader::new("test", "d"), Some(goal)).unwrap();
+        let frames: Vec<_> = LogReader::new(&bytes[..]).unwrap().map(|x| x.unwrap()).collect();
+        assert!(matches!(frames[0].message, LogMessage::Goal(g) if g.goal_id == 9));
+        assert_eq!(frames.iter().filter(|f| matches!(f.message, LogMessage::PlannerStatus(_))).count(), 4);
+        assert_eq!(frames.iter().filter(|f| matches!(f.message, LogMessage::Scan(_))).count(), 4);
+    }
+
+    #[test]
+    fn overflowing_inputs_are_counted() {
+        let mut f = FlightRecorder::new(1);
+        let r = f.begin(1);
+        for _ in 0..(ODOM_PER_CYCLE + 3) {
+            r.odometry(&Odometry::default());
+        }
+        assert_eq!(r.dropped, 3);
+    }
+}
