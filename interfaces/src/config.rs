@@ -14,7 +14,7 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 #[derive(Debug, Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read configuration file '{path}': {source}")]
+    #[error("cannot read configuration file '{path}'")]
     Read {
         /// The file.
         path: PathBuf,

@@ -22,7 +22,7 @@ pub enum IpcError {
     #[error("invalid IPC domain: {0}")]
     Domain(String),
     /// The domain's root directory could not be created or secured.
-    #[error("cannot prepare the IPC root directory '{path}': {source}")]
+    #[error("cannot prepare the IPC root directory '{path}'")]
     RootDirectory {
         /// The directory.
         path: String,

@@ -33,7 +33,7 @@ pub const UNKNOWN: u8 = 255;
 #[derive(Debug, Error)]
 pub enum MapError {
     /// A file could not be read.
-    #[error("cannot read map file '{path}': {source}")]
+    #[error("cannot read map file '{path}'")]
     Read {
         /// The file.
         path: PathBuf,

@@ -80,8 +80,7 @@ fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("planner-service: {e:#}");
+            eprintln!("planner-service: error: {e:#}");
             ExitCode::FAILURE
         }
     }
