@@ -7,7 +7,9 @@
 //! - global: runs the navigator's global requests (A* on the grid), exchanged through lock-free
 //!   triple buffers; in lockstep the planning thread waits for the answer at the start of its
 //!   next cycle, so the answer to the request of cycle k is used from cycle k + 1 in every run;
-//! - log: formats the events the planning thread queued in a fixed-capacity lock-free queue.
+//! - log: formats the events the planning thread queued in a fixed-capacity lock-free queue;
+//! - recorder: writes the flight recorder's ring to an incident log when the planning thread
+//!   hands it over (the planning thread records into a spare ring meanwhile).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
