@@ -136,6 +136,51 @@ pub struct World {
     /// cells.
     ray_grid: Vec<u8>,
     has_obstacles: bool,
+    /// The sweep caster's cells (see [`World::cast_scan`]), grouped by tiles of
+    /// `2^EDGE_TILE_SHIFT` cells: tile `t` holds `edges[edge_start[t]..edge_start[t + 1]]`.
+    edge_tiles_w: i64,
+    edge_tiles_h: i64,
+    edge_start: Vec<u32>,
+    edges: Vec<EdgeCell>,
+}
+
+/// log2 of the tile size of the sweep caster's cell lists [cells].
+const EDGE_TILE_SHIFT: u32 = 4;
+
+/// An occupied cell with at least one 4-neighbour that is not occupied (or lies outside the map):
+/// only such a cell can be the first occupied cell a ray enters, since the traversal enters every
+/// cell from a 4-neighbour it crossed before.
+#[derive(Debug, Clone, Copy)]
+struct EdgeCell {
+    ix: i32,
+    iy: i32,
+    /// Which neighbours are not occupied: `OPEN_LEFT` (ix - 1), `OPEN_RIGHT`, `OPEN_DOWN`
+    /// (iy - 1), `OPEN_UP`.
+    open: u8,
+}
+
+const OPEN_LEFT: u8 = 1;
+const OPEN_RIGHT: u8 = 2;
+const OPEN_DOWN: u8 = 4;
+const OPEN_UP: u8 = 8;
+
+/// Per-beam scratch of [`World::cast_scan`], kept by the caller so that a scan allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct ScanScratch {
+    inv_dx: Vec<f64>,
+    inv_dy: Vec<f64>,
+    best: Vec<f64>,
+}
+
+impl ScanScratch {
+    /// Scratch for scans of up to `beams` beams without allocating.
+    pub fn with_capacity(beams: usize) -> Self {
+        Self {
+            inv_dx: Vec::with_capacity(beams),
+            inv_dy: Vec::with_capacity(beams),
+            best: Vec::with_capacity(beams),
+        }
+    }
 }
 
 impl World {
@@ -147,7 +192,11 @@ impl World {
     /// A world from a map already in memory.
     pub fn from_map(map: OccupancyMap) -> Self {
         let (width, height) = (map.width() as i64, map.height() as i64);
-        let occ: Vec<u8> = map.cells().iter().map(|&c| u8::from(c == OCCUPIED)).collect();
+        let occ: Vec<u8> = map
+            .cells()
+            .iter()
+            .map(|&c| u8::from(c == OCCUPIED))
+            .collect();
         let blocks_w = (width + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT;
         let blocks_h = (height + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT;
         let mut blocks = vec![0u8; (blocks_w * blocks_h) as usize];
@@ -160,9 +209,19 @@ impl World {
         }
         let edt = distance_transform(&occ, width as usize, height as usize);
         let has_obstacles = occ.contains(&1);
-        let ray_grid = edt.iter().map(|&d| if d.is_finite() { d.min(255.0).floor() as u8 } else { 255 }).collect();
+        let ray_grid = edt
+            .iter()
+            .map(|&d| {
+                if d.is_finite() {
+                    d.min(255.0).floor() as u8
+                } else {
+                    255
+                }
+            })
+            .collect();
         let (origin_x, origin_y) = map.origin();
         let res = map.resolution();
+        let (edge_tiles_w, edge_tiles_h, edge_start, edges) = edge_cells(&occ, width, height);
         Self {
             map,
             width,
@@ -177,6 +236,10 @@ impl World {
             edt,
             ray_grid,
             has_obstacles,
+            edge_tiles_w,
+            edge_tiles_h,
+            edge_start,
+            edges,
         }
     }
 
@@ -203,7 +266,11 @@ impl World {
     /// True if cell (ix, iy) is an obstacle (never outside the map).
     #[inline]
     pub fn is_occupied(&self, ix: i64, iy: i64) -> bool {
-        ix >= 0 && iy >= 0 && ix < self.width && iy < self.height && self.occ[(iy * self.width + ix) as usize] != 0
+        ix >= 0
+            && iy >= 0
+            && ix < self.width
+            && iy < self.height
+            && self.occ[(iy * self.width + ix) as usize] != 0
     }
 
     /// True unless the block holds an occupied cell; blocks outside the map are empty.
@@ -232,19 +299,47 @@ impl World {
     pub fn cast_fan(&self, ox: f64, oy: f64, dirs: &[(f64, f64)], max_range: f64, out: &mut [f64]) {
         let n = dirs.len().min(out.len());
         let inv_res = 1.0 / self.res;
-        let (u0, v0) = ((ox - self.origin_x) * inv_res, (oy - self.origin_y) * inv_res);
+        let (u0, v0) = (
+            (ox - self.origin_x) * inv_res,
+            (oy - self.origin_y) * inv_res,
+        );
         let t_max = max_range * inv_res;
+        if !t_max.is_finite() {
+            // The bundles' cone tests need a finite horizon; such a range is a caller's mistake
+            // (configurations are validated), cast ray by ray.
+            for (&(dx, dy), o) in dirs[..n].iter().zip(&mut out[..n]) {
+                *o = self.cast_plain(ox, oy, dx, dy, max_range);
+            }
+            return;
+        }
         let mut lo = 0;
         while lo < n {
             let hi = (lo + FAN_BUNDLE).min(n);
-            self.bundle(ox, oy, u0, v0, &dirs[lo..hi], t_max, max_range, 0.0, &mut out[lo..hi]);
+            self.bundle(
+                ox,
+                oy,
+                u0,
+                v0,
+                &dirs[lo..hi],
+                t_max,
+                max_range,
+                0.0,
+                &mut out[lo..hi],
+            );
             lo = hi;
         }
     }
 
     /// [`World::cast_fan`] split in two halves of whole bundles cast in parallel on rayon's pool:
     /// the same rays are cast the same way, so the results are identical.
-    pub fn cast_fan_parallel(&self, ox: f64, oy: f64, dirs: &[(f64, f64)], max_range: f64, out: &mut [f64]) {
+    pub fn cast_fan_parallel(
+        &self,
+        ox: f64,
+        oy: f64,
+        dirs: &[(f64, f64)],
+        max_range: f64,
+        out: &mut [f64],
+    ) {
         let n = dirs.len().min(out.len());
         if n < 8 * FAN_BUNDLE {
             self.cast_fan(ox, oy, dirs, max_range, out);
@@ -253,7 +348,174 @@ impl World {
         let half = (n / 2).div_ceil(FAN_BUNDLE) * FAN_BUNDLE;
         let (d0, d1) = dirs[..n].split_at(half);
         let (o0, o1) = out[..n].split_at_mut(half);
-        rayon::join(|| self.cast_fan(ox, oy, d0, max_range, o0), || self.cast_fan(ox, oy, d1, max_range, o1));
+        rayon::join(
+            || self.cast_fan(ox, oy, d0, max_range, o0),
+            || self.cast_fan(ox, oy, d1, max_range, o1),
+        );
+    }
+
+    /// [`World::cast_fan`] for a lidar scan: `dirs[i]` is the unit direction at angle
+    /// `angle0 + i * increment` (to well within 1e-6 rad; only used to find the beams that may
+    /// reach a cell, the distances come from `dirs`). Results are bit-identical to
+    /// [`World::cast_plain`] ray by ray.
+    ///
+    /// An angular sweep instead of one traversal per ray: every occupied cell with a free side
+    /// towards the origin and within range is projected onto the beams whose angle falls in its
+    /// angular extent, and each of those beams takes the time at which the traversal would enter
+    /// the cell (the same expressions of the same crossing times), minimum over the cells. The
+    /// cell-by-cell traversal visits cell (cx, cy) exactly when it crosses into column cx before
+    /// it crosses out of row cy and into row cy no later than out of column cx (its tie rule:
+    /// on equal crossing times it steps in y first), and it enters the cell at the later of the
+    /// two crossings into it; it stops at the first occupied cell it visits, which is the one it
+    /// enters first. So the minimum entry time over the visited occupied cells is its result.
+    /// The cost grows with the obstacle boundary in range, not with the free space the rays cross.
+    #[allow(clippy::too_many_arguments)]
+    pub fn cast_scan(
+        &self,
+        ox: f64,
+        oy: f64,
+        angle0: f64,
+        increment: f64,
+        dirs: &[(f64, f64)],
+        max_range: f64,
+        scratch: &mut ScanScratch,
+        out: &mut [f64],
+    ) {
+        let n = dirs.len().min(out.len());
+        let out = &mut out[..n];
+        if !self.has_obstacles {
+            out.fill(f64::INFINITY);
+            return;
+        }
+        let inv_res = 1.0 / self.res;
+        let (u0, v0) = (
+            (ox - self.origin_x) * inv_res,
+            (oy - self.origin_y) * inv_res,
+        );
+        let t_max = max_range * inv_res;
+        let (ix0, iy0) = (floor_i64(u0), floor_i64(v0));
+        let sane = u0.abs() < 1.0e9 && v0.abs() < 1.0e9 && t_max >= 0.0 && t_max < 1.0e9;
+        if !(sane && increment > 0.0 && increment.is_finite() && angle0.is_finite())
+            || self.is_occupied(ix0, iy0)
+        {
+            // Degenerate input, or a sensor inside an obstacle (every ray reads 0): the
+            // traversal handles these.
+            self.cast_fan(ox, oy, &dirs[..n], max_range, out);
+            return;
+        }
+        let ScanScratch {
+            inv_dx,
+            inv_dy,
+            best,
+        } = scratch;
+        inv_dx.clear();
+        inv_dy.clear();
+        best.clear();
+        for &(dx, dy) in &dirs[..n] {
+            // As the traversal: a non-finite or zero direction hits nothing (both inverses 0
+            // make every cell but the origin's unreachable below).
+            let ok = dx.is_finite() && dy.is_finite() && !(dx == 0.0 && dy == 0.0);
+            inv_dx.push(if ok { step_of(dx).1 } else { 0.0 });
+            inv_dy.push(if ok { step_of(dy).1 } else { 0.0 });
+        }
+        best.resize(n, f64::INFINITY);
+        let (inv_dx, inv_dy, best) = (&inv_dx[..n], &inv_dy[..n], &mut best[..n]);
+        let inv_inc = 1.0 / increment;
+        let a0 = angle0.rem_euclid(std::f64::consts::TAU);
+        // A cell entered at t <= t_max has a point within t_max of the origin (the margin covers
+        // the rounding of the crossing times).
+        let reach = t_max + 1e-6;
+        let tile = 1i64 << EDGE_TILE_SHIFT;
+        let clamp_tile = |c: f64, count: i64| (floor_i64(c) >> EDGE_TILE_SHIFT).clamp(0, count - 1);
+        let (tx0, tx1) = (
+            clamp_tile(u0 - reach, self.edge_tiles_w),
+            clamp_tile(u0 + reach, self.edge_tiles_w),
+        );
+        let (ty0, ty1) = (
+            clamp_tile(v0 - reach, self.edge_tiles_h),
+            clamp_tile(v0 + reach, self.edge_tiles_h),
+        );
+        for ty in ty0..=ty1 {
+            for tx in tx0..=tx1 {
+                let (bx, by) = ((tx * tile) as f64, (ty * tile) as f64);
+                if point_box_distance(u0, v0, bx, by, bx + tile as f64, by + tile as f64) > reach {
+                    continue;
+                }
+                let t = (ty * self.edge_tiles_w + tx) as usize;
+                for e in &self.edges[self.edge_start[t] as usize..self.edge_start[t + 1] as usize] {
+                    let (cx, cy) = (e.ix as i64, e.iy as i64);
+                    let (mx, my) = (cx.cmp(&ix0), cy.cmp(&iy0));
+                    // The traversal enters a cell from the neighbour on the origin's side.
+                    let from_x = match mx {
+                        std::cmp::Ordering::Greater => e.open & OPEN_LEFT,
+                        std::cmp::Ordering::Less => e.open & OPEN_RIGHT,
+                        std::cmp::Ordering::Equal => 0,
+                    };
+                    let from_y = match my {
+                        std::cmp::Ordering::Greater => e.open & OPEN_DOWN,
+                        std::cmp::Ordering::Less => e.open & OPEN_UP,
+                        std::cmp::Ordering::Equal => 0,
+                    };
+                    if from_x | from_y == 0 {
+                        continue;
+                    }
+                    let (fx, fy) = (cx as f64, cy as f64);
+                    if point_box_distance(u0, v0, fx, fy, fx + 1.0, fy + 1.0) > reach {
+                        continue;
+                    }
+                    // Face offsets as the traversal computes them: its crossing time of the
+                    // face at column index k is (k as f64 - u0) * inv_dx.
+                    let (xa, xb) = (fx - u0, (cx + 1) as f64 - u0);
+                    let (ya, yb) = (fy - v0, (cy + 1) as f64 - v0);
+                    let sweep = |lo: usize, hi: usize, best: &mut [f64]| {
+                        for i in lo..hi {
+                            let Some((nx, ex)) = crossings(mx, xa, xb, inv_dx[i]) else {
+                                continue;
+                            };
+                            let Some((ny, ey)) = crossings(my, ya, yb, inv_dy[i]) else {
+                                continue;
+                            };
+                            if nx < ey && ny <= ex {
+                                let t_enter = nx.max(ny);
+                                if t_enter < best[i] {
+                                    best[i] = t_enter;
+                                }
+                            }
+                        }
+                    };
+                    let (px, py) = (fx + 0.5 - u0, fy + 0.5 - v0);
+                    let d2 = px * px + py * py;
+                    if d2 <= 4.0 {
+                        // Next to the origin the angular extent is wide: try every beam.
+                        sweep(0, n, best);
+                        continue;
+                    }
+                    // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
+                    // <= r / sqrt(d^2 - r^2) of the centre's direction.
+                    let half =
+                        CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
+                    let mut rel = approx_atan2(py, px) - a0;
+                    while rel < 0.0 {
+                        rel += std::f64::consts::TAU;
+                    }
+                    // The extent may wrap around: try it a turn lower and higher too.
+                    for turn in [-std::f64::consts::TAU, 0.0, std::f64::consts::TAU] {
+                        let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
+                        let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
+                        if lo < hi {
+                            sweep(lo as usize, hi as usize, best);
+                        }
+                    }
+                }
+            }
+        }
+        for (o, &t) in out.iter_mut().zip(best.iter()) {
+            *o = if t <= t_max {
+                t * self.res
+            } else {
+                f64::INFINITY
+            };
+        }
     }
 
     /// Advances the bundle `dirs` from `t0` [cells], up to which all its rays are known to cross
@@ -284,7 +546,10 @@ impl World {
             let c = (sx / norm, sy / norm);
             // No ray of the bundle is farther than `k` (chord length) from the central direction,
             // so at parameter t every ray point is within k t of the central ray's point.
-            let k2 = dirs.iter().map(|d| (d.0 - c.0) * (d.0 - c.0) + (d.1 - c.1) * (d.1 - c.1)).fold(0.0, f64::max);
+            let k2 = dirs
+                .iter()
+                .map(|d| (d.0 - c.0) * (d.0 - c.0) + (d.1 - c.1) * (d.1 - c.1))
+                .fold(0.0, f64::max);
             let k = k2.sqrt() + 1e-12;
             // A wide bundle would hardly advance: split it at once.
             if k < 0.5 {
@@ -336,7 +601,15 @@ impl World {
 
     /// The traversal, starting at the state it has at `t_start` [cells] (all crossings earlier
     /// than it taken), for rays known to cross only free cells before then.
-    fn traverse<const SKIP: bool>(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64, t_start: f64) -> f64 {
+    fn traverse<const SKIP: bool>(
+        &self,
+        ox: f64,
+        oy: f64,
+        dx: f64,
+        dy: f64,
+        max_range: f64,
+        t_start: f64,
+    ) -> f64 {
         const NONE: f64 = f64::INFINITY;
         let inv_res = 1.0 / self.res;
         // Grid units: one cell is 1, so t counts cells along the ray.
@@ -388,12 +661,20 @@ impl World {
         }
         loop {
             let inside = ix >= 0 && iy >= 0 && ix < w && iy < h;
-            let clear = if inside { self.ray_grid[(iy * w + ix) as usize] } else { 0 };
+            let clear = if inside {
+                self.ray_grid[(iy * w + ix) as usize]
+            } else {
+                0
+            };
             if inside {
                 if clear == 0 {
                     return t_enter * self.res;
                 }
-            } else if (ix < 0 && sx <= 0) || (ix >= w && sx >= 0) || (iy < 0 && sy <= 0) || (iy >= h && sy >= 0) {
+            } else if (ix < 0 && sx <= 0)
+                || (ix >= w && sx >= 0)
+                || (iy < 0 && sy <= 0)
+                || (iy >= h && sy >= 0)
+            {
                 // Outside the map and not heading back in.
                 return NONE;
             }
@@ -420,8 +701,16 @@ impl World {
                 }
                 let (bx, by) = (ix >> BLOCK_SHIFT, iy >> BLOCK_SHIFT);
                 if self.block_empty(bx, by) {
-                    let x_last = if sx > 0 { ((bx + 1) << BLOCK_SHIFT) - 1 } else { bx << BLOCK_SHIFT };
-                    let y_last = if sy > 0 { ((by + 1) << BLOCK_SHIFT) - 1 } else { by << BLOCK_SHIFT };
+                    let x_last = if sx > 0 {
+                        ((bx + 1) << BLOCK_SHIFT) - 1
+                    } else {
+                        bx << BLOCK_SHIFT
+                    };
+                    let y_last = if sy > 0 {
+                        ((by + 1) << BLOCK_SHIFT) - 1
+                    } else {
+                        by << BLOCK_SHIFT
+                    };
                     let (tx_b, ty_b) = (tx(x_last), ty(y_last));
                     // The traversal leaves through the x face exactly when it steps x out of the
                     // last column before it steps y out of the last row (same tie rule as below).
@@ -535,7 +824,13 @@ impl World {
 
     /// Calls `visit` with the footprint distance of every occupied cell within `reach` of the
     /// centre until it returns true.
-    fn scan_reach(&self, fp: &Footprint, pose: &Pose2D, reach: f64, mut visit: impl FnMut(f64) -> bool) {
+    fn scan_reach(
+        &self,
+        fp: &Footprint,
+        pose: &Pose2D,
+        reach: f64,
+        mut visit: impl FnMut(f64) -> bool,
+    ) {
         let (ix0, iy0) = self.map.cell_of(pose.x - reach, pose.y - reach);
         let (ix1, iy1) = self.map.cell_of(pose.x + reach, pose.y + reach);
         let (ix0, iy0) = (ix0.max(0), iy0.max(0));
@@ -561,7 +856,110 @@ impl World {
 #[inline]
 fn floor_i64(x: f64) -> i64 {
     let i = x as i64;
-    if (i as f64) > x { i.saturating_sub(1) } else { i }
+    if (i as f64) > x {
+        i.saturating_sub(1)
+    } else {
+        i
+    }
+}
+
+/// Radius [cells] of a disc about a cell's centre that holds the cell (more than sqrt(1/2)).
+const CELL_RADIUS: f64 = 0.707_2;
+/// Angular slack [rad] of the sweep caster's beam selection: far more than the error of
+/// [`approx_atan2`] and of the beam directions' angles.
+const SWEEP_ANGLE_MARGIN: f64 = 1e-4;
+
+/// For the sweep caster: the traversal's crossing times into and out of a cell along one axis,
+/// given the cell's side of the origin (`rel`, cell index against origin index), the offsets of
+/// the cell's lower and upper faces from the origin, and the inverse direction component; `None`
+/// when the ray never reaches that column (row). In the origin's column the ray never crosses
+/// in (-inf), and a ray along the other axis never crosses out (+inf).
+#[inline(always)]
+fn crossings(rel: std::cmp::Ordering, lower: f64, upper: f64, inv: f64) -> Option<(f64, f64)> {
+    match rel {
+        std::cmp::Ordering::Greater => (inv > 0.0).then(|| (lower * inv, upper * inv)),
+        std::cmp::Ordering::Less => (inv < 0.0).then(|| (upper * inv, lower * inv)),
+        std::cmp::Ordering::Equal => Some((
+            f64::NEG_INFINITY,
+            if inv > 0.0 {
+                upper * inv
+            } else if inv < 0.0 {
+                lower * inv
+            } else {
+                f64::INFINITY
+            },
+        )),
+    }
+}
+
+/// `atan2(y, x)` to within 1e-5 rad (a polynomial on one octant): the sweep caster only needs it
+/// to select beams, with a margin.
+#[inline]
+fn approx_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let z = lo / hi;
+    let z2 = z * z;
+    let mut r = z
+        * (0.999_977_26
+            + z2 * (-0.332_623_47
+                + z2 * (0.193_543_46
+                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 - z2 * 0.011_721_2)))));
+    if ay > ax {
+        r = std::f64::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = std::f64::consts::PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// The sweep caster's cells by tile: tiles across, tiles up, each tile's start in the list (and
+/// the end), and the list.
+fn edge_cells(occ: &[u8], width: i64, height: i64) -> (i64, i64, Vec<u32>, Vec<EdgeCell>) {
+    let tile = 1i64 << EDGE_TILE_SHIFT;
+    let (tw, th) = (
+        (width + tile - 1) >> EDGE_TILE_SHIFT,
+        (height + tile - 1) >> EDGE_TILE_SHIFT,
+    );
+    let at = |x: i64, y: i64| {
+        x >= 0 && y >= 0 && x < width && y < height && occ[(y * width + x) as usize] != 0
+    };
+    let mut start = Vec::with_capacity((tw * th + 1) as usize);
+    let mut edges = Vec::new();
+    for ty in 0..th {
+        for tx in 0..tw {
+            start.push(edges.len() as u32);
+            for iy in ty * tile..((ty + 1) * tile).min(height) {
+                for ix in tx * tile..((tx + 1) * tile).min(width) {
+                    if !at(ix, iy) {
+                        continue;
+                    }
+                    let open = [
+                        (ix - 1, iy, OPEN_LEFT),
+                        (ix + 1, iy, OPEN_RIGHT),
+                        (ix, iy - 1, OPEN_DOWN),
+                        (ix, iy + 1, OPEN_UP),
+                    ]
+                    .iter()
+                    .filter(|&&(x, y, _)| !at(x, y))
+                    .fold(0, |acc, &(_, _, bit)| acc | bit);
+                    if open != 0 {
+                        edges.push(EdgeCell {
+                            ix: ix as i32,
+                            iy: iy as i32,
+                            open,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    start.push(edges.len() as u32);
+    (tw, th, start, edges)
 }
 
 /// Direction of travel along one axis, and the inverse of the direction component.
@@ -585,7 +983,11 @@ fn first_index(from: i64, last: i64, step: i64, estimate: f64, pred: impl Fn(i64
         return from;
     }
     let (lo, hi) = if step > 0 { (from, last) } else { (last, from) };
-    let mut i = if estimate.is_finite() { floor_i64(estimate).clamp(lo, hi) } else { from };
+    let mut i = if estimate.is_finite() {
+        floor_i64(estimate).clamp(lo, hi)
+    } else {
+        from
+    };
     while !pred(i) && i != last {
         i += step;
     }
@@ -602,7 +1004,11 @@ fn first_at_or_after(from: i64, step: i64, estimate: f64, pred: impl Fn(i64) -> 
     if step == 0 {
         return from;
     }
-    let e = if estimate.is_finite() { floor_i64(estimate) } else { from };
+    let e = if estimate.is_finite() {
+        floor_i64(estimate)
+    } else {
+        from
+    };
     let mut i = if (e - from) * step < 0 { from } else { e };
     while !pred(i) {
         i += step;
@@ -642,7 +1048,15 @@ fn distance_transform(occ: &[u8], width: usize, height: usize) -> Vec<f32> {
         transform_1d(&f[..width], &mut d[..width], &mut v, &mut z);
         sq[y * width..(y + 1) * width].copy_from_slice(&d[..width]);
     }
-    sq.iter().map(|&s| if s >= FAR * 0.5 { f32::INFINITY } else { s.sqrt() as f32 }).collect()
+    sq.iter()
+        .map(|&s| {
+            if s >= FAR * 0.5 {
+                f32::INFINITY
+            } else {
+                s.sqrt() as f32
+            }
+        })
+        .collect()
 }
 
 /// One-dimensional squared distance transform: d[q] = min_p (q - p)^2 + f[p] (lower envelope of
@@ -719,7 +1133,11 @@ mod tests {
                 }
             }
         }
-        if best <= max_range { best } else { f64::INFINITY }
+        if best <= max_range {
+            best
+        } else {
+            f64::INFINITY
+        }
     }
 
     fn brute_force_clearance(world: &World, fp: &Footprint, pose: &Pose2D) -> f64 {
@@ -751,8 +1169,16 @@ mod tests {
         let a = 60f64.to_radians();
         let r = w.cast(2.0, 1.0, a.cos(), a.sin(), 20.0);
         assert!((r - 10.0).abs() < 1e-9, "{r}");
-        assert_eq!(w.cast(2.0, 5.0, 1.0, 0.0, 4.9), f64::INFINITY, "beyond range: no return");
-        assert_eq!(w.cast(2.0, 5.0, -1.0, 0.0, 20.0), f64::INFINITY, "away from the wall");
+        assert_eq!(
+            w.cast(2.0, 5.0, 1.0, 0.0, 4.9),
+            f64::INFINITY,
+            "beyond range: no return"
+        );
+        assert_eq!(
+            w.cast(2.0, 5.0, -1.0, 0.0, 20.0),
+            f64::INFINITY,
+            "away from the wall"
+        );
     }
 
     #[test]
@@ -779,7 +1205,10 @@ mod tests {
             let c = fx * fx + fy * fy - 1.0;
             let t = -b - (b * b - c).sqrt();
             let r = w.cast(1.0, 5.0, dx, dy, 10.0);
-            assert!((r - t).abs() <= res * std::f64::consts::SQRT_2, "angle {a}: {r} vs {t}");
+            assert!(
+                (r - t).abs() <= res * std::f64::consts::SQRT_2,
+                "angle {a}: {r} vs {t}"
+            );
             assert!((r - brute_force_cast(&w, 1.0, 5.0, dx, dy, 10.0)).abs() < 1e-9);
         }
     }
@@ -805,26 +1234,48 @@ mod tests {
             let (x0, y0, x1, y1) = w.bounds();
             let mut seed = 12345u64;
             let mut rnd = || {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (seed >> 11) as f64 / (1u64 << 53) as f64
             };
             for _ in 0..20_000 {
-                let (ox, oy) = (x0 - 1.0 + rnd() * (x1 - x0 + 2.0), y0 - 1.0 + rnd() * (y1 - y0 + 2.0));
+                let (ox, oy) = (
+                    x0 - 1.0 + rnd() * (x1 - x0 + 2.0),
+                    y0 - 1.0 + rnd() * (y1 - y0 + 2.0),
+                );
                 let a = rnd() * std::f64::consts::TAU;
                 let (dx, dy) = (a.cos(), a.sin());
                 let fast = w.cast(ox, oy, dx, dy, 8.0);
                 let plain = w.cast_plain(ox, oy, dx, dy, 8.0);
-                assert_eq!(fast.to_bits(), plain.to_bits(), "{name}: ray ({ox}, {oy}) at {a}");
+                assert_eq!(
+                    fast.to_bits(),
+                    plain.to_bits(),
+                    "{name}: ray ({ox}, {oy}) at {a}"
+                );
             }
             // Whole scans as the lidar casts them (bundled fans), against ray-by-ray traversal.
             let mut out = vec![0.0; 3840];
             for _ in 0..40 {
                 let (ox, oy) = (x0 + rnd() * (x1 - x0), y0 + rnd() * (y1 - y0));
-                let (yaw, fov) = (rnd() * 7.0, if rnd() < 0.5 { std::f64::consts::TAU } else { 1.0 + rnd() * 5.0 });
+                let (yaw, fov) = (
+                    rnd() * 7.0,
+                    if rnd() < 0.5 {
+                        std::f64::consts::TAU
+                    } else {
+                        1.0 + rnd() * 5.0
+                    },
+                );
                 let n = if rnd() < 0.5 { 3840 } else { 640 };
-                let inc = if fov >= std::f64::consts::TAU { fov / n as f64 } else { fov / (n - 1) as f64 };
-                let dirs: Vec<(f64, f64)> =
-                    (0..n).map(|i| (yaw - 0.5 * fov + i as f64 * inc).sin_cos()).map(|(s, c)| (c, s)).collect();
+                let inc = if fov >= std::f64::consts::TAU {
+                    fov / n as f64
+                } else {
+                    fov / (n - 1) as f64
+                };
+                let dirs: Vec<(f64, f64)> = (0..n)
+                    .map(|i| (yaw - 0.5 * fov + i as f64 * inc).sin_cos())
+                    .map(|(s, c)| (c, s))
+                    .collect();
                 w.cast_fan(ox, oy, &dirs, 5.0, &mut out[..n]);
                 for (i, &(dx, dy)) in dirs.iter().enumerate() {
                     assert_eq!(
@@ -836,10 +1287,22 @@ mod tests {
             }
             // Axis-aligned rays from cell corners: the traversal's tie rules matter here.
             for k in 0..200 {
-                let (ox, oy) = (x0 + (k as f64 * 7.0).rem_euclid(x1 - x0), y0 + (k as f64 * 3.0).rem_euclid(y1 - y0));
-                let (ox, oy) =
-                    ((ox / w.resolution()).round() * w.resolution(), (oy / w.resolution()).round() * w.resolution());
-                for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.6, 0.8), (-0.8, -0.6)] {
+                let (ox, oy) = (
+                    x0 + (k as f64 * 7.0).rem_euclid(x1 - x0),
+                    y0 + (k as f64 * 3.0).rem_euclid(y1 - y0),
+                );
+                let (ox, oy) = (
+                    (ox / w.resolution()).round() * w.resolution(),
+                    (oy / w.resolution()).round() * w.resolution(),
+                );
+                for (dx, dy) in [
+                    (1.0, 0.0),
+                    (-1.0, 0.0),
+                    (0.0, 1.0),
+                    (0.0, -1.0),
+                    (0.6, 0.8),
+                    (-0.8, -0.6),
+                ] {
                     assert_eq!(
                         w.cast(ox, oy, dx, dy, 8.0).to_bits(),
                         w.cast_plain(ox, oy, dx, dy, 8.0).to_bits(),
@@ -848,6 +1311,208 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Beam directions as the lidar makes them: a table of angles rotated by the sensor's yaw.
+    fn scan_dirs(yaw: f64, angle_min: f64, inc: f64, n: usize) -> Vec<(f64, f64)> {
+        let (s, c) = yaw.sin_cos();
+        (0..n)
+            .map(|i| (angle_min + i as f64 * inc).sin_cos())
+            .map(|(bs, bc)| (c * bc - s * bs, s * bc + c * bs))
+            .collect()
+    }
+
+    /// Asserts that the sweep caster equals the plain traversal bit for bit on every beam.
+    #[allow(clippy::too_many_arguments)]
+    fn assert_sweep_equals_plain(
+        w: &World,
+        ox: f64,
+        oy: f64,
+        a0: f64,
+        inc: f64,
+        dirs: &[(f64, f64)],
+        max: f64,
+        what: &str,
+    ) {
+        let mut out = vec![0.0; dirs.len()];
+        w.cast_scan(
+            ox,
+            oy,
+            a0,
+            inc,
+            dirs,
+            max,
+            &mut ScanScratch::default(),
+            &mut out,
+        );
+        for (i, &(dx, dy)) in dirs.iter().enumerate() {
+            let plain = w.cast_plain(ox, oy, dx, dy, max);
+            assert_eq!(
+                out[i].to_bits(),
+                plain.to_bits(),
+                "{what}: from ({ox}, {oy}), beam {i}: {} vs {plain}",
+                out[i]
+            );
+        }
+    }
+
+    #[test]
+    fn sweep_scans_equal_plain_traversal_on_the_bundled_worlds() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds");
+        for name in [
+            "dense_0.yaml",
+            "office_0.yaml",
+            "office_3.yaml",
+            "sector.yaml",
+            "campus_0.yaml",
+        ] {
+            let w = World::load(&root.join(name)).unwrap();
+            let (x0, y0, x1, y1) = w.bounds();
+            let mut seed = 987654321u64;
+            let mut rnd = || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            for k in 0..60 {
+                // Mostly inside the map, some outside it (rays may enter it from there).
+                let m = if k % 10 == 0 { 1.0 } else { 0.0 };
+                let (ox, oy) = (
+                    x0 - m + rnd() * (x1 - x0 + 2.0 * m),
+                    y0 - m + rnd() * (y1 - y0 + 2.0 * m),
+                );
+                let yaw = rnd() * 14.0 - 7.0;
+                let (n, fov) = match k % 3 {
+                    0 => (3840, std::f64::consts::TAU),
+                    1 => (640, 60f64.to_radians()),
+                    _ => (2 + (rnd() * 2000.0) as usize, 0.1 + rnd() * 6.0),
+                };
+                let full = k % 3 == 0;
+                let inc = if full {
+                    fov / n as f64
+                } else {
+                    fov / (n - 1) as f64
+                };
+                let amin = if full {
+                    -std::f64::consts::PI
+                } else {
+                    -0.5 * fov
+                };
+                let max = [5.0, 8.0, 0.5 + rnd() * 10.0][k % 3];
+                let dirs = scan_dirs(yaw, amin, inc, n);
+                assert_sweep_equals_plain(&w, ox, oy, yaw + amin, inc, &dirs, max, name);
+            }
+            // Sensors on cell corners and edges, axis-aligned and diagonal beams: the tie rules.
+            let res = w.resolution();
+            for k in 0..100 {
+                let (ox, oy) = (
+                    x0 + (k as f64 * 7.3).rem_euclid(x1 - x0),
+                    y0 + (k as f64 * 3.1).rem_euclid(y1 - y0),
+                );
+                let (ox, oy) = (
+                    ((ox - x0) / res).round() * res + x0,
+                    ((oy - y0) / res).round() * res + y0,
+                );
+                let (ox, oy) = if k % 2 == 0 {
+                    (ox, oy)
+                } else {
+                    (ox + 0.5 * res, oy)
+                };
+                let axes = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)];
+                assert_sweep_equals_plain(
+                    &w,
+                    ox,
+                    oy,
+                    0.0,
+                    std::f64::consts::FRAC_PI_2,
+                    &axes,
+                    8.0,
+                    name,
+                );
+                let h = std::f64::consts::FRAC_1_SQRT_2;
+                let diagonals = [(h, h), (-h, h), (-h, -h), (h, -h)];
+                assert_sweep_equals_plain(
+                    &w,
+                    ox,
+                    oy,
+                    std::f64::consts::FRAC_PI_4,
+                    std::f64::consts::FRAC_PI_2,
+                    &diagonals,
+                    8.0,
+                    name,
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn sweep_scans_handle_degenerate_input_like_the_traversal() {
+        let mut m = empty(40, 40, 0.1);
+        for i in 0..40 {
+            m.set(i, 0, OCCUPIED);
+            m.set(i, 39, OCCUPIED);
+            m.set(20, i, OCCUPIED);
+        }
+        let w = World::from_map(m);
+        let dirs = scan_dirs(
+            0.3,
+            -std::f64::consts::PI,
+            std::f64::consts::TAU / 360.0,
+            360,
+        );
+        // In an occupied cell every beam reads 0; the range may be 0 or not finite.
+        assert_sweep_equals_plain(
+            &w,
+            2.05,
+            1.5,
+            0.3 - std::f64::consts::PI,
+            std::f64::consts::TAU / 360.0,
+            &dirs,
+            5.0,
+            "inside",
+        );
+        for max in [0.0, 1e-3, f64::INFINITY, f64::NAN, -1.0] {
+            assert_sweep_equals_plain(
+                &w,
+                1.0,
+                1.5,
+                0.3 - std::f64::consts::PI,
+                std::f64::consts::TAU / 360.0,
+                &dirs,
+                max,
+                "range",
+            );
+        }
+        // Non-finite and zero directions hit nothing; a NaN origin hits nothing.
+        let odd = [
+            (f64::NAN, 0.0),
+            (0.0, 0.0),
+            (f64::INFINITY, 0.0),
+            (1.0, 0.0),
+        ];
+        // Beam 3 is the valid one: its table angle -0.3 + 3 * 0.1 is the angle of (1, 0).
+        assert_sweep_equals_plain(&w, 1.0, 1.5, -0.3, 0.1, &odd, 5.0, "odd directions");
+        assert_sweep_equals_plain(&w, f64::NAN, 1.5, -0.3, 0.1, &odd, 5.0, "NaN origin");
+        // No obstacles at all.
+        let none = World::from_map(empty(10, 10, 0.1));
+        assert_sweep_equals_plain(&none, 0.5, 0.5, 0.0, 0.1, &odd, 5.0, "empty");
+    }
+
+    #[test]
+    fn approx_atan2_is_within_its_bound() {
+        let mut worst = 0.0f64;
+        for k in 0..200_000 {
+            let a = -std::f64::consts::PI + k as f64 * std::f64::consts::TAU / 200_000.0;
+            for r in [1e-3, 1.0, 7.5, 300.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                let e = (approx_atan2(y, x) - y.atan2(x)).abs();
+                // -pi and pi are the same direction.
+                worst = worst.max(e.min((e - std::f64::consts::TAU).abs()));
+            }
+        }
+        assert!(worst < 1e-5 && worst < SWEEP_ANGLE_MARGIN / 10.0, "{worst}");
+        assert_eq!(approx_atan2(0.0, 0.0), 0.0);
     }
 
     #[test]
@@ -859,17 +1524,32 @@ mod tests {
         }
         let w = World::from_map(m);
         let circle = Footprint::Circle { radius: 0.25 };
-        let at = |x: f64| Pose2D { x, y: 1.0, yaw: 0.3 };
+        let at = |x: f64| Pose2D {
+            x,
+            y: 1.0,
+            yaw: 0.3,
+        };
         assert!(w.collides(&circle, &at(0.75)), "touching is a collision");
         assert!(!w.collides(&circle, &at(0.75 - 1e-12)));
         assert_eq!(w.clearance(&circle, &at(0.75), f64::INFINITY), 0.0);
         assert_eq!(w.clearance(&circle, &at(0.5), f64::INFINITY), 0.25);
-        let rect = Footprint::Rectangle { length: 0.5, width: 0.25 };
-        let at0 = |x: f64| Pose2D { x, y: 1.0, yaw: 0.0 };
+        let rect = Footprint::Rectangle {
+            length: 0.5,
+            width: 0.25,
+        };
+        let at0 = |x: f64| Pose2D {
+            x,
+            y: 1.0,
+            yaw: 0.0,
+        };
         assert!(w.collides(&rect, &at0(0.75)));
         assert!(!w.collides(&rect, &at0(0.75 - 1e-12)));
         // Turned by 90 degrees the rectangle's half extent towards the wall is 0.125.
-        let turned = |x: f64| Pose2D { x, y: 1.0, yaw: std::f64::consts::FRAC_PI_2 };
+        let turned = |x: f64| Pose2D {
+            x,
+            y: 1.0,
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
         assert!(!w.collides(&rect, &turned(0.8)));
         assert!(w.collides(&rect, &turned(0.875 + 1e-12)));
         assert!((w.clearance(&rect, &turned(0.5), f64::INFINITY) - 0.375).abs() < 1e-12);
@@ -881,14 +1561,33 @@ mod tests {
         let w = World::load(&root.join("dense_0.yaml")).unwrap();
         let (x0, y0, x1, y1) = w.bounds();
         assert!((x1 - x0 - 1004.0 * 0.02).abs() < 1e-9 && (y1 - y0 - 1004.0 * 0.02).abs() < 1e-9);
-        assert!(w.is_occupied(0, 0) || w.is_occupied(1, 1) || w.is_occupied(2, 2), "the border wall");
-        let e = World::load(&root.join("no_such_world.yaml")).unwrap_err().to_string();
+        assert!(
+            w.is_occupied(0, 0) || w.is_occupied(1, 1) || w.is_occupied(2, 2),
+            "the border wall"
+        );
+        let e = World::load(&root.join("no_such_world.yaml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no_such_world.yaml"), "{e}");
     }
 
     #[test]
     fn fast_floor_matches_floor() {
-        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -7e12, f64::NAN, 1e300, -1e300] {
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999,
+            -2.000_001,
+            1e15 + 0.5,
+            -7e12,
+            f64::NAN,
+            1e300,
+            -1e300,
+        ] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
     }
@@ -913,7 +1612,11 @@ mod tests {
         let none = World::from_map(empty(5, 5, 1.0));
         assert!(none.edt.iter().all(|d| d.is_infinite()));
         assert_eq!(
-            none.clearance(&Footprint::Circle { radius: 0.2 }, &Pose2D::default(), f64::INFINITY),
+            none.clearance(
+                &Footprint::Circle { radius: 0.2 },
+                &Pose2D::default(),
+                f64::INFINITY
+            ),
             f64::INFINITY
         );
     }
@@ -962,6 +1665,28 @@ mod tests {
             let dirs: Vec<(f64, f64)> = (0..n).map(|i| (yaw + i as f64 * inc).sin_cos()).map(|(s, c)| (c, s)).collect();
             let mut out = vec![0.0; n];
             w.cast_fan(ox, oy, &dirs, max, &mut out);
+            for (i, &(dx, dy)) in dirs.iter().enumerate() {
+                prop_assert_eq!(out[i].to_bits(), w.cast_plain(ox, oy, dx, dy, max).to_bits(), "beam {}", i);
+            }
+        }
+
+        #[test]
+        fn sweep_scans_equal_ray_by_ray_traversal(
+            cells in proptest::collection::vec(proptest::bool::weighted(0.06), 48 * 48),
+            ox in -1.0f64..5.8, oy in -1.0f64..5.8, yaw in -7.0f64..7.0, fov in 0.05f64..6.3,
+            n in 2usize..400, max in 0.0f64..8.0, full in any::<bool>(), snap in any::<bool>(),
+        ) {
+            let w = random_world(&cells, 48, 0.1);
+            // Origins on the cell grid now and then: crossing-time ties.
+            let (ox, oy) = if snap { ((ox * 10.0).round() / 10.0, (oy * 20.0).round() / 20.0) } else { (ox, oy) };
+            let (inc, amin) = if full {
+                (std::f64::consts::TAU / n as f64, -std::f64::consts::PI)
+            } else {
+                (fov / (n - 1) as f64, -0.5 * fov)
+            };
+            let dirs = scan_dirs(yaw, amin, inc, n);
+            let mut out = vec![0.0; n];
+            w.cast_scan(ox, oy, yaw + amin, inc, &dirs, max, &mut ScanScratch::default(), &mut out);
             for (i, &(dx, dy)) in dirs.iter().enumerate() {
                 prop_assert_eq!(out[i].to_bits(), w.cast_plain(ox, oy, dx, dy, max).to_bits(), "beam {}", i);
             }
