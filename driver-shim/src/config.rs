@@ -352,7 +352,9 @@ impl OdriveConfig {
                  921600, 1000000, 2000000",
             );
         }
-        for (field, axis) in [("backend.odrive.left_axis", self.left_axis), ("backend.odrive.right_axis", self.right_axis)] {
+        for (field, axis) in
+            [("backend.odrive.left_axis", self.left_axis), ("backend.odrive.right_axis", self.right_axis)]
+        {
             if axis > 1 {
                 return err(field, axis.to_string(), "must be 0 or 1");
             }

@@ -335,9 +335,7 @@ impl DriveCore {
 
         // Fresh: stamped before now (a clock that stepped back makes it future, hence not fresh)
         // and no older than the timeout.
-        let fresh = self
-            .active
-            .filter(|c| c.stamp_ns < now_ns && now_ns - c.stamp_ns <= self.cfg.cmd_timeout_ns);
+        let fresh = self.active.filter(|c| c.stamp_ns < now_ns && now_ns - c.stamp_ns <= self.cfg.cmd_timeout_ns);
         let mut flags = 0;
         let mut limited = false;
         if self.estop_latched {

@@ -57,10 +57,7 @@ impl DiffDrive {
     /// Wheel speeds that realise `body`.
     pub fn to_wheels(&self, body: BodyVelocity) -> WheelSpeeds {
         let half = 0.5 * body.omega * self.track_width;
-        WheelSpeeds {
-            left: (body.v - half) / self.wheel_radius,
-            right: (body.v + half) / self.wheel_radius,
-        }
+        WheelSpeeds { left: (body.v - half) / self.wheel_radius, right: (body.v + half) / self.wheel_radius }
     }
 
     /// Body velocity that `wheels` produce.

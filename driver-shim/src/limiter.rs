@@ -119,16 +119,10 @@ impl SpeedLimiter {
         let l = &self.limits;
         let v = self.velocity;
         // Towards +: speeding up if v >= 0, else braking down to zero first.
-        let a_hi = if v >= 0.0 {
-            l.max_acceleration
-        } else {
-            crossing_bound(-v, l.max_deceleration, l.max_acceleration, dt)
-        };
-        let a_lo = if v <= 0.0 {
-            -l.max_acceleration
-        } else {
-            -crossing_bound(v, l.max_deceleration, l.max_acceleration, dt)
-        };
+        let a_hi =
+            if v >= 0.0 { l.max_acceleration } else { crossing_bound(-v, l.max_deceleration, l.max_acceleration, dt) };
+        let a_lo =
+            if v <= 0.0 { -l.max_acceleration } else { -crossing_bound(v, l.max_deceleration, l.max_acceleration, dt) };
         (a_lo, a_hi)
     }
 }

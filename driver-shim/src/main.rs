@@ -125,7 +125,9 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
             let o = &config.backend.odrive;
             let (b, err) = OdriveSerial::new(o);
             match err {
-                None => tracing::info!(device = %o.device.display(), baud = o.baud, "ODrive port open"),
+                None => {
+                    tracing::info!(device = %o.device.display(), baud = o.baud, "ODrive port open")
+                }
                 Some(e) => tracing::warn!(
                     device = %o.device.display(),
                     error = %e,
@@ -250,7 +252,9 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
     drop(reporter);
     match stopped {
         Ok(()) => tracing::info!(backend = backend.name(), "zero command sent to the motors"),
-        Err(e) => tracing::error!(backend = backend.name(), error = %e, "could not send the zero command"),
+        Err(e) => {
+            tracing::error!(backend = backend.name(), error = %e, "could not send the zero command")
+        }
     }
     let k = core.counters();
     tracing::info!(

@@ -159,7 +159,8 @@ mod tests {
 
     #[test]
     fn axes_direction_and_gear_ratio_are_applied() {
-        let c = OdriveConfig { left_axis: 1, right_axis: 0, right_direction: -1, gear_ratio: 10.0, ..Default::default() };
+        let c =
+            OdriveConfig { left_axis: 1, right_axis: 0, right_direction: -1, gear_ratio: 10.0, ..Default::default() };
         assert_eq!(encode(&c, TAU * 0.25, TAU * 0.25), "v 1 2.5000 0\nv 0 -2.5000 0\nu 1\nu 0\n");
     }
 

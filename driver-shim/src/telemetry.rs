@@ -98,7 +98,8 @@ impl Drop for Reporter {
 /// Logs what changed between two snapshots (one second apart).
 pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
     let d = |a: u64, b: u64| b.saturating_sub(a);
-    let rejected = |s: &Snapshot| s.rejected_not_finite + s.rejected_stale + s.rejected_future + s.rejected_out_of_order;
+    let rejected =
+        |s: &Snapshot| s.rejected_not_finite + s.rejected_stale + s.rejected_future + s.rejected_out_of_order;
     if rejected(now) > rejected(prev) {
         tracing::warn!(
             not_finite = d(prev.rejected_not_finite, now.rejected_not_finite),
@@ -137,7 +138,11 @@ pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
         tracing::info!("motor back end recovered");
     }
     if now.ipc_errors > prev.ipc_errors {
-        tracing::warn!(errors = d(prev.ipc_errors, now.ipc_errors), total = now.ipc_errors, "IPC errors in the control cycle");
+        tracing::warn!(
+            errors = d(prev.ipc_errors, now.ipc_errors),
+            total = now.ipc_errors,
+            "IPC errors in the control cycle"
+        );
     }
     if now.clock_steps_back > prev.clock_steps_back {
         tracing::warn!(total = now.clock_steps_back, "the cycle clock stepped back; command ordering restarted");

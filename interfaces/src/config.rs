@@ -51,10 +51,8 @@ pub enum ConfigError {
 
 /// Parses TOML text into `T` (unknown fields are errors if `T` denies them).
 pub fn parse_toml<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| ConfigError::Parse {
-        path: path.to_owned(),
-        message: e.to_string().trim_end().to_owned(),
-    })
+    toml::from_str(text)
+        .map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string().trim_end().to_owned() })
 }
 
 /// Reads and parses a TOML file, refusing files over [`MAX_CONFIG_BYTES`].
@@ -85,9 +83,7 @@ pub fn layered<T: Serialize + DeserializeOwned>(
         merge(&mut table, from_file);
     }
     for o in overrides {
-        let (key, value) = o
-            .split_once('=')
-            .ok_or_else(|| parse_err(format!("override '{o}' is not KEY=VALUE")))?;
+        let (key, value) = o.split_once('=').ok_or_else(|| parse_err(format!("override '{o}' is not KEY=VALUE")))?;
         let key = key.trim();
         let value = value.trim();
         let value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {

@@ -51,10 +51,7 @@ impl Domain {
         validate_name(name)?;
         let root = root.into();
         if !root.is_absolute() {
-            return Err(IpcError::Domain(format!(
-                "root path '{}' must be absolute",
-                root.display()
-            )));
+            return Err(IpcError::Domain(format!("root path '{}' must be absolute", root.display())));
         }
         Ok(Self { name: name.to_owned(), root })
     }
@@ -109,9 +106,7 @@ fn validate_name(name: &str) -> Result<(), IpcError> {
     if ok {
         Ok(())
     } else {
-        Err(IpcError::Domain(format!(
-            "domain name '{name}' must be 1 to 24 letters, digits, '-' or '_'"
-        )))
+        Err(IpcError::Domain(format!("domain name '{name}' must be 1 to 24 letters, digits, '-' or '_'")))
     }
 }
 

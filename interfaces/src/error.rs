@@ -156,9 +156,7 @@ fn explain_open(e: &PublishSubscribeOpenOrCreateError) -> String {
     use PublishSubscribeOpenError as O;
     let why = match e {
         PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(o) => match o {
-            O::IncompatibleTypes => {
-                "another process uses this topic with a different message type, version or layout"
-            }
+            O::IncompatibleTypes => "another process uses this topic with a different message type, version or layout",
             O::IncompatibleMessagingPattern => "the name is used by a service of another pattern",
             O::IncompatibleOverflowBehavior => {
                 "another process created the topic with a different overflow (safe overflow) setting"

@@ -51,8 +51,7 @@ impl Ipc {
     pub fn open(domain: &Domain, node_name: &str) -> Result<Self, IpcError> {
         prepare_root(domain)?;
         let config = iceoryx_config(domain)?;
-        let name = NodeName::new(node_name)
-            .map_err(|e| IpcError::Domain(format!("node name '{node_name}': {e:?}")))?;
+        let name = NodeName::new(node_name).map_err(|e| IpcError::Domain(format!("node name '{node_name}': {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(&config)
@@ -98,10 +97,11 @@ impl Ipc {
             // A crashed predecessor may still hold its slot: free it and try once more.
             Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
                 self.cleanup_dead_nodes();
-                create()
-                    .map_err(|source| IpcError::CreatePublisher { topic: topic.name, source })?
+                create().map_err(|source| IpcError::CreatePublisher { topic: topic.name, source })?
             }
-            Err(source) => return Err(IpcError::CreatePublisher { topic: topic.name, source }),
+            Err(source) => {
+                return Err(IpcError::CreatePublisher { topic: topic.name, source });
+            }
         };
         Ok(Publisher { port, topic: topic.name })
     }
@@ -114,8 +114,7 @@ impl Ipc {
             Ok(p) => p,
             Err(_) => {
                 self.cleanup_dead_nodes();
-                create()
-                    .map_err(|source| IpcError::CreateSubscriber { topic: topic.name, source })?
+                create().map_err(|source| IpcError::CreateSubscriber { topic: topic.name, source })?
             }
         };
         Ok(Subscriber { port, topic: topic.name })
@@ -124,28 +123,21 @@ impl Ipc {
     /// A notifier on the event service `event`.
     pub fn notifier(&self, event: &'static str) -> Result<Notifier, IpcError> {
         let service = self.event(event)?;
-        let port = service
-            .notifier_builder()
-            .create()
-            .map_err(|source| IpcError::CreateNotifier { event, source })?;
+        let port = service.notifier_builder().create().map_err(|source| IpcError::CreateNotifier { event, source })?;
         Ok(Notifier { port, event })
     }
 
     /// A listener on the event service `event`.
     pub fn listener(&self, event: &'static str) -> Result<Listener, IpcError> {
         let service = self.event(event)?;
-        let port = service
-            .listener_builder()
-            .create()
-            .map_err(|source| IpcError::CreateListener { event, source })?;
+        let port = service.listener_builder().create().map_err(|source| IpcError::CreateListener { event, source })?;
         Ok(Listener { port, event })
     }
 
     fn pub_sub<T: Message>(
         &self,
         topic: &Topic<T>,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError>
-    {
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
         let name = service_name(topic.name)?;
         let q = topic.qos;
         let open = || {
@@ -167,15 +159,9 @@ impl Ipc {
                 iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError::ExceedsMaxNumberOfNodes,
             )) => {
                 self.cleanup_dead_nodes();
-                open().map_err(|source| IpcError::OpenTopic {
-                    topic: topic.name,
-                    type_name: T::TYPE_NAME,
-                    source,
-                })
+                open().map_err(|source| IpcError::OpenTopic { topic: topic.name, type_name: T::TYPE_NAME, source })
             }
-            Err(source) => {
-                Err(IpcError::OpenTopic { topic: topic.name, type_name: T::TYPE_NAME, source })
-            }
+            Err(source) => Err(IpcError::OpenTopic { topic: topic.name, type_name: T::TYPE_NAME, source }),
         }
     }
 
@@ -239,10 +225,7 @@ impl<T: Message> Publisher<T> {
     /// Loans a sample, lets `fill` write the message in shared memory, and sends it. The sample
     /// starts as `T::default()`. Use this for large messages to avoid a copy on the stack.
     pub fn publish_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
-        let sample = self
-            .port
-            .loan_uninit()
-            .map_err(|source| IpcError::Loan { topic: self.topic, source })?;
+        let sample = self.port.loan_uninit().map_err(|source| IpcError::Loan { topic: self.topic, source })?;
         let mut sample = sample.write_payload(T::default());
         fill(sample.payload_mut());
         sample.send().map_err(|source| IpcError::Send { topic: self.topic, source })
@@ -286,7 +269,9 @@ impl<T: Message> Subscriber<T> {
                     f(sample.payload());
                 }
                 Ok(None) => return Ok(n),
-                Err(source) => return Err(IpcError::Receive { topic: self.topic, source }),
+                Err(source) => {
+                    return Err(IpcError::Receive { topic: self.topic, source });
+                }
             }
         }
     }

@@ -162,7 +162,8 @@ impl<W: Write> LogWriter<W> {
     /// Writes the magic and `header` to `out`.
     pub fn new(mut out: W, header: &LogHeader) -> Result<Self, LogError> {
         out.write_all(&MAGIC)?;
-        let bytes = postcard::to_allocvec(header).map_err(|e| LogError::Corrupt { offset: 8, reason: e.to_string() })?;
+        let bytes =
+            postcard::to_allocvec(header).map_err(|e| LogError::Corrupt { offset: 8, reason: e.to_string() })?;
         out.write_all(&(bytes.len() as u32).to_le_bytes())?;
         out.write_all(&bytes)?;
         Ok(Self { out, buf: Vec::with_capacity(32 * 1024) })
@@ -256,14 +257,17 @@ impl<R: Read> LogReader<R> {
         }
         let len = u32::from_le_bytes(len);
         if len > MAX_HEADER_BYTES {
-            return Err(LogError::Corrupt { offset: 8, reason: format!("header length {len} exceeds {MAX_HEADER_BYTES}") });
+            return Err(LogError::Corrupt {
+                offset: 8,
+                reason: format!("header length {len} exceeds {MAX_HEADER_BYTES}"),
+            });
         }
         let mut bytes = vec![0u8; len as usize];
         if !read_full(&mut input, &mut bytes).map_err(|_| LogError::Truncated { offset: 12 })? {
             return Err(LogError::Truncated { offset: 12 });
         }
-        let header: LogHeader =
-            postcard::from_bytes(&bytes).map_err(|e| LogError::Corrupt { offset: 12, reason: format!("header: {e}") })?;
+        let header: LogHeader = postcard::from_bytes(&bytes)
+            .map_err(|e| LogError::Corrupt { offset: 12, reason: format!("header: {e}") })?;
         if header.version > FORMAT_VERSION {
             return Err(LogError::UnsupportedVersion(header.version));
         }
@@ -281,7 +285,9 @@ impl<R: Read> LogReader<R> {
         match read_full(&mut self.input, &mut len) {
             Ok(false) => return Ok(None),
             Ok(true) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(LogError::Truncated { offset: at }),
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                return Err(LogError::Truncated { offset: at });
+            }
             Err(e) => return Err(e.into()),
         }
         let len = u32::from_le_bytes(len);
@@ -292,7 +298,9 @@ impl<R: Read> LogReader<R> {
         match read_full(&mut self.input, &mut self.buf) {
             Ok(true) => {}
             Ok(false) => return Err(LogError::Truncated { offset: at }),
-            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(LogError::Truncated { offset: at }),
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                return Err(LogError::Truncated { offset: at });
+            }
             Err(e) => return Err(e.into()),
         }
         self.offset += 4 + len as u64;
@@ -347,7 +355,8 @@ mod tests {
         let mut h = LogHeader::new("test", "d1");
         h.planner_args = vec!["--lockstep".into()];
         let mut w = LogWriter::new(Vec::new(), &h).unwrap();
-        let mut scan = LaserScan { stamp_ns: 5, beam_count: 3, angle_increment: 0.1, range_max: 5.0, ..LaserScan::EMPTY };
+        let mut scan =
+            LaserScan { stamp_ns: 5, beam_count: 3, angle_increment: 0.1, range_max: 5.0, ..LaserScan::EMPTY };
         scan.ranges[..3].copy_from_slice(&[1.0, f32::INFINITY, 2.5]);
         w.write(TopicId::Scan, 10, &scan).unwrap();
         w.write(TopicId::Odom, 11, &Odometry { stamp_ns: 6, ..Default::default() }).unwrap();
@@ -369,7 +378,10 @@ mod tests {
             LogMessage::Scan(s) => assert_eq!(s.valid_ranges(), &[1.0, f32::INFINITY, 2.5]),
             m => panic!("{m:?}"),
         }
-        assert_eq!(frames[2].message, LogMessage::CmdVel(VelocityCommand { stamp_ns: 7, v_x: 0.25, ..Default::default() }));
+        assert_eq!(
+            frames[2].message,
+            LogMessage::CmdVel(VelocityCommand { stamp_ns: 7, v_x: 0.25, ..Default::default() })
+        );
         assert_eq!(frames[3].message.topic(), TopicId::SimClock);
     }
 

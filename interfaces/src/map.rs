@@ -118,10 +118,8 @@ impl OccupancyMap {
             });
         }
         let text = std::fs::read_to_string(yaml_path).map_err(read)?;
-        let meta: MapYaml = serde_norway::from_str(&text).map_err(|e| MapError::Yaml {
-            path: yaml_path.to_owned(),
-            message: e.to_string(),
-        })?;
+        let meta: MapYaml = serde_norway::from_str(&text)
+            .map_err(|e| MapError::Yaml { path: yaml_path.to_owned(), message: e.to_string() })?;
         let field = |field, message: String| MapError::Field { path: yaml_path.to_owned(), field, message };
         if !(meta.resolution.is_finite() && meta.resolution > 0.0) {
             return Err(field("resolution", format!("is {}, must be a positive number of metres", meta.resolution)));
@@ -169,7 +167,14 @@ impl OccupancyMap {
                 };
             }
         }
-        Ok(Self { width, height, resolution: meta.resolution, origin_x: meta.origin[0], origin_y: meta.origin[1], cells })
+        Ok(Self {
+            width,
+            height,
+            resolution: meta.resolution,
+            origin_x: meta.origin[0],
+            origin_y: meta.origin[1],
+            cells,
+        })
     }
 
     /// Width [cells].
@@ -223,19 +228,13 @@ impl OccupancyMap {
     /// Cell containing world point (x, y), possibly outside the map.
     #[inline]
     pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
-        (
-            ((x - self.origin_x) / self.resolution).floor() as i64,
-            ((y - self.origin_y) / self.resolution).floor() as i64,
-        )
+        (((x - self.origin_x) / self.resolution).floor() as i64, ((y - self.origin_y) / self.resolution).floor() as i64)
     }
 
     /// World position of the centre of cell (ix, iy).
     #[inline]
     pub fn cell_center(&self, ix: i64, iy: i64) -> (f64, f64) {
-        (
-            self.origin_x + (ix as f64 + 0.5) * self.resolution,
-            self.origin_y + (iy as f64 + 0.5) * self.resolution,
-        )
+        (self.origin_x + (ix as f64 + 0.5) * self.resolution, self.origin_y + (iy as f64 + 0.5) * self.resolution)
     }
 
     /// True if (ix, iy) lies in the map.

@@ -9,8 +9,8 @@
 use core::marker::PhantomData;
 
 use crate::msg::{
-    DriveState, EmergencyStop, LaserScan, Message, NavGoal, Odometry, PlannerStatus, SimClock,
-    Trajectory, VelocityCommand, WheelCommand,
+    DriveState, EmergencyStop, LaserScan, Message, NavGoal, Odometry, PlannerStatus, SimClock, Trajectory,
+    VelocityCommand, WheelCommand,
 };
 
 /// Quality of service of a publish-subscribe topic.

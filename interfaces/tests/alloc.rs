@@ -71,4 +71,3 @@ fn publishing_uses_only_the_reserved_pool_and_receiving_never_allocates() {
     assert_eq!(last_seq, 99);
     assert_eq!(in_use, 0, "every pool block is returned after send");
 }
-

@@ -38,8 +38,19 @@ fn layouts() -> Vec<Layout> {
         layout!(
             LaserScan,
             "pgap_LaserScan",
-            [stamp_ns, seq, mount_x, mount_y, mount_yaw, angle_min, angle_increment, range_min,
-             range_max, beam_count, ranges]
+            [
+                stamp_ns,
+                seq,
+                mount_x,
+                mount_y,
+                mount_yaw,
+                angle_min,
+                angle_increment,
+                range_min,
+                range_max,
+                beam_count,
+                ranges
+            ]
         ),
         layout!(Odometry, "pgap_Odometry", [stamp_ns, seq, pose, twist]),
         layout!(VelocityCommand, "pgap_VelocityCommand", [stamp_ns, seq, v_x, v_y, omega]),
@@ -48,10 +59,27 @@ fn layouts() -> Vec<Layout> {
         layout!(
             PlannerStatus,
             "pgap_PlannerStatus",
-            [stamp_ns, cycle, goal_id, state, reason, compute_ns, worst_compute_ns,
-             deadline_overruns, cycle_heap_allocs, gaps, heap_allocs_after_warmup,
-             trajectories_evaluated, trajectories_feasible, rejected_scans, rejected_odometry,
-             rejected_goals, invalid_beams, replans, distance_to_goal]
+            [
+                stamp_ns,
+                cycle,
+                goal_id,
+                state,
+                reason,
+                compute_ns,
+                worst_compute_ns,
+                deadline_overruns,
+                cycle_heap_allocs,
+                gaps,
+                heap_allocs_after_warmup,
+                trajectories_evaluated,
+                trajectories_feasible,
+                rejected_scans,
+                rejected_odometry,
+                rejected_goals,
+                invalid_beams,
+                replans,
+                distance_to_goal
+            ]
         ),
         layout!(SimClock, "pgap_SimClock", [stamp_ns, tick, step_ns]),
         layout!(TrajectoryPose, "pgap_TrajectoryPose", [x, y, yaw]),
@@ -59,8 +87,19 @@ fn layouts() -> Vec<Layout> {
         layout!(
             DriveState,
             "pgap_DriveState",
-            [stamp_ns, cycle, left_rad_s, right_rad_s, v_x, omega, flags, _reserved,
-             rejected_commands, backend_failures, command_age_ns]
+            [
+                stamp_ns,
+                cycle,
+                left_rad_s,
+                right_rad_s,
+                v_x,
+                omega,
+                flags,
+                _reserved,
+                rejected_commands,
+                backend_failures,
+                command_age_ns
+            ]
         ),
         layout!(EmergencyStop, "pgap_EmergencyStop", [stamp_ns, engage, source]),
     ]
@@ -115,11 +154,7 @@ fn c_header_matches_the_rust_layout() {
         let _ = writeln!(c, "_Static_assert(sizeof({0}) == {1}, \"size of {0}\");", l.c_name, l.size);
         let _ = writeln!(c, "_Static_assert(_Alignof({0}) == {1}, \"align of {0}\");", l.c_name, l.align);
         for (f, off, _) in &l.fields {
-            let _ = writeln!(
-                c,
-                "_Static_assert(offsetof({0}, {1}) == {2}, \"offset of {0}.{1}\");",
-                l.c_name, f, off
-            );
+            let _ = writeln!(c, "_Static_assert(offsetof({0}, {1}) == {2}, \"offset of {0}.{1}\");", l.c_name, f, off);
         }
     }
     // String constants are compared at run time by the compiled check program.

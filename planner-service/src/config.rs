@@ -87,7 +87,14 @@ impl NavConfig {
     fn validate(&self) -> Result<(), String> {
         let check = |name: &str, v: f64, lo: f64, hi: f64, lo_open: bool| {
             let ok = v.is_finite() && if lo_open { v > lo } else { v >= lo } && v <= hi;
-            if ok { Ok(()) } else { Err(format!("navigation.{name} = {v} is out of range: must be within {}{lo}, {hi}]", if lo_open { "(" } else { "[" })) }
+            if ok {
+                Ok(())
+            } else {
+                Err(format!(
+                    "navigation.{name} = {v} is out of range: must be within {}{lo}, {hi}]",
+                    if lo_open { "(" } else { "[" }
+                ))
+            }
         };
         check("max_sensor_age", self.max_sensor_age, 0.0, 10.0, true)?;
         check("max_future", self.max_future, 0.0, 10.0, false)?;
@@ -99,7 +106,10 @@ impl NavConfig {
         check("lookahead", self.lookahead, 0.0, 30.0, false)?;
         check("max_odom_jump", self.max_odom_jump, 0.0, 100.0, true)?;
         if !(1..=100).contains(&self.global_failures) {
-            return Err(format!("navigation.global_failures = {} is out of range: must be within 1..=100", self.global_failures));
+            return Err(format!(
+                "navigation.global_failures = {} is out of range: must be within 1..=100",
+                self.global_failures
+            ));
         }
         Ok(())
     }
@@ -218,16 +228,27 @@ mod tests {
 
     #[test]
     fn overrides_and_errors_name_the_field() {
-        let c = ServiceConfig::load(Preset::Nonholonomic, None, &["planner.trajectory.sigma=0.4".into(), "clock.mode=\"lockstep\"".into()]).unwrap();
+        let c = ServiceConfig::load(
+            Preset::Nonholonomic,
+            None,
+            &["planner.trajectory.sigma=0.4".into(), "clock.mode=\"lockstep\"".into()],
+        )
+        .unwrap();
         assert_eq!(c.planner.trajectory.sigma, 0.4);
         assert_eq!(c.clock.mode, ClockMode::Lockstep);
-        let e = ServiceConfig::load(Preset::Nonholonomic, None, &["planner.egocircle.bins=8".into()]).unwrap_err().to_string();
+        let e = ServiceConfig::load(Preset::Nonholonomic, None, &["planner.egocircle.bins=8".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("planner.egocircle.bins"), "{e}");
-        let e = ServiceConfig::load(Preset::Nonholonomic, None, &["navigation.max_sensor_age=-1".into()]).unwrap_err().to_string();
+        let e = ServiceConfig::load(Preset::Nonholonomic, None, &["navigation.max_sensor_age=-1".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("navigation.max_sensor_age"), "{e}");
         let e = ServiceConfig::load(Preset::Nonholonomic, None, &["rate_hz=0".into()]).unwrap_err().to_string();
         assert!(e.contains("rate_hz"), "{e}");
-        let e = ServiceConfig::load(Preset::Nonholonomic, None, &["planner.projection.r_min=2.0".into()]).unwrap_err().to_string();
+        let e = ServiceConfig::load(Preset::Nonholonomic, None, &["planner.projection.r_min=2.0".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("planner.projection.r_min"), "{e}");
     }
 }

@@ -19,7 +19,8 @@ use anyhow::Result;
 use heapless::spsc::Queue;
 use interfaces::clock::{CycleTimer, Participant};
 use interfaces::msg::{
-    LaserScan, MAX_TRAJECTORY_POSES, PlannerState, PlannerStatus, StatusReason, Trajectory, TrajectoryPose, VelocityCommand,
+    LaserScan, MAX_TRAJECTORY_POSES, PlannerState, PlannerStatus, StatusReason, Trajectory, TrajectoryPose,
+    VelocityCommand,
 };
 use interfaces::rt::{self, AllocWindow};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
@@ -62,13 +63,21 @@ impl Ports {
 enum Record {
     Nav(NavEvent),
     /// An IPC call failed (`what` names it); the count is of all such failures.
-    IpcFailure { what: &'static str, failures: u64 },
+    IpcFailure {
+        what: &'static str,
+        failures: u64,
+    },
     /// The first cycle after warm-up that allocated on the heap.
-    HeapAllocation { cycle: u64, allocs: u64 },
+    HeapAllocation {
+        cycle: u64,
+        allocs: u64,
+    },
     /// Periodic figures.
     Summary(Summary),
     /// The global planner did not answer within the lockstep wait.
-    GlobalLate { seq: u64 },
+    GlobalLate {
+        seq: u64,
+    },
     /// The flight recorder handed its ring to the writer.
     Incident(Incident),
 }
@@ -162,7 +171,8 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
         };
         let result = cycle.run(&shutdown);
         // Leave the base stopped whatever happened.
-        let _ = ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });
+        let _ =
+            ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });
         threads_stop.store(true, Ordering::Relaxed);
         tracing::info!(
             cycles = cycle.stats.cycles,
@@ -357,7 +367,13 @@ impl Cycle<'_, '_> {
 
     fn publish(&mut self, now: u64, out: &NavOutput) {
         self.seq += 1;
-        let cmd = VelocityCommand { stamp_ns: now, seq: self.seq, v_x: out.command.v_x, v_y: out.command.v_y, omega: out.command.omega };
+        let cmd = VelocityCommand {
+            stamp_ns: now,
+            seq: self.seq,
+            v_x: out.command.v_x,
+            v_y: out.command.v_y,
+            omega: out.command.omega,
+        };
         self.flight.command = cmd;
         if self.ports.cmd.publish(&cmd).is_err() {
             self.ipc_failed("publish pgap/cmd_vel");
@@ -419,7 +435,8 @@ impl Cycle<'_, '_> {
             let _ = log.enqueue(Record::Nav(e));
         });
         self.check_incident(out);
-        if self.stats.last_state != Some(out.state) || now.saturating_sub(self.stats.last_summary_ns) >= 10_000_000_000 {
+        if self.stats.last_state != Some(out.state) || now.saturating_sub(self.stats.last_summary_ns) >= 10_000_000_000
+        {
             self.stats.last_state = Some(out.state);
             self.stats.last_summary_ns = now;
             let summary = Summary {
@@ -524,8 +541,12 @@ fn recorder_thread(
                 .and_then(|()| std::fs::File::create(&path).map_err(interfaces::log::LogError::from))
                 .and_then(|f| ring.write_log(std::io::BufWriter::new(f), &header, goal).map(|_| ()));
             match written {
-                Ok(()) => tracing::warn!(path = %path.display(), cycles = ring.len(), "flight recorder log written"),
-                Err(e) => tracing::error!(path = %path.display(), "cannot write the flight recorder log: {e}"),
+                Ok(()) => {
+                    tracing::warn!(path = %path.display(), cycles = ring.len(), "flight recorder log written")
+                }
+                Err(e) => {
+                    tracing::error!(path = %path.display(), "cannot write the flight recorder log: {e}")
+                }
             }
             ring.clear();
             if spares.enqueue(ring).is_err() {
@@ -561,13 +582,19 @@ fn log(r: Record) {
             NavEvent::GoalRejected(why) => tracing::warn!(?why, "goal rejected"),
             NavEvent::GoalReached { id } => tracing::info!(goal = id, "goal reached"),
             NavEvent::GoalEnded { id, reason } => match reason {
-                StatusReason::Cancelled | StatusReason::Preempted => tracing::info!(goal = id, reason = reason.name(), "goal ended"),
+                StatusReason::Cancelled | StatusReason::Preempted => {
+                    tracing::info!(goal = id, reason = reason.name(), "goal ended")
+                }
                 _ => tracing::warn!(goal = id, reason = reason.name(), "goal aborted"),
             },
             NavEvent::ScanRejected(why) => tracing::warn!(?why, "scan rejected"),
             NavEvent::OdometryRejected(why) => tracing::warn!(?why, "odometry rejected"),
-            NavEvent::OdometryReset => tracing::warn!("odometry jumped and stayed: taken as a reset, perception cleared"),
-            NavEvent::State { state, reason } => tracing::info!(state = state.name(), reason = reason.name(), "state"),
+            NavEvent::OdometryReset => {
+                tracing::warn!("odometry jumped and stayed: taken as a reset, perception cleared")
+            }
+            NavEvent::State { state, reason } => {
+                tracing::info!(state = state.name(), reason = reason.name(), "state")
+            }
             NavEvent::GlobalFailed(e) => tracing::warn!("global planning failed: {e}"),
         },
         Record::IpcFailure { what, failures } => tracing::error!(what, failures, "IPC call failed"),
@@ -583,7 +610,11 @@ fn log(r: Record) {
             state = s.state.map(|x| x.name()),
             "cycle figures"
         ),
-        Record::GlobalLate { seq } => tracing::error!(seq, "global planner did not answer within 30 s"),
-        Record::Incident(i) => tracing::warn!(reason = %i.name(), "incident: writing the flight recorder's log"),
+        Record::GlobalLate { seq } => {
+            tracing::error!(seq, "global planner did not answer within 30 s")
+        }
+        Record::Incident(i) => {
+            tracing::warn!(reason = %i.name(), "incident: writing the flight recorder's log")
+        }
     }
 }

@@ -75,11 +75,22 @@ impl DwaConfig {
     /// Checks every range; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let count = |name: &str, v: usize, lo: usize, hi: usize| {
-            if (lo..=hi).contains(&v) { Ok(()) } else { Err(format!("dwa.{name} = {v} is out of range: must be within {lo}..={hi}")) }
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("dwa.{name} = {v} is out of range: must be within {lo}..={hi}"))
+            }
         };
         let real = |name: &str, v: f64, lo: f64, hi: f64, open: bool| {
             let ok = v.is_finite() && (if open { v > lo } else { v >= lo }) && v <= hi;
-            if ok { Ok(()) } else { Err(format!("dwa.{name} = {v} is out of range: must be within {}{lo}, {hi}]", if open { "(" } else { "[" })) }
+            if ok {
+                Ok(())
+            } else {
+                Err(format!(
+                    "dwa.{name} = {v} is out of range: must be within {}{lo}, {hi}]",
+                    if open { "(" } else { "[" }
+                ))
+            }
         };
         count("vx_samples", self.vx_samples, 2, 100)?;
         count("vy_samples", self.vy_samples, 1, 50)?;
@@ -225,12 +236,16 @@ impl DwaPlanner {
         let holonomic = self.pg.robot.kinematics == Kinematics::Holonomic;
         // The window: what the base can reach within one control period from its velocity.
         let now = input.velocity;
-        let (ax, ay, at) = (self.cfg.acc_lim_x * self.period, self.cfg.acc_lim_y * self.period, self.cfg.acc_lim_theta * self.period);
+        let (ax, ay, at) =
+            (self.cfg.acc_lim_x * self.period, self.cfg.acc_lim_y * self.period, self.cfg.acc_lim_theta * self.period);
         let vx_min = if holonomic { -lim.max_v_x } else { 0.0 };
         let vx = ((now.v_x - ax).max(vx_min), (now.v_x + ax).min(lim.max_v_x));
-        let vy = if holonomic { ((now.v_y - ay).max(-lim.max_v_y), (now.v_y + ay).min(lim.max_v_y)) } else { (0.0, 0.0) };
+        let vy =
+            if holonomic { ((now.v_y - ay).max(-lim.max_v_y), (now.v_y + ay).min(lim.max_v_y)) } else { (0.0, 0.0) };
         let om = ((now.omega - at).max(-lim.max_omega), (now.omega + at).min(lim.max_omega));
-        let samples = |lo: f64, hi: f64, n: usize, k: usize| if n <= 1 || hi <= lo { 0.5 * (lo + hi) } else { lo + (hi - lo) * k as f64 / (n - 1) as f64 };
+        let samples = |lo: f64, hi: f64, n: usize, k: usize| {
+            if n <= 1 || hi <= lo { 0.5 * (lo + hi) } else { lo + (hi - lo) * k as f64 / (n - 1) as f64 }
+        };
         let nvy = if holonomic { self.cfg.vy_samples } else { 1 };
         let mut best: Option<(f64, Command)> = None;
         let (mut evaluated, mut feasible) = (0u32, 0u32);

@@ -208,7 +208,12 @@ impl FlightRecorder {
     /// Writes the records as a log: per cycle its goals, scans and odometry (stamped with the
     /// cycle time, in the order the daemon drains them), then its status and command. The
     /// active goal, if the first record has none, is written first so a replay has it.
-    pub fn write_log<W: std::io::Write>(&self, out: W, header: &LogHeader, active_goal: Option<NavGoal>) -> Result<W, LogError> {
+    pub fn write_log<W: std::io::Write>(
+        &self,
+        out: W,
+        header: &LogHeader,
+        active_goal: Option<NavGoal>,
+    ) -> Result<W, LogError> {
         let mut log = LogWriter::new(out, header)?;
         if let (Some(g), Some(first)) = (active_goal, self.records().next()) {
             log.write(TopicId::Goal, first.now_ns, &NavGoal { stamp_ns: first.now_ns, ..g })?;
@@ -241,7 +246,10 @@ mod tests {
         for t in 1..=5u64 {
             let r = f.begin(t);
             r.odometry(&Odometry { stamp_ns: t, ..Default::default() });
-            r.outputs(&VelocityCommand { stamp_ns: t, v_x: t as f64, ..Default::default() }, &PlannerStatus { stamp_ns: t, ..Default::default() });
+            r.outputs(
+                &VelocityCommand { stamp_ns: t, v_x: t as f64, ..Default::default() },
+                &PlannerStatus { stamp_ns: t, ..Default::default() },
+            );
         }
         let times: Vec<u64> = f.records().map(|r| r.now_ns).collect();
         assert_eq!(times, vec![3, 4, 5]);
@@ -252,10 +260,14 @@ mod tests {
         let mut f = FlightRecorder::new(10);
         for t in 1..=4u64 {
             let r = f.begin(t * 50);
-            let mut s = LaserScan { stamp_ns: t * 50, beam_count: 2, angle_increment: 0.1, range_max: 5.0, ..LaserScan::EMPTY };
+            let mut s =
+                LaserScan { stamp_ns: t * 50, beam_count: 2, angle_increment: 0.1, range_max: 5.0, ..LaserScan::EMPTY };
             s.ranges[0] = 1.5;
             r.scan(&s);
-            r.outputs(&VelocityCommand { stamp_ns: t * 50, ..Default::default() }, &PlannerStatus { stamp_ns: t * 50, ..Default::default() });
+            r.outputs(
+                &VelocityCommand { stamp_ns: t * 50, ..Default::default() },
+                &PlannerStatus { stamp_ns: t * 50, ..Default::default() },
+            );
         }
         let goal = NavGoal { goal_id: 9, x: 1.0, y: 2.0, ..Default::default() };
         let bytes = f.write_log(Vec::new(), &LogHeader::new("test", "d"), Some(goal)).unwrap();

@@ -128,7 +128,8 @@ fn run() -> Result<()> {
 
 /// `planner-service replay LOG`.
 fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
-    let reader = interfaces::log::LogReader::open(path).with_context(|| format!("cannot open log '{}'", path.display()))?;
+    let reader =
+        interfaces::log::LogReader::open(path).with_context(|| format!("cannot open log '{}'", path.display()))?;
     let header = reader.header().clone();
     let mut frames = Vec::new();
     for f in reader {
@@ -142,8 +143,9 @@ fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
         }
     }
     // The recorded run's own arguments, then this command line's on top.
-    let recorded = Cli::try_parse_from(std::iter::once("planner-service".to_owned()).chain(header.planner_args.iter().cloned()))
-        .with_context(|| format!("the log's planner arguments {:?} do not parse", header.planner_args))?;
+    let recorded =
+        Cli::try_parse_from(std::iter::once("planner-service".to_owned()).chain(header.planner_args.iter().cloned()))
+            .with_context(|| format!("the log's planner arguments {:?} do not parse", header.planner_args))?;
     let preset = if cli.preset != Preset::Nonholonomic { cli.preset } else { recorded.preset };
     let file = cli.config.clone().or(recorded.config.clone());
     let mut sets = recorded.sets.clone();

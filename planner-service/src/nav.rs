@@ -157,7 +157,14 @@ pub struct GlobalRequest {
 impl GlobalRequest {
     /// An empty request with room for `points` scan points.
     pub fn new(points: usize) -> Self {
-        Self { seq: 0, goal_id: 0, start: (0.0, 0.0), goal: (0.0, 0.0), sensor_origin: (0.0, 0.0), points: Bounded::new(points) }
+        Self {
+            seq: 0,
+            goal_id: 0,
+            start: (0.0, 0.0),
+            goal: (0.0, 0.0),
+            sensor_origin: (0.0, 0.0),
+            points: Bounded::new(points),
+        }
     }
 
     /// Copies `other` into `self` without allocating (`clone_from` of a derived `Clone` would).
@@ -196,7 +203,12 @@ pub struct GlobalResult {
 impl GlobalResult {
     /// An empty result with room for `points` path points.
     pub fn new(points: usize) -> Self {
-        Self { request_seq: 0, goal_id: 0, outcome: GlobalOutcome::Failed(PlanError::NoPath), path: Bounded::new(points) }
+        Self {
+            request_seq: 0,
+            goal_id: 0,
+            outcome: GlobalOutcome::Failed(PlanError::NoPath),
+            path: Bounded::new(points),
+        }
     }
 }
 
@@ -364,7 +376,11 @@ impl Navigator {
     /// A navigator for `cfg` (validated).
     pub fn new(cfg: &ServiceConfig) -> Self {
         let bins = cfg.planner.egocircle.bins;
-        let lookahead = if cfg.navigation.lookahead > 0.0 { cfg.navigation.lookahead } else { 0.9 * cfg.planner.egocircle.max_depth };
+        let lookahead = if cfg.navigation.lookahead > 0.0 {
+            cfg.navigation.lookahead
+        } else {
+            0.9 * cfg.planner.egocircle.max_depth
+        };
         Self {
             cfg: cfg.navigation.clone(),
             replan_period_ns: (cfg.global.replan_period * 1e9) as u64,
@@ -442,7 +458,16 @@ impl Navigator {
 
     /// The goal being pursued, as a navigate message (flight recorder logs start with it).
     pub fn active_goal(&self) -> Option<NavGoal> {
-        self.goal.map(|g| NavGoal { stamp_ns: 0, goal_id: g.id, x: g.x, y: g.y, yaw: 0.0, tolerance: g.tolerance, command: 0, _reserved: 0 })
+        self.goal.map(|g| NavGoal {
+            stamp_ns: 0,
+            goal_id: g.id,
+            x: g.x,
+            y: g.y,
+            yaw: 0.0,
+            tolerance: g.tolerance,
+            command: 0,
+            _reserved: 0,
+        })
     }
 
     /// The local goal of the last planning cycle (odom frame).
@@ -456,14 +481,17 @@ impl Navigator {
     }
 
     fn stamp_policy(&self) -> StampPolicy {
-        StampPolicy { max_age_ns: (self.cfg.max_sensor_age * 1e9) as u64, max_future_ns: (self.cfg.max_future * 1e9) as u64 }
+        StampPolicy {
+            max_age_ns: (self.cfg.max_sensor_age * 1e9) as u64,
+            max_future_ns: (self.cfg.max_future * 1e9) as u64,
+        }
     }
 
     /// Checks a received scan; `Ok` if it may be used this cycle. Rejections are counted.
     pub fn check_scan(&mut self, scan: &LaserScan, now_ns: u64) -> Result<(), ScanRejection> {
-        let r = validate::check_scan(scan)
-            .map_err(ScanRejection::Invalid)
-            .and_then(|_| self.stamp_policy().check(scan.stamp_ns, now_ns, self.scan_stamp).map_err(ScanRejection::Stamp));
+        let r = validate::check_scan(scan).map_err(ScanRejection::Invalid).and_then(|_| {
+            self.stamp_policy().check(scan.stamp_ns, now_ns, self.scan_stamp).map_err(ScanRejection::Stamp)
+        });
         match r {
             Ok(()) => self.scan_stamp = Some(scan.stamp_ns),
             Err(e) => {
@@ -490,7 +518,8 @@ impl Navigator {
             if (pose.pos() - prev.pos()).norm() > self.cfg.max_odom_jump {
                 // A single jump is rejected; a second message agreeing with the jumped pose means
                 // the odometry was reset: accept it, and forget what was seen in the old frame.
-                let agrees = self.jump_candidate.is_some_and(|c| (c.pos() - pose.pos()).norm() <= self.cfg.max_odom_jump);
+                let agrees =
+                    self.jump_candidate.is_some_and(|c| (c.pos() - pose.pos()).norm() <= self.cfg.max_odom_jump);
                 if !agrees {
                     self.jump_candidate = Some(pose);
                     self.rejected_odometry += 1;
@@ -520,7 +549,10 @@ impl Navigator {
                 return;
             }
         };
-        let policy = StampPolicy { max_age_ns: (self.cfg.max_goal_age * 1e9) as u64, max_future_ns: (self.cfg.max_future * 1e9) as u64 };
+        let policy = StampPolicy {
+            max_age_ns: (self.cfg.max_goal_age * 1e9) as u64,
+            max_future_ns: (self.cfg.max_future * 1e9) as u64,
+        };
         if let Err(e) = policy.check(goal.stamp_ns, now_ns, None) {
             self.rejected_goals += 1;
             self.event(NavEvent::GoalRejected(GoalRejection::Stamp(e)));
@@ -617,10 +649,13 @@ impl Navigator {
             GlobalOutcome::Failed(e) => {
                 self.global_failures += 1;
                 self.event(NavEvent::GlobalFailed(e));
-                let give_up = matches!(e, PlanError::GoalOutsideGrid { .. }) || self.global_failures >= self.cfg.global_failures;
+                let give_up =
+                    matches!(e, PlanError::GoalOutsideGrid { .. }) || self.global_failures >= self.cfg.global_failures;
                 if give_up {
                     let reason = match e {
-                        PlanError::GoalOutsideGrid { .. } | PlanError::GoalInObstacle { .. } => StatusReason::InvalidGoal,
+                        PlanError::GoalOutsideGrid { .. } | PlanError::GoalInObstacle { .. } => {
+                            StatusReason::InvalidGoal
+                        }
                         _ => StatusReason::NoGlobalPath,
                     };
                     self.end_goal(reason, PlannerState::Aborted);
@@ -677,7 +712,9 @@ impl Navigator {
             out.reason = self.reason;
             return out;
         }
-        let Some((_, pose)) = self.odom else { return out };
+        let Some((_, pose)) = self.odom else {
+            return out;
+        };
 
         let Some(goal) = self.goal else {
             // Idle or finished: keep perception current, command zero.

@@ -103,7 +103,8 @@ pub fn replay(frames: &[Frame], cfg: &ServiceConfig, mut global: GlobalPlanner) 
                     if same(replayed.0, recorded.0) && same(replayed.1, recorded.1) && same(replayed.2, recorded.2) {
                         report.identical += 1;
                     } else if report.first_divergence.is_none() {
-                        report.first_divergence = Some(Divergence { cycle: report.cycles, stamp_ns: now, recorded, replayed });
+                        report.first_divergence =
+                            Some(Divergence { cycle: report.cycles, stamp_ns: now, recorded, replayed });
                     }
                 }
                 report.cycles += 1;

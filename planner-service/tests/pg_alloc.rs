@@ -37,4 +37,3 @@ fn a_planning_cycle_after_warm_up_performs_zero_heap_allocations() {
         }
     }
 }
-

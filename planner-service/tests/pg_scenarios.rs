@@ -93,7 +93,10 @@ fn one_cycle(world: &World, cfg: PgConfig, goal: V2) -> Planner {
 #[test]
 fn a_wall_with_one_opening_is_passed_through_the_opening() {
     // A wall at x = 1.5 with a 0.9 m opening centred at y = 0.6; the goal is beyond it.
-    let w = World { walls: vec![(V2::new(1.5, -4.0), V2::new(1.5, 0.15)), (V2::new(1.5, 1.05), V2::new(1.5, 4.0))], ..Default::default() };
+    let w = World {
+        walls: vec![(V2::new(1.5, -4.0), V2::new(1.5, 0.15)), (V2::new(1.5, 1.05), V2::new(1.5, 4.0))],
+        ..Default::default()
+    };
     let p = one_cycle(&w, PgConfig::default(), V2::new(3.0, 0.0));
     let out = *p.output();
     assert!(matches!(out.decision, Decision::Switched { .. }), "{out:?}");
@@ -106,7 +109,10 @@ fn a_wall_with_one_opening_is_passed_through_the_opening() {
 
 #[test]
 fn a_corridor_leads_along_it() {
-    let w = World { walls: vec![(V2::new(-5.0, 0.6), V2::new(5.0, 0.6)), (V2::new(-5.0, -0.6), V2::new(5.0, -0.6))], ..Default::default() };
+    let w = World {
+        walls: vec![(V2::new(-5.0, 0.6), V2::new(5.0, 0.6)), (V2::new(-5.0, -0.6), V2::new(5.0, -0.6))],
+        ..Default::default()
+    };
     let p = one_cycle(&w, PgConfig::default(), V2::new(4.0, 0.0));
     let t = p.executing();
     assert!(t.len() > 10);
@@ -141,16 +147,21 @@ fn a_fully_blocked_scan_has_no_feasible_gap_and_stops() {
 }
 
 fn ring(r: f64, sides: usize) -> Vec<(V2, V2)> {
-    (0..sides).map(|i| (dir(i as f64 * 2.0 * PI / sides as f64) * r, dir((i + 1) as f64 * 2.0 * PI / sides as f64) * r)).collect()
+    (0..sides)
+        .map(|i| (dir(i as f64 * 2.0 * PI / sides as f64) * r, dir((i + 1) as f64 * 2.0 * PI / sides as f64) * r))
+        .collect()
 }
 
 #[test]
 fn a_gap_straddling_pi_behind_the_robot_is_taken_for_a_goal_behind() {
     // Enclosed except for an opening straight behind the robot.
-    let walls: Vec<_> = ring(1.2, 72).into_iter().filter(|(a, b)| {
-        let m = (a + b) * 0.5;
-        bearing(m).abs() < PI - 0.45
-    }).collect();
+    let walls: Vec<_> = ring(1.2, 72)
+        .into_iter()
+        .filter(|(a, b)| {
+            let m = (a + b) * 0.5;
+            bearing(m).abs() < PI - 0.45
+        })
+        .collect();
     let w = World { walls, ..Default::default() };
     let p = one_cycle(&w, PgConfig::default(), V2::new(-3.0, 0.1));
     let out = *p.output();
@@ -166,7 +177,11 @@ fn a_radial_gap_beside_a_wall_is_converted_and_used() {
     // A wall on the right along y = -0.4 ends at x = 2; the goal is to the right behind it. A far
     // wall at x = 2.6 makes the wall's end a range jump (a radial gap) rather than a free run.
     let w = World {
-        walls: vec![(V2::new(-2.0, -0.4), V2::new(2.0, -0.4)), (V2::new(2.6, -4.0), V2::new(2.6, 4.0)), (V2::new(-2.0, 1.5), V2::new(2.6, 1.5))],
+        walls: vec![
+            (V2::new(-2.0, -0.4), V2::new(2.0, -0.4)),
+            (V2::new(2.6, -4.0), V2::new(2.6, 4.0)),
+            (V2::new(-2.0, 1.5), V2::new(2.6, 1.5)),
+        ],
         ..Default::default()
     };
     let p = one_cycle(&w, PgConfig::default(), V2::new(2.3, -2.0));
@@ -214,14 +229,23 @@ fn posts() -> World {
 
 #[test]
 fn a_holonomic_robot_crosses_a_field_of_posts_without_touching_one() {
-    let (reached, clear) = drive(&posts(), PgConfig::holonomic(), Pose::new(0.0, 0.2, 0.0), V2::new(6.0, 0.3), 2.0 * PI, 3840, 120.0);
+    let (reached, clear) =
+        drive(&posts(), PgConfig::holonomic(), Pose::new(0.0, 0.2, 0.0), V2::new(6.0, 0.3), 2.0 * PI, 3840, 120.0);
     assert!(reached, "goal not reached (min clearance {clear})");
     assert!(clear > 0.2, "the 0.2 m robot touched a post: clearance {clear}");
 }
 
 #[test]
 fn a_nonholonomic_robot_with_a_narrow_field_of_view_crosses_the_posts() {
-    let (reached, clear) = drive(&posts(), PgConfig::default(), Pose::new(0.0, 0.2, 0.0), V2::new(6.0, 0.3), 60f64.to_radians(), 640, 180.0);
+    let (reached, clear) = drive(
+        &posts(),
+        PgConfig::default(),
+        Pose::new(0.0, 0.2, 0.0),
+        V2::new(6.0, 0.3),
+        60f64.to_radians(),
+        640,
+        180.0,
+    );
     assert!(reached, "goal not reached (min clearance {clear})");
     assert!(clear > 0.2, "collision: clearance {clear}");
 }
@@ -229,7 +253,8 @@ fn a_nonholonomic_robot_with_a_narrow_field_of_view_crosses_the_posts() {
 #[test]
 fn a_nonholonomic_robot_turns_around_for_a_goal_behind() {
     let w = World { walls: vec![(V2::new(2.0, -3.0), V2::new(2.0, 3.0))], ..Default::default() };
-    let (reached, clear) = drive(&w, PgConfig::default(), Pose::new(0.0, 0.0, 0.0), V2::new(-3.0, 0.5), 2.0 * PI, 3840, 60.0);
+    let (reached, clear) =
+        drive(&w, PgConfig::default(), Pose::new(0.0, 0.0, 0.0), V2::new(-3.0, 0.5), 2.0 * PI, 3840, 60.0);
     assert!(reached && clear > 0.2, "reached {reached}, clearance {clear}");
     let _ = FRAC_PI_2;
 }
@@ -273,4 +298,3 @@ proptest! {
         }
     }
 }
-

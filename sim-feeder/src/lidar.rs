@@ -39,31 +39,16 @@ impl Lidar {
     pub fn new(cfg: &LidarConfig, seed: u64) -> Result<Self, SimError> {
         let n = cfg.beam_count();
         if !(2..=MAX_BEAMS as u32).contains(&n) {
-            return Err(SimError::Config(format!(
-                "lidar.beams = {n}: must be 2..={MAX_BEAMS}"
-            )));
+            return Err(SimError::Config(format!("lidar.beams = {n}: must be 2..={MAX_BEAMS}")));
         }
         let fov = cfg.fov_deg.to_radians();
         let full_turn = cfg.fov_deg >= 360.0;
-        let increment = if full_turn {
-            std::f64::consts::TAU / n as f64
-        } else {
-            fov / (n - 1) as f64
-        };
-        let angle_min = if full_turn {
-            -std::f64::consts::PI
-        } else {
-            -0.5 * fov
-        };
-        let beams: Vec<(f64, f64)> = (0..n)
-            .map(|i| (angle_min + i as f64 * increment).sin_cos())
-            .map(|(s, c)| (c, s))
-            .collect();
+        let increment = if full_turn { std::f64::consts::TAU / n as f64 } else { fov / (n - 1) as f64 };
+        let angle_min = if full_turn { -std::f64::consts::PI } else { -0.5 * fov };
+        let beams: Vec<(f64, f64)> =
+            (0..n).map(|i| (angle_min + i as f64 * increment).sin_cos()).map(|(s, c)| (c, s)).collect();
         let noise = if cfg.noise_std > 0.0 {
-            Some(
-                Normal::new(0.0, cfg.noise_std)
-                    .map_err(|e| SimError::Config(format!("lidar.noise_std: {e}")))?,
-            )
+            Some(Normal::new(0.0, cfg.noise_std).map_err(|e| SimError::Config(format!("lidar.noise_std: {e}")))?)
         } else {
             None
         };
@@ -74,11 +59,7 @@ impl Lidar {
             increment,
             range_min: cfg.range_min,
             range_max: cfg.range_max,
-            mount: Pose2D {
-                x: cfg.mount_x,
-                y: cfg.mount_y,
-                yaw: cfg.mount_yaw,
-            },
+            mount: Pose2D { x: cfg.mount_x, y: cfg.mount_y, yaw: cfg.mount_yaw },
             world_dirs: vec![(0.0, 0.0); beams.len()],
             hits: vec![0.0; beams.len()],
             scratch: ScanScratch::with_capacity(beams.len()),
@@ -141,24 +122,13 @@ impl Lidar {
                     Some(n) => (hit + self.rng.sample(n)).clamp(0.0, self.range_max),
                     None => hit,
                 };
-                if r < self.range_min {
-                    f32::NEG_INFINITY
-                } else {
-                    r as f32
-                }
+                if r < self.range_min { f32::NEG_INFINITY } else { r as f32 }
             };
         }
     }
 
     /// Fills a complete [`LaserScan`] message in place (header and ranges).
-    pub fn fill(
-        &mut self,
-        world: &World,
-        base: &Pose2D,
-        stamp_ns: u64,
-        seq: u64,
-        out: &mut LaserScan,
-    ) {
+    pub fn fill(&mut self, world: &World, base: &Pose2D, stamp_ns: u64, seq: u64, out: &mut LaserScan) {
         out.stamp_ns = stamp_ns;
         out.seq = seq;
         out.mount_x = self.mount.x as f32;
@@ -192,41 +162,20 @@ mod tests {
 
     #[test]
     fn beams_follow_the_rep_117_convention() {
-        let full = Lidar::new(
-            &LidarConfig {
-                beams: Some(4),
-                ..Default::default()
-            },
-            0,
-        )
-        .unwrap();
+        let full = Lidar::new(&LidarConfig { beams: Some(4), ..Default::default() }, 0).unwrap();
         assert_eq!(full.angle_min(), -std::f64::consts::PI);
         assert!((full.angle_increment() - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
-        let narrow = Lidar::new(
-            &LidarConfig {
-                fov_deg: 60.0,
-                ..Default::default()
-            },
-            0,
-        )
-        .unwrap();
+        let narrow = Lidar::new(&LidarConfig { fov_deg: 60.0, ..Default::default() }, 0).unwrap();
         assert_eq!(narrow.beam_count(), 640);
         assert!((narrow.angle_min() + 30f64.to_radians()).abs() < 1e-15);
         let last = narrow.angle_min() + 639.0 * narrow.angle_increment();
-        assert!(
-            (last - 30f64.to_radians()).abs() < 1e-12,
-            "the last beam is at +fov/2"
-        );
+        assert!((last - 30f64.to_radians()).abs() < 1e-12, "the last beam is at +fov/2");
     }
 
     #[test]
     fn a_centred_sensor_sees_the_walls_at_their_distance_and_the_mount_offset_counts() {
         let w = walled_room();
-        let cfg = LidarConfig {
-            beams: Some(4),
-            range_max: 10.0,
-            ..Default::default()
-        };
+        let cfg = LidarConfig { beams: Some(4), range_max: 10.0, ..Default::default() };
         let mut l = Lidar::new(&cfg, 0).unwrap();
         let mut r = [0f32; 4];
         // Beams at -pi, -pi/2, 0, pi/2; the inner wall faces are 1.95 m away.
@@ -234,72 +183,32 @@ mod tests {
         for v in r {
             assert!((v - 1.95).abs() < 1e-5, "{r:?}");
         }
-        let mounted = LidarConfig {
-            mount_x: 0.5,
-            ..cfg
-        };
+        let mounted = LidarConfig { mount_x: 0.5, ..cfg };
         let mut l = Lidar::new(&mounted, 0).unwrap();
-        l.scan(
-            &w,
-            &Pose2D {
-                x: 0.0,
-                y: 0.0,
-                yaw: std::f64::consts::FRAC_PI_2,
-            },
-            &mut r,
-        );
+        l.scan(&w, &Pose2D { x: 0.0, y: 0.0, yaw: std::f64::consts::FRAC_PI_2 }, &mut r);
         // The sensor sits at (0, 0.5) looking along +y: forward (beam 2) is 1.45 m.
-        assert!(
-            (r[2] - 1.45).abs() < 1e-5 && (r[0] - 2.45).abs() < 1e-5,
-            "{r:?}"
-        );
+        assert!((r[2] - 1.45).abs() < 1e-5 && (r[0] - 2.45).abs() < 1e-5, "{r:?}");
     }
 
     #[test]
     fn out_of_range_reads_plus_infinity_and_too_close_reads_minus_infinity() {
         let w = walled_room();
-        let mut far = Lidar::new(
-            &LidarConfig {
-                beams: Some(4),
-                range_max: 1.0,
-                ..Default::default()
-            },
-            0,
-        )
-        .unwrap();
+        let mut far = Lidar::new(&LidarConfig { beams: Some(4), range_max: 1.0, ..Default::default() }, 0).unwrap();
         let mut r = [0f32; 4];
         far.scan(&w, &Pose2D::default(), &mut r);
         assert!(r.iter().all(|v| *v == f32::INFINITY), "{r:?}");
-        let cfg = LidarConfig {
-            beams: Some(4),
-            range_min: 0.5,
-            ..Default::default()
-        };
+        let cfg = LidarConfig { beams: Some(4), range_min: 0.5, ..Default::default() };
         let mut near = Lidar::new(&cfg, 0).unwrap();
-        near.scan(
-            &w,
-            &Pose2D {
-                x: 1.7,
-                y: 0.0,
-                yaw: 0.0,
-            },
-            &mut r,
-        );
+        near.scan(&w, &Pose2D { x: 1.7, y: 0.0, yaw: 0.0 }, &mut r);
         assert_eq!(r[2], f32::NEG_INFINITY, "{r:?}");
     }
 
     #[test]
     fn noise_is_seeded_and_centred_on_the_true_range() {
         let w = walled_room();
-        let cfg = LidarConfig {
-            noise_std: 0.01,
-            ..Default::default()
-        };
-        let (mut a, mut b, mut c) = (
-            Lidar::new(&cfg, 7).unwrap(),
-            Lidar::new(&cfg, 7).unwrap(),
-            Lidar::new(&cfg, 8).unwrap(),
-        );
+        let cfg = LidarConfig { noise_std: 0.01, ..Default::default() };
+        let (mut a, mut b, mut c) =
+            (Lidar::new(&cfg, 7).unwrap(), Lidar::new(&cfg, 7).unwrap(), Lidar::new(&cfg, 8).unwrap());
         let n = a.beam_count();
         let (mut ra, mut rb, mut rc) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
         let p = Pose2D::default();
@@ -314,9 +223,6 @@ mod tests {
         let err: Vec<f64> = ra.iter().zip(&re).map(|(a, e)| (*a - *e) as f64).collect();
         let mean = err.iter().sum::<f64>() / n as f64;
         let std = (err.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-        assert!(
-            mean.abs() < 0.002 && (std - 0.01).abs() < 0.002,
-            "mean {mean}, std {std}"
-        );
+        assert!(mean.abs() < 0.002 && (std - 0.01).abs() < 0.002, "mean {mean}, std {std}");
     }
 }

@@ -175,11 +175,7 @@ pub struct ScanScratch {
 impl ScanScratch {
     /// Scratch for scans of up to `beams` beams without allocating.
     pub fn with_capacity(beams: usize) -> Self {
-        Self {
-            inv_dx: Vec::with_capacity(beams),
-            inv_dy: Vec::with_capacity(beams),
-            best: Vec::with_capacity(beams),
-        }
+        Self { inv_dx: Vec::with_capacity(beams), inv_dy: Vec::with_capacity(beams), best: Vec::with_capacity(beams) }
     }
 }
 
@@ -192,11 +188,7 @@ impl World {
     /// A world from a map already in memory.
     pub fn from_map(map: OccupancyMap) -> Self {
         let (width, height) = (map.width() as i64, map.height() as i64);
-        let occ: Vec<u8> = map
-            .cells()
-            .iter()
-            .map(|&c| u8::from(c == OCCUPIED))
-            .collect();
+        let occ: Vec<u8> = map.cells().iter().map(|&c| u8::from(c == OCCUPIED)).collect();
         let blocks_w = (width + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT;
         let blocks_h = (height + (1 << BLOCK_SHIFT) - 1) >> BLOCK_SHIFT;
         let mut blocks = vec![0u8; (blocks_w * blocks_h) as usize];
@@ -209,16 +201,7 @@ impl World {
         }
         let edt = distance_transform(&occ, width as usize, height as usize);
         let has_obstacles = occ.contains(&1);
-        let ray_grid = edt
-            .iter()
-            .map(|&d| {
-                if d.is_finite() {
-                    d.min(255.0).floor() as u8
-                } else {
-                    255
-                }
-            })
-            .collect();
+        let ray_grid = edt.iter().map(|&d| if d.is_finite() { d.min(255.0).floor() as u8 } else { 255 }).collect();
         let (origin_x, origin_y) = map.origin();
         let res = map.resolution();
         let (edge_tiles_w, edge_tiles_h, edge_start, edges) = edge_cells(&occ, width, height);
@@ -266,11 +249,7 @@ impl World {
     /// True if cell (ix, iy) is an obstacle (never outside the map).
     #[inline]
     pub fn is_occupied(&self, ix: i64, iy: i64) -> bool {
-        ix >= 0
-            && iy >= 0
-            && ix < self.width
-            && iy < self.height
-            && self.occ[(iy * self.width + ix) as usize] != 0
+        ix >= 0 && iy >= 0 && ix < self.width && iy < self.height && self.occ[(iy * self.width + ix) as usize] != 0
     }
 
     /// True unless the block holds an occupied cell; blocks outside the map are empty.
@@ -299,10 +278,7 @@ impl World {
     pub fn cast_fan(&self, ox: f64, oy: f64, dirs: &[(f64, f64)], max_range: f64, out: &mut [f64]) {
         let n = dirs.len().min(out.len());
         let inv_res = 1.0 / self.res;
-        let (u0, v0) = (
-            (ox - self.origin_x) * inv_res,
-            (oy - self.origin_y) * inv_res,
-        );
+        let (u0, v0) = ((ox - self.origin_x) * inv_res, (oy - self.origin_y) * inv_res);
         let t_max = max_range * inv_res;
         if !t_max.is_finite() {
             // The bundles' cone tests need a finite horizon; such a range is a caller's mistake
@@ -315,31 +291,14 @@ impl World {
         let mut lo = 0;
         while lo < n {
             let hi = (lo + FAN_BUNDLE).min(n);
-            self.bundle(
-                ox,
-                oy,
-                u0,
-                v0,
-                &dirs[lo..hi],
-                t_max,
-                max_range,
-                0.0,
-                &mut out[lo..hi],
-            );
+            self.bundle(ox, oy, u0, v0, &dirs[lo..hi], t_max, max_range, 0.0, &mut out[lo..hi]);
             lo = hi;
         }
     }
 
     /// [`World::cast_fan`] split in two halves of whole bundles cast in parallel on rayon's pool:
     /// the same rays are cast the same way, so the results are identical.
-    pub fn cast_fan_parallel(
-        &self,
-        ox: f64,
-        oy: f64,
-        dirs: &[(f64, f64)],
-        max_range: f64,
-        out: &mut [f64],
-    ) {
+    pub fn cast_fan_parallel(&self, ox: f64, oy: f64, dirs: &[(f64, f64)], max_range: f64, out: &mut [f64]) {
         let n = dirs.len().min(out.len());
         if n < 8 * FAN_BUNDLE {
             self.cast_fan(ox, oy, dirs, max_range, out);
@@ -348,10 +307,7 @@ impl World {
         let half = (n / 2).div_ceil(FAN_BUNDLE) * FAN_BUNDLE;
         let (d0, d1) = dirs[..n].split_at(half);
         let (o0, o1) = out[..n].split_at_mut(half);
-        rayon::join(
-            || self.cast_fan(ox, oy, d0, max_range, o0),
-            || self.cast_fan(ox, oy, d1, max_range, o1),
-        );
+        rayon::join(|| self.cast_fan(ox, oy, d0, max_range, o0), || self.cast_fan(ox, oy, d1, max_range, o1));
     }
 
     /// [`World::cast_fan`] for a lidar scan: `dirs[i]` is the unit direction at angle
@@ -388,26 +344,17 @@ impl World {
             return;
         }
         let inv_res = 1.0 / self.res;
-        let (u0, v0) = (
-            (ox - self.origin_x) * inv_res,
-            (oy - self.origin_y) * inv_res,
-        );
+        let (u0, v0) = ((ox - self.origin_x) * inv_res, (oy - self.origin_y) * inv_res);
         let t_max = max_range * inv_res;
         let (ix0, iy0) = (floor_i64(u0), floor_i64(v0));
         let sane = u0.abs() < 1.0e9 && v0.abs() < 1.0e9 && t_max >= 0.0 && t_max < 1.0e9;
-        if !(sane && increment > 0.0 && increment.is_finite() && angle0.is_finite())
-            || self.is_occupied(ix0, iy0)
-        {
+        if !(sane && increment > 0.0 && increment.is_finite() && angle0.is_finite()) || self.is_occupied(ix0, iy0) {
             // Degenerate input, or a sensor inside an obstacle (every ray reads 0): the
             // traversal handles these.
             self.cast_fan(ox, oy, &dirs[..n], max_range, out);
             return;
         }
-        let ScanScratch {
-            inv_dx,
-            inv_dy,
-            best,
-        } = scratch;
+        let ScanScratch { inv_dx, inv_dy, best } = scratch;
         inv_dx.clear();
         inv_dy.clear();
         best.clear();
@@ -427,14 +374,8 @@ impl World {
         let reach = t_max + 1e-6;
         let tile = 1i64 << EDGE_TILE_SHIFT;
         let clamp_tile = |c: f64, count: i64| (floor_i64(c) >> EDGE_TILE_SHIFT).clamp(0, count - 1);
-        let (tx0, tx1) = (
-            clamp_tile(u0 - reach, self.edge_tiles_w),
-            clamp_tile(u0 + reach, self.edge_tiles_w),
-        );
-        let (ty0, ty1) = (
-            clamp_tile(v0 - reach, self.edge_tiles_h),
-            clamp_tile(v0 + reach, self.edge_tiles_h),
-        );
+        let (tx0, tx1) = (clamp_tile(u0 - reach, self.edge_tiles_w), clamp_tile(u0 + reach, self.edge_tiles_w));
+        let (ty0, ty1) = (clamp_tile(v0 - reach, self.edge_tiles_h), clamp_tile(v0 + reach, self.edge_tiles_h));
         for ty in ty0..=ty1 {
             for tx in tx0..=tx1 {
                 let (bx, by) = ((tx * tile) as f64, (ty * tile) as f64);
@@ -492,8 +433,7 @@ impl World {
                     }
                     // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
                     // <= r / sqrt(d^2 - r^2) of the centre's direction.
-                    let half =
-                        CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
+                    let half = CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
                     let mut rel = approx_atan2(py, px) - a0;
                     while rel < 0.0 {
                         rel += std::f64::consts::TAU;
@@ -510,11 +450,7 @@ impl World {
             }
         }
         for (o, &t) in out.iter_mut().zip(best.iter()) {
-            *o = if t <= t_max {
-                t * self.res
-            } else {
-                f64::INFINITY
-            };
+            *o = if t <= t_max { t * self.res } else { f64::INFINITY };
         }
     }
 
@@ -546,10 +482,7 @@ impl World {
             let c = (sx / norm, sy / norm);
             // No ray of the bundle is farther than `k` (chord length) from the central direction,
             // so at parameter t every ray point is within k t of the central ray's point.
-            let k2 = dirs
-                .iter()
-                .map(|d| (d.0 - c.0) * (d.0 - c.0) + (d.1 - c.1) * (d.1 - c.1))
-                .fold(0.0, f64::max);
+            let k2 = dirs.iter().map(|d| (d.0 - c.0) * (d.0 - c.0) + (d.1 - c.1) * (d.1 - c.1)).fold(0.0, f64::max);
             let k = k2.sqrt() + 1e-12;
             // A wide bundle would hardly advance: split it at once.
             if k < 0.5 {
@@ -601,15 +534,7 @@ impl World {
 
     /// The traversal, starting at the state it has at `t_start` [cells] (all crossings earlier
     /// than it taken), for rays known to cross only free cells before then.
-    fn traverse<const SKIP: bool>(
-        &self,
-        ox: f64,
-        oy: f64,
-        dx: f64,
-        dy: f64,
-        max_range: f64,
-        t_start: f64,
-    ) -> f64 {
+    fn traverse<const SKIP: bool>(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64, t_start: f64) -> f64 {
         const NONE: f64 = f64::INFINITY;
         let inv_res = 1.0 / self.res;
         // Grid units: one cell is 1, so t counts cells along the ray.
@@ -661,20 +586,12 @@ impl World {
         }
         loop {
             let inside = ix >= 0 && iy >= 0 && ix < w && iy < h;
-            let clear = if inside {
-                self.ray_grid[(iy * w + ix) as usize]
-            } else {
-                0
-            };
+            let clear = if inside { self.ray_grid[(iy * w + ix) as usize] } else { 0 };
             if inside {
                 if clear == 0 {
                     return t_enter * self.res;
                 }
-            } else if (ix < 0 && sx <= 0)
-                || (ix >= w && sx >= 0)
-                || (iy < 0 && sy <= 0)
-                || (iy >= h && sy >= 0)
-            {
+            } else if (ix < 0 && sx <= 0) || (ix >= w && sx >= 0) || (iy < 0 && sy <= 0) || (iy >= h && sy >= 0) {
                 // Outside the map and not heading back in.
                 return NONE;
             }
@@ -701,16 +618,8 @@ impl World {
                 }
                 let (bx, by) = (ix >> BLOCK_SHIFT, iy >> BLOCK_SHIFT);
                 if self.block_empty(bx, by) {
-                    let x_last = if sx > 0 {
-                        ((bx + 1) << BLOCK_SHIFT) - 1
-                    } else {
-                        bx << BLOCK_SHIFT
-                    };
-                    let y_last = if sy > 0 {
-                        ((by + 1) << BLOCK_SHIFT) - 1
-                    } else {
-                        by << BLOCK_SHIFT
-                    };
+                    let x_last = if sx > 0 { ((bx + 1) << BLOCK_SHIFT) - 1 } else { bx << BLOCK_SHIFT };
+                    let y_last = if sy > 0 { ((by + 1) << BLOCK_SHIFT) - 1 } else { by << BLOCK_SHIFT };
                     let (tx_b, ty_b) = (tx(x_last), ty(y_last));
                     // The traversal leaves through the x face exactly when it steps x out of the
                     // last column before it steps y out of the last row (same tie rule as below).
@@ -824,13 +733,7 @@ impl World {
 
     /// Calls `visit` with the footprint distance of every occupied cell within `reach` of the
     /// centre until it returns true.
-    fn scan_reach(
-        &self,
-        fp: &Footprint,
-        pose: &Pose2D,
-        reach: f64,
-        mut visit: impl FnMut(f64) -> bool,
-    ) {
+    fn scan_reach(&self, fp: &Footprint, pose: &Pose2D, reach: f64, mut visit: impl FnMut(f64) -> bool) {
         let (ix0, iy0) = self.map.cell_of(pose.x - reach, pose.y - reach);
         let (ix1, iy1) = self.map.cell_of(pose.x + reach, pose.y + reach);
         let (ix0, iy0) = (ix0.max(0), iy0.max(0));
@@ -856,11 +759,7 @@ impl World {
 #[inline]
 fn floor_i64(x: f64) -> i64 {
     let i = x as i64;
-    if (i as f64) > x {
-        i.saturating_sub(1)
-    } else {
-        i
-    }
+    if (i as f64) > x { i.saturating_sub(1) } else { i }
 }
 
 /// Radius [cells] of a disc about a cell's centre that holds the cell (more than sqrt(1/2)).
@@ -906,8 +805,7 @@ fn approx_atan2(y: f64, x: f64) -> f64 {
     let mut r = z
         * (0.999_977_26
             + z2 * (-0.332_623_47
-                + z2 * (0.193_543_46
-                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 - z2 * 0.011_721_2)))));
+                + z2 * (0.193_543_46 + z2 * (-0.116_432_87 + z2 * (0.052_653_32 - z2 * 0.011_721_2)))));
     if ay > ax {
         r = std::f64::consts::FRAC_PI_2 - r;
     }
@@ -921,13 +819,8 @@ fn approx_atan2(y: f64, x: f64) -> f64 {
 /// the end), and the list.
 fn edge_cells(occ: &[u8], width: i64, height: i64) -> (i64, i64, Vec<u32>, Vec<EdgeCell>) {
     let tile = 1i64 << EDGE_TILE_SHIFT;
-    let (tw, th) = (
-        (width + tile - 1) >> EDGE_TILE_SHIFT,
-        (height + tile - 1) >> EDGE_TILE_SHIFT,
-    );
-    let at = |x: i64, y: i64| {
-        x >= 0 && y >= 0 && x < width && y < height && occ[(y * width + x) as usize] != 0
-    };
+    let (tw, th) = ((width + tile - 1) >> EDGE_TILE_SHIFT, (height + tile - 1) >> EDGE_TILE_SHIFT);
+    let at = |x: i64, y: i64| x >= 0 && y >= 0 && x < width && y < height && occ[(y * width + x) as usize] != 0;
     let mut start = Vec::with_capacity((tw * th + 1) as usize);
     let mut edges = Vec::new();
     for ty in 0..th {
@@ -948,11 +841,7 @@ fn edge_cells(occ: &[u8], width: i64, height: i64) -> (i64, i64, Vec<u32>, Vec<E
                     .filter(|&&(x, y, _)| !at(x, y))
                     .fold(0, |acc, &(_, _, bit)| acc | bit);
                     if open != 0 {
-                        edges.push(EdgeCell {
-                            ix: ix as i32,
-                            iy: iy as i32,
-                            open,
-                        });
+                        edges.push(EdgeCell { ix: ix as i32, iy: iy as i32, open });
                     }
                 }
             }
@@ -983,11 +872,7 @@ fn first_index(from: i64, last: i64, step: i64, estimate: f64, pred: impl Fn(i64
         return from;
     }
     let (lo, hi) = if step > 0 { (from, last) } else { (last, from) };
-    let mut i = if estimate.is_finite() {
-        floor_i64(estimate).clamp(lo, hi)
-    } else {
-        from
-    };
+    let mut i = if estimate.is_finite() { floor_i64(estimate).clamp(lo, hi) } else { from };
     while !pred(i) && i != last {
         i += step;
     }
@@ -1004,11 +889,7 @@ fn first_at_or_after(from: i64, step: i64, estimate: f64, pred: impl Fn(i64) -> 
     if step == 0 {
         return from;
     }
-    let e = if estimate.is_finite() {
-        floor_i64(estimate)
-    } else {
-        from
-    };
+    let e = if estimate.is_finite() { floor_i64(estimate) } else { from };
     let mut i = if (e - from) * step < 0 { from } else { e };
     while !pred(i) {
         i += step;
@@ -1048,15 +929,7 @@ fn distance_transform(occ: &[u8], width: usize, height: usize) -> Vec<f32> {
         transform_1d(&f[..width], &mut d[..width], &mut v, &mut z);
         sq[y * width..(y + 1) * width].copy_from_slice(&d[..width]);
     }
-    sq.iter()
-        .map(|&s| {
-            if s >= FAR * 0.5 {
-                f32::INFINITY
-            } else {
-                s.sqrt() as f32
-            }
-        })
-        .collect()
+    sq.iter().map(|&s| if s >= FAR * 0.5 { f32::INFINITY } else { s.sqrt() as f32 }).collect()
 }
 
 /// One-dimensional squared distance transform: d[q] = min_p (q - p)^2 + f[p] (lower envelope of
@@ -1133,11 +1006,7 @@ mod tests {
                 }
             }
         }
-        if best <= max_range {
-            best
-        } else {
-            f64::INFINITY
-        }
+        if best <= max_range { best } else { f64::INFINITY }
     }
 
     fn brute_force_clearance(world: &World, fp: &Footprint, pose: &Pose2D) -> f64 {
@@ -1169,16 +1038,8 @@ mod tests {
         let a = 60f64.to_radians();
         let r = w.cast(2.0, 1.0, a.cos(), a.sin(), 20.0);
         assert!((r - 10.0).abs() < 1e-9, "{r}");
-        assert_eq!(
-            w.cast(2.0, 5.0, 1.0, 0.0, 4.9),
-            f64::INFINITY,
-            "beyond range: no return"
-        );
-        assert_eq!(
-            w.cast(2.0, 5.0, -1.0, 0.0, 20.0),
-            f64::INFINITY,
-            "away from the wall"
-        );
+        assert_eq!(w.cast(2.0, 5.0, 1.0, 0.0, 4.9), f64::INFINITY, "beyond range: no return");
+        assert_eq!(w.cast(2.0, 5.0, -1.0, 0.0, 20.0), f64::INFINITY, "away from the wall");
     }
 
     #[test]
@@ -1205,10 +1066,7 @@ mod tests {
             let c = fx * fx + fy * fy - 1.0;
             let t = -b - (b * b - c).sqrt();
             let r = w.cast(1.0, 5.0, dx, dy, 10.0);
-            assert!(
-                (r - t).abs() <= res * std::f64::consts::SQRT_2,
-                "angle {a}: {r} vs {t}"
-            );
+            assert!((r - t).abs() <= res * std::f64::consts::SQRT_2, "angle {a}: {r} vs {t}");
             assert!((r - brute_force_cast(&w, 1.0, 5.0, dx, dy, 10.0)).abs() < 1e-9);
         }
     }
@@ -1234,48 +1092,26 @@ mod tests {
             let (x0, y0, x1, y1) = w.bounds();
             let mut seed = 12345u64;
             let mut rnd = || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 (seed >> 11) as f64 / (1u64 << 53) as f64
             };
             for _ in 0..20_000 {
-                let (ox, oy) = (
-                    x0 - 1.0 + rnd() * (x1 - x0 + 2.0),
-                    y0 - 1.0 + rnd() * (y1 - y0 + 2.0),
-                );
+                let (ox, oy) = (x0 - 1.0 + rnd() * (x1 - x0 + 2.0), y0 - 1.0 + rnd() * (y1 - y0 + 2.0));
                 let a = rnd() * std::f64::consts::TAU;
                 let (dx, dy) = (a.cos(), a.sin());
                 let fast = w.cast(ox, oy, dx, dy, 8.0);
                 let plain = w.cast_plain(ox, oy, dx, dy, 8.0);
-                assert_eq!(
-                    fast.to_bits(),
-                    plain.to_bits(),
-                    "{name}: ray ({ox}, {oy}) at {a}"
-                );
+                assert_eq!(fast.to_bits(), plain.to_bits(), "{name}: ray ({ox}, {oy}) at {a}");
             }
             // Whole scans as the lidar casts them (bundled fans), against ray-by-ray traversal.
             let mut out = vec![0.0; 3840];
             for _ in 0..40 {
                 let (ox, oy) = (x0 + rnd() * (x1 - x0), y0 + rnd() * (y1 - y0));
-                let (yaw, fov) = (
-                    rnd() * 7.0,
-                    if rnd() < 0.5 {
-                        std::f64::consts::TAU
-                    } else {
-                        1.0 + rnd() * 5.0
-                    },
-                );
+                let (yaw, fov) = (rnd() * 7.0, if rnd() < 0.5 { std::f64::consts::TAU } else { 1.0 + rnd() * 5.0 });
                 let n = if rnd() < 0.5 { 3840 } else { 640 };
-                let inc = if fov >= std::f64::consts::TAU {
-                    fov / n as f64
-                } else {
-                    fov / (n - 1) as f64
-                };
-                let dirs: Vec<(f64, f64)> = (0..n)
-                    .map(|i| (yaw - 0.5 * fov + i as f64 * inc).sin_cos())
-                    .map(|(s, c)| (c, s))
-                    .collect();
+                let inc = if fov >= std::f64::consts::TAU { fov / n as f64 } else { fov / (n - 1) as f64 };
+                let dirs: Vec<(f64, f64)> =
+                    (0..n).map(|i| (yaw - 0.5 * fov + i as f64 * inc).sin_cos()).map(|(s, c)| (c, s)).collect();
                 w.cast_fan(ox, oy, &dirs, 5.0, &mut out[..n]);
                 for (i, &(dx, dy)) in dirs.iter().enumerate() {
                     assert_eq!(
@@ -1287,22 +1123,10 @@ mod tests {
             }
             // Axis-aligned rays from cell corners: the traversal's tie rules matter here.
             for k in 0..200 {
-                let (ox, oy) = (
-                    x0 + (k as f64 * 7.0).rem_euclid(x1 - x0),
-                    y0 + (k as f64 * 3.0).rem_euclid(y1 - y0),
-                );
-                let (ox, oy) = (
-                    (ox / w.resolution()).round() * w.resolution(),
-                    (oy / w.resolution()).round() * w.resolution(),
-                );
-                for (dx, dy) in [
-                    (1.0, 0.0),
-                    (-1.0, 0.0),
-                    (0.0, 1.0),
-                    (0.0, -1.0),
-                    (0.6, 0.8),
-                    (-0.8, -0.6),
-                ] {
+                let (ox, oy) = (x0 + (k as f64 * 7.0).rem_euclid(x1 - x0), y0 + (k as f64 * 3.0).rem_euclid(y1 - y0));
+                let (ox, oy) =
+                    ((ox / w.resolution()).round() * w.resolution(), (oy / w.resolution()).round() * w.resolution());
+                for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.6, 0.8), (-0.8, -0.6)] {
                     assert_eq!(
                         w.cast(ox, oy, dx, dy, 8.0).to_bits(),
                         w.cast_plain(ox, oy, dx, dy, 8.0).to_bits(),
@@ -1335,53 +1159,28 @@ mod tests {
         what: &str,
     ) {
         let mut out = vec![0.0; dirs.len()];
-        w.cast_scan(
-            ox,
-            oy,
-            a0,
-            inc,
-            dirs,
-            max,
-            &mut ScanScratch::default(),
-            &mut out,
-        );
+        w.cast_scan(ox, oy, a0, inc, dirs, max, &mut ScanScratch::default(), &mut out);
         for (i, &(dx, dy)) in dirs.iter().enumerate() {
             let plain = w.cast_plain(ox, oy, dx, dy, max);
-            assert_eq!(
-                out[i].to_bits(),
-                plain.to_bits(),
-                "{what}: from ({ox}, {oy}), beam {i}: {} vs {plain}",
-                out[i]
-            );
+            assert_eq!(out[i].to_bits(), plain.to_bits(), "{what}: from ({ox}, {oy}), beam {i}: {} vs {plain}", out[i]);
         }
     }
 
     #[test]
     fn sweep_scans_equal_plain_traversal_on_the_bundled_worlds() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds");
-        for name in [
-            "dense_0.yaml",
-            "office_0.yaml",
-            "office_3.yaml",
-            "sector.yaml",
-            "campus_0.yaml",
-        ] {
+        for name in ["dense_0.yaml", "office_0.yaml", "office_3.yaml", "sector.yaml", "campus_0.yaml"] {
             let w = World::load(&root.join(name)).unwrap();
             let (x0, y0, x1, y1) = w.bounds();
             let mut seed = 987654321u64;
             let mut rnd = || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 (seed >> 11) as f64 / (1u64 << 53) as f64
             };
             for k in 0..60 {
                 // Mostly inside the map, some outside it (rays may enter it from there).
                 let m = if k % 10 == 0 { 1.0 } else { 0.0 };
-                let (ox, oy) = (
-                    x0 - m + rnd() * (x1 - x0 + 2.0 * m),
-                    y0 - m + rnd() * (y1 - y0 + 2.0 * m),
-                );
+                let (ox, oy) = (x0 - m + rnd() * (x1 - x0 + 2.0 * m), y0 - m + rnd() * (y1 - y0 + 2.0 * m));
                 let yaw = rnd() * 14.0 - 7.0;
                 let (n, fov) = match k % 3 {
                     0 => (3840, std::f64::consts::TAU),
@@ -1389,16 +1188,8 @@ mod tests {
                     _ => (2 + (rnd() * 2000.0) as usize, 0.1 + rnd() * 6.0),
                 };
                 let full = k % 3 == 0;
-                let inc = if full {
-                    fov / n as f64
-                } else {
-                    fov / (n - 1) as f64
-                };
-                let amin = if full {
-                    -std::f64::consts::PI
-                } else {
-                    -0.5 * fov
-                };
+                let inc = if full { fov / n as f64 } else { fov / (n - 1) as f64 };
+                let amin = if full { -std::f64::consts::PI } else { -0.5 * fov };
                 let max = [5.0, 8.0, 0.5 + rnd() * 10.0][k % 3];
                 let dirs = scan_dirs(yaw, amin, inc, n);
                 assert_sweep_equals_plain(&w, ox, oy, yaw + amin, inc, &dirs, max, name);
@@ -1406,30 +1197,11 @@ mod tests {
             // Sensors on cell corners and edges, axis-aligned and diagonal beams: the tie rules.
             let res = w.resolution();
             for k in 0..100 {
-                let (ox, oy) = (
-                    x0 + (k as f64 * 7.3).rem_euclid(x1 - x0),
-                    y0 + (k as f64 * 3.1).rem_euclid(y1 - y0),
-                );
-                let (ox, oy) = (
-                    ((ox - x0) / res).round() * res + x0,
-                    ((oy - y0) / res).round() * res + y0,
-                );
-                let (ox, oy) = if k % 2 == 0 {
-                    (ox, oy)
-                } else {
-                    (ox + 0.5 * res, oy)
-                };
+                let (ox, oy) = (x0 + (k as f64 * 7.3).rem_euclid(x1 - x0), y0 + (k as f64 * 3.1).rem_euclid(y1 - y0));
+                let (ox, oy) = (((ox - x0) / res).round() * res + x0, ((oy - y0) / res).round() * res + y0);
+                let (ox, oy) = if k % 2 == 0 { (ox, oy) } else { (ox + 0.5 * res, oy) };
                 let axes = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)];
-                assert_sweep_equals_plain(
-                    &w,
-                    ox,
-                    oy,
-                    0.0,
-                    std::f64::consts::FRAC_PI_2,
-                    &axes,
-                    8.0,
-                    name,
-                );
+                assert_sweep_equals_plain(&w, ox, oy, 0.0, std::f64::consts::FRAC_PI_2, &axes, 8.0, name);
                 let h = std::f64::consts::FRAC_1_SQRT_2;
                 let diagonals = [(h, h), (-h, h), (-h, -h), (h, -h)];
                 assert_sweep_equals_plain(
@@ -1455,12 +1227,7 @@ mod tests {
             m.set(20, i, OCCUPIED);
         }
         let w = World::from_map(m);
-        let dirs = scan_dirs(
-            0.3,
-            -std::f64::consts::PI,
-            std::f64::consts::TAU / 360.0,
-            360,
-        );
+        let dirs = scan_dirs(0.3, -std::f64::consts::PI, std::f64::consts::TAU / 360.0, 360);
         // In an occupied cell every beam reads 0; the range may be 0 or not finite.
         assert_sweep_equals_plain(
             &w,
@@ -1485,12 +1252,7 @@ mod tests {
             );
         }
         // Non-finite and zero directions hit nothing; a NaN origin hits nothing.
-        let odd = [
-            (f64::NAN, 0.0),
-            (0.0, 0.0),
-            (f64::INFINITY, 0.0),
-            (1.0, 0.0),
-        ];
+        let odd = [(f64::NAN, 0.0), (0.0, 0.0), (f64::INFINITY, 0.0), (1.0, 0.0)];
         // Beam 3 is the valid one: its table angle -0.3 + 3 * 0.1 is the angle of (1, 0).
         assert_sweep_equals_plain(&w, 1.0, 1.5, -0.3, 0.1, &odd, 5.0, "odd directions");
         assert_sweep_equals_plain(&w, f64::NAN, 1.5, -0.3, 0.1, &odd, 5.0, "NaN origin");
@@ -1524,32 +1286,17 @@ mod tests {
         }
         let w = World::from_map(m);
         let circle = Footprint::Circle { radius: 0.25 };
-        let at = |x: f64| Pose2D {
-            x,
-            y: 1.0,
-            yaw: 0.3,
-        };
+        let at = |x: f64| Pose2D { x, y: 1.0, yaw: 0.3 };
         assert!(w.collides(&circle, &at(0.75)), "touching is a collision");
         assert!(!w.collides(&circle, &at(0.75 - 1e-12)));
         assert_eq!(w.clearance(&circle, &at(0.75), f64::INFINITY), 0.0);
         assert_eq!(w.clearance(&circle, &at(0.5), f64::INFINITY), 0.25);
-        let rect = Footprint::Rectangle {
-            length: 0.5,
-            width: 0.25,
-        };
-        let at0 = |x: f64| Pose2D {
-            x,
-            y: 1.0,
-            yaw: 0.0,
-        };
+        let rect = Footprint::Rectangle { length: 0.5, width: 0.25 };
+        let at0 = |x: f64| Pose2D { x, y: 1.0, yaw: 0.0 };
         assert!(w.collides(&rect, &at0(0.75)));
         assert!(!w.collides(&rect, &at0(0.75 - 1e-12)));
         // Turned by 90 degrees the rectangle's half extent towards the wall is 0.125.
-        let turned = |x: f64| Pose2D {
-            x,
-            y: 1.0,
-            yaw: std::f64::consts::FRAC_PI_2,
-        };
+        let turned = |x: f64| Pose2D { x, y: 1.0, yaw: std::f64::consts::FRAC_PI_2 };
         assert!(!w.collides(&rect, &turned(0.8)));
         assert!(w.collides(&rect, &turned(0.875 + 1e-12)));
         assert!((w.clearance(&rect, &turned(0.5), f64::INFINITY) - 0.375).abs() < 1e-12);
@@ -1561,33 +1308,14 @@ mod tests {
         let w = World::load(&root.join("dense_0.yaml")).unwrap();
         let (x0, y0, x1, y1) = w.bounds();
         assert!((x1 - x0 - 1004.0 * 0.02).abs() < 1e-9 && (y1 - y0 - 1004.0 * 0.02).abs() < 1e-9);
-        assert!(
-            w.is_occupied(0, 0) || w.is_occupied(1, 1) || w.is_occupied(2, 2),
-            "the border wall"
-        );
-        let e = World::load(&root.join("no_such_world.yaml"))
-            .unwrap_err()
-            .to_string();
+        assert!(w.is_occupied(0, 0) || w.is_occupied(1, 1) || w.is_occupied(2, 2), "the border wall");
+        let e = World::load(&root.join("no_such_world.yaml")).unwrap_err().to_string();
         assert!(e.contains("no_such_world.yaml"), "{e}");
     }
 
     #[test]
     fn fast_floor_matches_floor() {
-        for x in [
-            0.0,
-            -0.0,
-            0.5,
-            -0.5,
-            1.0,
-            -1.0,
-            2.999_999,
-            -2.000_001,
-            1e15 + 0.5,
-            -7e12,
-            f64::NAN,
-            1e300,
-            -1e300,
-        ] {
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999_999, -2.000_001, 1e15 + 0.5, -7e12, f64::NAN, 1e300, -1e300] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
     }
@@ -1612,11 +1340,7 @@ mod tests {
         let none = World::from_map(empty(5, 5, 1.0));
         assert!(none.edt.iter().all(|d| d.is_infinite()));
         assert_eq!(
-            none.clearance(
-                &Footprint::Circle { radius: 0.2 },
-                &Pose2D::default(),
-                f64::INFINITY
-            ),
+            none.clearance(&Footprint::Circle { radius: 0.2 }, &Pose2D::default(), f64::INFINITY),
             f64::INFINITY
         );
     }

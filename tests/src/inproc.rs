@@ -7,8 +7,8 @@ use std::path::Path;
 
 use driver_shim::config::ShimConfig;
 use driver_shim::control::{CoreConfig, DriveCore};
-use interfaces::msg::{GoalCommand, LaserScan, NavGoal, VelocityCommand, WheelCommand};
 use interfaces::map::OccupancyMap;
+use interfaces::msg::{GoalCommand, LaserScan, NavGoal, VelocityCommand, WheelCommand};
 use planner_service::config::ServiceConfig;
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalResult, MAX_PATH_POINTS, Navigator, run_global};
@@ -118,8 +118,20 @@ pub fn run_with_snapshots(
                 let truth_clear = sim.world().clearance(sim.footprint(), &t, 2.0);
                 eprintln!(
                     "t={:.2} truth=({:.2},{:.2},{:.2}) ego_d={near:.3} true_clear={truth_clear:.3} cmd=({:.3},{:.3}) {:?} gaps={} feas={} best={:.1} exec={:.1} lg=({:.2},{:.2}) state={}",
-                    sim.elapsed_s(), t.x, t.y, t.yaw, out.command.v_x, out.command.omega, out.plan.decision, out.plan.gaps,
-                    out.plan.feasible, out.plan.best_score, out.plan.executing_score, lg.x, lg.y, out.state.name()
+                    sim.elapsed_s(),
+                    t.x,
+                    t.y,
+                    t.yaw,
+                    out.command.v_x,
+                    out.command.omega,
+                    out.plan.decision,
+                    out.plan.gaps,
+                    out.plan.feasible,
+                    out.plan.best_score,
+                    out.plan.executing_score,
+                    lg.x,
+                    lg.y,
+                    out.state.name()
                 );
             }
             if let Some(req) = nav.take_request() {
@@ -140,10 +152,19 @@ pub fn run_with_snapshots(
                             for (i, sc) in pg.scores().iter().enumerate() {
                                 if let Some(at) = sc.collision_at {
                                     let t = pg.trajectory(i);
-                                    let show: Vec<String> = t.iter().take(at + 1).map(|p| {
-                                        let (d, hit) = pg.egocircle().check_pose(p, &cfg.robot.footprint, cfg.scoring.collision_margin, 1.0);
-                                        format!("({:.2},{:.2}) d={d:.3}{}", p.x, p.y, if hit { " HIT" } else { "" })
-                                    }).collect();
+                                    let show: Vec<String> = t
+                                        .iter()
+                                        .take(at + 1)
+                                        .map(|p| {
+                                            let (d, hit) = pg.egocircle().check_pose(
+                                                p,
+                                                &cfg.robot.footprint,
+                                                cfg.scoring.collision_margin,
+                                                1.0,
+                                            );
+                                            format!("({:.2},{:.2}) d={d:.3}{}", p.x, p.y, if hit { " HIT" } else { "" })
+                                        })
+                                        .collect();
                                     eprintln!("gap {i} infeasible at pose {at}: {}", show.join(" | "));
                                 }
                             }
@@ -152,7 +173,13 @@ pub fn run_with_snapshots(
                 }
             }
             seq += 1;
-            let cmd = VelocityCommand { stamp_ns: now, seq, v_x: out.command.v_x, v_y: out.command.v_y, omega: out.command.omega };
+            let cmd = VelocityCommand {
+                stamp_ns: now,
+                seq,
+                v_x: out.command.v_x,
+                v_y: out.command.v_y,
+                omega: out.command.omega,
+            };
             planner_state = format!("{}/{}", out.state.name(), out.reason.name());
             aborted = out.state == interfaces::msg::PlannerState::Aborted;
             match sim.model() {
@@ -166,16 +193,29 @@ pub fn run_with_snapshots(
         }
         if sim.model() == RobotModel::DiffDrive {
             let w = shim.step(now).wheels;
-            let _ = sim.push_wheel_command(&WheelCommand { stamp_ns: now, seq, left_rad_s: w.left, right_rad_s: w.right });
+            let _ =
+                sim.push_wheel_command(&WheelCommand { stamp_ns: now, seq, left_rad_s: w.left, right_rad_s: w.right });
         }
         let truth = sim.truth();
         let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
-        if let Some(outcome) =
-            report::judge(sim.collision().is_some(), to_goal, sim_cfg.run.goal_tolerance, aborted, sim.elapsed_s(), sim_cfg.run.timeout_s)
-        {
+        if let Some(outcome) = report::judge(
+            sim.collision().is_some(),
+            to_goal,
+            sim_cfg.run.goal_tolerance,
+            aborted,
+            sim.elapsed_s(),
+            sim_cfg.run.timeout_s,
+        ) {
             let stats = sim.stats();
             let path = sim.path();
-            let title = format!("{} {} | {} (in-process) | {:.1} s | {}", sc.family, sc.seed, outcome.name(), sim.elapsed_s(), planner_state);
+            let title = format!(
+                "{} {} | {} (in-process) | {:.1} s | {}",
+                sc.family,
+                sc.seed,
+                outcome.name(),
+                sim.elapsed_s(),
+                planner_state
+            );
             let collision = sim.collision().map(|c| Point { x: c.x, y: c.y });
             let global_path: Vec<Point> = last_path.iter().map(|&(x, y)| Point { x, y }).collect();
             let mut svg = report::render_svg(&Picture {
@@ -220,13 +260,29 @@ pub fn scenarios(csv: &Path) -> anyhow::Result<Vec<Scenario>> {
 /// trajectory (green feasible, red not), the local goal and the global path. World frame.
 pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose2D, path: &[(f64, f64)]) -> String {
     use std::fmt::Write as _;
-    let Some(pose) = nav.pose() else { return String::new() };
+    let Some(pose) = nav.pose() else {
+        return String::new();
+    };
     // Draw in the world frame: odom == map in these runs (no drift configured).
     let (cx, cy) = (truth.x, truth.y);
     let r = 4.0;
     let mut s = String::new();
-    let _ = writeln!(s, r##"<svg xmlns="http://www.w3.org/2000/svg" width="800" height="800" viewBox="{} {} {} {}">"##, cx - r, -cy - r, 2.0 * r, 2.0 * r);
-    let _ = writeln!(s, r##"<rect x="{}" y="{}" width="{}" height="{}" fill="white"/>"##, cx - r, -cy - r, 2.0 * r, 2.0 * r);
+    let _ = writeln!(
+        s,
+        r##"<svg xmlns="http://www.w3.org/2000/svg" width="800" height="800" viewBox="{} {} {} {}">"##,
+        cx - r,
+        -cy - r,
+        2.0 * r,
+        2.0 * r
+    );
+    let _ = writeln!(
+        s,
+        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="white"/>"##,
+        cx - r,
+        -cy - r,
+        2.0 * r,
+        2.0 * r
+    );
     let m = world.map();
     let res = m.resolution();
     let (ix0, iy0) = m.cell_of(cx - r, cy - r);
@@ -235,12 +291,21 @@ pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose
         for ix in ix0..=ix1 {
             if m.is_occupied(ix, iy) {
                 let (x, y) = m.cell_center(ix, iy);
-                let _ = write!(s, r##"<rect x="{:.3}" y="{:.3}" width="{res}" height="{res}" fill="#999"/>"##, x - res / 2.0, -y - res / 2.0);
+                let _ = write!(
+                    s,
+                    r##"<rect x="{:.3}" y="{:.3}" width="{res}" height="{res}" fill="#999"/>"##,
+                    x - res / 2.0,
+                    -y - res / 2.0
+                );
             }
         }
     }
     let pts: Vec<String> = path.iter().map(|p| format!("{:.3},{:.3}", p.0, -p.1)).collect();
-    let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.03" stroke-dasharray="0.1 0.08"/>"##, pts.join(" "));
+    let _ = writeln!(
+        s,
+        r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.03" stroke-dasharray="0.1 0.08"/>"##,
+        pts.join(" ")
+    );
     let w = |p: planner_service::pg::V2| pose.apply(p);
     if let Some(pg) = nav.planner().potential_gap() {
         let ego = pg.egocircle();
@@ -252,33 +317,84 @@ pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose
         }
         for (i, g) in pg.gaps().iter().enumerate() {
             let (o, a, b, goal) = (w(g.origin), w(g.p1), w(g.p2), w(g.goal));
-            let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="orange" stroke-width="0.02"/>"##, o.x, -o.y, a.x, -a.y);
-            let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="orange" stroke-width="0.02"/>"##, o.x, -o.y, b.x, -b.y);
-            let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="darkorange" stroke-width="0.04"/>"##, a.x, -a.y, b.x, -b.y);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="orange" stroke-width="0.02"/>"##,
+                o.x, -o.y, a.x, -a.y
+            );
+            let _ = writeln!(
+                s,
+                r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="orange" stroke-width="0.02"/>"##,
+                o.x, -o.y, b.x, -b.y
+            );
+            let _ = writeln!(
+                s,
+                r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="darkorange" stroke-width="0.04"/>"##,
+                a.x, -a.y, b.x, -b.y
+            );
             let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.05" fill="darkorange"/>"##, goal.x, -goal.y);
             let sc = pg.scores().get(i);
             let color = if sc.is_some_and(|s| s.feasible) { "green" } else { "red" };
-            let t: Vec<String> = pg.trajectory(i).iter().map(|p| { let q = w(p.pos()); format!("{:.3},{:.3}", q.x, -q.y) }).collect();
-            let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="{color}" stroke-width="0.025"/>"##, t.join(" "));
+            let t: Vec<String> = pg
+                .trajectory(i)
+                .iter()
+                .map(|p| {
+                    let q = w(p.pos());
+                    format!("{:.3},{:.3}", q.x, -q.y)
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                r##"<polyline points="{}" fill="none" stroke="{color}" stroke-width="0.025"/>"##,
+                t.join(" ")
+            );
             if let Some(at) = sc.and_then(|s| s.collision_at) {
                 if let Some(p) = pg.trajectory(i).get(at) {
                     let q = w(p.pos());
-                    let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="red" stroke-width="0.01"/>"##, q.x, -q.y);
+                    let _ = writeln!(
+                        s,
+                        r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="red" stroke-width="0.01"/>"##,
+                        q.x, -q.y
+                    );
                 }
             }
             if let Some(sc) = sc {
-                let _ = writeln!(s, r##"<text x="{:.3}" y="{:.3}" font-size="0.15">{i}: {:.1}{}{}</text>"##, goal.x, -goal.y, sc.value, if g.converted { " c" } else { "" }, if g.direct { " d" } else { "" });
+                let _ = writeln!(
+                    s,
+                    r##"<text x="{:.3}" y="{:.3}" font-size="0.15">{i}: {:.1}{}{}</text>"##,
+                    goal.x,
+                    -goal.y,
+                    sc.value,
+                    if g.converted { " c" } else { "" },
+                    if g.direct { " d" } else { "" }
+                );
             }
         }
         let ex: Vec<String> = pg.executing().iter().map(|p| format!("{:.3},{:.3}", p.x, -p.y)).collect();
-        let _ = writeln!(s, r##"<polyline points="{}" fill="none" stroke="black" stroke-width="0.015"/>"##, ex.join(" "));
+        let _ =
+            writeln!(s, r##"<polyline points="{}" fill="none" stroke="black" stroke-width="0.015"/>"##, ex.join(" "));
     }
     if let Some(lg) = nav.local_goal() {
-        let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.08" fill="none" stroke="magenta" stroke-width="0.03"/>"##, lg.x, -lg.y);
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{:.3}" cy="{:.3}" r="0.08" fill="none" stroke="magenta" stroke-width="0.03"/>"##,
+            lg.x, -lg.y
+        );
     }
     let (sy, cyaw) = truth.yaw.sin_cos();
-    let _ = writeln!(s, r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="black" stroke-width="0.02"/>"##, truth.x, -truth.y);
-    let _ = writeln!(s, r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="black" stroke-width="0.03"/>"##, truth.x, -truth.y, truth.x + 0.3 * cyaw, -(truth.y + 0.3 * sy));
+    let _ = writeln!(
+        s,
+        r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="black" stroke-width="0.02"/>"##,
+        truth.x, -truth.y
+    );
+    let _ = writeln!(
+        s,
+        r##"<line x1="{:.3}" y1="{:.3}" x2="{:.3}" y2="{:.3}" stroke="black" stroke-width="0.03"/>"##,
+        truth.x,
+        -truth.y,
+        truth.x + 0.3 * cyaw,
+        -(truth.y + 0.3 * sy)
+    );
     s.push_str("</svg>\n");
     s
 }

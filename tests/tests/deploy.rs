@@ -29,9 +29,8 @@ fn parse_unit(path: &Path) -> Unit {
             section = name.to_owned();
             continue;
         }
-        let (key, value) = line
-            .split_once('=')
-            .unwrap_or_else(|| panic!("{}:{}: not `key=value`: {line}", path.display(), n + 1));
+        let (key, value) =
+            line.split_once('=').unwrap_or_else(|| panic!("{}:{}: not `key=value`: {line}", path.display(), n + 1));
         assert!(!section.is_empty(), "{}:{}: key outside a section", path.display(), n + 1);
         unit.entry(section.clone())
             .or_default()
@@ -69,11 +68,7 @@ fn example_configurations_pass_check_config() {
             .args(["--check-config", "--config"])
             .arg(deploy("config/planner-service.toml")),
     );
-    check(
-        Command::new(bin("driver-shim"))
-            .args(["--check-config", "--config"])
-            .arg(deploy("config/driver-shim.toml")),
-    );
+    check(Command::new(bin("driver-shim")).args(["--check-config", "--config"]).arg(deploy("config/driver-shim.toml")));
     check(
         Command::new(bin("sim-feeder"))
             .args(["serve", "--check-config", "--config"])
@@ -102,10 +97,7 @@ fn units_keep_what_the_stack_depends_on() {
         assert_eq!(value(&unit, "Unit", "PartOf"), Some("pgap.target"), "{unit_file}");
         assert_eq!(value(&unit, "Install", "WantedBy"), Some("pgap.target"), "{unit_file}");
         let exec = s("ExecStart").unwrap();
-        assert!(
-            exec.starts_with(&format!("/usr/local/bin/{binary} ")),
-            "{unit_file}: ExecStart runs {binary}: {exec}"
-        );
+        assert!(exec.starts_with(&format!("/usr/local/bin/{binary} ")), "{unit_file}: ExecStart runs {binary}: {exec}");
         if let Some(config) = config {
             assert!(exec.contains(&format!("--config /etc/pgap/{config}")), "{unit_file}: {exec}");
             let example = deploy(&format!("config/{config}"));

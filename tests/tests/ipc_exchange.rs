@@ -49,10 +49,25 @@ fn every_message_type_crosses_from_this_process_to_another() {
         &mut td,
         &ipc,
         &topics::ODOM,
-        Odometry { stamp_ns: 12, seq: 2, pose: Pose2D { x: 1.0, y: 2.0, yaw: 0.5 }, twist: Twist2D { v_x: 0.3, v_y: 0.0, omega: 0.1 } },
+        Odometry {
+            stamp_ns: 12,
+            seq: 2,
+            pose: Pose2D { x: 1.0, y: 2.0, yaw: 0.5 },
+            twist: Twist2D { v_x: 0.3, v_y: 0.0, omega: 0.1 },
+        },
     );
-    echo_round_trip(&mut td, &ipc, &topics::CMD_VEL, VelocityCommand { stamp_ns: 13, seq: 3, v_x: 0.4, v_y: 0.0, omega: -0.2 });
-    echo_round_trip(&mut td, &ipc, &topics::WHEEL_CMD, WheelCommand { stamp_ns: 14, seq: 4, left_rad_s: 3.0, right_rad_s: 4.0 });
+    echo_round_trip(
+        &mut td,
+        &ipc,
+        &topics::CMD_VEL,
+        VelocityCommand { stamp_ns: 13, seq: 3, v_x: 0.4, v_y: 0.0, omega: -0.2 },
+    );
+    echo_round_trip(
+        &mut td,
+        &ipc,
+        &topics::WHEEL_CMD,
+        WheelCommand { stamp_ns: 14, seq: 4, left_rad_s: 3.0, right_rad_s: 4.0 },
+    );
     echo_round_trip(
         &mut td,
         &ipc,
@@ -83,7 +98,16 @@ fn every_message_type_crosses_from_this_process_to_another() {
         &mut td,
         &ipc,
         &topics::DRIVE_STATE,
-        DriveState { stamp_ns: 18, cycle: 6, left_rad_s: 1.0, right_rad_s: 1.5, v_x: 0.2, omega: 0.1, flags: drive_flags::LIMITING, ..Default::default() },
+        DriveState {
+            stamp_ns: 18,
+            cycle: 6,
+            left_rad_s: 1.0,
+            right_rad_s: 1.5,
+            v_x: 0.2,
+            omega: 0.1,
+            flags: drive_flags::LIMITING,
+            ..Default::default()
+        },
     );
     echo_round_trip(&mut td, &ipc, &topics::ESTOP, EmergencyStop { stamp_ns: 19, engage: 1, source: 7 });
     echo_round_trip(&mut td, &ipc, &topics::SIM_CLOCK, SimClock { stamp_ns: 20, tick: 2, step_ns: 10_000_000 });
@@ -96,8 +120,18 @@ fn messages_published_by_another_process_arrive_intact() {
     let goals = ipc.subscriber(&topics::GOAL).unwrap();
     let scans = ipc.subscriber(&topics::SCAN).unwrap();
 
-    let goal = NavGoal { stamp_ns: 5, goal_id: 3, x: -2.0, y: 7.5, yaw: 1.0, tolerance: 0.25, command: 0, _reserved: 0 };
-    let mut scan = LaserScan { stamp_ns: 6, seq: 8, angle_min: -0.5, angle_increment: 0.01, range_min: 0.1, range_max: 4.0, beam_count: 100, ..LaserScan::EMPTY };
+    let goal =
+        NavGoal { stamp_ns: 5, goal_id: 3, x: -2.0, y: 7.5, yaw: 1.0, tolerance: 0.25, command: 0, _reserved: 0 };
+    let mut scan = LaserScan {
+        stamp_ns: 6,
+        seq: 8,
+        angle_min: -0.5,
+        angle_increment: 0.01,
+        range_min: 0.1,
+        range_max: 4.0,
+        beam_count: 100,
+        ..LaserScan::EMPTY
+    };
     scan.ranges[..100].iter_mut().enumerate().for_each(|(i, r)| *r = 0.5 + i as f32 * 0.01);
     for json in [serde_json::to_string(&goal).unwrap(), serde_json::to_string(&scan).unwrap()] {
         let topic = if json.contains("goal_id") { "goal" } else { "scan" };
@@ -127,7 +161,9 @@ fn opening_a_topic_with_an_incompatible_type_or_qos_names_the_topic() {
     td.spawn(td.command("pgap-topic").args(["pub", "scan", &json, "--repeat", "3000", "--rate", "100"]));
     let sub = ipc.subscriber(&topics::SCAN).unwrap();
     let mut s = LaserScan::EMPTY;
-    assert!(pgap_tests::eventually(Duration::from_secs(30), || sub.latest_into(&mut s).unwrap().then_some(())).is_some());
+    assert!(
+        pgap_tests::eventually(Duration::from_secs(30), || sub.latest_into(&mut s).unwrap().then_some(())).is_some()
+    );
 
     static WRONG_TYPE: Topic<Odometry> = Topic::new("pgap/scan", topics::SENSOR_QOS);
     let err = ipc.subscriber(&WRONG_TYPE).unwrap_err().to_string();
@@ -135,7 +171,8 @@ fn opening_a_topic_with_an_incompatible_type_or_qos_names_the_topic() {
     assert!(err.contains("pgap::Odometry.v1"), "{err}");
     assert!(err.contains("different message type"), "{err}");
 
-    static WRONG_OVERFLOW: Topic<LaserScan> = Topic::new("pgap/scan", Qos { safe_overflow: false, ..topics::SENSOR_QOS });
+    static WRONG_OVERFLOW: Topic<LaserScan> =
+        Topic::new("pgap/scan", Qos { safe_overflow: false, ..topics::SENSOR_QOS });
     let err = ipc.publisher(&WRONG_OVERFLOW).unwrap_err().to_string();
     assert!(err.contains("'pgap/scan'") && err.contains("overflow"), "{err}");
 

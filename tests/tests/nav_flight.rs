@@ -28,7 +28,9 @@ fn scan(stamp_ns: u64, seq: u64) -> LaserScan {
 fn sigusr1_writes_a_replayable_log_of_the_last_seconds() {
     let mut td = TestDomain::new("flight");
     let dir = td.domain().root().join("incidents");
-    let child = td.spawn(td.command("planner-service").arg("--set").arg(format!("flight_recorder.directory=\"{}\"", dir.display())));
+    let child = td.spawn(
+        td.command("planner-service").arg("--set").arg(format!("flight_recorder.directory=\"{}\"", dir.display())),
+    );
     let pid = child.id() as i32;
     let ipc = Ipc::open(td.domain(), "flight-test").unwrap();
     let scans = ipc.publisher(&topics::SCAN).unwrap();
@@ -49,7 +51,11 @@ fn sigusr1_writes_a_replayable_log_of_the_last_seconds() {
     // SAFETY: sending a signal to our own child process.
     assert_eq!(unsafe { libc::kill(pid, libc::SIGUSR1) }, 0);
     let log = pgap_tests::eventually(Duration::from_secs(20), || {
-        std::fs::read_dir(&dir).ok()?.flatten().map(|e| e.path()).find(|p| p.extension().is_some_and(|x| x == "pgaplog"))
+        std::fs::read_dir(&dir)
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| p.extension().is_some_and(|x| x == "pgaplog"))
     })
     .expect("an incident log appears");
     // The writer may still be flushing: wait until it parses whole.

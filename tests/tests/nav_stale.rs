@@ -69,7 +69,8 @@ fn a_stale_scan_stops_the_robot_until_fresh_data_returns() {
     let mut td = TestDomain::new("stale");
     td.spawn(td.command("planner-service").args(["--set", "rate_hz=20"]));
     let ipc = Ipc::open(td.domain(), "stale-test").unwrap();
-    let mut feed = Feed { scans: ipc.publisher(&topics::SCAN).unwrap(), odom: ipc.publisher(&topics::ODOM).unwrap(), seq: 0 };
+    let mut feed =
+        Feed { scans: ipc.publisher(&topics::SCAN).unwrap(), odom: ipc.publisher(&topics::ODOM).unwrap(), seq: 0 };
     let goals = ipc.publisher(&topics::GOAL).unwrap();
     let status = ipc.subscriber(&topics::PLANNER_STATUS).unwrap();
     let cmds = ipc.subscriber(&topics::CMD_VEL).unwrap();

@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
+use interfaces::ShutdownFlag;
 use interfaces::clock::{LockstepMaster, Participant, ParticipantSet};
 use interfaces::msg::{DriveState, drive_flags};
-use interfaces::ShutdownFlag;
 use pgap_tests::TestDomain;
 use pgap_tests::shim::ShimProbe;
 
@@ -41,9 +41,8 @@ fn on_lockstep_time_commands_act_one_step_after_their_stamp_and_the_watchdog_is_
         probe.poll();
         states.append(&mut probe.state_log);
     }
-    let at = |k: u64| {
-        *states.iter().find(|s| s.stamp_ns == T0 + k * STEP).unwrap_or_else(|| panic!("no state at tick {k}"))
-    };
+    let at =
+        |k: u64| *states.iter().find(|s| s.stamp_ns == T0 + k * STEP).unwrap_or_else(|| panic!("no state at tick {k}"));
     // Stamped t, received at t: held; it acts at t + step (1 m/s^2 * 10 ms).
     assert_eq!(at(1).v_x, 0.0);
     assert!(has(&at(1), drive_flags::WATCHDOG_TRIPPED));

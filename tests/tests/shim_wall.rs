@@ -68,16 +68,13 @@ fn without_fresh_commands_the_watchdog_stops_the_wheels_within_timeout_and_braki
     let mut probe = ShimProbe::new(&td);
     start(&mut td, &mut probe, &[]);
     let mut last_stamp = 0;
-    let full = probe.wait_state(
-        UP,
-        |p| last_stamp = p.send(0.5, 0.0),
-        |s| s.v_x == 0.5,
-    );
+    let full = probe.wait_state(UP, |p| last_stamp = p.send(0.5, 0.0), |s| s.v_x == 0.5);
     assert!(full.is_some(), "never reached 0.5 m/s");
     last_stamp = probe.send(0.5, 0.0);
     let from = probe.state_log.len();
     // Silence; wait for zero wheels.
-    let stopped = probe.wait_state(UP, |_| {}, |s| s.stamp_ns > last_stamp && s.left_rad_s == 0.0 && s.right_rad_s == 0.0);
+    let stopped =
+        probe.wait_state(UP, |_| {}, |s| s.stamp_ns > last_stamp && s.left_rad_s == 0.0 && s.right_rad_s == 0.0);
     let stopped = stopped.expect("the watchdog stopped the wheels");
     probe.run_for(Duration::from_millis(200), Duration::from_millis(10), |_| {});
     // Timeout 0.5 s, then 0.5 m/s at 1.5 m/s^2 = 0.333 s, plus the cycle granularity and room
@@ -116,7 +113,7 @@ fn absurd_and_stale_commands_are_rejected_and_counted_and_do_not_move_the_wheels
         (0, f64::NAN, 0.0),
         (0, 0.1, f64::INFINITY),
         (0, f64::NEG_INFINITY, f64::NAN),
-        (-2_000, 0.2, 0.0),  // stale
+        (-2_000, 0.2, 0.0), // stale
         (60_000, 0.2, 0.0), // far in the future
     ];
     for (offset_ms, v, omega) in bad {
@@ -140,10 +137,22 @@ fn the_estop_stops_at_once_latches_while_commands_continue_and_releases() {
     let mut td = TestDomain::new("shes");
     let mut probe = ShimProbe::new(&td);
     start(&mut td, &mut probe, &[]);
-    let moving = probe.wait_state(UP, |p| { p.send(0.4, 0.0); }, |s| s.v_x == 0.4);
+    let moving = probe.wait_state(
+        UP,
+        |p| {
+            p.send(0.4, 0.0);
+        },
+        |s| s.v_x == 0.4,
+    );
     assert!(moving.is_some());
     probe.estop(true);
-    let latched = probe.wait_state(UP, |p| { p.send(0.4, 0.0); }, |s| has(s, drive_flags::ESTOP_LATCHED));
+    let latched = probe.wait_state(
+        UP,
+        |p| {
+            p.send(0.4, 0.0);
+        },
+        |s| has(s, drive_flags::ESTOP_LATCHED),
+    );
     let latched = latched.expect("the e-stop latched");
     assert_eq!((latched.left_rad_s, latched.right_rad_s, latched.v_x), (0.0, 0.0, 0.0), "no ramp: {latched:?}");
     // Commands keep coming for a while: nothing moves.
@@ -157,7 +166,13 @@ fn the_estop_stops_at_once_latches_while_commands_continue_and_releases() {
     assert!(probe.wheel_log.last().is_some_and(|w| w.left_rad_s == 0.0 && w.right_rad_s == 0.0));
     // Released: fresh commands drive again, ramped from zero.
     probe.estop(false);
-    let again = probe.wait_state(UP, |p| { p.send(0.4, 0.0); }, |s| !has(s, drive_flags::ESTOP_LATCHED) && s.v_x > 0.0);
+    let again = probe.wait_state(
+        UP,
+        |p| {
+            p.send(0.4, 0.0);
+        },
+        |s| !has(s, drive_flags::ESTOP_LATCHED) && s.v_x > 0.0,
+    );
     let again = again.expect("driving after the release");
     assert!(again.v_x <= 0.05, "ramped from zero after the release: {again:?}");
     assert_eq!(again.rejected_commands, 0);
@@ -198,7 +213,13 @@ fn sigterm_sends_zero_to_the_motors_and_the_cycle_made_no_heap_allocation() {
     td.spawn(&mut cmd);
     assert!(probe.wait_state(UP, |_| {}, |_| true).is_some(), "driver-shim is not up");
     // Drive for a while (well past the warm-up cycles), still moving when the signal comes.
-    let moving = probe.wait_state(UP, |p| { p.send(0.3, 1.0); }, |s| s.cycle > 300 && s.v_x == 0.3);
+    let moving = probe.wait_state(
+        UP,
+        |p| {
+            p.send(0.3, 1.0);
+        },
+        |s| s.cycle > 300 && s.v_x == 0.3,
+    );
     assert!(moving.is_some());
     let child = &mut td.children()[0];
     // SAFETY: plain kill(2) on our own child's pid.
@@ -214,7 +235,8 @@ fn sigterm_sends_zero_to_the_motors_and_the_cycle_made_no_heap_allocation() {
     let state = probe.state_log.last().unwrap();
     assert_eq!((state.left_rad_s, state.right_rad_s), (0.0, 0.0));
     assert!(log.contains("zero command sent to the motors"), "{log}");
-    let summary = log.lines().find(|l| l.contains("driver-shim stopped")).unwrap_or_else(|| panic!("no summary:\n{log}"));
+    let summary =
+        log.lines().find(|l| l.contains("driver-shim stopped")).unwrap_or_else(|| panic!("no summary:\n{log}"));
     assert!(summary.contains("heap_allocs_after_warmup=0 "), "{summary}");
     eprintln!("{summary}");
 }

@@ -132,7 +132,9 @@ impl OdriveSerial {
 
     /// One non-blocking write; `Ok(0)` when the port takes nothing now.
     fn write_some(&mut self, bytes: &[u8], now_ns: u64) -> Result<usize, BackendError> {
-        let Some(fd) = self.port.as_ref() else { return Err(BackendError::NotOpen) };
+        let Some(fd) = self.port.as_ref() else {
+            return Err(BackendError::NotOpen);
+        };
         let mut result = nix::unistd::write(fd.as_fd(), bytes);
         if result == Err(Errno::EINTR) {
             result = nix::unistd::write(fd.as_fd(), bytes);
@@ -311,10 +313,18 @@ mod tests {
         b.send(20_000, WheelSpeeds { left: TAU * 2.0, right: 0.0 }).unwrap();
         all.extend(read_available(&p.master, usize::MAX, Duration::from_millis(300)));
         let text = String::from_utf8_lossy(&all);
-        assert!(text.ends_with("\nv 0 2.0000 0\nv 1 0.0000 0\nu 0\nu 1\n"), "{:?}", &text[text.len().saturating_sub(80)..]);
+        assert!(
+            text.ends_with("\nv 0 2.0000 0\nv 1 0.0000 0\nu 0\nu 1\n"),
+            "{:?}",
+            &text[text.len().saturating_sub(80)..]
+        );
         for line in text.lines() {
-            let ok = line == "v 0 0.1592 0" || line == "v 1 -0.1592 0" || line == "u 0" || line == "u 1"
-                || line == "v 0 2.0000 0" || line == "v 1 0.0000 0";
+            let ok = line == "v 0 0.1592 0"
+                || line == "v 1 -0.1592 0"
+                || line == "u 0"
+                || line == "u 1"
+                || line == "v 0 2.0000 0"
+                || line == "v 1 0.0000 0";
             assert!(ok, "garbled line {line:?}");
         }
     }

@@ -218,7 +218,6 @@ fn record(
     Ok(())
 }
 
-
 fn dispatch_info(id: TopicId) -> (usize, topics::Qos) {
     macro_rules! go {
         ($t:expr) => {
@@ -280,8 +279,8 @@ struct PubOptions {
 }
 
 fn publish<T: Message>(ipc: &Ipc, topic: &Topic<T>, json: &str, opts: &PubOptions) -> Result<()> {
-    let mut msg: T = serde_json::from_str(json)
-        .with_context(|| format!("'{json}' is not a {} in JSON", T::TYPE_NAME))?;
+    let mut msg: T =
+        serde_json::from_str(json).with_context(|| format!("'{json}' is not a {} in JSON", T::TYPE_NAME))?;
     let stamp_now = msg.stamp_ns() == 0;
     let publisher = ipc.publisher(topic)?;
     let started = Instant::now();

@@ -172,7 +172,9 @@ impl Search {
             if cur == start {
                 break;
             }
-            let Some(&(dx, dy, _)) = STEPS.get(self.parent_step[cur] as usize) else { break };
+            let Some(&(dx, dy, _)) = STEPS.get(self.parent_step[cur] as usize) else {
+                break;
+            };
             cur = (cur as i64 - dy as i64 * w - dx as i64) as usize;
         }
         out.reverse();

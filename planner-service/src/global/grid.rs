@@ -257,7 +257,9 @@ impl CostGrid {
 
     /// Recomputes the cost levels where obstacles changed since the last call.
     pub fn inflate_dirty(&mut self) {
-        let Some(dirty) = self.dirty.take() else { return };
+        let Some(dirty) = self.dirty.take() else {
+            return;
+        };
         let (w, h) = (self.width, self.height);
         // Levels can change within the kernel's reach of a changed cell, and depend on the
         // obstacles within the reach of those.

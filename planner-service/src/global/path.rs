@@ -17,7 +17,9 @@ const COST_SLACK: f32 = 1e-3;
 /// apart) for [`local_goal`], and fits the buffer sized for the grid path.
 pub(crate) fn smooth_into(grid: &CostGrid, search: &Search, cells: &[u32], out: &mut Vec<(f64, f64)>) {
     out.clear();
-    let Some(&last_cell) = cells.last() else { return };
+    let Some(&last_cell) = cells.last() else {
+        return;
+    };
     let mut anchor = 0;
     while anchor + 1 < cells.len() {
         let mut end = anchor + 1;

@@ -185,7 +185,15 @@ pub struct TrajectoryConfig {
 
 impl Default for TrajectoryConfig {
     fn default() -> Self {
-        Self { sigma: 0.3, dt: 0.01, horizon: 10.0, pose_spacing: 0.05, pass_margin: 0.18, goal_reached: 0.1, max_poses: 160 }
+        Self {
+            sigma: 0.3,
+            dt: 0.01,
+            horizon: 10.0,
+            pose_spacing: 0.05,
+            pass_margin: 0.18,
+            goal_reached: 0.1,
+            max_poses: 160,
+        }
     }
 }
 
@@ -224,7 +232,17 @@ pub struct ScoringConfig {
 
 impl Default for ScoringConfig {
     fn default() -> Self {
-        Self { inflation_ratio: 1.2, relaxed_inflation_ratio: 1.1, c_obs: -1.0, w1: 10.0, w2: 3.0, r_max: 0.3, poses: 30, collision_margin: 0.0, switch_margin: 0.1 }
+        Self {
+            inflation_ratio: 1.2,
+            relaxed_inflation_ratio: 1.1,
+            c_obs: -1.0,
+            w1: 10.0,
+            w2: 3.0,
+            r_max: 0.3,
+            poses: 30,
+            collision_margin: 0.0,
+            switch_margin: 0.1,
+        }
     }
 }
 
@@ -257,7 +275,16 @@ pub struct ControlConfig {
 
 impl Default for ControlConfig {
     fn default() -> Self {
-        Self { lookahead_poses: 2, k_x: 2.0, k_y: 3.5, k_turn: 0.5, lambda_y: 1.0, guard_horizon: 0.6, guard_margin: 0.02, look_omega: 0.6 }
+        Self {
+            lookahead_poses: 2,
+            k_x: 2.0,
+            k_y: 3.5,
+            k_turn: 0.5,
+            lambda_y: 1.0,
+            guard_horizon: 0.6,
+            guard_margin: 0.02,
+            look_omega: 0.6,
+        }
     }
 }
 

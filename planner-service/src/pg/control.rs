@@ -197,7 +197,11 @@ mod tests {
         assert!(g.v_x < forward_right.v_x, "slowed: {g:?}");
         assert_eq!(g.omega, forward_right.omega, "the turn is kept");
         let away = Command { v_x: 0.3, v_y: 0.0, omega: 1.5 };
-        let e2 = { let mut e = Egocircle::known_open(512, 3.0); e.set_bin(e.index_of(-2.0) as isize, 0.5, 0.2); e };
+        let e2 = {
+            let mut e = Egocircle::known_open(512, 3.0);
+            e.set_bin(e.index_of(-2.0) as isize, 0.5, 0.2);
+            e
+        };
         assert_eq!(arc_guard(away, &e2, &cfg), away, "nothing in the way: untouched");
     }
 
@@ -207,11 +211,17 @@ mod tests {
         cfg.limits.max_omega = 0.2;
         cfg.projection.enabled = false;
         let e = Egocircle::known_open(512, 3.0);
-        let poses: Vec<Pose> = (0..40).map(|i| {
-            let a = i as f64 * 0.05;
-            Pose::new(a.sin(), 1.0 - a.cos(), a)
-        }).collect();
-        let free = { let mut c = cfg.clone(); c.limits.max_omega = 20.0; track(&poses, &e, &c) };
+        let poses: Vec<Pose> = (0..40)
+            .map(|i| {
+                let a = i as f64 * 0.05;
+                Pose::new(a.sin(), 1.0 - a.cos(), a)
+            })
+            .collect();
+        let free = {
+            let mut c = cfg.clone();
+            c.limits.max_omega = 20.0;
+            track(&poses, &e, &c)
+        };
         let lim = track(&poses, &e, &cfg);
         assert!(lim.omega.abs() <= 0.2 + 1e-12);
         assert!(((lim.omega / lim.v_x) - (free.omega / free.v_x)).abs() < 1e-9, "curvature kept");

@@ -281,7 +281,9 @@ impl Egocircle {
         let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
         let inv = delta.inverse();
         let (s, c) = inv.yaw.sin_cos();
-        let mv = |x: f64, y: f64| if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) };
+        let mv = |x: f64, y: f64| {
+            if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) }
+        };
         self.next_px.fill(f64::NAN);
         self.next_py.fill(f64::NAN);
         self.next_r.fill(f64::INFINITY);
@@ -798,7 +800,11 @@ mod tests {
     #[test]
     fn nearest_point_and_disc_collision() {
         let mut e = Egocircle::new(512, 3.0);
-        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |a| if a.abs() < 0.2 { 1.0 } else { f32::INFINITY })), 0.0);
+        e.update(
+            &Pose::default(),
+            Some(&full_scan(3840, 5.0, |a| if a.abs() < 0.2 { 1.0 } else { f32::INFINITY })),
+            0.0,
+        );
         let (d, p) = e.nearest(V2::new(0.5, 0.0), 1.0);
         assert!((d - 0.5).abs() < 1e-3 && p.is_some());
         let (d, p) = e.nearest(V2::new(-1.0, 0.0), 0.5);
@@ -814,10 +820,14 @@ mod tests {
     fn rectangle_footprint_collisions_follow_its_heading() {
         let mut e = Egocircle::new(512, 3.0);
         // A wall 0.5 m to the left, along the robot.
-        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |a| {
-            let s = a.sin();
-            if s > 0.05 { (0.5 / s) as f32 } else { f32::INFINITY }
-        })), 0.0);
+        e.update(
+            &Pose::default(),
+            Some(&full_scan(3840, 5.0, |a| {
+                let s = a.sin();
+                if s > 0.05 { (0.5 / s) as f32 } else { f32::INFINITY }
+            })),
+            0.0,
+        );
         let rect = Footprint::Rectangle { front: 0.6, rear: 0.1, half_width: 0.2 };
         assert!(!e.footprint_collides(&Pose::new(0.0, 0.0, 0.0), &rect, 0.0));
         assert!(e.footprint_collides(&Pose::new(0.0, 0.0, PI / 2.0), &rect, 0.0), "turned towards the wall");

@@ -156,7 +156,13 @@ pub fn set_headings(poses: &mut [Pose]) {
     let n = poses.len();
     for i in 0..n.saturating_sub(1) {
         let d = poses[i + 1].pos() - poses[i].pos();
-        poses[i].yaw = if d.norm_squared() > 1e-18 { bearing(d) } else if i > 0 { poses[i - 1].yaw } else { 0.0 };
+        poses[i].yaw = if d.norm_squared() > 1e-18 {
+            bearing(d)
+        } else if i > 0 {
+            poses[i - 1].yaw
+        } else {
+            0.0
+        };
     }
     if n >= 2 {
         poses[n - 1].yaw = poses[n - 2].yaw;

@@ -285,10 +285,8 @@ mod tests {
         });
         let gaps = gaps_of(&e);
         assert_eq!(gaps.len(), 2, "{gaps:?}");
-        let mut centres: Vec<f64> = gaps
-            .iter()
-            .map(|g| crate::pg::geom::wrap(bearing_of(&e, g.l) + g.angle(512) / 2.0))
-            .collect();
+        let mut centres: Vec<f64> =
+            gaps.iter().map(|g| crate::pg::geom::wrap(bearing_of(&e, g.l) + g.angle(512) / 2.0)).collect();
         centres.sort_by(f64::total_cmp);
         // One gap straddles +-pi (behind), one is ahead; both swept and symmetric.
         assert!(centres[0].abs() > 3.0 || centres[1].abs() > 3.0, "{centres:?}");
@@ -370,7 +368,10 @@ mod tests {
         assert!(raw.iter().any(|g| g.radial && g.left_type()), "{raw:?}");
         let gaps = gaps_of(&e);
         assert_eq!(gaps.len(), raw.len() - 1, "raw {raw:?} -> {gaps:?}");
-        let merged = gaps.iter().find(|g| (bearing_of(&e, g.l) + 0.2).abs() < 0.02).expect("merged gap starts at the wall's end");
+        let merged = gaps
+            .iter()
+            .find(|g| (bearing_of(&e, g.l) + 0.2).abs() < 0.02)
+            .expect("merged gap starts at the wall's end");
         assert!((bearing_of(&e, merged.r) - 0.5).abs() < 0.02, "and ends at the opening's far edge: {merged:?}");
         assert!(!merged.radial);
     }

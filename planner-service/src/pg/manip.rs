@@ -135,7 +135,9 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
         let mut end = far_rot;
         for s in 1..=bins {
             let a = th_near + sgn * s as f64 * step;
-            let Some((q, _)) = ray_line(V2::zeros(), dir(a), near, far_rot) else { break };
+            let Some((q, _)) = ray_line(V2::zeros(), dir(a), near, far_rot) else {
+                break;
+            };
             if ego.range(ego.index_of(a) as isize) < q.norm() {
                 break;
             }

@@ -247,7 +247,11 @@ impl Planner {
         }
         let min_len = self.cfg.control.lookahead_poses + 2;
         let ratio = if relaxed { self.cfg.scoring.relaxed_inflation_ratio } else { self.cfg.scoring.inflation_ratio };
-        let exec = if self.local.len() >= min_len { score_with(&self.local, &self.ego, goal, &self.cfg, ratio) } else { Score::NONE };
+        let exec = if self.local.len() >= min_len {
+            score_with(&self.local, &self.ego, goal, &self.cfg, ratio)
+        } else {
+            Score::NONE
+        };
 
         let best_score = best.map_or(f64::NEG_INFINITY, |b| self.scores[b].value);
         let decision = match best {
@@ -339,7 +343,15 @@ impl Planner {
         let has_endpoints = gap::detect(&self.ego, r_ins, tau_alpha, &mut self.raw);
         if has_endpoints {
             let merge_bins = ((cfg.gaps.merge_angle / self.ego.bin_width()).round() as usize).max(1);
-            gap::simplify(&self.ego, &self.raw, r_ins, merge_bins, cfg.gaps.merge_distance, tau_alpha, &mut self.simplified);
+            gap::simplify(
+                &self.ego,
+                &self.raw,
+                r_ins,
+                merge_bins,
+                cfg.gaps.merge_distance,
+                tau_alpha,
+                &mut self.simplified,
+            );
         } else {
             self.simplified.clear();
             let _ = self.simplified.push(manip::open_space_gap(&self.ego, goal, cfg));

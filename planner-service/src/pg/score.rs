@@ -31,11 +31,7 @@ impl Score {
 pub fn obstacle_cost(d: f64, cfg: &PgConfig) -> f64 {
     let s = &cfg.scoring;
     // At r_max and beyond nothing is charged (distances are reported capped at r_max).
-    if d >= s.r_max {
-        0.0
-    } else {
-        s.c_obs * (-s.w2 * (d - s.inflation_ratio * cfg.robot.inscribed_radius)).exp()
-    }
+    if d >= s.r_max { 0.0 } else { s.c_obs * (-s.w2 * (d - s.inflation_ratio * cfg.robot.inscribed_radius)).exp() }
 }
 
 /// Checks and scores `poses` (robot frame) against the egocircle and `local_goal` (robot frame).
@@ -51,7 +47,9 @@ pub fn score(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfig) ->
 /// [`score`] with the clearance threshold `inflation_ratio * r_ins` of the caller's choice (the
 /// planner relaxes it when nothing is feasible at the nominal ratio).
 pub fn score_with(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfig, inflation_ratio: f64) -> Score {
-    let Some(first) = poses.first() else { return Score::NONE };
+    let Some(first) = poses.first() else {
+        return Score::NONE;
+    };
     let s = &cfg.scoring;
     let r_infl = inflation_ratio * cfg.robot.inscribed_radius;
     let cap = s.r_max.max(r_infl);
@@ -95,10 +93,12 @@ mod tests {
     use crate::pg::geom::Pose;
 
     fn straight(from: V2, to: V2, n: usize) -> Vec<Pose> {
-        (0..=n).map(|i| {
-            let p = from + (to - from) * (i as f64 / n as f64);
-            Pose::new(p.x, p.y, (to - from).y.atan2((to - from).x))
-        }).collect()
+        (0..=n)
+            .map(|i| {
+                let p = from + (to - from) * (i as f64 / n as f64);
+                Pose::new(p.x, p.y, (to - from).y.atan2((to - from).x))
+            })
+            .collect()
     }
 
     #[test]
