@@ -30,6 +30,9 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// A bench selection (seeds, fields of view, families) is malformed or selects nothing.
+    #[error("bench selection: {0}")]
+    Selection(String),
     /// An output file could not be written.
     #[error("cannot write '{path}': {source}")]
     Write {

@@ -5,10 +5,11 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::sim::{Collision, CommandCounters, PathSample};
+use crate::stats::PlannerFigures;
 use crate::world::World;
 
 /// How a run ended: exactly one per run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// The ground-truth position came within the goal tolerance.
@@ -34,6 +35,10 @@ impl Outcome {
             Outcome::Timeout => 4,
         }
     }
+
+    /// Every outcome, in report order.
+    pub const ALL: [Outcome; 5] =
+        [Outcome::Success, Outcome::Collision, Outcome::Abort, Outcome::Timeout, Outcome::Error];
 
     /// Lower-case name.
     pub const fn name(self) -> &'static str {
@@ -128,12 +133,27 @@ pub struct RunResult {
     pub planner_state: Option<String>,
     /// Last planner reason seen for the goal (name), if any.
     pub planner_reason: Option<String>,
+    /// The planner's figures from its statuses (cycles, compute time, allocations).
+    pub planner: PlannerFigures,
+    /// The message log of the run (`--record`), if one was written.
+    pub record: Option<RecordReport>,
     /// Command input counters of the simulated base.
     pub commands: CommandCounters,
     /// Lockstep steps run.
     pub steps: u64,
     /// Driven path, sampled every centimetre: [t_s, x, y, yaw].
     pub path: Vec<[f64; 4]>,
+}
+
+/// The message log of a run in `result.json`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RecordReport {
+    /// The `.pgaplog` file.
+    pub path: String,
+    /// Frames written.
+    pub frames: u64,
+    /// Why recording stopped early (the log holds the frames before it), if it did.
+    pub error: Option<String>,
 }
 
 /// A collision in `result.json`.
@@ -172,6 +192,17 @@ impl RunResult {
             self.wall_time_s,
             self.realtime_factor,
             self.path_length_m,
+        );
+        let opt = |v: Option<u32>| v.map_or("none".to_owned(), |v| v.to_string());
+        let p = &self.planner;
+        let _ = write!(
+            s,
+            " planner_cycles={} cycle_us_p50={} cycle_us_p99={} cycle_us_max={} heap_allocs_after_warmup={}",
+            p.cycles,
+            opt(p.cycle_us_p50),
+            opt(p.cycle_us_p99),
+            opt(p.cycle_us_max),
+            p.heap_allocs_after_warmup.map_or("none".to_owned(), |v| v.to_string()),
         );
         if let Some(c) = &self.collision {
             let _ = write!(s, " collision_x={:.3} collision_y={:.3} collision_t_s={:.2}", c.x, c.y, c.time_s);

@@ -18,6 +18,15 @@ pub struct RobotPorts {
     pub receive_failures: u64,
 }
 
+/// A command the base received.
+#[derive(Debug, Clone, Copy)]
+pub enum Received<'a> {
+    /// From `pgap/wheel_cmd`.
+    Wheels(&'a WheelCommand),
+    /// From `pgap/cmd_vel`.
+    Velocity(&'a VelocityCommand),
+}
+
 enum Input {
     Wheels(Subscriber<WheelCommand>),
     Velocity(Subscriber<VelocityCommand>),
@@ -42,11 +51,18 @@ impl RobotPorts {
 
     /// Hands every received command to the simulation (which validates and counts them).
     pub fn receive_commands(&mut self, sim: &mut Sim) {
+        self.receive_commands_with(sim, |_| {});
+    }
+
+    /// [`RobotPorts::receive_commands`], showing each command to `seen` first (the recorder).
+    pub fn receive_commands_with(&mut self, sim: &mut Sim, mut seen: impl FnMut(Received<'_>)) {
         let r = match &self.input {
             Input::Wheels(s) => s.drain(|c| {
+                seen(Received::Wheels(c));
                 let _ = sim.push_wheel_command(c);
             }),
             Input::Velocity(s) => s.drain(|c| {
+                seen(Received::Velocity(c));
                 let _ = sim.push_velocity_command(c);
             }),
         };

@@ -2,6 +2,10 @@
 //!
 //! Order of every exit path: the simulator's IPC node is closed, the children are stopped and
 //! reaped, then the run's private domain is removed; only then are the results written.
+//!
+//! The runner drains every topic it reads once per tick, after the participants acknowledged
+//! it: it sees every planner status (one per planning cycle, for the planner's figures) and,
+//! with `--record`, logs every message in tick order (see `record`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -11,17 +15,21 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use interfaces::clock::{LockstepMaster, Participant};
+use interfaces::log::LogHeader;
 use interfaces::map::OccupancyMap;
 use interfaces::msg::{GoalCommand, NavGoal, PlannerState, PlannerStatus, StatusReason, Trajectory};
+use interfaces::topics::TopicId;
 use interfaces::{Domain, Ipc, ShutdownFlag, topics};
 use sim_feeder::config::RobotModel;
-use sim_feeder::report::{self, CollisionReport, Outcome, Picture, Point, RunResult};
+use sim_feeder::report::{self, CollisionReport, Outcome, Picture, Point, RecordReport, RunResult};
 use sim_feeder::scenario::{self, Scenario};
 use sim_feeder::sim::SIM_START_NS;
+use sim_feeder::stats::{PlannerFigures, PlannerTally};
 use sim_feeder::{Sim, SimConfig, World};
 
 use super::children::Children;
-use super::ports::{Prepared, RobotPorts};
+use super::ports::{Prepared, Received, RobotPorts};
+use super::record::{Rec, Recorder};
 use super::{RunArgs, default_participants};
 
 /// Goal id of a run in its private domain (echoed in the planner's status).
@@ -70,14 +78,39 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     );
 
     // Declared before the children so that, also when unwinding, the children stop first.
+    let planner_args = planner_args(args, &cfg, &known_map, &out);
+    let goal_id = goal_id(private);
+    let mut rec = Rec::default();
+    if let Some(path) = &args.record {
+        let mut header = LogHeader::new("sim-feeder run", domain.name());
+        if private {
+            // As planner-service got them, without the lockstep switch (replay runs in-process).
+            header.planner_args = planner_args[1..].to_vec();
+        }
+        header.note = format!(
+            "scenario {} {} of {}; robot {}; fov {} deg; goal ({}, {}) id {goal_id}{}",
+            sc.family,
+            sc.seed,
+            args.scenarios.display(),
+            cfg.base.model.name(),
+            cfg.lidar.fov_deg,
+            sc.goal.0,
+            sc.goal.1,
+            if private { "" } else { "; attached to running daemons" }
+        );
+        rec.0 = Some(Recorder::create(path, &header)?);
+    }
+
     let cleanup = PrivateDomain(private.then(|| domain.clone()));
     let mut children = Children::default();
-    let spawned = if private { spawn_children(args, &cfg, &known_map, &domain, &out, &mut children) } else { Ok(()) };
+    let spawned =
+        if private { spawn_children(args, &cfg, &planner_args, &domain, &out, &mut children) } else { Ok(()) };
     let watch = Watch::start(children, stop.clone());
     let ended = match spawned {
-        Ok(()) => drive(private, &cfg, &sc, &domain, &participants, &mut sim, &stop, &watch.abort),
+        Ok(()) => drive(goal_id, &cfg, &sc, &domain, &participants, &mut sim, &stop, &watch.abort, &mut rec),
         Err(e) => Ended::error(format!("{e:#}"), Vec::new(), 0, Duration::ZERO),
     };
+    let record = rec.finish();
     let (mut children, child_exit) = watch.finish();
     children.stop(STOP_GRACE);
     drop(children);
@@ -92,7 +125,7 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     if let (Outcome::Error, true, Some(e)) = (ended.outcome, private, ended.error.as_mut()) {
         e.push_str(&format!(" [the children's logs are in {}]", out.display()));
     }
-    let result = build_result(&cfg, &sc, &known_map, &sim, &ended);
+    let result = build_result(&cfg, &sc, &known_map, &sim, &ended, record);
     write_outputs(&out, &result, &sim, &sc, &cfg, &ended.trajectories)?;
     println!("{}", result.line());
     Ok(result.outcome.exit_code())
@@ -112,10 +145,28 @@ fn toml_string(s: &str) -> String {
     toml::Value::String(s.to_owned()).to_string()
 }
 
+/// planner-service's arguments: lockstep, the preset of the robot model, the known map, its
+/// flight recorder writing into the run's directory (not the user's state directory), then the
+/// --planner-arg extras.
+fn planner_args(args: &RunArgs, cfg: &SimConfig, known_map: &Path, out: &Path) -> Vec<String> {
+    let preset = if cfg.base.model == RobotModel::Holonomic { "holonomic" } else { "nonholonomic" };
+    let mut planner = vec![
+        "--lockstep".to_owned(),
+        "--preset".to_owned(),
+        preset.to_owned(),
+        "--set".to_owned(),
+        format!("global.known_map={}", toml_string(&known_map.to_string_lossy())),
+        "--set".to_owned(),
+        format!("flight_recorder.directory={}", toml_string(&out.join("incidents").to_string_lossy())),
+    ];
+    planner.extend(args.planner_arg.iter().cloned());
+    planner
+}
+
 fn spawn_children(
     args: &RunArgs,
     cfg: &SimConfig,
-    known_map: &Path,
+    planner: &[String],
     domain: &Domain,
     out: &Path,
     children: &mut Children,
@@ -128,15 +179,6 @@ fn spawn_children(
             .map(Path::to_path_buf)
             .context("the sim-feeder executable has no directory (use --bin-dir)")?,
     };
-    let preset = if cfg.base.model == RobotModel::Holonomic { "holonomic" } else { "nonholonomic" };
-    let mut planner = vec![
-        "--lockstep".to_owned(),
-        "--preset".to_owned(),
-        preset.to_owned(),
-        "--set".to_owned(),
-        format!("global.known_map={}", toml_string(&known_map.to_string_lossy())),
-    ];
-    planner.extend(args.planner_arg.iter().cloned());
     if cfg.base.model == RobotModel::DiffDrive {
         let mut shim = vec![
             "--lockstep".to_owned(),
@@ -150,7 +192,7 @@ fn spawn_children(
         shim.extend(args.shim_arg.iter().cloned());
         children.spawn("driver-shim", &bin_dir, &shim, domain, out.join("driver-shim.log"))?;
     }
-    children.spawn("planner-service", &bin_dir, &planner, domain, out.join("planner-service.log"))
+    children.spawn("planner-service", &bin_dir, planner, domain, out.join("planner-service.log"))
 }
 
 /// Removes the run's private domain when dropped (after the children, see `run`).
@@ -230,6 +272,7 @@ struct Ended {
     wall: Duration,
     planner_state: Option<PlannerState>,
     planner_reason: Option<StatusReason>,
+    planner: PlannerFigures,
 }
 
 impl Ended {
@@ -242,6 +285,7 @@ impl Ended {
             wall,
             planner_state: None,
             planner_reason: None,
+            planner: PlannerFigures::default(),
         }
     }
 }
@@ -256,10 +300,13 @@ struct PlannerView {
     reason: Option<StatusReason>,
     trajectories: Vec<Vec<Point>>,
     next_trajectory_ns: u64,
+    /// Every cycle's figures, whatever goal it served.
+    tally: PlannerTally,
 }
 
 impl PlannerView {
     fn status(&mut self, s: &PlannerStatus) {
+        self.tally.status(s);
         if s.goal_id != self.goal_id {
             return;
         }
@@ -292,7 +339,7 @@ impl PlannerView {
 
 #[allow(clippy::too_many_arguments)]
 fn drive(
-    private: bool,
+    goal_id: u64,
     cfg: &SimConfig,
     sc: &Scenario,
     domain: &Domain,
@@ -300,11 +347,12 @@ fn drive(
     sim: &mut Sim,
     stop: &ShutdownFlag,
     abort: &ShutdownFlag,
+    rec: &mut Rec,
 ) -> Ended {
-    let mut view = PlannerView { goal_id: goal_id(private), ..Default::default() };
+    let mut view = PlannerView { goal_id, ..Default::default() };
     let mut steps = 0;
     let mut wall = Instant::now();
-    let r = drive_loop(cfg, sc, domain, participants, sim, stop, abort, &mut view, &mut steps, &mut wall);
+    let r = drive_loop(cfg, sc, domain, participants, sim, stop, abort, &mut view, &mut steps, &mut wall, rec);
     let (outcome, error) = match r {
         Ok(o) => (o, None),
         // A signal also interrupts the lockstep wait, which the IPC layer reports as an error.
@@ -319,6 +367,7 @@ fn drive(
         wall: wall.elapsed(),
         planner_state: view.state,
         planner_reason: view.reason,
+        planner: view.tally.figures(),
     }
 }
 
@@ -334,12 +383,31 @@ fn drive_loop(
     view: &mut PlannerView,
     steps: &mut u64,
     wall: &mut Instant,
+    rec: &mut Rec,
 ) -> Result<Outcome> {
     let ipc = Ipc::open(domain, "sim-feeder")?;
     let mut robot = RobotPorts::open(&ipc, sim.model())?;
     let goals = ipc.publisher(&topics::GOAL)?;
     let status = ipc.subscriber(&topics::PLANNER_STATUS)?;
     let trajectories = ipc.subscriber(&topics::TRAJECTORY)?;
+    // Recording only: the planner's commands also where the base takes wheel commands, and the
+    // clock ticks exactly as the lockstep master published them.
+    let cmd_vel =
+        (rec.active() && sim.model() == RobotModel::DiffDrive).then(|| ipc.subscriber(&topics::CMD_VEL)).transpose()?;
+    let clock = rec.active().then(|| ipc.subscriber(&topics::SIM_CLOCK)).transpose()?;
+    let mut last_tick = 0;
+    let mut record_ticks = |rec: &mut Rec, at_ns: u64| -> Result<()> {
+        if let Some(c) = &clock {
+            // The master repeats tick 1 until everyone has joined: keep each tick once.
+            c.drain(|m| {
+                if m.tick > last_tick {
+                    last_tick = m.tick;
+                    rec.put(TopicId::SimClock, at_ns, m);
+                }
+            })?;
+        }
+        Ok(())
+    };
     let ack_timeout = Duration::from_secs_f64(cfg.clock.ack_timeout_s);
     let mut master = LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?;
     let goal_id = view.goal_id;
@@ -358,8 +426,14 @@ fn drive_loop(
     // follows from the next step on: by then every participant has run a cycle, so its
     // subscribers exist and the goal arrives at the same step in every run (goals have no
     // history, so one published earlier could reach a slow starter or not).
-    robot.publish_due(sim);
+    let mut next = Prepared::default();
+    // The simulated time of the tick whose messages are being published or received.
+    let mut tick_ns = sim.now_ns();
+    RobotPorts::prepare_due(sim, &mut next);
+    robot.publish_prepared(&next);
+    record_prepared(rec, tick_ns, &next);
     let missing = master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), abort)?;
+    record_ticks(rec, tick_ns)?;
     if abort.is_set() {
         return Err(stopped(stop));
     }
@@ -371,14 +445,25 @@ fn drive_loop(
     // after a tick (and its ray casting) is computed while the participants run that tick.
     sim.step();
     *steps += 1;
-    let mut next = Prepared::default();
     RobotPorts::prepare_due(sim, &mut next);
     loop {
         // Every participant has finished the last tick: its output is in our buffers, and the
         // simulation is one step ahead of it.
-        robot.receive_commands(sim);
-        status.drain(|s| view.status(s))?;
-        trajectories.drain(|t| view.trajectory(t, sim))?;
+        if let Some(c) = &cmd_vel {
+            c.drain(|m| rec.put(TopicId::CmdVel, tick_ns, m))?;
+        }
+        robot.receive_commands_with(sim, |c| match c {
+            Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),
+            Received::Velocity(m) => rec.put(TopicId::CmdVel, tick_ns, m),
+        });
+        status.drain(|s| {
+            rec.put(TopicId::PlannerStatus, tick_ns, s);
+            view.status(s);
+        })?;
+        trajectories.drain(|t| {
+            rec.put(TopicId::Trajectory, tick_ns, t);
+            view.trajectory(t, sim);
+        })?;
         let truth = sim.truth();
         let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
         if let Some(outcome) = report::judge(
@@ -394,12 +479,17 @@ fn drive_loop(
         if abort.is_set() {
             return Err(stopped(stop));
         }
+        tick_ns = sim.now_ns();
         robot.publish_prepared(&next);
+        record_prepared(rec, tick_ns, &next);
         if !view.acknowledged {
             // The planner may subscribe late and goals have no history: repeat until it answers.
-            goals.publish(&goal(sim.now_ns()))?;
+            let g = goal(tick_ns);
+            goals.publish(&g)?;
+            rec.put(TopicId::Goal, tick_ns, &g);
         }
-        master.publish_tick(sim.now_ns())?;
+        master.publish_tick(tick_ns)?;
+        record_ticks(rec, tick_ns)?;
         sim.step();
         *steps += 1;
         RobotPorts::prepare_due(sim, &mut next);
@@ -418,11 +508,28 @@ fn drive_loop(
     }
 }
 
+/// Logs the sensor data just published from `next`.
+fn record_prepared(rec: &mut Rec, at_ns: u64, next: &Prepared) {
+    if next.scan {
+        rec.put(TopicId::Scan, at_ns, &*next.scan_msg);
+    }
+    if let Some(o) = &next.odom {
+        rec.put(TopicId::Odom, at_ns, o);
+    }
+}
+
 fn stopped(stop: &ShutdownFlag) -> anyhow::Error {
     if stop.is_set() { anyhow::anyhow!("interrupted") } else { anyhow::anyhow!(ABORTED) }
 }
 
-fn build_result(cfg: &SimConfig, sc: &Scenario, known_map: &Path, sim: &Sim, e: &Ended) -> RunResult {
+fn build_result(
+    cfg: &SimConfig,
+    sc: &Scenario,
+    known_map: &Path,
+    sim: &Sim,
+    e: &Ended,
+    record: Option<RecordReport>,
+) -> RunResult {
     let stats = sim.stats();
     let truth = sim.truth();
     let wall_s = e.wall.as_secs_f64();
@@ -451,6 +558,8 @@ fn build_result(cfg: &SimConfig, sc: &Scenario, known_map: &Path, sim: &Sim, e: 
         final_distance_to_goal_m: (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1),
         planner_state: e.planner_state.map(|s| s.name().to_owned()),
         planner_reason: e.planner_reason.map(|r| r.name().to_owned()),
+        planner: e.planner.clone(),
+        record,
         commands: stats.commands,
         steps: e.steps,
         path: report::path_rows(&sim.path()),

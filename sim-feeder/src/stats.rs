@@ -1,0 +1,394 @@
+//! The planner's figures of a run, from its `pgap/planner_status` stream: cycles seen, compute
+//! time per cycle, heap allocations and trajectories evaluated; and the compute-time histogram
+//! that lets a bench merge the distributions of many runs.
+
+use interfaces::msg::PlannerStatus;
+use serde::{Deserialize, Serialize};
+
+/// Cycles excluded from the compute-time and allocation figures: the planner's own warm-up
+/// (planner-service counts heap allocations only after its first 20 cycles), where first-touch
+/// page faults and one-off set-up make the times unrepresentative.
+pub const WARMUP_CYCLES: u64 = 20;
+
+/// Values below this are counted exactly [µs].
+const LINEAR: u32 = 128;
+/// Buckets per power of two above [`LINEAR`] (a bucket is at most 1/64 = 1.6 % of its value).
+const SUB_BITS: u32 = 6;
+const SUB: u32 = 1 << SUB_BITS;
+/// Octaves above LINEAR up to u32::MAX: [2^7, 2^8) .. [2^31, 2^32).
+const OCTAVES: u32 = 32 - 7;
+/// Number of buckets.
+pub const HISTOGRAM_BUCKETS: usize = (LINEAR + OCTAVES * SUB) as usize;
+
+/// Compute times per cycle [µs] in fixed logarithmic buckets: one bucket per microsecond below
+/// 128 µs, then 64 buckets per power of two, so a bucket spans at most 1.6 % of its lower bound.
+///
+/// Every histogram has the same buckets, so merging adds counts and is exact: the merged
+/// histogram equals the histogram of all samples. A percentile is reported as the upper bound of
+/// the bucket holding the nearest-rank sample (never above the exact maximum), so it is at most
+/// 1.6 % above the exact nearest-rank value.
+///
+/// In JSON: `{"count", "sum_us", "max_us", "buckets": [[lower_bound_us, count], ...]}` with only
+/// the non-empty buckets, in increasing order.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "HistogramJson", into = "HistogramJson")]
+pub struct CycleHistogram {
+    counts: Vec<u64>,
+    count: u64,
+    sum_us: u64,
+    max_us: u32,
+}
+
+impl Default for CycleHistogram {
+    fn default() -> Self {
+        Self { counts: vec![0; HISTOGRAM_BUCKETS], count: 0, sum_us: 0, max_us: 0 }
+    }
+}
+
+/// Bucket of a value [µs].
+fn bucket(v: u32) -> usize {
+    if v < LINEAR {
+        return v as usize;
+    }
+    let e = 31 - v.leading_zeros(); // 7..=31
+    let mantissa = v >> (e - SUB_BITS); // SUB..2 SUB
+    (LINEAR + (e - 7) * SUB + (mantissa - SUB)) as usize
+}
+
+/// Smallest and largest value of bucket `i` [µs].
+fn bucket_bounds(i: usize) -> (u32, u32) {
+    let i = i as u32;
+    if i < LINEAR {
+        return (i, i);
+    }
+    let k = i - LINEAR;
+    let e = 7 + k / SUB;
+    let lo = (SUB + k % SUB) << (e - SUB_BITS);
+    (lo, lo + ((1u32 << (e - SUB_BITS)) - 1))
+}
+
+impl CycleHistogram {
+    /// Counts one value [µs].
+    pub fn add(&mut self, us: u32) {
+        self.counts[bucket(us)] += 1;
+        self.count += 1;
+        self.sum_us += us as u64;
+        self.max_us = self.max_us.max(us);
+    }
+
+    /// Adds every count of `other`.
+    pub fn merge(&mut self, other: &CycleHistogram) {
+        for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
+        self.count += other.count;
+        self.sum_us += other.sum_us;
+        self.max_us = self.max_us.max(other.max_us);
+    }
+
+    /// Values counted.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Largest value (exact) [µs], `None` when empty.
+    pub fn max(&self) -> Option<u32> {
+        (self.count > 0).then_some(self.max_us)
+    }
+
+    /// Mean (exact) [µs], `None` when empty.
+    pub fn mean(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.sum_us as f64 / self.count as f64)
+    }
+
+    /// The `q` quantile (0..=1) by nearest rank at bucket resolution (see the type) [µs].
+    pub fn quantile(&self, q: f64) -> Option<u32> {
+        if self.count == 0 {
+            return None;
+        }
+        let rank = nearest_rank(q, self.count);
+        let mut seen = 0;
+        for (i, &c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return Some(bucket_bounds(i).1.min(self.max_us));
+            }
+        }
+        Some(self.max_us)
+    }
+}
+
+/// 1-based nearest rank of quantile `q` among `n` values: the smallest rank whose share of the
+/// values is at least `q`.
+fn nearest_rank(q: f64, n: u64) -> u64 {
+    ((q.clamp(0.0, 1.0) * n as f64).ceil() as u64).clamp(1, n)
+}
+
+/// The `q` quantile (nearest rank, exact) of `values`, which it sorts.
+pub fn quantile_exact(values: &mut [u32], q: f64) -> Option<u32> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_unstable();
+    Some(values[nearest_rank(q, values.len() as u64) as usize - 1])
+}
+
+#[derive(Serialize, Deserialize)]
+struct HistogramJson {
+    count: u64,
+    sum_us: u64,
+    max_us: u32,
+    buckets: Vec<[u64; 2]>,
+}
+
+impl From<CycleHistogram> for HistogramJson {
+    fn from(h: CycleHistogram) -> Self {
+        let buckets = h
+            .counts
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c > 0)
+            .map(|(i, &c)| [bucket_bounds(i).0 as u64, c])
+            .collect();
+        Self { count: h.count, sum_us: h.sum_us, max_us: h.max_us, buckets }
+    }
+}
+
+impl TryFrom<HistogramJson> for CycleHistogram {
+    type Error = String;
+
+    fn try_from(j: HistogramJson) -> Result<Self, String> {
+        let mut h = CycleHistogram { count: j.count, sum_us: j.sum_us, max_us: j.max_us, ..Default::default() };
+        let mut total = 0u64;
+        for [lo, c] in j.buckets {
+            let lo = u32::try_from(lo).map_err(|_| format!("bucket bound {lo} out of range"))?;
+            let i = bucket(lo);
+            if bucket_bounds(i).0 != lo {
+                return Err(format!("{lo} is not a bucket bound"));
+            }
+            h.counts[i] += c;
+            total += c;
+        }
+        if total != j.count {
+            return Err(format!("bucket counts add up to {total}, not count {}", j.count));
+        }
+        Ok(h)
+    }
+}
+
+/// The planner's figures of one run (`planner` in `result.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct PlannerFigures {
+    /// Planner statuses received, one per planning cycle.
+    pub cycles: u64,
+    /// Cycle counter of the first and last status seen.
+    pub first_cycle: Option<u64>,
+    /// See `first_cycle`.
+    pub last_cycle: Option<u64>,
+    /// Cycles the counter skipped (statuses lost; 0 when the runner saw every cycle).
+    pub missed_cycles: u64,
+    /// Cycles of warm-up excluded from the figures below ([`WARMUP_CYCLES`]).
+    pub warmup_cycles: u64,
+    /// Cycles after warm-up: the sample of the figures below.
+    pub measured_cycles: u64,
+    /// Compute time per cycle (receive, plan, publish) after warm-up: median [µs] (exact).
+    pub cycle_us_p50: Option<u32>,
+    /// 99th percentile by nearest rank [µs] (exact).
+    pub cycle_us_p99: Option<u32>,
+    /// Largest [µs].
+    pub cycle_us_max: Option<u32>,
+    /// Mean [µs].
+    pub cycle_us_mean: Option<f64>,
+    /// The planner's cumulative heap allocations after its warm-up, from the last status.
+    pub heap_allocs_after_warmup: Option<u64>,
+    /// Largest `cycle_heap_allocs` of a cycle after warm-up.
+    pub cycle_heap_allocs_max: Option<u32>,
+    /// Mean trajectories synthesised and scored per cycle after warm-up.
+    pub trajectories_evaluated_mean: Option<f64>,
+    /// Cycles over their deadline since the planner started, from the last status.
+    pub deadline_overruns: Option<u64>,
+    /// The compute times after warm-up, for merging across runs.
+    pub cycle_us_histogram: CycleHistogram,
+}
+
+/// Collects [`PlannerFigures`] from statuses as they arrive. Not real-time: it keeps every
+/// compute time (4 bytes per cycle) for exact per-run percentiles.
+#[derive(Debug, Default)]
+pub struct PlannerTally {
+    cycles: u64,
+    first_cycle: Option<u64>,
+    last_cycle: Option<u64>,
+    missed: u64,
+    samples_us: Vec<u32>,
+    histogram: CycleHistogram,
+    trajectories: u64,
+    allocs_max: Option<u32>,
+    last: Option<PlannerStatus>,
+}
+
+/// Nanoseconds to whole microseconds, rounded to nearest.
+fn micros(ns: u64) -> u32 {
+    (ns.saturating_add(500) / 1000).min(u32::MAX as u64) as u32
+}
+
+impl PlannerTally {
+    /// Takes one status. A status whose cycle is not newer than the last one's is a repeat
+    /// (a latched sample delivered again) and is ignored.
+    pub fn status(&mut self, s: &PlannerStatus) {
+        if let Some(last) = self.last_cycle {
+            if s.cycle <= last {
+                return;
+            }
+            self.missed += s.cycle - last - 1;
+        }
+        self.cycles += 1;
+        self.first_cycle.get_or_insert(s.cycle);
+        self.last_cycle = Some(s.cycle);
+        if s.cycle > WARMUP_CYCLES {
+            let us = micros(s.compute_ns);
+            self.samples_us.push(us);
+            self.histogram.add(us);
+            self.trajectories += s.trajectories_evaluated as u64;
+            self.allocs_max = Some(self.allocs_max.unwrap_or(0).max(s.cycle_heap_allocs));
+        }
+        self.last = Some(*s);
+    }
+
+    /// The figures so far.
+    pub fn figures(&self) -> PlannerFigures {
+        let mut sorted = self.samples_us.clone();
+        let n = sorted.len() as u64;
+        PlannerFigures {
+            cycles: self.cycles,
+            first_cycle: self.first_cycle,
+            last_cycle: self.last_cycle,
+            missed_cycles: self.missed,
+            warmup_cycles: WARMUP_CYCLES,
+            measured_cycles: n,
+            cycle_us_p50: quantile_exact(&mut sorted, 0.5),
+            cycle_us_p99: quantile_exact(&mut sorted, 0.99),
+            cycle_us_max: sorted.last().copied(),
+            cycle_us_mean: self.histogram.mean(),
+            heap_allocs_after_warmup: self.last.map(|s| s.heap_allocs_after_warmup),
+            cycle_heap_allocs_max: self.allocs_max,
+            trajectories_evaluated_mean: (n > 0).then(|| self.trajectories as f64 / n as f64),
+            deadline_overruns: self.last.map(|s| s.deadline_overruns),
+            cycle_us_histogram: self.histogram.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn buckets_tile_the_whole_range_without_gaps() {
+        let mut next = 0u64;
+        for i in 0..HISTOGRAM_BUCKETS {
+            let (lo, hi) = bucket_bounds(i);
+            assert_eq!(lo as u64, next, "bucket {i}");
+            assert!(hi >= lo);
+            assert_eq!(bucket(lo), i);
+            assert_eq!(bucket(hi), i);
+            if i >= LINEAR as usize {
+                assert!((hi - lo + 1) as f64 / lo as f64 <= 1.0 / 64.0 + 1e-12, "bucket {i} too wide");
+            }
+            next = hi as u64 + 1;
+        }
+        assert_eq!(next, 1u64 << 32);
+    }
+
+    #[test]
+    fn quantiles_are_nearest_rank_and_exact_below_128_us() {
+        let mut h = CycleHistogram::default();
+        for v in 1..=100 {
+            h.add(v);
+        }
+        assert_eq!(h.quantile(0.5), Some(50));
+        assert_eq!(h.quantile(0.99), Some(99));
+        assert_eq!(h.quantile(1.0), Some(100));
+        assert_eq!(h.quantile(0.0), Some(1));
+        assert_eq!(h.max(), Some(100));
+        assert_eq!(h.mean(), Some(50.5));
+        let mut v: Vec<u32> = (1..=100).rev().collect();
+        assert_eq!(quantile_exact(&mut v, 0.5), Some(50));
+        assert_eq!(quantile_exact(&mut v, 0.99), Some(99));
+        assert_eq!(quantile_exact(&mut [], 0.5), None);
+        assert_eq!(CycleHistogram::default().quantile(0.5), None);
+    }
+
+    #[test]
+    fn the_json_form_round_trips_and_is_checked() {
+        let mut h = CycleHistogram::default();
+        for v in [3, 3, 700, 12_345, 4_000_000_000] {
+            h.add(v);
+        }
+        let text = serde_json::to_string(&h).unwrap();
+        assert!(text.contains("\"buckets\":[[3,2],"), "{text}");
+        let back: CycleHistogram = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, h);
+        let bad = r#"{"count":2,"sum_us":6,"max_us":3,"buckets":[[3,1]]}"#;
+        assert!(serde_json::from_str::<CycleHistogram>(bad).unwrap_err().to_string().contains("add up"));
+        let bad = r#"{"count":1,"sum_us":129,"max_us":129,"buckets":[[129,1]]}"#;
+        assert!(serde_json::from_str::<CycleHistogram>(bad).unwrap_err().to_string().contains("bucket bound"));
+    }
+
+    proptest! {
+        /// Merging equals counting everything in one histogram, and a percentile is at most
+        /// one bucket (1.6 %) above the exact nearest-rank value.
+        #[test]
+        fn merge_is_exact_and_quantiles_are_within_a_bucket(
+            a in proptest::collection::vec(0u32..2_000_000, 1..300),
+            b in proptest::collection::vec(0u32..2_000_000, 0..300),
+            q in 0.0f64..=1.0,
+        ) {
+            let (mut ha, mut hb, mut all) = (CycleHistogram::default(), CycleHistogram::default(), CycleHistogram::default());
+            a.iter().for_each(|&v| { ha.add(v); all.add(v); });
+            b.iter().for_each(|&v| { hb.add(v); all.add(v); });
+            ha.merge(&hb);
+            prop_assert_eq!(&ha, &all);
+            let mut values: Vec<u32> = a.iter().chain(&b).copied().collect();
+            let exact = quantile_exact(&mut values, q).unwrap();
+            let approx = all.quantile(q).unwrap();
+            prop_assert!(approx >= exact);
+            prop_assert!(approx as f64 <= exact as f64 * (1.0 + 1.0 / 64.0) + 1.0, "{} vs {}", approx, exact);
+        }
+    }
+
+    fn status(cycle: u64, compute_us: u64, allocs: u32, total_allocs: u64) -> PlannerStatus {
+        PlannerStatus {
+            cycle,
+            compute_ns: compute_us * 1000,
+            cycle_heap_allocs: allocs,
+            heap_allocs_after_warmup: total_allocs,
+            trajectories_evaluated: 4,
+            deadline_overruns: 1,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_tally_skips_warm_up_and_repeats_and_counts_lost_cycles() {
+        let mut t = PlannerTally::default();
+        for c in 1..=20 {
+            t.status(&status(c, 50_000, 7, 0)); // warm-up: slow and allocating, not measured
+        }
+        for c in 21..=30 {
+            t.status(&status(c, 1000 + c, if c == 25 { 2 } else { 0 }, 2));
+        }
+        t.status(&status(30, 9_999_999, 99, 99)); // a repeat of cycle 30
+        t.status(&status(33, 2000, 0, 2)); // 31 and 32 lost
+        let f = t.figures();
+        assert_eq!((f.cycles, f.first_cycle, f.last_cycle, f.missed_cycles), (31, Some(1), Some(33), 2));
+        assert_eq!(f.measured_cycles, 11);
+        assert_eq!((f.cycle_us_p50, f.cycle_us_p99, f.cycle_us_max), (Some(1026), Some(2000), Some(2000)));
+        assert_eq!(f.cycle_heap_allocs_max, Some(2));
+        assert_eq!(f.heap_allocs_after_warmup, Some(2));
+        assert_eq!(f.trajectories_evaluated_mean, Some(4.0));
+        assert_eq!(f.cycle_us_histogram.count(), 11);
+        let empty = PlannerTally::default().figures();
+        assert_eq!((empty.cycles, empty.cycle_us_p50, empty.heap_allocs_after_warmup), (0, None, None));
+    }
+}
