@@ -7,6 +7,10 @@
 //!   odometry, clearance and path length.
 //! - [`scenario`]: the benchmark's scenario CSV.
 //! - [`report`]: outcomes, `result.json`, the SVG picture of a run.
+//! - [`stats`]: the planner's figures of a run (compute time, allocations) and the mergeable
+//!   compute-time histogram.
+//! - [`bench`]: many runs: selection, the paper's matrix, aggregation, and the bench's
+//!   `runs.csv`, `summary.json`, `report.md` and plots, rendered as strings.
 //! - [`config`]: the TOML configuration with its validation.
 //!
 //! Nothing here touches IPC or a clock; file reading happens only in the explicit `load`
@@ -14,12 +18,14 @@
 #![warn(missing_docs)]
 
 pub mod base;
+pub mod bench;
 pub mod config;
 pub mod error;
 pub mod lidar;
 pub mod report;
 pub mod scenario;
 pub mod sim;
+pub mod stats;
 pub mod world;
 
 pub use config::SimConfig;

@@ -9,8 +9,10 @@ use interfaces::domain::DomainArgs;
 use sim_feeder::SimConfig;
 use sim_feeder::config::{DEFAULT_CONFIG_TOML, RobotModel};
 
+mod bench;
 mod children;
 mod ports;
+mod record;
 mod run;
 mod serve;
 
@@ -22,15 +24,18 @@ lidar (pgap/scan), a base with odometry (pgap/odom) and a bumper, and either run
 in lockstep, where simulated time advances in fixed steps and the other daemons run their cycles \
 on it (deterministic, many times faster than real time).
 
-Two subcommands:
+Three subcommands:
   run    one benchmark scenario end to end: starts planner-service (and driver-shim for the \
 diff-drive robot) in a fresh isolated domain, publishes the goal, and reports exactly one outcome \
 (exit code 0 success, 1 error, 2 collision, 3 abort, 4 timeout).
+  bench  many runs in parallel (families x seeds x fields of view x robots x planners), each as `run` does it, aggregated into DIR/runs.csv, DIR/summary.json and DIR/report.md with plots.
   serve  the simulator alone, as a daemon, for deployment-like runs and fault tests.
 
 Examples:
   sim-feeder run --scenarios worlds/scenarios.csv --family sector --seed 0
   sim-feeder run --scenarios worlds/scenarios.csv --family dense --seed 3 --fov 60 --robot unicycle
+  sim-feeder bench --scenarios worlds/scenarios.csv --seeds 0-9 --fov 60,360 --planner potential-gap,dwa
+  sim-feeder bench --scenarios worlds/scenarios.csv --paper --out runs/paper
   sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0 --lockstep --participants planner
   sim-feeder --print-default-config > sim.toml";
 
@@ -67,8 +72,79 @@ struct ConfigArgs {
 enum Command {
     /// Run one scenario with planner-service (and driver-shim) and report its outcome
     Run(RunArgs),
+    /// Run many scenarios in parallel and aggregate their outcomes and figures
+    Bench(BenchArgs),
     /// Run the simulator as a standalone daemon
     Serve(ServeArgs),
+}
+
+/// Local planner on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Planner {
+    /// Potential Gap (planner-service's default)
+    PotentialGap,
+    /// The dynamic window approach baseline (planner-service `local_planner = "dwa"`)
+    Dwa,
+}
+
+impl Planner {
+    fn kind(self) -> sim_feeder::bench::PlannerKind {
+        match self {
+            Planner::PotentialGap => sim_feeder::bench::PlannerKind::PotentialGap,
+            Planner::Dwa => sim_feeder::bench::PlannerKind::Dwa,
+        }
+    }
+}
+
+/// `sim-feeder bench`.
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Scenario CSV, as for `run`
+    #[arg(long, value_name = "FILE.csv")]
+    scenarios: PathBuf,
+    /// Families to run, comma separated [default: every family of the file]
+    #[arg(long, value_name = "F[,F..]", value_delimiter = ',')]
+    family: Vec<String>,
+    /// Seeds to run: seeds and inclusive ranges, e.g. 0-9 or 0-4,7 [default: every seed of the file]
+    #[arg(long, value_name = "A-B")]
+    seeds: Option<String>,
+    /// Lidar fields of view in degrees, comma separated [default: 360; with --paper the paper's seven]
+    #[arg(long, value_name = "D[,D..]", value_delimiter = ',')]
+    fov: Vec<String>,
+    /// Robot models, comma separated [default: diff-drive; with --paper all three]
+    #[arg(long, value_enum, value_name = "MODEL", value_delimiter = ',')]
+    robot: Vec<Robot>,
+    /// Local planners, comma separated; several are run side by side on the same scenarios
+    /// [default: potential-gap]
+    #[arg(long, value_enum, value_name = "PLANNER", value_delimiter = ',')]
+    planner: Vec<Planner>,
+    /// The paper's experiment matrix: robots holonomic, unicycle, diff-drive times fields of view
+    /// 60, 90, 120, 180, 240, 300, 360 (an explicit --robot or --fov narrows it)
+    #[arg(long)]
+    paper: bool,
+    /// Runs in parallel, each with its own three processes and domain [default: one per core]
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Output directory: runs.csv, summary.json, report.md, the plots and runs/<run>/ with each
+    /// run's result, picture, logs and command
+    #[arg(long, value_name = "DIR", default_value = "runs/bench")]
+    out: PathBuf,
+    /// Timeout of each run in simulated seconds [config: run.timeout_s; default 600]
+    #[arg(long, value_name = "S")]
+    timeout: Option<f64>,
+    /// Record every run's messages and keep the .pgaplog of the runs that did not succeed (for
+    /// `planner-service replay`); successful runs' logs are deleted
+    #[arg(long)]
+    keep_failed_logs: bool,
+    /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
+    #[arg(long, value_name = "DIR", help_heading = "Child processes")]
+    bin_dir: Option<PathBuf>,
+    /// Extra argument for planner-service in every run (repeatable)
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
+    planner_arg: Vec<String>,
+    /// Extra argument for driver-shim in every run (repeatable)
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
+    shim_arg: Vec<String>,
 }
 
 /// Robot model on the command line.
@@ -143,6 +219,10 @@ struct RunArgs {
     /// Output directory for result.json, run.svg and the children's logs [default: runs/<family>-<seed>]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Write every message of the run (published and received, stamped with simulated time) to
+    /// this .pgaplog, for `planner-service replay`
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
     /// Attach to daemons already running in the domain given by --domain/--ipc-root (or
     /// PGAP_DOMAIN/PGAP_IPC_ROOT) instead of starting them; nothing is spawned or cleaned up
     #[arg(long)]
@@ -227,7 +307,9 @@ pub fn main(cli: Cli) -> Result<u8> {
         return Ok(0);
     }
     let Some(command) = cli.command else {
-        bail!("no subcommand given: use `sim-feeder run ...` or `sim-feeder serve ...` (see --help)");
+        bail!(
+            "no subcommand given: use `sim-feeder run ...`, `sim-feeder bench ...` or `sim-feeder serve ...` (see --help)"
+        );
     };
     match command {
         Command::Run(args) => {
@@ -238,6 +320,12 @@ pub fn main(cli: Cli) -> Result<u8> {
             extra.push("clock.lockstep=true".into());
             let cfg = load_config(&cli.config, &extra)?;
             run::run(&args, cfg, cli.config.check_config)
+        }
+        Command::Bench(args) => {
+            // The runs load and validate the configuration themselves; this catches a mistake
+            // once, before anything starts.
+            load_config(&cli.config, &["clock.lockstep=true".to_owned()])?;
+            bench::bench(&args, &cli.config)
         }
         Command::Serve(args) => {
             let mut extra = args.robot.overrides();

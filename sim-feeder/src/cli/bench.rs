@@ -1,0 +1,283 @@
+//! `sim-feeder bench`: many `sim-feeder run`s in parallel, each a separate process with its own
+//! private domain and its own three daemons, then the aggregate outputs of `sim_feeder::bench`.
+//!
+//! Runs are separate processes (this executable's `run`), not threads, so a run that crashes or
+//! hangs cannot take the bench with it, and each run is exactly the command a user would type to
+//! reproduce it (`DIR/runs/<run>/command.txt`).
+
+use std::fs;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use interfaces::ShutdownFlag;
+use sim_feeder::bench::plot::report_plots;
+use sim_feeder::bench::render::{ReportInput, report_md, runs_csv, summary_json};
+use sim_feeder::bench::summary::{BenchInfo, Summary};
+use sim_feeder::bench::{self, Job, RunRow, Selection};
+use sim_feeder::report::Outcome;
+use sim_feeder::scenario;
+
+use super::{BenchArgs, ConfigArgs};
+
+/// Grace between SIGTERM and SIGKILL for a run being interrupted.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+
+/// What one run was started with.
+struct RunSpec<'a> {
+    exe: &'a Path,
+    args: &'a BenchArgs,
+    config: &'a ConfigArgs,
+    out: &'a Path,
+}
+
+/// Runs the bench; returns the exit code (0 when every run ended, 1 when interrupted or when a
+/// run could not be executed; the outcomes themselves are results, not errors).
+pub fn bench(args: &BenchArgs, config: &ConfigArgs) -> Result<u8> {
+    let scenarios = scenario::load_scenarios(&args.scenarios)?;
+    let sel = selection(args)?;
+    let jobs = bench::plan(&scenarios, &sel)?;
+    if config.check_config {
+        println!("bench selection is valid: {} runs", jobs.len());
+        return Ok(0);
+    }
+    let parallel = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let runs_dir = args.out.join("runs");
+    fs::create_dir_all(&runs_dir).with_context(|| format!("cannot create '{}'", runs_dir.display()))?;
+    let exe = std::env::current_exe().context("cannot find the sim-feeder executable")?;
+    let stop = ShutdownFlag::install()?;
+
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} runs, eta {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let spec = RunSpec { exe: &exe, args, config, out: &args.out };
+    let next = AtomicUsize::new(0);
+    let rows: Mutex<Vec<(usize, RunRow)>> = Mutex::new(Vec::with_capacity(jobs.len()));
+    let started = Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..parallel.min(jobs.len()) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= jobs.len() || stop.is_set() {
+                        break;
+                    }
+                    let Some(row) = execute(&spec, &jobs[i], &stop) else { break };
+                    if row.outcome != Outcome::Success {
+                        bar.println(format!("{:<8} {}", row.outcome.name(), row.job.title()));
+                    }
+                    bar.inc(1);
+                    rows.lock().unwrap_or_else(|e| e.into_inner()).push((i, row));
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let wall_s = started.elapsed().as_secs_f64();
+    let mut rows = rows.into_inner().unwrap_or_else(|e| e.into_inner());
+    rows.sort_by_key(|(i, _)| *i);
+    let rows: Vec<RunRow> = rows.into_iter().map(|(_, r)| r).collect();
+
+    let info = BenchInfo { wall_s, planned: jobs.len() as u64, interrupted: stop.is_set(), jobs: parallel };
+    let summary = Summary::new(&rows, info);
+    let plots = report_plots(&rows);
+    let write = |name: &str, text: &str| {
+        let path = args.out.join(name);
+        fs::write(&path, text).with_context(|| format!("cannot write '{}'", path.display()))
+    };
+    write("runs.csv", &runs_csv(&rows)?)?;
+    write("summary.json", &summary_json(&summary))?;
+    for p in &plots {
+        write(&p.file, &p.svg)?;
+    }
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    write("report.md", &report_md(&ReportInput { summary: &summary, rows: &rows, plots: &plots, command: &command }))?;
+
+    let o = &summary.overall;
+    println!(
+        "runs={} success={} collision={} abort={} timeout={} error={} sim_s={:.0} wall_s={:.1} \
+         realtime_factor={} planner_cycle_us_p50={} p99={} max={} allocs_per_cycle_max={} report={}",
+        o.runs,
+        o.success,
+        o.collision,
+        o.abort,
+        o.timeout,
+        o.error,
+        o.sim_s,
+        wall_s,
+        o.realtime_factor.map_or_else(|| "-".to_owned(), |f| format!("{f:.1}")),
+        figure(o.planner_cycle_us_p50),
+        figure(o.planner_cycle_us_p99),
+        figure(o.planner_cycle_us_max),
+        figure(o.planner_allocs_per_cycle_max),
+        args.out.join("report.md").display(),
+    );
+    if summary.interrupted {
+        eprintln!("sim-feeder: bench interrupted: {} of {} runs not made", summary.not_run, summary.planned);
+        return Ok(1);
+    }
+    Ok(if o.error > 0 { 1 } else { 0 })
+}
+
+fn figure<T: std::fmt::Display>(v: Option<T>) -> String {
+    v.map_or_else(|| "-".to_owned(), |v| v.to_string())
+}
+
+/// The selection of the command line; `--paper` is the paper's matrix.
+fn selection(args: &BenchArgs) -> Result<Selection> {
+    let seeds = args.seeds.as_deref().map(bench::parse_seeds).transpose()?;
+    let fovs = if args.paper && args.fov.is_empty() {
+        bench::PAPER_FOVS.to_vec()
+    } else if args.fov.is_empty() {
+        vec![360.0]
+    } else {
+        args.fov.iter().map(|f| bench::parse_fov(f)).collect::<Result<_, _>>()?
+    };
+    let robots = if args.paper && args.robot.is_empty() {
+        bench::PAPER_ROBOTS.to_vec()
+    } else if args.robot.is_empty() {
+        vec![sim_feeder::config::RobotModel::DiffDrive]
+    } else {
+        args.robot.iter().map(|r| r.model()).collect()
+    };
+    let planners = if args.planner.is_empty() {
+        vec![bench::PlannerKind::PotentialGap]
+    } else {
+        args.planner.iter().map(|p| p.kind()).collect()
+    };
+    Ok(Selection { families: args.family.clone(), seeds, fovs, robots, planners })
+}
+
+/// The `sim-feeder` arguments of one run.
+fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) -> Vec<String> {
+    let mut a: Vec<String> = Vec::new();
+    if let Some(c) = &spec.config.config {
+        a.extend(["--config".to_owned(), c.display().to_string()]);
+    }
+    for s in &spec.config.set {
+        a.extend(["--sim-set".to_owned(), s.clone()]);
+    }
+    a.extend([
+        "run".to_owned(),
+        "--scenarios".to_owned(),
+        spec.args.scenarios.display().to_string(),
+        "--family".to_owned(),
+        job.family.clone(),
+        "--seed".to_owned(),
+        job.seed.to_string(),
+        "--fov".to_owned(),
+        bench::fov_key(job.fov_deg),
+        "--robot".to_owned(),
+        job.robot.name().to_owned(),
+        "--out".to_owned(),
+        dir.display().to_string(),
+    ]);
+    if let Some(t) = spec.args.timeout {
+        a.extend(["--timeout".to_owned(), format!("{t:?}")]);
+    }
+    if let Some(l) = log {
+        a.extend(["--record".to_owned(), l.display().to_string()]);
+    }
+    if let Some(b) = &spec.args.bin_dir {
+        a.extend(["--bin-dir".to_owned(), b.display().to_string()]);
+    }
+    for p in job.planner.planner_args().into_iter().chain(spec.args.planner_arg.iter().cloned()) {
+        a.push(format!("--planner-arg={p}"));
+    }
+    for p in &spec.args.shim_arg {
+        a.push(format!("--shim-arg={p}"));
+    }
+    a
+}
+
+/// Runs one job to its end; `None` when the bench was interrupted before the run ended (the run
+/// is then not counted).
+fn execute(spec: &RunSpec<'_>, job: &Job, stop: &ShutdownFlag) -> Option<RunRow> {
+    let run_dir = format!("runs/{}", job.dir_name());
+    let dir = spec.out.join(&run_dir);
+    let log_file = spec.args.keep_failed_logs.then(|| dir.join("run.pgaplog"));
+    let failed = |e: String| Some(RunRow::failed(job.clone(), run_dir.clone(), e));
+    // A result left by an earlier bench in the same directory must not be taken for this run's.
+    let _ = fs::remove_dir_all(&dir);
+    if let Err(e) = fs::create_dir_all(&dir) {
+        return failed(format!("cannot create '{}': {e}", dir.display()));
+    }
+    let argv = run_command(spec, job, &dir, log_file.as_deref());
+    let _ = fs::write(dir.join("command.txt"), format!("sim-feeder {}\n", argv.join(" ")));
+    let output = match fs::File::create(dir.join("sim-feeder.log")) {
+        Ok(f) => f,
+        Err(e) => return failed(format!("cannot create the run's log: {e}")),
+    };
+    let child = output.try_clone().map_err(|e| e.to_string()).and_then(|err| {
+        Command::new(spec.exe)
+            .args(&argv)
+            .stdin(Stdio::null())
+            .stdout(output)
+            .stderr(err)
+            .spawn()
+            .map_err(|e| e.to_string())
+    });
+    let mut child = match child {
+        Ok(c) => c,
+        Err(e) => return failed(format!("cannot start sim-feeder run: {e}")),
+    };
+    let status = wait(&mut child, stop)?;
+    let result = fs::read_to_string(dir.join("result.json"));
+    let mut row = match result.map_err(|e| e.to_string()).and_then(|t| bench::parse_result(&t)) {
+        Ok(r) => RunRow::from_result(job.clone(), run_dir.clone(), r),
+        Err(e) => RunRow::failed(
+            job.clone(),
+            run_dir.clone(),
+            format!("sim-feeder run ended ({status}) without a usable result.json ({e}); see {run_dir}/sim-feeder.log"),
+        ),
+    };
+    if dir.join("run.svg").is_file() {
+        row.picture = Some(format!("{run_dir}/run.svg"));
+    }
+    if let Some(l) = &log_file {
+        if row.outcome == Outcome::Success {
+            // Only failed runs' logs are kept: a log is about 0.5 MB per simulated second.
+            let _ = fs::remove_file(l);
+        } else if l.is_file() {
+            row.log = Some(format!("{run_dir}/run.pgaplog"));
+        }
+    }
+    Some(row)
+}
+
+/// Waits for the run; on a bench interruption stops it (SIGTERM, then SIGKILL) and gives `None`.
+fn wait(child: &mut Child, stop: &ShutdownFlag) -> Option<std::process::ExitStatus> {
+    loop {
+        match child.try_wait() {
+            Ok(Some(s)) => return Some(s),
+            Ok(None) => {}
+            Err(_) => return child.wait().ok(),
+        }
+        if stop.is_set() {
+            terminate(child);
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn terminate(child: &mut Child) {
+    // SAFETY: plain system call on the pid of a child we have not reaped yet.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let deadline = Instant::now() + STOP_GRACE;
+    while Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
