@@ -295,6 +295,13 @@ impl Planner {
                 (self.look_around(goal), f64::NEG_INFINITY)
             }
         };
+        // Validation admits any finite pose and goal, but near f64::MAX the frame transforms
+        // overflow and the geometry turns NaN: never hand on a non-finite command, stop instead.
+        let command = if command.v_x.is_finite() && command.v_y.is_finite() && command.omega.is_finite() {
+            command
+        } else {
+            Command::STOP
+        };
 
         self.output = PlanOutput {
             command,
