@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use interfaces::Domain;
 
+pub mod fault;
 pub mod inproc;
 pub mod shim;
 pub mod sim;
