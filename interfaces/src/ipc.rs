@@ -64,6 +64,7 @@ impl Ipc {
                 domain: domain.name().to_owned(),
                 source,
             })?;
+        restrict_node_counter(domain);
         let ipc = Self { node, domain: domain.clone() };
         let report = ipc.cleanup_dead_nodes();
         if report.cleaned + report.failed > 0 {
@@ -202,6 +203,25 @@ fn prepare_root(domain: &Domain) -> Result<(), IpcError> {
     std::fs::DirBuilder::new().recursive(true).mode(0o700).create(root).map_err(err)?;
     // `recursive` leaves an existing directory's mode alone: enforce it.
     std::fs::set_permissions(root, std::fs::Permissions::from_mode(0o700)).map_err(err)
+}
+
+/// iceoryx2 0.10 creates the domain's node counter (`/dev/shm/<prefix><hash>_node.<version>.global_mgmt`)
+/// with mode 0666 on purpose (for domains shared between users) and sets the mode itself, so no
+/// umask helps. Every process of a domain runs as the one service user: make it owner-only, like
+/// every other segment. Best effort: a segment of another user is left alone (chmod would fail).
+fn restrict_node_counter(domain: &Domain) {
+    // iceoryx2 puts a hash of the root path between the prefix and the name.
+    let prefix = domain.prefix();
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else { return };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(&prefix) && name.contains("_node.") && name.ends_with(".global_mgmt") {
+            if let Err(error) = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600)) {
+                tracing::warn!(segment = %name, %error, "cannot make the node counter owner-only");
+            }
+        }
+    }
 }
 
 /// Publisher of one topic.
