@@ -194,6 +194,9 @@ fn iceoryx_config(domain: &Domain) -> Result<Config, IpcError> {
     let root = iceoryx2::prelude::Path::new(root.as_bytes())
         .map_err(|e| IpcError::Domain(format!("root path '{root}': {e:?}")))?;
     config.global.set_root_path(&root);
+    // iceoryx2 would remove dead nodes silently inside node creation; `Ipc::open` does it right
+    // after, so that a restart after a crash is logged with what was removed.
+    config.global.node.cleanup_dead_nodes_on_creation = false;
     Ok(config)
 }
 
