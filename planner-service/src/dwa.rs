@@ -12,7 +12,7 @@ use interfaces::msg::LaserScan;
 use serde::{Deserialize, Serialize};
 
 use crate::pg::config::{Kinematics, PgConfig};
-use crate::pg::control::Command;
+use crate::pg::control::{Command, guard_command};
 use crate::pg::egocircle::{Egocircle, ScanStats};
 use crate::pg::geom::{FixedVec, Pose, V2, bearing, rotate, wrap};
 use crate::pg::{Decision, PlanInput, PlanOutput};
@@ -276,7 +276,8 @@ impl DwaPlanner {
                 for p in self.best.iter() {
                     let _ = self.executing.push(input.pose.compose(p));
                 }
-                (c, Decision::Switched { gap: 0 }, -cost)
+                // The same safety layer as Potential Gap's commands.
+                (guard_command(c, &self.ego, &self.pg), Decision::Switched { gap: 0 }, -cost)
             }
             None => (Command::STOP, Decision::NoFeasibleGap, f64::NEG_INFINITY),
         };

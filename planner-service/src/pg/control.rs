@@ -92,6 +92,25 @@ pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
     arc_guard(cmd, ego, cfg)
 }
 
+/// The safety layer for a command chosen by another local planner (the DWA baseline): the
+/// projection operator on its planar velocity, converted for a nonholonomic base as in
+/// [`track`] (slow down, never speed up; the lateral correction becomes a turn), the output
+/// limits, then [`arc_guard`]. Potential Gap's own commands get the same steps inside [`track`].
+pub fn guard_command(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
+    let u = V2::new(cmd.v_x, cmd.v_y);
+    let projected = project(u, ego, cfg);
+    let l = &cfg.limits;
+    let out = match cfg.robot.kinematics {
+        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega: cmd.omega },
+        Kinematics::Nonholonomic => Command {
+            v_x: projected.x.min(u.x).max(0.0),
+            v_y: 0.0,
+            omega: (cmd.omega + cfg.control.lambda_y * projected.y).clamp(-l.max_omega, l.max_omega),
+        },
+    };
+    arc_guard(out, ego, cfg)
+}
+
 /// The last guard on the command: rolls the commanded velocity forward for
 /// `control.guard_horizon` and checks the footprint (grown by `control.guard_margin`) in
 /// perception space along the way. The projection operator assumes a fully actuated robot; a
@@ -203,6 +222,18 @@ mod tests {
             e
         };
         assert_eq!(arc_guard(away, &e2, &cfg), away, "nothing in the way: untouched");
+    }
+
+    #[test]
+    fn another_planners_command_gets_the_projection_and_the_arc_guard() {
+        let cfg = PgConfig::default();
+        let mut e = Egocircle::known_open(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 0.5, 0.2);
+        let straight_on = Command { v_x: 0.5, v_y: 0.0, omega: 0.0 };
+        let g = guard_command(straight_on, &e, &cfg);
+        assert!(g.v_x < 0.5 && g.v_x >= 0.0 && g.v_y == 0.0, "slowed towards the obstacle: {g:?}");
+        let free = Egocircle::known_open(512, 3.0);
+        assert_eq!(guard_command(straight_on, &free, &cfg), straight_on, "nothing near: untouched");
     }
 
     #[test]
