@@ -178,6 +178,28 @@ impl fmt::Debug for CycleTimer {
 /// How long a lockstep participant blocks before re-checking its shutdown flag.
 const LOCKSTEP_POLL: Duration = Duration::from_millis(50);
 
+/// How long a lockstep wait polls (yielding the CPU between polls) before it blocks. A blocking
+/// wake-up costs tens of microseconds per hop (more on a virtual machine, whose idle CPUs halt),
+/// and every tick makes two hops, so polling through the short gaps between the processes' turns
+/// is what lets a lockstep run go many times faster than real time. Lockstep is a simulation
+/// mode; on the wall clock nothing polls.
+const LOCKSTEP_SPIN: Duration = Duration::from_micros(500);
+
+/// Polls `ready` (yielding between polls) until it returns true or `LOCKSTEP_SPIN` has passed;
+/// returns whether it did.
+fn spin_until(mut ready: impl FnMut() -> Result<bool, IpcError>) -> Result<bool, IpcError> {
+    let until = std::time::Instant::now() + LOCKSTEP_SPIN;
+    loop {
+        if ready()? {
+            return Ok(true);
+        }
+        if std::time::Instant::now() >= until {
+            return Ok(false);
+        }
+        std::thread::yield_now();
+    }
+}
+
 impl CycleTimer {
     /// A timer on the wall clock with the given period.
     pub fn wall(period: Duration) -> Self {
@@ -257,6 +279,7 @@ impl LockstepPort {
 
     fn wait(&mut self, period_ns: u64, shutdown: &ShutdownFlag) -> Result<Option<Tick>, IpcError> {
         self.acknowledge()?;
+        let mut spun = false;
         loop {
             if shutdown.is_set() {
                 return Ok(None);
@@ -283,7 +306,16 @@ impl LockstepPort {
                 }
                 // Nothing due at this tick: acknowledge at once.
                 self.acknowledge()?;
+                spun = false;
                 continue;
+            }
+            if !spun {
+                spun = true;
+                // The tick's sample is published before its notification: poll the sample.
+                let clock = &self.clock;
+                if spin_until(|| clock.has_samples())? {
+                    continue;
+                }
             }
             self.wake.wait(LOCKSTEP_POLL, |_| {})?;
         }
@@ -389,6 +421,13 @@ impl LockstepMaster {
     pub fn wait_acks(&mut self, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
         let started = std::time::Instant::now();
         let mut acked = ParticipantSet::EMPTY;
+        let (acks, expected) = (&self.acks, self.expected);
+        spin_until(|| {
+            acks.poll(|id| {
+                acked.insert_code(id);
+            })?;
+            Ok(acked.contains_all(expected))
+        })?;
         while !acked.contains_all(self.expected) {
             let left = self.ack_timeout.saturating_sub(started.elapsed());
             if left.is_zero() || shutdown.is_set() {

@@ -299,6 +299,11 @@ impl<T: Message> Subscriber<T> {
         }
     }
 
+    /// Whether a message is buffered, without taking it (no allocation).
+    pub fn has_samples(&self) -> Result<bool, IpcError> {
+        self.port.has_samples().map_err(|e| IpcError::Receive { topic: self.topic, source: e.into() })
+    }
+
     /// Copies the newest buffered message into `out`, discarding older ones; false if none.
     pub fn latest_into(&self, out: &mut T) -> Result<bool, IpcError> {
         let mut got = false;
