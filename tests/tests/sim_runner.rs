@@ -166,8 +166,10 @@ fn the_children_get_the_documented_arguments_and_a_dying_child_ends_the_run_clea
     assert_eq!(
         args("planner-service"),
         format!(
-            "--lockstep\n--preset\nnonholonomic\n--set\nglobal.known_map=\"{}\"\n--set\npg.sigma=0.4\n",
-            known.display()
+            "--lockstep\n--preset\nnonholonomic\n--set\nglobal.known_map=\"{}\"\n--set\n\
+             flight_recorder.directory=\"{}\"\n--set\npg.sigma=0.4\n",
+            known.display(),
+            out.join("incidents").display()
         )
     );
     assert_eq!(
