@@ -70,7 +70,8 @@ fn escape(t: &str) -> String {
 pub fn outcome_chart_svg(chart: &Chart) -> String {
     let group_w = |g: &BarGroup| g.bars.len() as f64 * BAR_W + (g.bars.len().saturating_sub(1)) as f64 * BAR_GAP;
     let inner: f64 = chart.groups.iter().map(|g| group_w(g) + GROUP_GAP).sum();
-    let width = (LEFT + inner + 16.0).max(380.0);
+    // Wide enough for the legend and the footnote whatever the number of bars.
+    let width = (LEFT + inner + 16.0).max(480.0);
     let height = TOP + PLOT_H + BOTTOM;
     let base = TOP + PLOT_H;
     let mut s = String::new();
@@ -159,7 +160,7 @@ pub fn outcome_chart_svg(chart: &Chart) -> String {
     }
     let _ = writeln!(
         s,
-        r##"<text x="{LEFT}" y="{}" font-size="8" fill="#555">shares of the executed runs; the percentage is the success share; n = runs (+ errors, not in the bar)</text>"##,
+        r##"<text x="{LEFT}" y="{}" font-size="8" fill="#555">bars: shares of the executed runs; above: success share; n = runs (+ errors, not in the bars)</text>"##,
         height - 6.0
     );
     let _ = writeln!(s, "</svg>");
