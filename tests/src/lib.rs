@@ -40,6 +40,23 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// A well-formed 360-beam, 360-degree scan with every beam at `range` [m] (a ring of
+/// obstacles), as a lidar driver would publish it.
+pub fn ring_scan(stamp_ns: u64, seq: u64, range: f32) -> interfaces::msg::LaserScan {
+    let mut s = interfaces::msg::LaserScan {
+        stamp_ns,
+        seq,
+        angle_min: -core::f32::consts::PI,
+        angle_increment: core::f32::consts::TAU / 360.0,
+        range_min: 0.05,
+        range_max: 5.0,
+        beam_count: 360,
+        ..interfaces::msg::LaserScan::EMPTY
+    };
+    s.ranges[..360].fill(range);
+    s
+}
+
 /// Root of the repository.
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()

@@ -20,18 +20,7 @@ const MS: u64 = 1_000_000;
 
 /// A well-formed 360-beam scan stamped now, 3 m all round.
 fn good_scan() -> LaserScan {
-    let mut s = LaserScan {
-        stamp_ns: wall_now_ns(),
-        seq: 1,
-        angle_min: -core::f32::consts::PI,
-        angle_increment: core::f32::consts::TAU / 360.0,
-        range_min: 0.05,
-        range_max: 5.0,
-        beam_count: 360,
-        ..LaserScan::EMPTY
-    };
-    s.ranges[..360].fill(3.0);
-    s
+    pgap_tests::ring_scan(wall_now_ns(), 1, 3.0)
 }
 
 struct Injector {

@@ -10,18 +10,7 @@ use interfaces::{Ipc, topics};
 use pgap_tests::TestDomain;
 
 fn scan(stamp_ns: u64, seq: u64) -> LaserScan {
-    let mut s = LaserScan {
-        stamp_ns,
-        seq,
-        angle_min: -core::f32::consts::PI,
-        angle_increment: core::f32::consts::TAU / 360.0,
-        range_min: 0.05,
-        range_max: 5.0,
-        beam_count: 360,
-        ..LaserScan::EMPTY
-    };
-    s.ranges[..360].fill(2.0);
-    s
+    pgap_tests::ring_scan(stamp_ns, seq, 2.0)
 }
 
 #[test]

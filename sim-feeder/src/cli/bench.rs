@@ -185,13 +185,13 @@ fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) ->
     if let Some(l) = log {
         a.extend(["--record".to_owned(), l.display().to_string()]);
     }
-    if let Some(b) = &spec.args.bin_dir {
+    if let Some(b) = &spec.args.children.bin_dir {
         a.extend(["--bin-dir".to_owned(), b.display().to_string()]);
     }
-    for p in job.planner.planner_args().into_iter().chain(spec.args.planner_arg.iter().cloned()) {
+    for p in job.planner.planner_args().into_iter().chain(spec.args.children.planner_arg.iter().cloned()) {
         a.push(format!("--planner-arg={p}"));
     }
-    for p in &spec.args.shim_arg {
+    for p in &spec.args.children.shim_arg {
         a.push(format!("--shim-arg={p}"));
     }
     a

@@ -96,6 +96,21 @@ impl Planner {
     }
 }
 
+/// The daemons a run starts: where they are and what extra arguments they get.
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Child processes")]
+struct ChildArgs {
+    /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
+    #[arg(long, value_name = "DIR")]
+    bin_dir: Option<PathBuf>,
+    /// Extra argument for planner-service (repeatable), e.g. --planner-arg=--set --planner-arg=pg.sigma=0.4
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    planner_arg: Vec<String>,
+    /// Extra argument for driver-shim (repeatable)
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    shim_arg: Vec<String>,
+}
+
 /// `sim-feeder bench`.
 #[derive(Debug, Args)]
 struct BenchArgs {
@@ -136,15 +151,8 @@ struct BenchArgs {
     /// `planner-service replay`); successful runs' logs are deleted
     #[arg(long)]
     keep_failed_logs: bool,
-    /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
-    #[arg(long, value_name = "DIR", help_heading = "Child processes")]
-    bin_dir: Option<PathBuf>,
-    /// Extra argument for planner-service in every run (repeatable)
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
-    planner_arg: Vec<String>,
-    /// Extra argument for driver-shim in every run (repeatable)
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
-    shim_arg: Vec<String>,
+    #[command(flatten)]
+    children: ChildArgs,
 }
 
 /// Robot model on the command line.
@@ -235,15 +243,8 @@ struct RunArgs {
     robot: RobotArgs,
     #[command(flatten, next_help_heading = "IPC domain (with --attach)")]
     domain: DomainArgs,
-    /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
-    #[arg(long, value_name = "DIR", help_heading = "Child processes")]
-    bin_dir: Option<PathBuf>,
-    /// Extra argument for planner-service (repeatable), e.g. --planner-arg=--set --planner-arg=pg.sigma=0.4
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
-    planner_arg: Vec<String>,
-    /// Extra argument for driver-shim (repeatable)
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true, help_heading = "Child processes")]
-    shim_arg: Vec<String>,
+    #[command(flatten)]
+    children: ChildArgs,
 }
 
 /// `sim-feeder serve`.

@@ -159,7 +159,7 @@ fn planner_args(args: &RunArgs, cfg: &SimConfig, known_map: &Path, out: &Path) -
         "--set".to_owned(),
         format!("flight_recorder.directory={}", toml_string(&out.join("incidents").to_string_lossy())),
     ];
-    planner.extend(args.planner_arg.iter().cloned());
+    planner.extend(args.children.planner_arg.iter().cloned());
     planner
 }
 
@@ -171,7 +171,7 @@ fn spawn_children(
     out: &Path,
     children: &mut Children,
 ) -> Result<()> {
-    let bin_dir = match &args.bin_dir {
+    let bin_dir = match &args.children.bin_dir {
         Some(d) => d.clone(),
         None => std::env::current_exe()
             .context("cannot find the sim-feeder executable (use --bin-dir)")?
@@ -189,7 +189,7 @@ fn spawn_children(
             "--set".to_owned(),
             format!("kinematics.track_width={:?}", cfg.base.track_width),
         ];
-        shim.extend(args.shim_arg.iter().cloned());
+        shim.extend(args.children.shim_arg.iter().cloned());
         children.spawn("driver-shim", &bin_dir, &shim, domain, out.join("driver-shim.log"))?;
     }
     children.spawn("planner-service", &bin_dir, planner, domain, out.join("planner-service.log"))
