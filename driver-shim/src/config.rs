@@ -293,9 +293,9 @@ impl ShimConfig {
                 requirement: "must be within 0..=10 s",
             });
         }
-        if self.backend.kind == BackendKind::Odrive {
-            self.backend.odrive.validate()?;
-        }
+        // Also when the sim back end is selected: a mistake in the file must not wait until
+        // someone switches back ends on the robot.
+        self.backend.odrive.validate()?;
         self.realtime.validate().map_err(|message| ConfigError {
             field: "realtime",
             value: message,

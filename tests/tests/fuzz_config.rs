@@ -144,8 +144,8 @@ fn write_file(dir: &Path, text: &Option<Vec<u8>>) -> Option<PathBuf> {
 }
 
 /// The accepted configuration as TOML, without the parameters that the selected variant never
-/// reads: validation checks only what is in use (the ODrive section with the `odrive` back end,
-/// the footprint dimensions of the chosen shape), so a NaN there is inert, not accepted.
+/// reads: validation checks only the footprint dimensions of the chosen shape, so a NaN in the
+/// other shape's is inert, not accepted.
 fn in_use(mut t: toml::Table, inactive: &[&str]) -> toml::Value {
     fn remove(t: &mut toml::Table, path: &str) {
         match path.split_once('.') {
@@ -217,8 +217,8 @@ fn random_shim_configurations_are_validated_or_refused_with_the_field_named() {
             Ok(cfg) => {
                 if cfg.validate().is_ok() {
                     let mut bad = Vec::new();
-                    let inactive: &[&str] = if cfg.backend.kind == driver_shim::config::BackendKind::Odrive { &[] } else { &["backend.odrive"] };
-                    non_finite(&in_use(toml::Table::try_from(&cfg).unwrap(), inactive), "", &mut bad);
+                    // The ODrive section is validated whichever back end is selected.
+                    non_finite(&in_use(toml::Table::try_from(&cfg).unwrap(), &[]), "", &mut bad);
                     prop_assert!(bad.is_empty(), "accepted non-finite values {:?} from {:?}", bad, sets);
                     // What the core is built from stays usable.
                     let core = driver_shim::CoreConfig::from_config(&cfg);
