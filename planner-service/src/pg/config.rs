@@ -250,7 +250,10 @@ impl Default for ScoringConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControlConfig {
-    /// The target pose is this many poses ahead of the nearest one. Default 2, range 0..=100.
+    /// The target pose is this many poses ahead of the nearest one. Default 4 (the reference's
+    /// 2 puts the target 0.1 m ahead, so v = k_x * 0.1 m = 0.2 m/s, under half the speed limit;
+    /// 4 halved the time to goal on the benchmark worlds with no loss of success), 2 in the
+    /// holonomic preset. Range 0..=100.
     pub lookahead_poses: usize,
     /// k_x: gain on the forward error [1/s]. Default 2, range [0, 50].
     pub k_x: f64,
@@ -276,7 +279,7 @@ pub struct ControlConfig {
 impl Default for ControlConfig {
     fn default() -> Self {
         Self {
-            lookahead_poses: 2,
+            lookahead_poses: 4,
             k_x: 2.0,
             k_y: 3.5,
             k_turn: 0.5,
@@ -365,6 +368,8 @@ impl PgConfig {
         c.gaps.close_angle = PI / 2.0;
         c.gaps.radial_extension = false;
         c.scoring.r_max = 0.5;
+        // The paper's idealised setting; 4 poses did not help the holonomic robot (measured).
+        c.control.lookahead_poses = 2;
         c
     }
 

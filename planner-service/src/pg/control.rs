@@ -164,7 +164,8 @@ mod tests {
         let cfg = PgConfig::default();
         let e = Egocircle::known_open(512, 3.0);
         let c = track(&line(0.05, 0.0, 40), &e, &cfg);
-        assert!((c.v_x - 0.2).abs() < 1e-9, "k_x * 2 poses of 0.05 m: {c:?}");
+        // k_x * 4 poses of 0.05 m = 0.4 m/s, within the 0.5 m/s limit.
+        assert!((c.v_x - 0.4).abs() < 1e-9, "k_x * 4 poses of 0.05 m: {c:?}");
         assert_eq!(c.omega, 0.0);
     }
 
