@@ -347,7 +347,7 @@ impl World {
         let (u0, v0) = ((ox - self.origin_x) * inv_res, (oy - self.origin_y) * inv_res);
         let t_max = max_range * inv_res;
         let (ix0, iy0) = (floor_i64(u0), floor_i64(v0));
-        let sane = u0.abs() < 1.0e9 && v0.abs() < 1.0e9 && t_max >= 0.0 && t_max < 1.0e9;
+        let sane = u0.abs() < 1.0e9 && v0.abs() < 1.0e9 && (0.0..1.0e9).contains(&t_max);
         if !(sane && increment > 0.0 && increment.is_finite() && angle0.is_finite()) || self.is_occupied(ix0, iy0) {
             // Degenerate input, or a sensor inside an obstacle (every ray reads 0): the
             // traversal handles these.
@@ -776,8 +776,8 @@ const SWEEP_ANGLE_MARGIN: f64 = 1e-4;
 #[inline(always)]
 fn crossings(rel: std::cmp::Ordering, lower: f64, upper: f64, inv: f64) -> Option<(f64, f64)> {
     match rel {
-        std::cmp::Ordering::Greater => (inv > 0.0).then(|| (lower * inv, upper * inv)),
-        std::cmp::Ordering::Less => (inv < 0.0).then(|| (upper * inv, lower * inv)),
+        std::cmp::Ordering::Greater => (inv > 0.0).then_some((lower * inv, upper * inv)),
+        std::cmp::Ordering::Less => (inv < 0.0).then_some((upper * inv, lower * inv)),
         std::cmp::Ordering::Equal => Some((
             f64::NEG_INFINITY,
             if inv > 0.0 {
@@ -1273,7 +1273,8 @@ mod tests {
                 worst = worst.max(e.min((e - std::f64::consts::TAU).abs()));
             }
         }
-        assert!(worst < 1e-5 && worst < SWEEP_ANGLE_MARGIN / 10.0, "{worst}");
+        // Well inside the margin the sweep adds to every cell's angular extent.
+        assert!(worst < SWEEP_ANGLE_MARGIN / 10.0, "{worst}");
         assert_eq!(approx_atan2(0.0, 0.0), 0.0);
     }
 

@@ -294,7 +294,7 @@ fn in_range_overrides() -> impl Strategy<Value = Vec<String>> {
 
 #[test]
 fn accepted_configurations_build_a_planner_that_runs_cycles() {
-    use interfaces::msg::{LaserScan, NavGoal, Odometry};
+    use interfaces::msg::{NavGoal, Odometry};
     proptest!(config(cases(0.05)), |(sets in in_range_overrides(), ranges in prop::collection::vec(prop_oneof![0.05f32..6.0, Just(f32::INFINITY), Just(f32::NAN)], 32))| {
         let Ok(cfg) = ServiceConfig::load(Preset::Nonholonomic, None, &sets) else { return Ok(()) };
         BUILT.hit();
@@ -304,7 +304,7 @@ fn accepted_configurations_build_a_planner_that_runs_cycles() {
         nav.on_goal(&NavGoal { stamp_ns: s0, goal_id: 1, x: 4.0, y: 1.0, ..Default::default() }, s0);
         for k in 0..5u64 {
             let t = s0 + k * 50_000_000;
-            let mut scan = LaserScan { stamp_ns: t, angle_min: -3.14159, angle_increment: 6.2831 / 360.0, range_min: 0.05, range_max: 5.0, beam_count: 360, ..LaserScan::EMPTY };
+            let mut scan = pgap_tests::ring_scan(t, 0, 0.0);
             for (i, r) in scan.ranges[..360].iter_mut().enumerate() {
                 *r = ranges[i % ranges.len()];
             }

@@ -838,7 +838,7 @@ mod tests {
         #[test]
         fn any_scan_gives_finite_bins(
             beams in 1usize..600,
-            fov in 0.2f32..6.28,
+            fov in 0.2f32..core::f32::consts::TAU,
             ranges in proptest::collection::vec(prop_oneof![
                 Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), -5.0f32..20.0
             ], 600),
