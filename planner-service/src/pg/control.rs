@@ -68,16 +68,8 @@ pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
     let e = Pose::new(target.x, target.y, wrap(target.yaw));
     let u = V2::new(c.k_x * e.x, c.k_y * e.y);
     let u3 = c.k_turn * e.yaw;
-    let projected = project(u, ego, cfg);
     let l = &cfg.limits;
-    let cmd = match cfg.robot.kinematics {
-        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega: u3 },
-        Kinematics::Nonholonomic => {
-            // The correction may slow the robot down, never speed it up; no reversing.
-            let v = projected.x.min(u.x).max(0.0);
-            Command { v_x: v, v_y: 0.0, omega: c.lambda_y * projected.y + u3 }
-        }
-    };
+    let cmd = project_and_convert(u, u3, ego, cfg);
     let mut k: f64 = 1.0;
     if cmd.v_x.abs() > l.max_v_x {
         k = k.min(l.max_v_x / cmd.v_x.abs());
@@ -97,18 +89,23 @@ pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
 /// [`track`] (slow down, never speed up; the lateral correction becomes a turn), the output
 /// limits, then [`arc_guard`]. Potential Gap's own commands get the same steps inside [`track`].
 pub fn guard_command(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
-    let u = V2::new(cmd.v_x, cmd.v_y);
-    let projected = project(u, ego, cfg);
-    let l = &cfg.limits;
-    let out = match cfg.robot.kinematics {
-        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega: cmd.omega },
-        Kinematics::Nonholonomic => Command {
-            v_x: projected.x.min(u.x).max(0.0),
-            v_y: 0.0,
-            omega: (cmd.omega + cfg.control.lambda_y * projected.y).clamp(-l.max_omega, l.max_omega),
-        },
-    };
+    let max_omega = cfg.limits.max_omega;
+    let mut out = project_and_convert(V2::new(cmd.v_x, cmd.v_y), cmd.omega, ego, cfg);
+    out.omega = out.omega.clamp(-max_omega, max_omega);
     arc_guard(out, ego, cfg)
+}
+
+/// The projection operator on the planar velocity `u`, then the holonomic output or the
+/// nonholonomic conversion v = u1, omega = omega + lambda_y u2 (the correction may slow the
+/// robot down, never speed it up; no reversing).
+fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgConfig) -> Command {
+    let projected = project(u, ego, cfg);
+    match cfg.robot.kinematics {
+        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega },
+        Kinematics::Nonholonomic => {
+            Command { v_x: projected.x.min(u.x).max(0.0), v_y: 0.0, omega: omega + cfg.control.lambda_y * projected.y }
+        }
+    }
 }
 
 /// The last guard on the command: rolls the commanded velocity forward for
