@@ -22,6 +22,7 @@ use sim_feeder::bench::{self, Job, RunRow, Selection};
 use sim_feeder::report::Outcome;
 use sim_feeder::scenario;
 
+use super::children::{reap_by, request_stop};
 use super::{BenchArgs, ConfigArgs};
 
 /// Grace between SIGTERM and SIGKILL for a run being interrupted.
@@ -261,23 +262,10 @@ fn wait(child: &mut Child, stop: &ShutdownFlag) -> Option<std::process::ExitStat
             Err(_) => return child.wait().ok(),
         }
         if stop.is_set() {
-            terminate(child);
+            request_stop(child);
+            reap_by(child, Instant::now() + STOP_GRACE);
             return None;
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-}
-
-fn terminate(child: &mut Child) {
-    // SAFETY: plain system call on the pid of a child we have not reaped yet.
-    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-    let deadline = Instant::now() + STOP_GRACE;
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
 }

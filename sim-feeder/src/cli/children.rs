@@ -66,27 +66,39 @@ impl Children {
     /// Asks every child to stop (SIGTERM), waits up to `grace`, kills what is left and reaps all.
     pub fn stop(&mut self, grace: Duration) {
         for d in &mut self.running {
-            if let Ok(None) = d.child.try_wait() {
-                // SAFETY: plain system call on the pid of a child we have not reaped yet.
-                unsafe { libc::kill(d.child.id() as libc::pid_t, libc::SIGTERM) };
-            }
+            request_stop(&mut d.child);
         }
         let deadline = Instant::now() + grace;
         for d in &mut self.running {
-            loop {
-                match d.child.try_wait() {
-                    Ok(Some(_)) | Err(_) => break,
-                    Ok(None) if Instant::now() >= deadline => {
-                        tracing::warn!(child = d.name, "did not stop after SIGTERM; killing it");
-                        let _ = d.child.kill();
-                        let _ = d.child.wait();
-                        break;
-                    }
-                    Ok(None) => std::thread::sleep(Duration::from_millis(10)),
-                }
+            if !reap_by(&mut d.child, deadline) {
+                tracing::warn!(child = d.name, "did not stop after SIGTERM; killed it");
             }
         }
         self.running.clear();
+    }
+}
+
+/// Sends SIGTERM to `child` unless it has already exited.
+pub fn request_stop(child: &mut Child) {
+    if let Ok(None) = child.try_wait() {
+        // SAFETY: plain system call on the pid of a child we have not reaped yet.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    }
+}
+
+/// Waits for `child` until `deadline`, then kills it; reaps it either way. False if it had to
+/// be killed.
+pub fn reap_by(child: &mut Child, deadline: Instant) -> bool {
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) | Err(_) => return true,
+            Ok(None) if Instant::now() >= deadline => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return false;
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+        }
     }
 }
 
