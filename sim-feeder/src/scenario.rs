@@ -150,7 +150,7 @@ mod tests {
     fn the_bundled_scenarios_load_and_their_maps_exist() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds/scenarios.csv");
         let s = load_scenarios(&path).unwrap();
-        assert_eq!(s.len(), 40);
+        assert_eq!(s.len(), 280);
         for sc in &s {
             assert!(sc.map.exists() && sc.known_map.exists(), "{sc:?}");
         }
