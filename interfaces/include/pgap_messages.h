@@ -207,6 +207,140 @@ typedef struct pgap_EmergencyStop {
     uint32_t source;
 } pgap_EmergencyStop;
 
+
+/* Layout contract: the size, alignment and every field offset of each struct above, as the Rust
+ * types have them (interfaces/tests/layout.rs checks the same numbers against Rust). A compiler or
+ * packing option that changes any of them fails the build here instead of corrupting shared memory. */
+#include <stddef.h>
+#ifdef __cplusplus
+#define PGAP_STATIC_ASSERT(cond, msg) static_assert(cond, msg)
+#define PGAP_ALIGNOF(t) alignof(t)
+#else
+#define PGAP_STATIC_ASSERT(cond, msg) _Static_assert(cond, msg)
+#define PGAP_ALIGNOF(t) _Alignof(t)
+#endif
+
+PGAP_STATIC_ASSERT(sizeof(pgap_Pose2D) == 24, "size of pgap_Pose2D");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_Pose2D) == 8, "alignment of pgap_Pose2D");
+PGAP_STATIC_ASSERT(offsetof(pgap_Pose2D, x) == 0, "offset of pgap_Pose2D.x");
+PGAP_STATIC_ASSERT(offsetof(pgap_Pose2D, y) == 8, "offset of pgap_Pose2D.y");
+PGAP_STATIC_ASSERT(offsetof(pgap_Pose2D, yaw) == 16, "offset of pgap_Pose2D.yaw");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_Twist2D) == 24, "size of pgap_Twist2D");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_Twist2D) == 8, "alignment of pgap_Twist2D");
+PGAP_STATIC_ASSERT(offsetof(pgap_Twist2D, v_x) == 0, "offset of pgap_Twist2D.v_x");
+PGAP_STATIC_ASSERT(offsetof(pgap_Twist2D, v_y) == 8, "offset of pgap_Twist2D.v_y");
+PGAP_STATIC_ASSERT(offsetof(pgap_Twist2D, omega) == 16, "offset of pgap_Twist2D.omega");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_LaserScan) == 15408, "size of pgap_LaserScan");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_LaserScan) == 8, "alignment of pgap_LaserScan");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, stamp_ns) == 0, "offset of pgap_LaserScan.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, seq) == 8, "offset of pgap_LaserScan.seq");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, mount_x) == 16, "offset of pgap_LaserScan.mount_x");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, mount_y) == 20, "offset of pgap_LaserScan.mount_y");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, mount_yaw) == 24, "offset of pgap_LaserScan.mount_yaw");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, angle_min) == 28, "offset of pgap_LaserScan.angle_min");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, angle_increment) == 32, "offset of pgap_LaserScan.angle_increment");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, range_min) == 36, "offset of pgap_LaserScan.range_min");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, range_max) == 40, "offset of pgap_LaserScan.range_max");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, beam_count) == 44, "offset of pgap_LaserScan.beam_count");
+PGAP_STATIC_ASSERT(offsetof(pgap_LaserScan, ranges) == 48, "offset of pgap_LaserScan.ranges");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_Odometry) == 64, "size of pgap_Odometry");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_Odometry) == 8, "alignment of pgap_Odometry");
+PGAP_STATIC_ASSERT(offsetof(pgap_Odometry, stamp_ns) == 0, "offset of pgap_Odometry.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_Odometry, seq) == 8, "offset of pgap_Odometry.seq");
+PGAP_STATIC_ASSERT(offsetof(pgap_Odometry, pose) == 16, "offset of pgap_Odometry.pose");
+PGAP_STATIC_ASSERT(offsetof(pgap_Odometry, twist) == 40, "offset of pgap_Odometry.twist");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_VelocityCommand) == 40, "size of pgap_VelocityCommand");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_VelocityCommand) == 8, "alignment of pgap_VelocityCommand");
+PGAP_STATIC_ASSERT(offsetof(pgap_VelocityCommand, stamp_ns) == 0, "offset of pgap_VelocityCommand.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_VelocityCommand, seq) == 8, "offset of pgap_VelocityCommand.seq");
+PGAP_STATIC_ASSERT(offsetof(pgap_VelocityCommand, v_x) == 16, "offset of pgap_VelocityCommand.v_x");
+PGAP_STATIC_ASSERT(offsetof(pgap_VelocityCommand, v_y) == 24, "offset of pgap_VelocityCommand.v_y");
+PGAP_STATIC_ASSERT(offsetof(pgap_VelocityCommand, omega) == 32, "offset of pgap_VelocityCommand.omega");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_WheelCommand) == 32, "size of pgap_WheelCommand");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_WheelCommand) == 8, "alignment of pgap_WheelCommand");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, stamp_ns) == 0, "offset of pgap_WheelCommand.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, seq) == 8, "offset of pgap_WheelCommand.seq");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, left_rad_s) == 16, "offset of pgap_WheelCommand.left_rad_s");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, right_rad_s) == 24, "offset of pgap_WheelCommand.right_rad_s");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_NavGoal) == 56, "size of pgap_NavGoal");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_NavGoal) == 8, "alignment of pgap_NavGoal");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, stamp_ns) == 0, "offset of pgap_NavGoal.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, goal_id) == 8, "offset of pgap_NavGoal.goal_id");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, x) == 16, "offset of pgap_NavGoal.x");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, y) == 24, "offset of pgap_NavGoal.y");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, yaw) == 32, "offset of pgap_NavGoal.yaw");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, tolerance) == 40, "offset of pgap_NavGoal.tolerance");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, command) == 48, "offset of pgap_NavGoal.command");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, _reserved) == 52, "offset of pgap_NavGoal._reserved");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_PlannerStatus) == 120, "size of pgap_PlannerStatus");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_PlannerStatus) == 8, "alignment of pgap_PlannerStatus");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, stamp_ns) == 0, "offset of pgap_PlannerStatus.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, cycle) == 8, "offset of pgap_PlannerStatus.cycle");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, goal_id) == 16, "offset of pgap_PlannerStatus.goal_id");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, state) == 24, "offset of pgap_PlannerStatus.state");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, reason) == 28, "offset of pgap_PlannerStatus.reason");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, compute_ns) == 32, "offset of pgap_PlannerStatus.compute_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, worst_compute_ns) == 40, "offset of pgap_PlannerStatus.worst_compute_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, deadline_overruns) == 48, "offset of pgap_PlannerStatus.deadline_overruns");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, cycle_heap_allocs) == 56, "offset of pgap_PlannerStatus.cycle_heap_allocs");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, gaps) == 60, "offset of pgap_PlannerStatus.gaps");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, heap_allocs_after_warmup) == 64, "offset of pgap_PlannerStatus.heap_allocs_after_warmup");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, trajectories_evaluated) == 72, "offset of pgap_PlannerStatus.trajectories_evaluated");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, trajectories_feasible) == 76, "offset of pgap_PlannerStatus.trajectories_feasible");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, rejected_scans) == 80, "offset of pgap_PlannerStatus.rejected_scans");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, rejected_odometry) == 88, "offset of pgap_PlannerStatus.rejected_odometry");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, rejected_goals) == 96, "offset of pgap_PlannerStatus.rejected_goals");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, invalid_beams) == 104, "offset of pgap_PlannerStatus.invalid_beams");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, replans) == 108, "offset of pgap_PlannerStatus.replans");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, distance_to_goal) == 112, "offset of pgap_PlannerStatus.distance_to_goal");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_SimClock) == 24, "size of pgap_SimClock");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_SimClock) == 8, "alignment of pgap_SimClock");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimClock, stamp_ns) == 0, "offset of pgap_SimClock.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimClock, tick) == 8, "offset of pgap_SimClock.tick");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimClock, step_ns) == 16, "offset of pgap_SimClock.step_ns");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_TrajectoryPose) == 12, "size of pgap_TrajectoryPose");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_TrajectoryPose) == 4, "alignment of pgap_TrajectoryPose");
+PGAP_STATIC_ASSERT(offsetof(pgap_TrajectoryPose, x) == 0, "offset of pgap_TrajectoryPose.x");
+PGAP_STATIC_ASSERT(offsetof(pgap_TrajectoryPose, y) == 4, "offset of pgap_TrajectoryPose.y");
+PGAP_STATIC_ASSERT(offsetof(pgap_TrajectoryPose, yaw) == 8, "offset of pgap_TrajectoryPose.yaw");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_Trajectory) == 1560, "size of pgap_Trajectory");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_Trajectory) == 8, "alignment of pgap_Trajectory");
+PGAP_STATIC_ASSERT(offsetof(pgap_Trajectory, stamp_ns) == 0, "offset of pgap_Trajectory.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_Trajectory, goal_id) == 8, "offset of pgap_Trajectory.goal_id");
+PGAP_STATIC_ASSERT(offsetof(pgap_Trajectory, score) == 16, "offset of pgap_Trajectory.score");
+PGAP_STATIC_ASSERT(offsetof(pgap_Trajectory, pose_count) == 20, "offset of pgap_Trajectory.pose_count");
+PGAP_STATIC_ASSERT(offsetof(pgap_Trajectory, poses) == 24, "offset of pgap_Trajectory.poses");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_DriveState) == 80, "size of pgap_DriveState");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_DriveState) == 8, "alignment of pgap_DriveState");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, stamp_ns) == 0, "offset of pgap_DriveState.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, cycle) == 8, "offset of pgap_DriveState.cycle");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, left_rad_s) == 16, "offset of pgap_DriveState.left_rad_s");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, right_rad_s) == 24, "offset of pgap_DriveState.right_rad_s");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, v_x) == 32, "offset of pgap_DriveState.v_x");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, omega) == 40, "offset of pgap_DriveState.omega");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, flags) == 48, "offset of pgap_DriveState.flags");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, _reserved) == 52, "offset of pgap_DriveState._reserved");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, rejected_commands) == 56, "offset of pgap_DriveState.rejected_commands");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, backend_failures) == 64, "offset of pgap_DriveState.backend_failures");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, command_age_ns) == 72, "offset of pgap_DriveState.command_age_ns");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_EmergencyStop) == 16, "size of pgap_EmergencyStop");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_EmergencyStop) == 8, "alignment of pgap_EmergencyStop");
+PGAP_STATIC_ASSERT(offsetof(pgap_EmergencyStop, stamp_ns) == 0, "offset of pgap_EmergencyStop.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_EmergencyStop, engage) == 8, "offset of pgap_EmergencyStop.engage");
+PGAP_STATIC_ASSERT(offsetof(pgap_EmergencyStop, source) == 12, "offset of pgap_EmergencyStop.source");
+
 #ifdef __cplusplus
 }
 #endif
