@@ -254,6 +254,14 @@ impl<T: Message> Publisher<T> {
         sample.send().map_err(|source| IpcError::Send { topic: self.topic, source })
     }
 
+    /// Loans a sample initialised to `T::default()` for filling in place and sending later with
+    /// [`Loan::send`] (dropping it unsent returns it). For callers that cannot hand over a closure,
+    /// such as the C binding `libpgap`; at most two loans are outstanding per publisher.
+    pub fn loan(&self) -> Result<Loan<T>, IpcError> {
+        let sample = self.port.loan_uninit().map_err(|source| IpcError::Loan { topic: self.topic, source })?;
+        Ok(Loan { sample: sample.write_payload(T::default()), topic: self.topic })
+    }
+
     /// Connects subscribers that appeared since the last send and hands them the topic's history
     /// (the last value of a latched topic such as `pgap/estop`) without publishing anew. A
     /// process that holds a latched state calls this periodically, or simply re-publishes.
@@ -265,6 +273,31 @@ impl<T: Message> Publisher<T> {
     /// Service name of the topic.
     pub fn topic(&self) -> &'static str {
         self.topic
+    }
+}
+
+/// A sample loaned from a [`Publisher`], in shared memory, not yet sent.
+pub struct Loan<T: Message> {
+    sample: iceoryx2::sample_mut::SampleMut<ipc::Service, T, ()>,
+    topic: &'static str,
+}
+
+impl<T: Message> core::fmt::Debug for Loan<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Loan").field("topic", &self.topic).finish_non_exhaustive()
+    }
+}
+
+impl<T: Message> Loan<T> {
+    /// The message in shared memory.
+    pub fn payload_mut(&mut self) -> &mut T {
+        self.sample.payload_mut()
+    }
+
+    /// Sends the sample; returns how many subscribers received it.
+    pub fn send(self) -> Result<usize, IpcError> {
+        let topic = self.topic;
+        self.sample.send().map_err(|source| IpcError::Send { topic, source })
     }
 }
 
