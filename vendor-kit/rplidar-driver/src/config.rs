@@ -95,7 +95,7 @@ pub struct ScanConfig {
 impl Default for ScanConfig {
     fn default() -> Self {
         Self {
-            beams: 720,
+            beams: 360,
             range_min: 0.15,
             range_max: 12.0,
             min_quality: 1,

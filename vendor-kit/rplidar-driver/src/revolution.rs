@@ -5,8 +5,10 @@
 //!   angle is the negated device angle (a sensor mounted upside down keeps the device's sense:
 //!   `inverted`). Beams cover [-pi, pi) in `beams` equal steps.
 //! - A beam keeps the nearest valid measurement that falls into it (the conservative choice for
-//!   collision avoidance); a beam without one is +inf, "no return". Measurements with distance
-//!   0, below `min_quality`, or outside [range_min, range_max] are not returns.
+//!   collision avoidance); a beam whose measurements were all invalid is +inf, "no return".
+//!   Measurements with distance 0, below `min_quality`, or outside [range_min, range_max] are
+//!   not returns. A beam that no measurement fell into at all (more beams than measurements per
+//!   turn) is not "free": it takes the nearer of its neighbours.
 //! - `stamp_ns` is the time of the revolution's first measurement (the ROS convention for a
 //!   scan's stamp); the revolution's last measurement time is reported with it.
 //! - The partial revolution before the first start flag, and a revolution with fewer than
@@ -14,6 +16,7 @@
 
 use interfaces::msg::{LaserScan, MAX_BEAMS};
 
+use crate::protocol::FULL_TURN_Q6;
 use crate::stream::Sample;
 
 /// How revolutions become scans.
@@ -35,6 +38,28 @@ pub struct ScanGeometry {
     pub mount: (f32, f32, f32),
     /// Fewest measurements of a usable revolution.
     pub min_samples: u32,
+}
+
+/// Beams without a measurement (NaN) take the nearer of their neighbours on the circle (+inf if
+/// neither had one).
+fn fill_holes(r: &mut [f32]) {
+    let n = r.len();
+    if n < 2 {
+        r.iter_mut().filter(|x| x.is_nan()).for_each(|x| *x = f32::INFINITY);
+        return;
+    }
+    let first = r[0];
+    let mut prev = r[n - 1];
+    for i in 0..n {
+        let cur = r[i];
+        if cur.is_nan() {
+            let next = if i + 1 < n { r[i + 1] } else { first };
+            // `min` ignores a NaN operand; both NaN stay NaN, then +inf.
+            let m = prev.min(next);
+            r[i] = if m.is_nan() { f32::INFINITY } else { m };
+        }
+        prev = cur;
+    }
 }
 
 /// A finished revolution.
@@ -68,6 +93,8 @@ pub struct Assembler {
     cur_first: Option<u64>,
     cur_last: u64,
     cur_samples: u32,
+    cur_first_angle_q6: Option<u32>,
+    prev_angle_q6: Option<u32>,
     /// False until the first start flag: the revolution in progress began mid-turn.
     started: bool,
     last: Option<Revolution>,
@@ -85,6 +112,8 @@ impl Assembler {
             cur_first: None,
             cur_last: 0,
             cur_samples: 0,
+            cur_first_angle_q6: None,
+            prev_angle_q6: None,
             started: false,
             last: None,
             seq: 0,
@@ -100,11 +129,14 @@ impl Assembler {
     /// Forgets the revolution in progress (after the stream was interrupted).
     pub fn reset(&mut self) {
         self.started = false;
+        self.prev_angle_q6 = None;
         self.clear_current();
     }
 
     fn clear_current(&mut self) {
-        self.current[..self.geom.beams as usize].fill(f32::INFINITY);
+        self.cur_first_angle_q6 = None;
+        // NaN: no measurement fell into the beam yet; +inf: only invalid ones.
+        self.current[..self.geom.beams as usize].fill(f32::NAN);
         self.cur_first = None;
         self.cur_samples = 0;
     }
@@ -121,14 +153,28 @@ impl Assembler {
         ((u * n as f64).round() as usize) % n
     }
 
+    /// Whether `s` begins a new revolution: the device's start flag, or the angle wrapping
+    /// through zero (a start node lost on the line must not merge two revolutions). A start flag
+    /// right after a wrap that was already taken as the boundary does not count twice.
+    fn is_boundary(&self, s: &Sample) -> bool {
+        let half = FULL_TURN_Q6 / 2;
+        let Some(prev) = self.prev_angle_q6 else { return s.m.start };
+        let wrapped = prev > s.m.angle_q6 + half;
+        let span = prev.saturating_sub(self.cur_first_angle_q6.unwrap_or(prev));
+        wrapped || (s.m.start && span > half)
+    }
+
     /// Adds one measurement; returns the revolution it completed, if any (then
     /// [`Assembler::fill`] writes it).
     pub fn push(&mut self, s: Sample) -> Option<Revolution> {
         let mut finished = None;
-        if s.m.start {
+        let boundary = self.is_boundary(&s);
+        self.prev_angle_q6 = Some(s.m.angle_q6);
+        if boundary {
             if self.started && self.cur_samples > 0 {
                 if self.cur_samples >= self.geom.min_samples {
                     let n = self.geom.beams as usize;
+                    fill_holes(&mut self.current[..n]);
                     let returns = self.current[..n].iter().filter(|r| r.is_finite()).count() as u32;
                     core::mem::swap(&mut self.current, &mut self.done);
                     let rev = Revolution {
@@ -151,15 +197,18 @@ impl Assembler {
             self.clear_current();
         }
         self.cur_first.get_or_insert(s.time_ns);
+        self.cur_first_angle_q6.get_or_insert(s.m.angle_q6);
         self.cur_last = s.time_ns;
         self.cur_samples += 1;
         let d = s.m.distance_m() as f32;
         let g = &self.geom;
-        if s.m.distance_q2 > 0 && s.m.quality >= g.min_quality && d >= g.range_min && d <= g.range_max {
-            let i = self.beam(s.m.angle_q6);
-            if d < self.current[i] {
-                self.current[i] = d;
-            }
+        let i = self.beam(s.m.angle_q6);
+        let valid = s.m.distance_q2 > 0 && s.m.quality >= g.min_quality && d >= g.range_min && d <= g.range_max;
+        let r = &mut self.current[i];
+        if valid && !(*r <= d) {
+            *r = d;
+        } else if r.is_nan() {
+            *r = f32::INFINITY;
         }
         finished
     }
@@ -266,19 +315,50 @@ mod tests {
                 2.0
             }
         });
-        // Two measurements per beam: add a nearer one at 45 degrees before the next start.
-        a.push(sample(45.0, 0.5, false, 1));
-        assert!(a.push(sample(45.0, 0.1, false, 2)).is_none(), "below range_min: ignored");
+        // Two more measurements in the beam of device angle 359.6 (inverted: -0.4 degrees, beam 180).
+        a.push(sample(359.6, 0.5, false, 1));
+        assert!(a.push(sample(359.7, 0.1, false, 2)).is_none(), "below range_min: ignored");
         let done = revolution(&mut a, 720, 1, |_| 2.0);
         assert_eq!(done.len(), 1);
         let mut scan = LaserScan::EMPTY;
         a.fill(&mut scan);
+        // The nearest valid return wins over 2.0 m from device angle 359.5.
+        assert_eq!(scan.ranges[180], 0.5);
         // Inverted: device 45 degrees is +45 counter-clockwise: beam 180 + 45.
-        assert_eq!(scan.ranges[225], 0.5);
+        assert_eq!(scan.ranges[225], 2.0);
         // 0..10 degrees had distance 0, 10..20 beyond range_max: no return (+inf).
         assert!(scan.ranges[181..190].iter().all(|r| r.is_infinite()));
         assert!(scan.ranges[190..200].iter().all(|r| r.is_infinite()));
         assert_eq!(scan.ranges[200], 2.0);
+    }
+
+    #[test]
+    fn beams_without_measurements_take_their_nearer_neighbour_not_free_space() {
+        let mut a = Assembler::new(ScanGeometry { beams: 720, ..geom() });
+        // 360 measurements per turn into 720 beams: every other beam gets none.
+        revolution(&mut a, 360, 0, |d| if d < 100.0 { 1.0 } else { 3.0 });
+        assert_eq!(revolution(&mut a, 360, 1, |_| 2.0).len(), 1);
+        let mut scan = LaserScan::EMPTY;
+        a.fill(&mut scan);
+        assert!(scan.ranges[..720].iter().all(|r| *r == 1.0 || *r == 3.0), "no hole reads as free");
+        let nearer = scan.ranges[..720].iter().filter(|r| **r == 1.0).count();
+        assert!(nearer > 200, "{nearer}");
+    }
+
+    #[test]
+    fn a_lost_start_node_does_not_merge_two_revolutions() {
+        let mut a = Assembler::new(geom());
+        revolution(&mut a, 720, 0, |_| 2.0);
+        // The next revolution's start node is lost: the wrap through zero closes the first.
+        let done: Vec<_> = (1..720).filter_map(|k| a.push(sample(f64::from(k) * 0.5, 2.0, false, 5))).collect();
+        assert_eq!(done.len(), 1);
+        assert_eq!(done[0].samples, 720);
+        // A start flag shortly after that wrap does not close the revolution again.
+        let mut b = Assembler::new(geom());
+        revolution(&mut b, 720, 0, |_| 2.0);
+        assert!(b.push(sample(359.9, 2.0, false, 1)).is_none());
+        assert!(b.push(sample(0.1, 2.0, false, 2)).is_some(), "the wrap");
+        assert!(b.push(sample(0.3, 2.0, true, 3)).is_none(), "the late start flag");
     }
 
     #[test]
