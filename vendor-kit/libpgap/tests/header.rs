@@ -84,7 +84,7 @@ fn header_functions() -> BTreeMap<String, (String, Vec<(String, String)>)> {
         let (head, params) = stmt.split_once('(').unwrap();
         let params = params.strip_suffix(')').unwrap();
         // "const char *pgap_last_error_message" → return type and name.
-        let split = head.rfind(|c: char| c == ' ' || c == '*').unwrap();
+        let split = head.rfind([' ', '*']).unwrap();
         let name = head[split + 1..].to_owned();
         let ret = normalize(&head[..=split]);
         let params = if params == "void" {
@@ -94,7 +94,7 @@ fn header_functions() -> BTreeMap<String, (String, Vec<(String, String)>)> {
                 .split(',')
                 .map(|p| {
                     let p = p.trim();
-                    let split = p.rfind(|c: char| c == ' ' || c == '*').unwrap();
+                    let split = p.rfind([' ', '*']).unwrap();
                     (normalize(&p[..=split]), p[split + 1..].to_owned())
                 })
                 .collect()
@@ -178,7 +178,7 @@ fn header_structs(text: &str) -> Vec<(String, Vec<String>)> {
             .filter(|f| !f.is_empty())
             .map(|f| {
                 let f = f.split('[').next().unwrap().trim();
-                f.rsplit(|c: char| c == ' ' || c == '*').next().unwrap().to_owned()
+                f.rsplit([' ', '*']).next().unwrap().to_owned()
             })
             .collect();
         out.push((name, fields));

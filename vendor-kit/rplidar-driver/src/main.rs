@@ -360,13 +360,13 @@ impl Port {
         let mut data = std::mem::take(&mut self.pending);
         let mut buf = [0u8; 512];
         loop {
-            if let Some(i) = data.windows(2).position(|w| w == [SYNC, DESCRIPTOR_SYNC]) {
-                if data.len() >= i + DESCRIPTOR_LEN {
-                    let mut d = [0u8; DESCRIPTOR_LEN];
-                    d.copy_from_slice(&data[i..i + DESCRIPTOR_LEN]);
-                    self.pending = data[i + DESCRIPTOR_LEN..].to_vec();
-                    return Ok(Descriptor::parse(&d)?);
-                }
+            if let Some(i) = data.windows(2).position(|w| w == [SYNC, DESCRIPTOR_SYNC])
+                && data.len() >= i + DESCRIPTOR_LEN
+            {
+                let mut d = [0u8; DESCRIPTOR_LEN];
+                d.copy_from_slice(&data[i..i + DESCRIPTOR_LEN]);
+                self.pending = data[i + DESCRIPTOR_LEN..].to_vec();
+                return Ok(Descriptor::parse(&d)?);
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {

@@ -403,7 +403,8 @@ mod tests {
     #[test]
     fn nodes_decode_as_the_datasheet_describes() {
         // Start of a revolution, quality 15, 90 degrees (5760 q6), 1000 mm (4000 q2).
-        let b = [(15 << 2) | 0b01, ((5760 & 0x7F) << 1 | 1) as u8, (5760 >> 7) as u8, 0xA0, 0x0F];
+        // 5760 = 45 * 128: its low 7 bits are zero, so byte 1 holds only the check bit.
+        let b = [(15 << 2) | 0b01, 1, (5760 >> 7) as u8, 0xA0, 0x0F];
         let m = decode_node(&b).unwrap();
         assert_eq!(m, Measurement { angle_q6: 5760, distance_q2: 4000, quality: 15, start: true });
         assert_eq!((m.angle_deg(), m.distance_m()), (90.0, 1.0));

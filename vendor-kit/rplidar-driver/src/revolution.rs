@@ -205,7 +205,7 @@ impl Assembler {
         let i = self.beam(s.m.angle_q6);
         let valid = s.m.distance_q2 > 0 && s.m.quality >= g.min_quality && d >= g.range_min && d <= g.range_max;
         let r = &mut self.current[i];
-        if valid && !(*r <= d) {
+        if valid && (r.is_nan() || d < *r) {
             *r = d;
         } else if r.is_nan() {
             *r = f32::INFINITY;

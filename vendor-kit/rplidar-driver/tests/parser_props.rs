@@ -14,7 +14,7 @@ fn node(k: usize) -> [u8; 5] {
 }
 
 fn is_sent(m: &Measurement) -> bool {
-    m.angle_q6 % 64 == 0 && m.distance_q2 == (1000 + m.angle_q6 / 64) * 4
+    m.angle_q6.is_multiple_of(64) && m.distance_q2 == (1000 + m.angle_q6 / 64) * 4
 }
 
 #[derive(Debug, Clone)]

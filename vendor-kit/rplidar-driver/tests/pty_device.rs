@@ -215,7 +215,7 @@ fn emulator(link: PathBuf, ctl: Arc<Control>) -> JoinHandle<()> {
                     phase_q6 += 32.0 * step_q6;
                 }
                 // Line noise: every 40th unit a flipped byte and a spurious one.
-                if ctl.corrupt.load(SeqCst) && counter % 40 == 0 {
+                if ctl.corrupt.load(SeqCst) && counter.is_multiple_of(40) {
                     let n = out.len();
                     out[n - 3] ^= 0x5A;
                     out.insert(n - 1, 0xA5);
