@@ -238,6 +238,8 @@ struct Rig {
     scans: interfaces::Subscriber<LaserScan>,
     last_status: Option<PlannerStatus>,
     scans_seen: Vec<LaserScan>,
+    /// Wall time each scan was received [ns].
+    received_ns: Vec<u64>,
     seq: u64,
 }
 
@@ -254,7 +256,13 @@ impl Rig {
                 self.goals.publish(&g).unwrap();
             }
             self.status.drain(|s| self.last_status = Some(*s)).unwrap();
-            self.scans.drain(|s| self.scans_seen.push(*s)).unwrap();
+            let got = wall_now_ns();
+            self.scans
+                .drain(|s| {
+                    self.scans_seen.push(*s);
+                    self.received_ns.push(got);
+                })
+                .unwrap();
             if pred(self) {
                 return;
             }
@@ -334,6 +342,7 @@ fn run(mode: &str) {
         scans: ipc.subscriber(&topics::SCAN).unwrap(),
         last_status: None,
         scans_seen: Vec::new(),
+        received_ns: Vec::new(),
         seq: 0,
     };
     let long = Duration::from_secs(60);
@@ -352,6 +361,12 @@ fn run(mode: &str) {
         // 10 revolutions per second: stamps (first measurements) about 100 ms apart.
         let dt = (w[1].stamp_ns - w[0].stamp_ns) as f64 / (w[1].seq - w[0].seq) as f64;
         assert!((0.05e9..0.2e9).contains(&dt), "revolution period {dt} ns");
+    }
+    // Stamped with the revolution's first measurement, not at publication: the emulator paces a
+    // revolution over at least 100 ms of wall time, so every scan is received well after its stamp.
+    for (s, got) in rig.scans_seen.iter().zip(&rig.received_ns) {
+        let age = got.saturating_sub(s.stamp_ns);
+        assert!(age >= 50_000_000, "scan {} received {age} ns after its stamp", s.seq);
     }
     let s = rig.last_status.unwrap();
     assert_eq!(s.rejected_scans, 0);
