@@ -250,17 +250,22 @@ pub struct SubHandle<T: Message> {
     _node: PortGuard,
 }
 
+// The magic check reads the first field of any handle kind.
+const _: () = {
+    assert!(core::mem::offset_of!(Node, magic) == 0);
+    assert!(core::mem::offset_of!(PubHandle<msg::LaserScan>, magic) == 0);
+    assert!(core::mem::offset_of!(PubHandle<msg::NavGoal>, magic) == 0);
+    assert!(core::mem::offset_of!(SubHandle<msg::VelocityCommand>, magic) == 0);
+    assert!(core::mem::offset_of!(SubHandle<msg::PlannerStatus>, magic) == 0);
+};
+
 trait Handle {
     const WHAT: &'static str;
-    fn magic(&self) -> u64;
     fn owner(&self) -> &Owner;
 }
 
 impl Handle for Node {
     const WHAT: &'static str = "node";
-    fn magic(&self) -> u64 {
-        self.magic
-    }
     fn owner(&self) -> &Owner {
         &self.owner
     }
@@ -276,9 +281,6 @@ impl<T: Message> SubHandle<T> {
 
 impl<T: Message> Handle for PubHandle<T> {
     const WHAT: &'static str = "publisher";
-    fn magic(&self) -> u64 {
-        self.magic
-    }
     fn owner(&self) -> &Owner {
         &self.owner
     }
@@ -286,9 +288,6 @@ impl<T: Message> Handle for PubHandle<T> {
 
 impl<T: Message> Handle for SubHandle<T> {
     const WHAT: &'static str = "subscriber";
-    fn magic(&self) -> u64 {
-        self.magic
-    }
     fn owner(&self) -> &Owner {
         &self.owner
     }
@@ -306,14 +305,18 @@ unsafe fn handle<'a, H: Handle>(p: *mut H, expected_magic: u64) -> Result<&'a mu
     if !p.is_aligned() {
         return Err(FfiError::Invalid { name: H::WHAT, why: "misaligned handle pointer".into() });
     }
+    // Every handle kind is `repr(C)` with its magic first: read it as a plain u64 before taking
+    // a reference of type `H`, so that a handle of another kind is never viewed as an `H`.
     // SAFETY: non-null and aligned; the caller passes a pointer this library handed out.
-    let h = unsafe { &mut *p };
-    if h.magic() != expected_magic {
+    let magic = unsafe { p.cast::<u64>().read() };
+    if magic != expected_magic {
         return Err(FfiError::Invalid {
             name: H::WHAT,
             why: "not a live handle of this kind (closed already, or a handle of another kind)".into(),
         });
     }
+    // SAFETY: the magic says `p` is a live `H` from this library.
+    let h = unsafe { &mut *p };
     h.owner().check(H::WHAT)?;
     Ok(h)
 }
