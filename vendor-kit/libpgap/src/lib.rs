@@ -885,3 +885,24 @@ pub unsafe extern "C" fn pgap_drive_state_latest(
     // SAFETY: forwarded.
     entry(|| unsafe { latest(subscriber, out, received) })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_inside_an_entry_becomes_an_error_code_and_a_message() {
+        let rc = entry(|| panic!("boom at {}", 42));
+        assert_eq!(rc, PGAP_ERR_INTERNAL);
+        // SAFETY: the library returns a valid NUL-terminated string.
+        let msg = unsafe { CStr::from_ptr(pgap_last_error_message()) }.to_str().unwrap().to_owned();
+        assert_eq!(msg, "internal error: boom at 42");
+        // A message with an interior NUL is kept whole, not cut or refused.
+        let rc = entry(|| Err(FfiError::Busy("a\0b")));
+        assert_eq!(rc, PGAP_ERR_BUSY);
+        // SAFETY: as above.
+        let msg = unsafe { CStr::from_ptr(pgap_last_error_message()) }.to_str().unwrap().to_owned();
+        assert_eq!(msg, "a b");
+        assert_eq!(entry(|| Ok(())), PGAP_OK);
+    }
+}
