@@ -384,8 +384,12 @@ fn run(mode: &str) {
     // A stalled stream: the planner goes stale, the driver restarts the device, scans return.
     let requests = ctl.scan_requests.load(SeqCst);
     ctl.stall.store(true, SeqCst);
+    let t = Instant::now();
     rig.until("scan stale while the stream stalls", long, Rig::stale_scan);
+    let stale_after = t.elapsed();
     rig.until("navigating again after the stall", long, |r| r.state() == Some(PlannerState::Navigating));
+    // Reported, not asserted (a shared machine): how long the stall cost.
+    eprintln!("{mode}: stall -> planner stale {stale_after:?}, -> navigating again {:?}", t.elapsed());
     assert!(ctl.scan_requests.load(SeqCst) > requests, "the driver restarted the scan");
 
     // Unplugged: stale while away, reconnected once the device is back.
@@ -401,7 +405,9 @@ fn run(mode: &str) {
     assert!(rig.scans_seen.len() <= away + 1, "no scans without a device");
     assert!(td.children()[1].try_wait().unwrap().is_none(), "the driver is still running");
     ctl.plugged.store(true, SeqCst);
+    let t = Instant::now();
     rig.until("navigating after the replug", long, |r| r.state() == Some(PlannerState::Navigating));
+    eprintln!("{mode}: replug -> navigating again {:?}", t.elapsed());
     assert!(ctl.scan_requests.load(SeqCst) > requests, "the driver reconnected");
     let n = rig.scans_seen.len();
     rig.until("scans after the replug", long, |r| r.scans_seen.len() >= n + 3);
