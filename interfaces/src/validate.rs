@@ -4,8 +4,15 @@
 //! each message before use and counts what it rejects. Whole-message defects (a header that makes
 //! the data meaningless) reject the message; defects of single beams only mark those beams as
 //! "no return".
+//!
+//! Two layers: [`check_scan`] and [`check_odometry`] check that a message is well-formed (its
+//! numbers finite, its beams indexable); [`check_scan_bounds`] and [`check_odometry_bounds`]
+//! add the physical bounds a real sensor and base cannot leave (a mount within metres of the
+//! base, angles within one turn, a field of view of at least 60 degrees, speeds of a ground
+//! robot). The navigator applies the bounds: a finite but absurd header (an `angle_min` of
+//! 1e30 rad, an increment of 1e-45 rad) makes the beams collapse onto one bearing or vanish.
 
-use core::f32::consts::TAU;
+use core::f32::consts::{PI, TAU};
 
 use thiserror::Error;
 
@@ -32,7 +39,36 @@ pub enum ScanError {
     /// The sensor mount pose is not finite.
     #[error("the sensor mount pose is not finite")]
     MountPose,
+    /// The sensor is mounted farther from the base origin than [`MAX_MOUNT_OFFSET`].
+    #[error("the sensor mount offset ({0}, {1}) m is more than {max} m from the base", max = MAX_MOUNT_OFFSET)]
+    MountOffset(f32, f32),
+    /// `mount_yaw` is beyond one turn.
+    #[error("mount_yaw {0} rad is beyond one turn")]
+    MountYaw(f32),
+    /// `angle_min` is beyond one turn.
+    #[error("angle_min {0} rad is beyond one turn")]
+    AngleMinRange(f32),
+    /// `beam_count * angle_increment` is below [`MIN_FIELD_OF_VIEW`].
+    #[error("{beams} beams of angle_increment {increment} rad cover {fov_deg} degrees, less than the minimum of 60")]
+    NarrowFieldOfView {
+        /// `beam_count`.
+        beams: u32,
+        /// `angle_increment` [rad].
+        increment: f32,
+        /// `beam_count * angle_increment` [deg].
+        fov_deg: f32,
+    },
 }
+
+/// Largest offset of the sensor from the base origin, in x and in y [m]: a few metres, more than
+/// any ground robot this planner drives.
+pub const MAX_MOUNT_OFFSET: f32 = 5.0;
+/// Largest magnitude of `angle_min` and `mount_yaw` [rad]: one turn.
+pub const MAX_SCAN_ANGLE: f32 = TAU;
+/// Smallest field of view, `beam_count * angle_increment` [rad]: the documented 60 degrees.
+pub const MIN_FIELD_OF_VIEW: f32 = PI / 3.0;
+/// Relative slack of the field-of-view bounds for the rounding of `f32` increments.
+const FOV_SLACK: f32 = 1e-4;
 
 /// Checks the header of a scan. Individual ranges are checked with [`beam_is_valid`].
 pub fn check_scan(scan: &LaserScan) -> Result<(), ScanError> {
@@ -48,7 +84,7 @@ pub fn check_scan(scan: &LaserScan) -> Result<(), ScanError> {
     // n beams cover (n - 1) increments; allow one increment of slack for full-turn scanners that
     // report n * increment = 2 pi.
     let span = (scan.beam_count - 1) as f32 * scan.angle_increment;
-    if span > TAU * (1.0 + 1e-4) {
+    if span > TAU * (1.0 + FOV_SLACK) {
         return Err(ScanError::FieldOfView(span));
     }
     let (lo, hi) = (scan.range_min, scan.range_max);
@@ -57,6 +93,32 @@ pub fn check_scan(scan: &LaserScan) -> Result<(), ScanError> {
     }
     if !(scan.mount_x.is_finite() && scan.mount_y.is_finite() && scan.mount_yaw.is_finite()) {
         return Err(ScanError::MountPose);
+    }
+    Ok(())
+}
+
+/// Checks the header of a scan as [`check_scan`] does, and against the physical bounds: mount
+/// within [`MAX_MOUNT_OFFSET`] of the base, `angle_min` and `mount_yaw` within one turn, and an
+/// increment that gives the declared beam count a field of view of at least
+/// [`MIN_FIELD_OF_VIEW`] (`beam_count * angle_increment`; each beam covers one increment).
+pub fn check_scan_bounds(scan: &LaserScan) -> Result<(), ScanError> {
+    check_scan(scan)?;
+    if !(scan.mount_x.abs() <= MAX_MOUNT_OFFSET && scan.mount_y.abs() <= MAX_MOUNT_OFFSET) {
+        return Err(ScanError::MountOffset(scan.mount_x, scan.mount_y));
+    }
+    if scan.mount_yaw.abs() > MAX_SCAN_ANGLE {
+        return Err(ScanError::MountYaw(scan.mount_yaw));
+    }
+    if scan.angle_min.abs() > MAX_SCAN_ANGLE {
+        return Err(ScanError::AngleMinRange(scan.angle_min));
+    }
+    let fov = scan.beam_count as f32 * scan.angle_increment;
+    if fov < MIN_FIELD_OF_VIEW * (1.0 - FOV_SLACK) {
+        return Err(ScanError::NarrowFieldOfView {
+            beams: scan.beam_count,
+            increment: scan.angle_increment,
+            fov_deg: fov.to_degrees(),
+        });
     }
     Ok(())
 }
@@ -76,7 +138,21 @@ pub enum OdometryError {
     /// A twist component is NaN or infinite.
     #[error("the odometry twist is not finite")]
     Twist,
+    /// A position beyond [`MAX_ODOM_POSITION`] or a yaw beyond [`MAX_ODOM_YAW`].
+    #[error("the odometry pose ({0}, {1}, yaw {2}) is beyond the physical bounds")]
+    PoseRange(f64, f64, f64),
+    /// A speed beyond [`MAX_ODOM_SPEED`].
+    #[error("the odometry twist (v_x {0}, v_y {1}, omega {2}) is beyond the physical bounds")]
+    TwistRange(f64, f64, f64),
 }
+
+/// Largest odometry coordinate [m]: 1000 km from the odom origin. Beyond it the planner's
+/// arithmetic (differences of positions) loses all precision or overflows.
+pub const MAX_ODOM_POSITION: f64 = 1e6;
+/// Largest odometry yaw magnitude [rad]: an unwrapped yaw may grow, but not without bound.
+pub const MAX_ODOM_YAW: f64 = 1e6;
+/// Largest odometry speed component [m/s, rad/s].
+pub const MAX_ODOM_SPEED: f64 = 100.0;
 
 /// Checks that every number of an odometry message is finite.
 pub fn check_odometry(odom: &Odometry) -> Result<(), OdometryError> {
@@ -87,6 +163,21 @@ pub fn check_odometry(odom: &Odometry) -> Result<(), OdometryError> {
     let t = &odom.twist;
     if !(t.v_x.is_finite() && t.v_y.is_finite() && t.omega.is_finite()) {
         return Err(OdometryError::Twist);
+    }
+    Ok(())
+}
+
+/// Checks odometry as [`check_odometry`] does, and against the physical bounds
+/// [`MAX_ODOM_POSITION`], [`MAX_ODOM_YAW`] and [`MAX_ODOM_SPEED`].
+pub fn check_odometry_bounds(odom: &Odometry) -> Result<(), OdometryError> {
+    check_odometry(odom)?;
+    let p = &odom.pose;
+    if !(p.x.abs() <= MAX_ODOM_POSITION && p.y.abs() <= MAX_ODOM_POSITION && p.yaw.abs() <= MAX_ODOM_YAW) {
+        return Err(OdometryError::PoseRange(p.x, p.y, p.yaw));
+    }
+    let t = &odom.twist;
+    if !(t.v_x.abs() <= MAX_ODOM_SPEED && t.v_y.abs() <= MAX_ODOM_SPEED && t.omega.abs() <= MAX_ODOM_SPEED) {
+        return Err(OdometryError::TwistRange(t.v_x, t.v_y, t.omega));
     }
     Ok(())
 }
@@ -244,6 +335,62 @@ mod tests {
             let err = check_scan(&s).expect_err(field);
             assert!(err.to_string().contains(field), "{err} should name {field}");
         }
+    }
+
+    #[test]
+    fn implausible_scan_headers_are_rejected_with_the_field_named() {
+        assert_eq!(check_scan_bounds(&good_scan()), Ok(()));
+        let cases: [(fn(&mut LaserScan), &str); 9] = [
+            (|s| s.angle_min = 1e30, "angle_min"),
+            (|s| s.angle_min = -7.0, "angle_min"),
+            (|s| s.mount_yaw = 3e38, "mount_yaw"),
+            (|s| s.mount_x = 1e38, "mount offset"),
+            (|s| s.mount_y = -5.5, "mount offset"),
+            (|s| s.angle_increment = 1e-45, "less than the minimum of 60"),
+            // 59 degrees of 360 beams.
+            (|s| s.angle_increment = 59f32.to_radians() / 360.0, "less than the minimum of 60"),
+            (|s| s.beam_count = 1, "less than the minimum of 60"),
+            // The structural checks come first.
+            (|s| s.mount_x = f32::NAN, "not finite"),
+        ];
+        for (mutate, field) in cases {
+            let mut s = good_scan();
+            mutate(&mut s);
+            assert!(check_scan(&s).is_ok() || field == "not finite", "{field}: well-formed");
+            let err = check_scan_bounds(&s).expect_err(field);
+            assert!(err.to_string().contains(field), "{err} should name {field}");
+        }
+    }
+
+    #[test]
+    fn plausible_narrow_and_offset_scans_pass_the_bounds() {
+        // 60 degrees over 640 beams, both conventions: (n - 1) and n increments span the view.
+        for increment in [60f32.to_radians() / 639.0, 60f32.to_radians() / 640.0] {
+            let s = LaserScan {
+                angle_min: -30f32.to_radians(),
+                angle_increment: increment,
+                beam_count: 640,
+                ..good_scan()
+            };
+            assert_eq!(check_scan_bounds(&s), Ok(()), "{increment}");
+        }
+        let s =
+            LaserScan { mount_x: 0.3, mount_y: -0.1, mount_yaw: core::f32::consts::PI, angle_min: 0.0, ..good_scan() };
+        assert_eq!(check_scan_bounds(&s), Ok(()));
+    }
+
+    #[test]
+    fn odometry_beyond_the_physical_bounds_is_rejected() {
+        let mut o = Odometry::default();
+        o.pose.x = 12.5;
+        o.twist.v_x = 0.5;
+        assert_eq!(check_odometry_bounds(&o), Ok(()));
+        o.pose.x = 1e308;
+        assert!(matches!(check_odometry_bounds(&o), Err(OdometryError::PoseRange(..))));
+        assert_eq!(check_odometry(&o), Ok(()), "finite, hence well-formed");
+        o.pose.x = 0.0;
+        o.twist.omega = -1e9;
+        assert!(matches!(check_odometry_bounds(&o), Err(OdometryError::TwistRange(..))));
     }
 
     #[test]
