@@ -579,7 +579,7 @@ fn log(r: Record) {
     match r {
         Record::Nav(e) => match e {
             NavEvent::GoalAccepted { id, x, y } => tracing::info!(goal = id, x, y, "goal accepted"),
-            NavEvent::GoalRejected(why) => tracing::warn!(?why, "goal rejected"),
+            NavEvent::GoalRejected(why) => tracing::warn!(%why, "goal rejected"),
             NavEvent::GoalReached { id } => tracing::info!(goal = id, "goal reached"),
             NavEvent::GoalEnded { id, reason } => match reason {
                 StatusReason::Cancelled | StatusReason::Preempted => {
@@ -587,8 +587,8 @@ fn log(r: Record) {
                 }
                 _ => tracing::warn!(goal = id, reason = reason.name(), "goal aborted"),
             },
-            NavEvent::ScanRejected(why) => tracing::warn!(?why, "scan rejected"),
-            NavEvent::OdometryRejected(why) => tracing::warn!(?why, "odometry rejected"),
+            NavEvent::ScanRejected(why) => tracing::warn!(%why, "scan rejected"),
+            NavEvent::OdometryRejected(why) => tracing::warn!(%why, "odometry rejected"),
             NavEvent::OdometryReset => {
                 tracing::warn!("odometry jumped and stayed: taken as a reset, perception cleared")
             }

@@ -279,15 +279,42 @@ pub enum GoalRejection {
     Invalid(GoalError),
     /// Stamped too far in the past or future.
     Stamp(StampError),
+    /// A cancel naming a goal that is neither active nor recent.
+    UnknownCancel {
+        /// The id the cancel named.
+        id: u64,
+        /// The active goal (0: none).
+        active: u64,
+    },
+}
+
+impl core::fmt::Display for GoalRejection {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::Stamp(e) => write!(f, "{e}"),
+            Self::UnknownCancel { id, active: 0 } => write!(f, "cancel of goal {id}, but no goal is active"),
+            Self::UnknownCancel { id, active } => write!(f, "cancel of goal {id}, but the active goal is {active}"),
+        }
+    }
 }
 
 /// Why a scan was refused.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ScanRejection {
-    /// Malformed header.
+    /// Malformed or implausible header.
     Invalid(ScanError),
     /// Stale, from the future, or not newer than the last.
     Stamp(StampError),
+}
+
+impl core::fmt::Display for ScanRejection {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::Stamp(e) => write!(f, "{e}"),
+        }
+    }
 }
 
 /// Why an odometry message was refused.
@@ -299,6 +326,16 @@ pub enum OdometryRejection {
     Stamp(StampError),
     /// Moved farther than `navigation.max_odom_jump` since the last message.
     Jump,
+}
+
+impl core::fmt::Display for OdometryRejection {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::Stamp(e) => write!(f, "{e}"),
+            Self::Jump => write!(f, "the pose jumped farther than navigation.max_odom_jump"),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -470,6 +507,12 @@ impl Navigator {
         })
     }
 
+    /// True if `id` is the active goal or one of the recently received ones (a cancel naming it
+    /// is not a mistake).
+    pub fn knows_goal(&self, id: u64) -> bool {
+        self.goal.is_some_and(|g| g.id == id) || self.recent_ids.iter().any(|&r| r == id)
+    }
+
     /// The local goal of the last planning cycle (odom frame).
     pub fn local_goal(&self) -> Option<V2> {
         self.local_goal
@@ -489,7 +532,7 @@ impl Navigator {
 
     /// Checks a received scan; `Ok` if it may be used this cycle. Rejections are counted.
     pub fn check_scan(&mut self, scan: &LaserScan, now_ns: u64) -> Result<(), ScanRejection> {
-        let r = validate::check_scan(scan).map_err(ScanRejection::Invalid).and_then(|_| {
+        let r = validate::check_scan_bounds(scan).map_err(ScanRejection::Invalid).and_then(|_| {
             self.stamp_policy().check(scan.stamp_ns, now_ns, self.scan_stamp).map_err(ScanRejection::Stamp)
         });
         match r {
@@ -505,7 +548,7 @@ impl Navigator {
     /// Checks and takes a received odometry message. Rejections are counted.
     pub fn take_odometry(&mut self, odom: &Odometry, now_ns: u64) -> Result<(), OdometryRejection> {
         let last = self.odom.map(|(s, _)| s);
-        let checked = validate::check_odometry(odom)
+        let checked = validate::check_odometry_bounds(odom)
             .map_err(OdometryRejection::Invalid)
             .and_then(|_| self.stamp_policy().check(odom.stamp_ns, now_ns, last).map_err(OdometryRejection::Stamp));
         if let Err(e) = checked {
@@ -560,10 +603,15 @@ impl Navigator {
         }
         match command {
             GoalCommand::Cancel => {
-                if let Some(g) = self.goal {
-                    if goal.goal_id == 0 || goal.goal_id == g.id {
-                        self.end_goal(StatusReason::Cancelled, PlannerState::Idle);
-                    }
+                let active = self.goal.map_or(0, |g| g.id);
+                if active != 0 && (goal.goal_id == 0 || goal.goal_id == active) {
+                    self.end_goal(StatusReason::Cancelled, PlannerState::Idle);
+                } else if goal.goal_id != 0 && !self.knows_goal(goal.goal_id) {
+                    // A cancel that names a goal this planner never had is a sender's mistake
+                    // worth seeing; a repeated cancel of a finished goal (or a "cancel any" with
+                    // nothing active) is idempotent, like a re-sent goal.
+                    self.rejected_goals += 1;
+                    self.event(NavEvent::GoalRejected(GoalRejection::UnknownCancel { id: goal.goal_id, active }));
                 }
             }
             GoalCommand::Navigate => {
@@ -611,7 +659,10 @@ impl Navigator {
 
     fn end_goal(&mut self, reason: StatusReason, state: PlannerState) {
         if let Some(g) = self.goal.take() {
-            self.event(NavEvent::GoalEnded { id: g.id, reason });
+            // A reached goal has its own event; `GoalEnded` is for the goals that were not.
+            if state != PlannerState::GoalReached {
+                self.event(NavEvent::GoalEnded { id: g.id, reason });
+            }
             self.status_goal = g.id;
         }
         self.planner.reset_trajectory();
@@ -729,6 +780,13 @@ impl Navigator {
         let goal_p = V2::new(goal.x, goal.y);
         let distance = (goal_p - pose.pos()).norm();
         out.distance_to_goal = distance;
+        if !distance.is_finite() {
+            // A goal near the largest f64: no arithmetic towards it means anything.
+            self.end_goal(StatusReason::InvalidGoal, PlannerState::Aborted);
+            out.state = self.state;
+            out.reason = self.reason;
+            return out;
+        }
 
         if distance <= goal.tolerance {
             self.end_goal(StatusReason::None, PlannerState::GoalReached);
@@ -1005,5 +1063,94 @@ mod tests {
         n.check_scan(&scan, S).unwrap();
         let out = n.cycle(S, Some(&scan));
         assert_eq!((out.state, out.reason, out.goal_id), (PlannerState::Idle, StatusReason::Cancelled, 2));
+    }
+
+    #[test]
+    fn a_reached_goal_is_reported_as_reached_not_as_ended() {
+        let mut n = nav();
+        n.on_goal(&goal(7, 0.3, 0.0, S), S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let scan = empty_scan(S);
+        n.check_scan(&scan, S).unwrap();
+        assert_eq!(n.cycle(S, Some(&scan)).state, PlannerState::GoalReached);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        assert!(events.contains(&NavEvent::GoalReached { id: 7 }), "{events:?}");
+        assert!(!events.iter().any(|e| matches!(e, NavEvent::GoalEnded { .. })), "{events:?}");
+    }
+
+    #[test]
+    fn a_cancel_for_an_unknown_goal_is_counted_and_reported() {
+        let mut n = nav();
+        let cancel =
+            |id| NavGoal { command: GoalCommand::Cancel.code(), goal_id: id, stamp_ns: S, ..Default::default() };
+        n.on_goal(&goal(4, 5.0, 0.0, S), S);
+        n.on_goal(&cancel(99), S);
+        assert_eq!(n.rejected_goals(), 1);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        let why = GoalRejection::UnknownCancel { id: 99, active: 4 };
+        assert!(events.contains(&NavEvent::GoalRejected(why)), "{events:?}");
+        assert_eq!(why.to_string(), "cancel of goal 99, but the active goal is 4");
+        assert!(n.active_goal().is_some(), "the active goal goes on");
+        // The real cancel works, and repeating it (or "cancel any" when idle) is idempotent.
+        n.on_goal(&cancel(4), S);
+        n.on_goal(&cancel(4), S);
+        n.on_goal(&cancel(0), S);
+        assert!(n.active_goal().is_none());
+        assert_eq!(n.rejected_goals(), 1);
+    }
+
+    #[test]
+    fn odometry_beyond_the_physical_bounds_is_rejected_and_the_robot_stops() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let scan = empty_scan(S);
+        n.check_scan(&scan, S).unwrap();
+        assert_eq!(n.cycle(S, Some(&scan)).state, PlannerState::Navigating);
+        // Twice, so that the jump rule would have taken it as a reset.
+        for k in 1..=2 {
+            let t = S + k * 50_000_000;
+            assert!(matches!(
+                n.take_odometry(&odom(t, 1e308, 0.0), t),
+                Err(OdometryRejection::Invalid(OdometryError::PoseRange(..)))
+            ));
+        }
+        assert_eq!(n.rejected_odometry(), 2);
+        assert_eq!(n.pose().unwrap().x, 0.0);
+        let t = S + 400_000_000;
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        let out = n.cycle(t, Some(&scan));
+        assert_eq!((out.state, out.reason), (PlannerState::SensorStale, StatusReason::OdometryStale));
+        assert_eq!(out.command, Command::STOP);
+    }
+
+    #[test]
+    fn implausible_scan_headers_are_rejected_counted_and_named() {
+        let mut n = nav();
+        let cases: [fn(&mut LaserScan); 4] =
+            [|s| s.angle_min = 1e30, |s| s.mount_yaw = 3e38, |s| s.mount_x = 1e38, |s| s.angle_increment = 1e-45];
+        for (k, mutate) in cases.iter().enumerate() {
+            let mut s = empty_scan(S + k as u64);
+            mutate(&mut s);
+            let err = n.check_scan(&s, S + k as u64).expect_err("implausible");
+            assert!(matches!(err, ScanRejection::Invalid(_)), "{err}");
+        }
+        assert_eq!(n.rejected_scans(), 4);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        let texts: Vec<String> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::ScanRejected(why) => Some(why.to_string()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(texts.len(), 4);
+        for (text, word) in texts.iter().zip(["angle_min", "mount_yaw", "mount offset", "minimum of 60"]) {
+            assert!(text.contains(word), "{text} should name {word}");
+        }
     }
 }

@@ -118,6 +118,19 @@ fn scan_is_well_formed(s: &LaserScan) -> bool {
         && s.mount_yaw.is_finite()
 }
 
+/// The navigator's rule: well-formed, and within the physical bounds of docs/INTERFACES.md (mount
+/// within 5 m, angles within one turn, at least 60 degrees of view), written independently of
+/// `validate::check_scan_bounds`.
+fn scan_is_plausible(s: &LaserScan) -> bool {
+    let turn = core::f32::consts::TAU;
+    scan_is_well_formed(s)
+        && s.mount_x.abs() <= 5.0
+        && s.mount_y.abs() <= 5.0
+        && s.mount_yaw.abs() <= turn
+        && s.angle_min.abs() <= turn
+        && s.beam_count as f32 * s.angle_increment >= 60f32.to_radians() * (1.0 - 1e-4)
+}
+
 fn stamp_oracle(p: &StampPolicy, stamp: u64, now: u64, last: Option<u64>) -> bool {
     let in_window = if stamp > now { stamp - now <= p.max_future_ns } else { now - stamp <= p.max_age_ns };
     in_window && last.is_none_or(|l| stamp > l)
@@ -298,7 +311,7 @@ fn the_navigator_counts_every_rejection_and_commands_safely_on_random_message_se
                     let mut s = header.unwrap_or_else(|| full_turn_scan(0, beams));
                     s.stamp_ns = stamped(now, offset_ms);
                     fill_ranges(&mut s, seed);
-                    let expect_ok = scan_is_well_formed(&s) && stamp_oracle(&policy, s.stamp_ns, now, last_scan);
+                    let expect_ok = scan_is_plausible(&s) && stamp_oracle(&policy, s.stamp_ns, now, last_scan);
                     let r = nav.check_scan(&s, now);
                     prop_assert_eq!(r.is_ok(), expect_ok, "{:?} at {} after {:?}: {:?}", s, now, last_scan, r);
                     if r.is_ok() {
@@ -321,11 +334,14 @@ fn the_navigator_counts_every_rejection_and_commands_safely_on_random_message_se
                 Input::Goal { id, x, y, tol, code, offset_ms } => {
                     let g = NavGoal { stamp_ns: stamped(now, offset_ms), goal_id: id, x, y, tolerance: tol, command: code, ..Default::default() };
                     let before = nav.rejected_goals();
+                    // A cancel naming a goal the navigator never had is counted too.
+                    let unknown_cancel = g.command == GoalCommand::Cancel.code() && g.goal_id != 0 && !nav.knows_goal(g.goal_id);
                     nav.on_goal(&g, now);
                     let valid = validate::check_goal(&g).is_ok()
                         && StampPolicy { max_age_ns: (cfg.navigation.max_goal_age * 1e9) as u64, max_future_ns: policy.max_future_ns }
                             .check(g.stamp_ns, now, None)
-                            .is_ok();
+                            .is_ok()
+                        && !unknown_cancel;
                     prop_assert_eq!(nav.rejected_goals() - before, u64::from(!valid), "{:?}", g);
                     goals_bad += u64::from(!valid);
                 }
