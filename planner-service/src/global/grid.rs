@@ -36,6 +36,11 @@ const OBSTACLE_MASK: u8 = STATIC | DYNAMIC;
 /// Tolerance of distance comparisons [m], so that e.g. 2 * 0.1 counts as exactly 0.2.
 const DIST_EPS: f64 = 1e-9;
 
+/// Finest known-map resolution accepted [m/cell]: a millimetre, finer than any map a robot uses.
+pub(crate) const MIN_MAP_RESOLUTION: f64 = 1e-3;
+/// Coarsest known-map resolution accepted [m/cell].
+pub(crate) const MAX_MAP_RESOLUTION: f64 = 100.0;
+
 /// An inclusive rectangle of cells.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct CellRect {
@@ -134,6 +139,11 @@ impl CostGrid {
                 if !(mres.is_finite() && mres > 0.0 && ox.is_finite() && oy.is_finite()) {
                     return Err(GlobalError::InvalidMap(format!(
                         "resolution {mres} and origin ({ox}, {oy}) must be finite, resolution positive"
+                    )));
+                }
+                if !(MIN_MAP_RESOLUTION..=MAX_MAP_RESOLUTION).contains(&mres) {
+                    return Err(GlobalError::InvalidMap(format!(
+                        "resolution {mres} m/cell is outside [{MIN_MAP_RESOLUTION}, {MAX_MAP_RESOLUTION}] m/cell"
                     )));
                 }
                 if map.width() == 0 || map.height() == 0 || map.cells().len() != map.width() * map.height() {
@@ -425,16 +435,22 @@ impl CostGrid {
 /// is, unknown if all of them are.
 fn resample(map: &OccupancyMap, res: f64, width: usize, height: usize, flags: &mut [u8]) {
     let mres = map.resolution();
-    // Map cell range [lo, hi) overlapping [a, b) in metres from the origin; the tolerance keeps
-    // equal resolutions from spilling into the neighbouring cell through rounding.
-    let span = |a: f64, b: f64| ((a / mres + 1e-6).floor() as i64, (b / mres - 1e-6).ceil() as i64);
+    // Map cell range [lo, hi) overlapping [a, b) in metres from the origin (at least one cell);
+    // the tolerance keeps equal resolutions from spilling into the neighbouring cell through
+    // rounding. Clipped to the map: cells outside it are unknown anyway, and a grid cell much
+    // larger than the map's cells must not loop over millions of cells beyond its edge.
+    let span = |a: f64, b: f64, cells: usize| {
+        let lo = (a / mres + 1e-6).floor() as i64;
+        let hi = ((b / mres - 1e-6).ceil() as i64).max(lo.saturating_add(1));
+        (lo.clamp(0, cells as i64), hi.clamp(0, cells as i64))
+    };
     for py in 0..height {
-        let (my0, my1) = span(py as f64 * res, (py + 1) as f64 * res);
+        let (my0, my1) = span(py as f64 * res, (py + 1) as f64 * res, map.height());
         for px in 0..width {
-            let (mx0, mx1) = span(px as f64 * res, (px + 1) as f64 * res);
+            let (mx0, mx1) = span(px as f64 * res, (px + 1) as f64 * res, map.width());
             let (mut occupied, mut all_unknown) = (false, true);
-            for my in my0..my1.max(my0 + 1) {
-                for mx in mx0..mx1.max(mx0 + 1) {
+            for my in my0..my1 {
+                for mx in mx0..mx1 {
                     match map.get(mx, my) {
                         OCCUPIED => occupied = true,
                         UNKNOWN => {}

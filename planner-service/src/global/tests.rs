@@ -354,3 +354,25 @@ proptest! {
         let _ = local_goal(p.path(), start, 3.0, |_| true);
     }
 }
+
+#[test]
+fn a_map_resolution_outside_the_physical_range_is_refused_at_once() {
+    // 20 x 20 cells of 1e-12 m: resampling used to walk about 1e21 map cells per grid cell.
+    for res in [1e-12, 1e-4, 1e3] {
+        let tiny = OccupancyMap::new(20, 20, res, 0.0, 0.0, FREE);
+        let e = GlobalPlanner::new(&cfg(), Some(&tiny), (0.0, 0.0)).unwrap_err();
+        assert!(matches!(e, GlobalError::InvalidMap(_)), "{e}");
+        assert!(e.to_string().contains("resolution"), "{e}");
+    }
+}
+
+#[test]
+fn a_map_much_finer_than_the_grid_is_resampled_within_its_own_cells() {
+    // 2 x 2 cells of 1 mm, occupied at (1, 1), under a 0.05 m grid: one grid cell, occupied;
+    // the resampling stays within the map's 4 cells.
+    let mut fine = OccupancyMap::new(2, 2, 1e-3, 0.0, 0.0, FREE);
+    fine.set(1, 1, OCCUPIED);
+    let g = GlobalPlanner::new(&cfg(), Some(&fine), (0.0, 0.0)).unwrap();
+    assert_eq!(g.size(), (1, 1));
+    assert_eq!(g.grid.flags(0) & grid::STATIC, grid::STATIC);
+}
