@@ -65,7 +65,8 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Feed a recorded log (.pgaplog) through the planner in-process and compare its commands
-    /// with the recorded ones; exits 0 if every command is reproduced, 1 at the first difference.
+    /// with the recorded ones; exits 0 if every command is reproduced, 1 at the first difference,
+    /// 2 if the log starts mid-run (a flight-recorder window) and its start cannot be reproduced.
     ///
     /// The configuration is rebuilt from the planner arguments stored in the log's header; the
     /// options given here (--config, --set, --preset) apply on top of them.
@@ -165,9 +166,11 @@ fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
         report.identical,
         report.compared
     );
-    if let Some(d) = report.first_divergence {
-        println!(
-            "first divergence at cycle {} (t = {:.3} s): recorded (v_x {}, v_y {}, omega {}), replayed (v_x {}, v_y {}, omega {})",
+    use planner_service::replay::Verdict;
+    let verdict = report.verdict();
+    let change = |d: &planner_service::replay::Divergence| {
+        format!(
+            "at cycle {} (t = {:.3} s): recorded (v_x {}, v_y {}, omega {}), replayed (v_x {}, v_y {}, omega {})",
             d.cycle,
             d.stamp_ns as f64 * 1e-9,
             d.recorded.0,
@@ -176,11 +179,29 @@ fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
             d.replayed.0,
             d.replayed.1,
             d.replayed.2
-        );
-        std::process::exit(1);
+        )
+    };
+    match verdict {
+        Verdict::Reproduced => {}
+        Verdict::Empty => {
+            bail!("the log holds no planning cycle with a recorded command (pgap/planner_status and pgap/cmd_vel)")
+        }
+        Verdict::Diverged(d) => println!("first divergence {}", change(&d)),
+        Verdict::PrefixUnreproducible { first_planner_cycle, first, agrees_from } => {
+            println!(
+                "cannot reproduce the start of this log: it begins at planner cycle {first_planner_cycle}, mid-run, \
+                 without the planner's memory of the cycles before (egocircle, executing trajectory, global \
+                 path), so a difference says nothing about the planner; first difference {}",
+                change(&first)
+            );
+            match agrees_from {
+                Some(c) => println!("the commands agree from cycle {c} to the end of the log"),
+                None => println!("the commands still differ at the end of the log"),
+            }
+        }
     }
-    if report.compared == 0 {
-        bail!("the log holds no planning cycle with a recorded command (pgap/planner_status and pgap/cmd_vel)");
+    if verdict.exit_code() != 0 {
+        std::process::exit(i32::from(verdict.exit_code()));
     }
     Ok(())
 }
