@@ -139,6 +139,11 @@ pub struct RunResult {
     pub record: Option<RecordReport>,
     /// Command input counters of the simulated base.
     pub commands: CommandCounters,
+    /// Input messages rejected in the run: the planner's scans, odometry and goals and the
+    /// simulated base's commands. A simulated run publishes only well-formed messages, so a
+    /// non-zero count means something else published into its domain (a second simulator, a
+    /// stray tool): the outcome is then not the stack's alone.
+    pub rejected_inputs: u64,
     /// Lockstep steps run.
     pub steps: u64,
     /// Driven path, sampled every centimetre: [t_s, x, y, yaw].
@@ -204,6 +209,9 @@ impl RunResult {
             opt(p.cycle_us_max),
             p.heap_allocs_after_warmup.map_or("none".to_owned(), |v| v.to_string()),
         );
+        if self.rejected_inputs > 0 {
+            let _ = write!(s, " rejected_inputs={}", self.rejected_inputs);
+        }
         if let Some(c) = &self.collision {
             let _ = write!(s, " collision_x={:.3} collision_y={:.3} collision_t_s={:.2}", c.x, c.y, c.time_s);
         }

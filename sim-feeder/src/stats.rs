@@ -209,6 +209,23 @@ pub struct PlannerFigures {
     pub deadline_overruns: Option<u64>,
     /// The compute times after warm-up, for merging across runs.
     pub cycle_us_histogram: CycleHistogram,
+    /// Scans the planner rejected (malformed, implausible, stale, out of order), from the last
+    /// status. Non-zero in a simulated run means something else published into its domain.
+    #[serde(default)]
+    pub rejected_scans: Option<u64>,
+    /// Odometry messages the planner rejected, from the last status.
+    #[serde(default)]
+    pub rejected_odometry: Option<u64>,
+    /// Goal messages the planner rejected, from the last status.
+    #[serde(default)]
+    pub rejected_goals: Option<u64>,
+}
+
+impl PlannerFigures {
+    /// Every input message the planner rejected.
+    pub fn rejected_inputs(&self) -> u64 {
+        [self.rejected_scans, self.rejected_odometry, self.rejected_goals].iter().map(|v| v.unwrap_or(0)).sum()
+    }
 }
 
 /// Collects [`PlannerFigures`] from statuses as they arrive. Not real-time: it keeps every
@@ -274,6 +291,9 @@ impl PlannerTally {
             trajectories_evaluated_mean: (n > 0).then(|| self.trajectories as f64 / n as f64),
             deadline_overruns: self.last.map(|s| s.deadline_overruns),
             cycle_us_histogram: self.histogram.clone(),
+            rejected_scans: self.last.map(|s| s.rejected_scans),
+            rejected_odometry: self.last.map(|s| s.rejected_odometry),
+            rejected_goals: self.last.map(|s| s.rejected_goals),
         }
     }
 }
@@ -282,6 +302,29 @@ impl PlannerTally {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn the_planners_rejections_reach_the_figures() {
+        let mut t = PlannerTally::default();
+        assert_eq!(t.figures().rejected_inputs(), 0);
+        assert_eq!(t.figures().rejected_scans, None);
+        t.status(&PlannerStatus { cycle: 1, rejected_scans: 2, ..Default::default() });
+        t.status(&PlannerStatus {
+            cycle: 2,
+            rejected_scans: 5,
+            rejected_odometry: 3,
+            rejected_goals: 1,
+            ..Default::default()
+        });
+        let f = t.figures();
+        assert_eq!((f.rejected_scans, f.rejected_odometry, f.rejected_goals), (Some(5), Some(3), Some(1)));
+        assert_eq!(f.rejected_inputs(), 9);
+        // Older result files without the counters still read.
+        let mut v = serde_json::to_value(&f).unwrap();
+        v.as_object_mut().unwrap().remove("rejected_scans");
+        let back: PlannerFigures = serde_json::from_value(v).unwrap();
+        assert_eq!(back.rejected_scans, None);
+    }
 
     #[test]
     fn buckets_tile_the_whole_range_without_gaps() {

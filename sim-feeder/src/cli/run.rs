@@ -561,6 +561,10 @@ fn build_result(
         planner: e.planner.clone(),
         record,
         commands: stats.commands,
+        rejected_inputs: {
+            let c = &stats.commands;
+            e.planner.rejected_inputs() + c.not_finite + c.implausible + c.wrong_kind + c.out_of_order
+        },
         steps: e.steps,
         path: report::path_rows(&sim.path()),
     }

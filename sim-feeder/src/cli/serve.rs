@@ -49,7 +49,7 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     let ipc = Ipc::open(&domain, "sim-feeder")?;
     let mut robot = RobotPorts::open(&ipc, sim.model())?;
     let step = Duration::from_nanos(cfg.step_ns());
-    let end_ns = args.duration.map(|d| start_ns + (d * 1e9) as u64);
+    let end_ns = args.duration.map(|d| end_time_ns(start_ns, d));
     let wall = Instant::now();
     let mut collision_reported = sim.collision().is_some();
     let mut dropped = Vec::new();
@@ -134,6 +134,13 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     Ok(0)
 }
 
+/// When a run of `duration_s` (positive) from `start_ns` ends [ns]. A duration beyond the range
+/// of the clock (`1e300`) runs until the clock's end instead of wrapping round to the start.
+fn end_time_ns(start_ns: u64, duration_s: f64) -> u64 {
+    // `as` saturates: 1e300 s is u64::MAX ns.
+    start_ns.saturating_add((duration_s * 1e9) as u64)
+}
+
 /// Logs the first collision once (an event, not a per-tick message).
 fn report_collision(sim: &Sim, reported: &mut bool) {
     if !*reported && let Some(c) = sim.collision() {
@@ -150,6 +157,14 @@ fn report_collision(sim: &Sim, reported: &mut bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_huge_duration_runs_until_the_end_of_the_clock_instead_of_ending_at_once() {
+        let start = 1_700_000_000_000_000_000;
+        assert_eq!(end_time_ns(start, 2.5), start + 2_500_000_000);
+        assert_eq!(end_time_ns(start, 1e300), u64::MAX);
+        assert_eq!(end_time_ns(start, 1e11), u64::MAX);
+    }
 
     #[test]
     fn start_poses_parse_or_name_the_option() {
