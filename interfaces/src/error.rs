@@ -3,7 +3,7 @@
 //! Variants keep iceoryx2's own error values (all `Copy`), so that reporting a failure inside a
 //! real-time cycle allocates nothing; the text is only formatted where the error is logged.
 
-use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::node::{NodeCreationFailure, NodeListFailure};
 use iceoryx2::port::listener::{ListenerCreateError, ListenerWaitError};
 use iceoryx2::port::notifier::{NotifierCreateError, NotifierNotifyError};
 use iceoryx2::port::publisher::PublisherCreateError;
@@ -38,6 +38,14 @@ pub enum IpcError {
         domain: String,
         /// iceoryx2's reason.
         source: NodeCreationFailure,
+    },
+    /// The nodes of a topic could not be listed (to tell live publishers from dead ones).
+    #[error("cannot list the processes on topic '{topic}': {source:?}")]
+    ListNodes {
+        /// Service name of the topic.
+        topic: &'static str,
+        /// iceoryx2's reason.
+        source: NodeListFailure,
     },
     /// A topic could not be opened or created.
     #[error("cannot open topic '{topic}' as {type_name}: {}", explain_open(.source))]

@@ -1,6 +1,12 @@
 //! The one IPC layer of every process: nodes in a domain, topics with the project's QoS,
 //! publishing and draining, and an orderly shutdown on SIGINT/SIGTERM.
 //!
+//! Every topic admits several publishers (room for a restarted process whose dead predecessor
+//! is still registered, and for tools), so nothing in iceoryx2 stops a second planner from
+//! publishing commands next to the first. [`Subscriber::live_publishers`] counts the publishers
+//! of live processes, and [`PublisherWatch`] turns that into a cheap per-cycle verdict for a
+//! consumer that must have exactly one source (the driver shim for `pgap/cmd_vel`).
+//!
 //! Allocation behaviour (iceoryx2 0.10, measured in `tests/alloc.rs`): [`Publisher::publish`]
 //! makes one small heap allocation (iceoryx2 allocates the shared state of each loaned sample);
 //! [`Subscriber::drain`], [`Notifier::notify`] and [`Listener`] waits make none. A real-time
@@ -12,6 +18,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use iceoryx2::config::Config;
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::NodeView;
 use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
@@ -22,6 +30,7 @@ use crate::msg::Message;
 use crate::topics::Topic;
 
 type Node2 = iceoryx2::node::Node<ipc::Service>;
+type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 /// A process's membership of a domain: one iceoryx2 node.
 pub struct Ipc {
@@ -104,7 +113,7 @@ impl Ipc {
                 return Err(IpcError::CreatePublisher { topic: topic.name, source });
             }
         };
-        Ok(Publisher { port, topic: topic.name })
+        Ok(Publisher { port, service, topic: topic.name })
     }
 
     /// Opens (or creates) `topic` and a subscriber on it.
@@ -118,7 +127,7 @@ impl Ipc {
                 create().map_err(|source| IpcError::CreateSubscriber { topic: topic.name, source })?
             }
         };
-        Ok(Subscriber { port, topic: topic.name })
+        Ok(Subscriber { port, service, topic: topic.name })
     }
 
     /// A notifier on the event service `event`.
@@ -135,10 +144,7 @@ impl Ipc {
         Ok(Listener { port, event })
     }
 
-    fn pub_sub<T: Message>(
-        &self,
-        topic: &Topic<T>,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+    fn pub_sub<T: Message>(&self, topic: &Topic<T>) -> Result<PubSub<T>, IpcError> {
         let name = service_name(topic.name)?;
         let q = topic.qos;
         let open = || {
@@ -227,9 +233,42 @@ fn restrict_node_counter(domain: &Domain) {
     }
 }
 
+/// Publishers registered on a topic, dead processes' included: one counter in shared memory,
+/// no allocation, no system call.
+fn registered_publishers<T: Message>(service: &PubSub<T>) -> usize {
+    service.dynamic_config().number_of_publishers()
+}
+
+/// Publishers of a topic whose process is alive. A publisher of a process that died stays
+/// registered until someone removes the dead node's resources; it is not counted. A node whose
+/// state cannot be read (another user's) counts as alive: the conservative answer.
+fn live_publishers<T: Message>(service: &PubSub<T>, topic: &'static str) -> Result<usize, IpcError> {
+    let mut owners: Vec<UniqueNodeId> = Vec::new();
+    service.dynamic_config().list_publishers(|p| {
+        owners.push(p.node_id);
+        CallbackProgression::Continue
+    });
+    if owners.is_empty() {
+        return Ok(0);
+    }
+    let mut alive: Vec<UniqueNodeId> = Vec::new();
+    service
+        .nodes(|state| {
+            match state {
+                NodeState::Alive(view) => alive.push(*view.id()),
+                NodeState::Inaccessible(id) => alive.push(id),
+                NodeState::Dead(_) | NodeState::Undefined(_) => {}
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|source| IpcError::ListNodes { topic, source })?;
+    Ok(owners.iter().filter(|o| alive.contains(o)).count())
+}
+
 /// Publisher of one topic.
 pub struct Publisher<T: Message> {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    service: PubSub<T>,
     topic: &'static str,
 }
 
@@ -266,11 +305,24 @@ impl<T: Message> Publisher<T> {
     pub fn topic(&self) -> &'static str {
         self.topic
     }
+
+    /// Publishers registered on the topic, this one and dead processes' included. No
+    /// allocation, no system call: usable in a real-time cycle.
+    pub fn registered_publishers(&self) -> usize {
+        registered_publishers(&self.service)
+    }
+
+    /// Publishers of live processes on the topic, this one included. Lists the topic's nodes
+    /// (allocates, reads the file system): not for a real-time cycle.
+    pub fn live_publishers(&self) -> Result<usize, IpcError> {
+        live_publishers(&self.service, self.topic)
+    }
 }
 
 /// Subscriber of one topic.
 pub struct Subscriber<T: Message> {
     port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    service: PubSub<T>,
     topic: &'static str,
 }
 
@@ -317,6 +369,85 @@ impl<T: Message> Subscriber<T> {
     /// Service name of the topic.
     pub fn topic(&self) -> &'static str {
         self.topic
+    }
+
+    /// Publishers registered on the topic, dead processes' included. No allocation, no system
+    /// call: usable in a real-time cycle.
+    pub fn registered_publishers(&self) -> usize {
+        registered_publishers(&self.service)
+    }
+
+    /// Publishers of live processes on the topic. Lists the topic's nodes (allocates, reads the
+    /// file system): not for a real-time cycle (see [`PublisherWatch`]).
+    pub fn live_publishers(&self) -> Result<usize, IpcError> {
+        live_publishers(&self.service, self.topic)
+    }
+}
+
+/// What [`PublisherWatch::update`] found out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WatchChange {
+    /// More live publishers than allowed (the count) appeared.
+    Conflict(usize),
+    /// Back to at most the allowed number of live publishers.
+    Cleared,
+}
+
+/// Watches a topic that must have at most `allowed` live publishers (the driver shim's
+/// `pgap/cmd_vel`: one planner), without costing the real-time cycle anything in the normal case.
+///
+/// The cycle reads [`conflict`](Self::conflict). Outside the cycle the caller hands
+/// [`update`](Self::update) the cheap registered count; only when that exceeds `allowed` does
+/// the watch ask for the live count (which lists nodes): at once when the registered count
+/// changes, then every `interval_ns` while it stays high. A dead predecessor still registered
+/// (a restarting process) is thus told apart from a second live publisher in one cycle.
+#[derive(Debug, Clone)]
+pub struct PublisherWatch {
+    allowed: usize,
+    interval_ns: u64,
+    registered: usize,
+    live: usize,
+    next_check_ns: u64,
+}
+
+impl PublisherWatch {
+    /// A watch allowing `allowed` live publishers, re-checking every `interval_ns` while more
+    /// are registered.
+    pub fn new(allowed: usize, interval_ns: u64) -> Self {
+        Self { allowed, interval_ns, registered: 0, live: 0, next_check_ns: 0 }
+    }
+
+    /// True while more live publishers than allowed were found.
+    pub fn conflict(&self) -> bool {
+        self.live > self.allowed
+    }
+
+    /// Live publishers at the last check (the registered count while that is within bounds).
+    pub fn live(&self) -> usize {
+        self.live
+    }
+
+    /// Takes this cycle's registered count; calls `live` (the expensive count) when due. A
+    /// failing live count is taken as every registered publisher being alive (fail safe).
+    pub fn update(
+        &mut self,
+        registered: usize,
+        now_ns: u64,
+        live: impl FnOnce() -> Result<usize, IpcError>,
+    ) -> Option<WatchChange> {
+        let before = self.conflict();
+        if registered <= self.allowed {
+            self.live = registered;
+        } else if registered != self.registered || now_ns >= self.next_check_ns {
+            self.live = live().unwrap_or(registered).min(registered);
+            self.next_check_ns = now_ns.saturating_add(self.interval_ns);
+        }
+        self.registered = registered;
+        match (before, self.conflict()) {
+            (false, true) => Some(WatchChange::Conflict(self.live)),
+            (true, false) => Some(WatchChange::Cleared),
+            _ => None,
+        }
     }
 }
 
