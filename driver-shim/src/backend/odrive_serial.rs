@@ -9,9 +9,12 @@
 //!   the middle, which is written first in the next cycle so the controller sees whole lines.
 //!   Pending data is thus bounded by one line;
 //! - an I/O error closes the port; reopening is attempted every `reopen_interval`, from the cycle
-//!   (opening a tty non-blocking returns at once).
+//!   (opening a tty non-blocking returns at once);
+//! - the port is the shim's alone: `TIOCEXCL` makes the kernel refuse further opens of the tty
+//!   (except to root), and an exclusive advisory `flock` stops a second shim (even one running
+//!   as root) and any tool that asks; two shims on one device would interleave setpoints.
 
-use std::os::fd::{AsFd, OwnedFd};
+use std::os::fd::{AsFd, AsRawFd, OwnedFd};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -45,9 +48,19 @@ fn baud_rate(baud: u32) -> Option<BaudRate> {
     })
 }
 
-/// Opens `path` non-blocking and configures it raw 8N1 at `baud` without flow control.
+/// Opens `path` non-blocking and exclusively, and configures it raw 8N1 at `baud` without flow
+/// control. A port another process holds is `EBUSY`.
 pub fn open_port(path: &Path, baud: u32) -> Result<OwnedFd, Errno> {
     let fd = open(path, OFlag::O_RDWR | OFlag::O_NOCTTY | OFlag::O_NONBLOCK | OFlag::O_CLOEXEC, Mode::empty())?;
+    // SAFETY: plain ioctl and flock on a descriptor we own; neither takes a pointer.
+    if unsafe { libc::ioctl(fd.as_raw_fd(), libc::TIOCEXCL) } != 0 {
+        return Err(Errno::last());
+    }
+    // SAFETY: as above.
+    if unsafe { libc::flock(fd.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let e = Errno::last();
+        return Err(if e == Errno::EWOULDBLOCK { Errno::EBUSY } else { e });
+    }
     let mut t = termios::tcgetattr(&fd)?;
     termios::cfmakeraw(&mut t);
     termios::cfsetspeed(&mut t, baud_rate(baud).ok_or(Errno::EINVAL)?)?;
@@ -363,6 +376,21 @@ mod tests {
         b.stop(5, Duration::from_millis(500)).unwrap();
         let got = read_available(&p.master, 36, Duration::from_secs(5));
         assert_eq!(String::from_utf8_lossy(&got), "v 0 0.0000 0\nv 1 0.0000 0\nu 0\nu 1\n");
+    }
+
+    #[test]
+    fn a_port_is_opened_exclusively_and_free_again_when_closed() {
+        let p = pty();
+        let (first, err) = OdriveSerial::new(&config(&p.path));
+        assert_eq!(err, None);
+        // A second shim (as root too: the lock holds where TIOCEXCL does not) is refused.
+        let (second, err) = OdriveSerial::new(&config(&p.path));
+        assert_eq!(err, Some(Errno::EBUSY));
+        assert!(!second.is_open());
+        drop(first);
+        let (third, err) = OdriveSerial::new(&config(&p.path));
+        assert_eq!(err, None);
+        assert!(third.is_open());
     }
 
     #[test]
