@@ -118,6 +118,10 @@ pub struct Counters {
     pub rejected_out_of_order: u64,
     /// Valid commands dropped because the e-stop was latched.
     pub ignored_while_estopped: u64,
+    /// Valid commands dropped while more than one process published commands.
+    pub ignored_while_conflicting: u64,
+    /// Times a second live command publisher appeared (transitions to a conflict).
+    pub command_conflicts: u64,
     /// Commands dropped because more were held than fit (newer ones replaced them).
     pub held_overflow: u64,
     /// Times the cycle clock stepped back (wall-clock correction, restarted simulation).
@@ -180,6 +184,7 @@ pub struct DriveCore {
     last_applied_ns: Option<u64>,
     estop_latched: bool,
     inhibited: bool,
+    conflict: bool,
     was_fresh: bool,
     last_now_ns: Option<u64>,
     /// Latest cycle time seen by `on_command` or `step`, to notice a clock stepping back.
@@ -203,6 +208,7 @@ impl DriveCore {
             last_applied_ns: None,
             estop_latched: cfg.start_latched,
             inhibited: false,
+            conflict: false,
             was_fresh: false,
             last_now_ns: None,
             latest_now_ns: None,
@@ -236,6 +242,27 @@ impl DriveCore {
     /// was requested, the base must not keep driving).
     pub fn inhibit(&mut self) {
         self.inhibited = true;
+    }
+
+    /// Sets whether more than one live process publishes commands (the daemon finds out through
+    /// the IPC layer). While set, no command is used: the base brakes to a stop at the limits,
+    /// every command is still checked and counted but none is accepted, and after the conflict
+    /// a fresh command is needed to drive again. Not latched: it clears when one publisher is
+    /// left.
+    pub fn set_command_conflict(&mut self, conflict: bool) {
+        if conflict && !self.conflict {
+            self.counters.command_conflicts += 1;
+        }
+        if conflict {
+            self.held_len = 0;
+            self.active = None;
+        }
+        self.conflict = conflict;
+    }
+
+    /// True while more than one live process publishes commands.
+    pub fn command_conflict(&self) -> bool {
+        self.conflict
     }
 
     /// Handles an e-stop message: engaging (any `engage` other than 0) stops the base in the
@@ -296,6 +323,13 @@ impl DriveCore {
             self.counters.ignored_while_estopped += 1;
             return Ok(());
         }
+        if self.conflict {
+            // Which of the publishers sent it is unknown: neither may steer. The stamps still
+            // order the stream, so a command older than the last one is rejected as before.
+            self.counters.ignored_while_conflicting += 1;
+            self.last_accepted_ns = Some(cmd.stamp_ns);
+            return Ok(());
+        }
         self.counters.accepted += 1;
         self.last_accepted_ns = Some(cmd.stamp_ns);
         let held = Held { stamp_ns: cmd.stamp_ns, body: BodyVelocity { v: cmd.v_x, omega: cmd.omega } };
@@ -337,6 +371,9 @@ impl DriveCore {
         // and no older than the timeout.
         let fresh = self.active.filter(|c| c.stamp_ns < now_ns && now_ns - c.stamp_ns <= self.cfg.cmd_timeout_ns);
         let mut flags = 0;
+        if self.conflict {
+            flags |= drive_flags::COMMAND_CONFLICT;
+        }
         let mut limited = false;
         if self.estop_latched {
             self.inhibited = false;

@@ -17,6 +17,7 @@ use driver_shim::config::{BackendKind, DEFAULT_CONFIG_TOML, ShimConfig};
 use driver_shim::{CoreConfig, DriveCore};
 use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
 use interfaces::domain::DomainArgs;
+use interfaces::ipc::PublisherWatch;
 use interfaces::rt::{self, AllocWindow, RtAllocator};
 use interfaces::{Ipc, ShutdownFlag, topics};
 
@@ -34,6 +35,10 @@ const WARMUP_CYCLES: u64 = 100;
 
 /// How long the shutdown waits for the zero command to reach the motors.
 const STOP_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// How often the live publishers of the command topics are counted again while more than one is
+/// registered [ns] (a change of the registered count is checked at once).
+const PUBLISHER_CHECK_NS: u64 = 200_000_000;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -120,7 +125,19 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
     let commands = ipc.subscriber(&topics::CMD_VEL)?;
     let state_pub = ipc.publisher(&topics::DRIVE_STATE)?;
     let mut backend: Box<dyn Backend> = match config.backend.kind {
-        BackendKind::Sim => Box::new(SimBackend::new(ipc.publisher(&topics::WHEEL_CMD)?)),
+        BackendKind::Sim => {
+            let wheels = ipc.publisher(&topics::WHEEL_CMD)?;
+            // Two shims would both command the simulated wheels.
+            let live = wheels.live_publishers()?;
+            if live > 1 {
+                bail!(
+                    "another live process publishes {} in domain '{}' (a second driver-shim?): refusing to start",
+                    topics::WHEEL_CMD.name,
+                    domain.name()
+                );
+            }
+            Box::new(SimBackend::new(wheels))
+        }
         BackendKind::Odrive => {
             let o = &config.backend.odrive;
             let (b, err) = OdriveSerial::new(o);
@@ -128,6 +145,11 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
                 None => {
                     tracing::info!(device = %o.device.display(), baud = o.baud, "ODrive port open")
                 }
+                // Held exclusively by another process: two shims would interleave setpoints.
+                Some(nix::errno::Errno::EBUSY) => bail!(
+                    "the serial port '{}' is in use by another process (a second driver-shim?): refusing to start",
+                    o.device.display()
+                ),
                 Some(e) => tracing::warn!(
                     device = %o.device.display(),
                     error = %e,
@@ -163,6 +185,10 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
 
     let mut core = DriveCore::new(CoreConfig::from_config(config));
     let mut stats = LoopStats::default();
+    // One planner may command the base, and one shim the simulated wheels.
+    let mut cmd_watch = PublisherWatch::new(1, PUBLISHER_CHECK_NS);
+    let mut wheel_watch = PublisherWatch::new(1, PUBLISHER_CHECK_NS);
+    let monotonic = Instant::now();
     let mut last_now = wall_now_ns();
     let result = loop {
         let tick = match timer.wait(&shutdown) {
@@ -235,6 +261,25 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
         t.worst_cycle_heap_allocs.store(stats.worst_cycle_heap, Relaxed);
         t.pool_allocs.store(stats.pool_allocs, Relaxed);
         t.worst_cycle_ns.store(stats.worst_cycle_ns, Relaxed);
+
+        // Outside the cycle: a second live publisher of the commands (or of the wheel commands)
+        // stops the base from the next cycle on. Counting live publishers lists nodes, so it runs
+        // only while more than one is registered (a restarting planner's dead predecessor is
+        // told apart within a cycle).
+        let mono_ns = monotonic.elapsed().as_nanos() as u64;
+        let cmd_change = cmd_watch.update(commands.registered_publishers(), mono_ns, || commands.live_publishers());
+        let wheel_change = match backend.registered_publishers() {
+            Some(n) => wheel_watch.update(n, mono_ns, || backend.live_publishers().unwrap_or(Ok(n))),
+            None => None,
+        };
+        if cmd_change.is_some() || wheel_change.is_some() {
+            core.set_command_conflict(cmd_watch.conflict() || wheel_watch.conflict());
+            t.command_conflicts.store(core.counters().command_conflicts, Relaxed);
+            t.cmd_vel_publishers.store(cmd_watch.live() as u64, Relaxed);
+            t.wheel_cmd_publishers.store(wheel_watch.live() as u64, Relaxed);
+            t.command_conflict.store(u64::from(core.command_conflict()), Relaxed);
+        }
+        t.ignored_while_conflicting.store(core.counters().ignored_while_conflicting, Relaxed);
     };
 
     // Orderly stop: zero to the motors (and in the published state) before anything else.
@@ -247,6 +292,9 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
     last.command_age_ns = u64::MAX;
     if core.estop_latched() {
         last.flags |= interfaces::msg::drive_flags::ESTOP_LATCHED;
+    }
+    if core.command_conflict() {
+        last.flags |= interfaces::msg::drive_flags::COMMAND_CONFLICT;
     }
     let _ = state_pub.publish(&last);
     drop(reporter);

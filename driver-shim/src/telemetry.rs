@@ -53,6 +53,11 @@ telemetry! {
     worst_cycle_heap_allocs: "Most heap allocations in one cycle after warm-up.",
     pool_allocs: "Reserved-pool allocations of the control thread in cycles (bounded and reused).",
     worst_cycle_ns: "Longest cycle (receive, compute, send, publish) after warm-up [ns].",
+    command_conflicts: "Times more than one live process published commands (transitions).",
+    command_conflict: "1 while more than one live process publishes commands.",
+    cmd_vel_publishers: "Live publishers of pgap/cmd_vel at the last check.",
+    wheel_cmd_publishers: "Live publishers of pgap/wheel_cmd at the last check (sim back end).",
+    ignored_while_conflicting: "Valid commands dropped during a command conflict.",
 }
 
 /// The reporter thread; stops when dropped.
@@ -115,6 +120,20 @@ pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
         tracing::warn!(engagements = now.estop_engagements, "e-stop engaged: wheels stopped, latched until released");
     } else if latched(prev) && !latched(now) {
         tracing::info!("e-stop released; waiting for a fresh velocity command");
+    }
+    if now.command_conflicts > prev.command_conflicts || (now.command_conflict == 1 && prev.command_conflict == 0) {
+        tracing::error!(
+            cmd_vel_publishers = now.cmd_vel_publishers,
+            wheel_cmd_publishers = now.wheel_cmd_publishers,
+            conflicts = now.command_conflicts,
+            "more than one live process publishes the drive commands (a second planner or driver-shim?): \
+             stopping the base and ignoring every command until one publisher is left"
+        );
+    } else if now.command_conflict == 0 && prev.command_conflict == 1 {
+        tracing::warn!(
+            ignored = now.ignored_while_conflicting,
+            "one publisher of the drive commands again; waiting for a fresh velocity command"
+        );
     }
     if now.watchdog_trips > prev.watchdog_trips {
         tracing::warn!(

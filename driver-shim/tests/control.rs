@@ -377,3 +377,37 @@ fn after_the_clock_steps_back_new_commands_are_accepted_again() {
     assert_eq!(c.counters().clock_steps_back, 1);
     assert_eq!(s.last().unwrap().v_x, 0.2);
 }
+
+#[test]
+fn a_command_conflict_brakes_to_a_stop_counts_the_commands_and_needs_a_fresh_one_after() {
+    let mut c = core();
+    let states = drive(&mut c, T0, T0 + 2000 * MS, 0.4, 0.0);
+    assert!((states.last().unwrap().v_x - 0.4).abs() < 1e-9, "cruising first");
+    c.set_command_conflict(true);
+    assert_eq!(c.counters().command_conflicts, 1);
+    // Both planners keep sending: checked, counted, not used; the base brakes at the limits.
+    let mut t = T0 + 2000 * MS;
+    let mut last = states[states.len() - 1];
+    for k in 0..200u64 {
+        let v = if k % 2 == 0 { 0.44 } else { 0.0 };
+        assert_eq!(c.on_command(&cmd(t - PERIOD, v, 0.0), t), Ok(()));
+        let s = c.step(t).state;
+        assert!(has(&s, drive_flags::COMMAND_CONFLICT), "{s:?}");
+        assert!(s.v_x <= last.v_x + 1e-12, "never speeds up: {s:?} after {last:?}");
+        last = s;
+        t += PERIOD;
+    }
+    assert_eq!((last.v_x, last.omega), (0.0, 0.0), "stopped within 2 s");
+    assert_eq!(c.counters().ignored_while_conflicting, 200);
+    // A bad command is still a counted rejection.
+    let before = c.counters().rejected();
+    assert!(c.on_command(&cmd(t - PERIOD, f64::NAN, 0.0), t).is_err());
+    assert_eq!(c.counters().rejected(), before + 1);
+    // One publisher left: the next fresh command drives again (no latch).
+    c.set_command_conflict(false);
+    let s = c.step(t).state;
+    assert!(!has(&s, drive_flags::COMMAND_CONFLICT) && s.v_x == 0.0, "{s:?}");
+    let states = drive(&mut c, t + PERIOD, t + 1000 * MS, 0.3, 0.0);
+    assert!(states.last().unwrap().v_x > 0.25, "{:?}", states.last());
+    assert_eq!(c.counters().command_conflicts, 1);
+}

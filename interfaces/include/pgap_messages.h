@@ -184,6 +184,7 @@ typedef struct pgap_Trajectory {
 #define PGAP_DRIVE_WATCHDOG_TRIPPED (1u << 1)
 #define PGAP_DRIVE_ESTOP_LATCHED (1u << 2)
 #define PGAP_DRIVE_BACKEND_FAULT (1u << 3)
+#define PGAP_DRIVE_COMMAND_CONFLICT (1u << 4)
 
 /* pgap/drive_state */
 typedef struct pgap_DriveState {

@@ -524,6 +524,9 @@ pub mod drive_flags {
     pub const ESTOP_LATCHED: u32 = 1 << 2;
     /// The last write to the motor back end failed.
     pub const BACKEND_FAULT: u32 = 1 << 3;
+    /// More than one live process publishes the commands (two planners): the shim brakes to a
+    /// stop and ignores every command until one publisher is left.
+    pub const COMMAND_CONFLICT: u32 = 1 << 4;
 }
 
 /// The driver shim's own state, published every control cycle on `pgap/drive_state`.

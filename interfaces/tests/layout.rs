@@ -191,6 +191,7 @@ fn c_header_matches_the_rust_layout() {
         ("PGAP_STATE_FAULT", PlannerState::Fault.code()),
         ("PGAP_REASON_ODOMETRY_STALE", StatusReason::OdometryStale.code()),
         ("PGAP_DRIVE_BACKEND_FAULT", drive_flags::BACKEND_FAULT),
+        ("PGAP_DRIVE_COMMAND_CONFLICT", drive_flags::COMMAND_CONFLICT),
     ] {
         let _ = writeln!(c, "    bad |= {name} != {value}u;");
     }

@@ -97,6 +97,17 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
     let shutdown = ShutdownFlag::install()?;
     let ipc = Ipc::open(&domain, "planner-service")?;
     let ports = Ports::open(&ipc)?;
+    // Two planners in one domain would alternate their commands at the shim (which also stops
+    // the base on seeing two): the second refuses to start. A dead predecessor's publisher, not
+    // yet cleaned up, is not counted.
+    let live = ports.cmd.live_publishers()?;
+    if live > 1 {
+        anyhow::bail!(
+            "another live process publishes {} in domain '{}' (a second planner-service?): refusing to start",
+            topics::CMD_VEL.name,
+            domain.name()
+        );
+    }
     let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
     let timer = match cfg.clock.mode {
         ClockMode::Wall => CycleTimer::wall(period),

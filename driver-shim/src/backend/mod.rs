@@ -80,6 +80,17 @@ pub trait Backend {
     /// Commands zero, waiting up to `timeout` for it to go out. Only for the orderly shutdown,
     /// outside the control cycle.
     fn stop(&mut self, now_ns: u64, timeout: Duration) -> Result<(), BackendError>;
+
+    /// Publishers registered on the back end's output topic (`pgap/wheel_cmd`), if it has one;
+    /// no allocation.
+    fn registered_publishers(&self) -> Option<usize> {
+        None
+    }
+
+    /// Live publishers of the output topic, if it has one (lists nodes: outside the cycle).
+    fn live_publishers(&self) -> Option<Result<usize, interfaces::IpcError>> {
+        None
+    }
 }
 
 #[cfg(test)]

@@ -36,4 +36,12 @@ impl Backend for SimBackend {
     fn stop(&mut self, now_ns: u64, _timeout: Duration) -> Result<(), BackendError> {
         self.send(now_ns, WheelSpeeds::ZERO)
     }
+
+    fn registered_publishers(&self) -> Option<usize> {
+        Some(self.publisher.registered_publishers())
+    }
+
+    fn live_publishers(&self) -> Option<Result<usize, interfaces::IpcError>> {
+        Some(self.publisher.live_publishers())
+    }
 }
