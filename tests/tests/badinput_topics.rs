@@ -7,13 +7,21 @@
 //!
 //! Each bad message is sent alone and repeated until the counter moves (a subscriber buffer of 4
 //! may lose a sample when a daemon is descheduled), so each kind of defect is shown to be counted.
+//!
+//! The other tests feed the planner themselves (no simulator, odometry standing still) to show
+//! that scans which say nothing about free space, or whose header is implausible, never make the
+//! robot move; and that a second planner, a second shim or a second publisher of the commands
+//! stops the base instead of steering it.
 
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::time::{Duration, Instant};
 
 use interfaces::clock::wall_now_ns;
 use interfaces::msg::*;
 use interfaces::{Ipc, Publisher, topics};
-use pgap_tests::fault::{GOAL, Role, Stack, UP};
+use pgap_tests::fault::{GOAL, Role, START, Stack, UP};
 
 const S: u64 = 1_000_000_000;
 const MS: u64 = 1_000_000;
@@ -23,18 +31,18 @@ fn good_scan() -> LaserScan {
     pgap_tests::ring_scan(wall_now_ns(), 1, 3.0)
 }
 
+/// Publishers on every topic. The command topics (`pgap/cmd_vel`, `pgap/wheel_cmd`) get theirs
+/// only for their section: a second live publisher of a command makes the shim stop the base.
 struct Injector {
     scan: Publisher<LaserScan>,
     odom: Publisher<Odometry>,
     goal: Publisher<NavGoal>,
-    cmd: Publisher<VelocityCommand>,
     estop: Publisher<EmergencyStop>,
-    wheel: Publisher<WheelCommand>,
     status: Publisher<PlannerStatus>,
     trajectory: Publisher<Trajectory>,
     drive: Publisher<DriveState>,
     clock: Publisher<SimClock>,
-    _ipc: Ipc,
+    ipc: Ipc,
 }
 
 impl Injector {
@@ -44,16 +52,18 @@ impl Injector {
             scan: ipc.publisher(&topics::SCAN).unwrap(),
             odom: ipc.publisher(&topics::ODOM).unwrap(),
             goal: ipc.publisher(&topics::GOAL).unwrap(),
-            cmd: ipc.publisher(&topics::CMD_VEL).unwrap(),
             estop: ipc.publisher(&topics::ESTOP).unwrap(),
-            wheel: ipc.publisher(&topics::WHEEL_CMD).unwrap(),
             status: ipc.publisher(&topics::PLANNER_STATUS).unwrap(),
             trajectory: ipc.publisher(&topics::TRAJECTORY).unwrap(),
             drive: ipc.publisher(&topics::DRIVE_STATE).unwrap(),
             clock: ipc.publisher(&topics::SIM_CLOCK).unwrap(),
-            _ipc: ipc,
+            ipc,
         }
     }
+}
+
+fn conflict(d: &DriveState) -> bool {
+    d.flags & drive_flags::COMMAND_CONFLICT != 0
 }
 
 /// Sends with `send` (again every second, at most 10 times) until `counter` exceeds its value
@@ -95,7 +105,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
 
     // --- pgap/scan: whole-message defects are rejected and counted ---------------------------
     type Mutate = fn(&mut LaserScan);
-    let bad_scans: [(&str, Mutate); 19] = [
+    let bad_scans: [(&str, Mutate); 24] = [
         ("beam_count 0", |m| m.beam_count = 0),
         ("beam_count above capacity", |m| m.beam_count = MAX_BEAMS as u32 + 1),
         ("beam_count u32::MAX", |m| m.beam_count = u32::MAX),
@@ -113,6 +123,12 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
         ("range_min above range_max", |m| (m.range_min, m.range_max) = (5.0, 1.0)),
         ("range_min negative", |m| m.range_min = -1.0),
         ("mount NaN", |m| m.mount_x = f32::NAN),
+        // Finite but implausible: beams collapse onto one bearing or vanish.
+        ("angle_min 1e30", |m| m.angle_min = 1e30),
+        ("mount_yaw 3e38", |m| m.mount_yaw = 3e38),
+        ("mount_x 1e38", |m| m.mount_x = 1e38),
+        ("angle_increment 1e-45", |m| m.angle_increment = 1e-45),
+        ("a 59-degree field of view", |m| m.angle_increment = 59f32.to_radians() / 360.0),
         ("stamp 60 s ahead", |m| m.stamp_ns += 60 * S),
         ("stamp 5 s old", |m| m.stamp_ns -= 5 * S),
         ("stamp 0", |m| m.stamp_ns = 0),
@@ -198,6 +214,9 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     assert!(matches!(st.planner_state(), Some(PlannerState::Navigating | PlannerState::Blocked)), "{st:?}");
 
     // --- pgap/cmd_vel (to the shim) -------------------------------------------------------------
+    // This publisher is a second live publisher of the commands: the shim stops the base (and
+    // still checks and counts every command it receives) until it is gone.
+    let cmd = inj.ipc.publisher(&topics::CMD_VEL).unwrap();
     let bad_cmds: [(&str, fn(&mut VelocityCommand)); 9] = [
         ("v_x NaN", |c| c.v_x = f64::NAN),
         ("omega inf", |c| c.omega = f64::INFINITY),
@@ -213,25 +232,35 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
         counted(&mut s, what, rejected_commands, |_| {
             let mut c = VelocityCommand { stamp_ns: wall_now_ns(), seq: 7, v_x: 0.3, v_y: 0.0, omega: 0.0 };
             mutate(&mut c);
-            inj.cmd.publish(&c).unwrap();
+            cmd.publish(&c).unwrap();
         });
     }
-    // Finite but absurd: accepted, and the limits hold (checked over the whole run below).
+    // Finite but absurd: not rejected, but not used either (the limits hold over the whole run,
+    // checked below).
     for _ in 0..5 {
-        inj.cmd.publish(&VelocityCommand { stamp_ns: wall_now_ns(), seq: 8, v_x: 1e6, v_y: 0.0, omega: -1e6 }).unwrap();
+        cmd.publish(&VelocityCommand { stamp_ns: wall_now_ns(), seq: 8, v_x: 1e6, v_y: 0.0, omega: -1e6 }).unwrap();
         s.pump(Duration::from_millis(30));
     }
+    assert!(s.pump_until(Duration::from_secs(10), |s| s.drive().is_some_and(|d| conflict(&d))), "{:?}", s.drive());
+    assert!(s.wait_base_at_rest(Duration::from_secs(10)), "the base did not stop with two command publishers");
+    drop(cmd);
+    assert!(s.pump_until(Duration::from_secs(10), |s| s.drive().is_some_and(|d| !conflict(&d))), "{:?}", s.drive());
 
     // --- pgap/wheel_cmd (to the simulated base), counted by the simulator ----------------------
+    // A second wheel publisher is a conflict too: the shim stops commanding and reports it.
+    let wheel = inj.ipc.publisher(&topics::WHEEL_CMD).unwrap();
     for w in [
         WheelCommand { stamp_ns: wall_now_ns(), seq: 1, left_rad_s: f64::NAN, right_rad_s: 0.0 },
         WheelCommand { stamp_ns: wall_now_ns(), seq: 2, left_rad_s: 0.0, right_rad_s: f64::INFINITY },
         WheelCommand { stamp_ns: wall_now_ns(), seq: 3, left_rad_s: 1e6, right_rad_s: -1e6 },
         WheelCommand { stamp_ns: 0, seq: 4, left_rad_s: 1.0, right_rad_s: 1.0 },
     ] {
-        inj.wheel.publish(&w).unwrap();
+        wheel.publish(&w).unwrap();
         s.pump(Duration::from_millis(50));
     }
+    assert!(s.pump_until(Duration::from_secs(10), |s| s.drive().is_some_and(|d| conflict(&d))), "{:?}", s.drive());
+    drop(wheel);
+    assert!(s.pump_until(Duration::from_secs(10), |s| s.drive().is_some_and(|d| !conflict(&d))), "{:?}", s.drive());
 
     // --- topics nobody in the stack reads: garbage must not disturb their real publishers ------
     inj.clock.publish(&SimClock { stamp_ns: u64::MAX, tick: u64::MAX, step_ns: 0 }).unwrap();
@@ -307,11 +336,12 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     assert!(fresh(s.logs.odom.last().map(|(t, _)| t)), "sim-feeder stopped publishing");
     let end = s.status().unwrap();
     let end_drive = s.drive().unwrap();
-    assert!(end.rejected_scans - start.rejected_scans >= 19, "{end:?}");
+    assert!(end.rejected_scans - start.rejected_scans >= 24, "{end:?}");
     assert!(end.rejected_odometry - start.rejected_odometry >= 10, "{end:?}");
     assert!(end.rejected_goals - start.rejected_goals >= 11, "{end:?}");
     assert!(end_drive.rejected_commands - start_drive.rejected_commands >= 9, "{end_drive:?}");
     assert_eq!(end.heap_allocs_after_warmup, 0, "bad input made the planning cycle allocate");
+    assert_eq!(end_drive.flags & drive_flags::COMMAND_CONFLICT, 0, "{end_drive:?}");
     eprintln!(
         "rejected: scans {}, odometry {}, goals {}, commands {}",
         end.rejected_scans - start.rejected_scans,
@@ -330,6 +360,11 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
 
     // --- orderly exit, no panic ----------------------------------------------------------------
     drop(inj);
+    let shim_log = s.log_text(Role::Shim);
+    assert!(
+        shim_log.lines().any(|l| l.contains("more than one live process publishes the drive commands")),
+        "driver-shim did not report the second command publisher"
+    );
     for (role, status) in s.terminate_all(Duration::from_secs(20)) {
         let status = status.unwrap_or_else(|| panic!("{role:?} did not exit on SIGTERM"));
         assert!(status.success(), "{role:?} exited with {status}:\n{}", s.log_text(role));
@@ -367,4 +402,301 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
         .and_then(|n| n.parse().ok())
         .expect("commands_rejected in the summary");
     assert!(rejected >= 4, "the simulator counted {rejected} bad wheel commands: {summary}");
+}
+
+/// What the feeder thread publishes as the scan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+enum Feed {
+    /// 360 beams of +inf: nothing within range, all free.
+    Free,
+    /// Every range -1.0 (invalid).
+    AllNegative,
+    /// Every range below range_min.
+    AllTooClose,
+    /// A free scan with `angle_min` = 1e30.
+    AngleMin,
+    /// A free scan with `mount_yaw` = 3e38.
+    MountYaw,
+    /// A free scan with `mount_x` = 1e38.
+    MountX,
+    /// A free scan with `angle_increment` = 1e-45.
+    Increment,
+    /// A free scan of 360 beams over 59 degrees.
+    Narrow,
+}
+
+impl Feed {
+    const ALL: [Feed; 8] = [
+        Feed::Free,
+        Feed::AllNegative,
+        Feed::AllTooClose,
+        Feed::AngleMin,
+        Feed::MountYaw,
+        Feed::MountX,
+        Feed::Increment,
+        Feed::Narrow,
+    ];
+
+    fn scan(self, stamp_ns: u64, seq: u64) -> LaserScan {
+        let mut m = pgap_tests::ring_scan(stamp_ns, seq, f32::INFINITY);
+        match self {
+            Feed::Free => {}
+            Feed::AllNegative => m.ranges[..360].fill(-1.0),
+            Feed::AllTooClose => m.ranges[..360].fill(0.5 * m.range_min),
+            Feed::AngleMin => m.angle_min = 1e30,
+            Feed::MountYaw => m.mount_yaw = 3e38,
+            Feed::MountX => m.mount_x = 1e38,
+            Feed::Increment => m.angle_increment = 1e-45,
+            Feed::Narrow => m.angle_increment = 59f32.to_radians() / 360.0,
+        }
+        m
+    }
+}
+
+/// Stands in for the lidar and the base: odometry standing still at the scenario's start and a
+/// scan of the current [`Feed`], at 25 Hz, from its own thread (the stack's probe keeps pumping).
+struct Feeder {
+    feed: Arc<AtomicU8>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Feeder {
+    fn start(s: &Stack, feed: Feed) -> Self {
+        let domain = s.domain().clone();
+        let f = Arc::new(AtomicU8::new(feed as u8));
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = std::thread::spawn({
+            let (f, stop) = (Arc::clone(&f), Arc::clone(&stop));
+            move || {
+                let ipc = Ipc::open(&domain, "still-base").unwrap();
+                let scans = ipc.publisher(&topics::SCAN).unwrap();
+                let odom = ipc.publisher(&topics::ODOM).unwrap();
+                let mut seq = 0;
+                while !stop.load(Ordering::Relaxed) {
+                    seq += 1;
+                    let now = wall_now_ns();
+                    odom.publish(&Odometry { stamp_ns: now, seq, pose: START, ..Default::default() }).unwrap();
+                    let m = Feed::ALL[f.load(Ordering::Relaxed) as usize].scan(now, seq);
+                    scans.publish_with(|slot| *slot = m).unwrap();
+                    std::thread::sleep(Duration::from_millis(40));
+                }
+            }
+        });
+        Self { feed: f, stop, thread: Some(thread) }
+    }
+
+    fn set(&self, feed: Feed) {
+        self.feed.store(feed as u8, Ordering::Relaxed);
+    }
+}
+
+impl Drop for Feeder {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Planner and shim without a simulator, fed still odometry and free scans, with a goal 3 m
+/// ahead of the start: the setup in which the planner drives.
+fn still_stack(tag: &str) -> (Stack, Feeder) {
+    let mut s = Stack::new(tag);
+    s.spawn(Role::Planner);
+    s.spawn(Role::Shim);
+    let feeder = Feeder::start(&s, Feed::Free);
+    s.wait_up(Role::Planner, 0);
+    s.wait_up(Role::Shim, 0);
+    (s, feeder)
+}
+
+/// The planner's forward commands (v_x) received since `from` (index into the command log).
+fn forward_commands(s: &Stack, from: usize) -> Vec<f64> {
+    s.logs.cmd[from..].iter().map(|(_, c)| c.v_x).collect()
+}
+
+/// Sends a goal 3 m ahead of the start and waits until the planner takes it.
+fn goal_ahead(s: &mut Stack) -> u64 {
+    let id = s.new_goal_id();
+    let g = NavGoal { goal_id: id, x: START.x + 3.0, y: START.y, tolerance: 0.3, ..Default::default() };
+    assert!(s.send_goal_msg(g, UP), "the planner did not take the goal:\n{}", s.log_text(Role::Planner));
+    id
+}
+
+// Needs the egocircle fix of issue 11.2 (planner-service/src/pg/egocircle.rs, another change):
+// until then invalid beams count as observed free space and the planner drives at about 0.48 m/s.
+#[test]
+#[ignore = "needs egocircle fix (issue 11.2)"]
+fn a_scan_without_a_single_valid_beam_never_moves_the_robot() {
+    for feed in [Feed::AllNegative, Feed::AllTooClose] {
+        let (mut s, feeder) = still_stack("noval");
+        feeder.set(feed);
+        s.pump(Duration::from_millis(500));
+        let from = s.logs.cmd.len();
+        let id = goal_ahead(&mut s);
+        s.pump(Duration::from_secs(3));
+        let st = s.status().unwrap();
+        assert_eq!(st.goal_id, id);
+        let v = forward_commands(&s, from);
+        assert!(v.len() > 20, "{feed:?}: {} commands in 3 s", v.len());
+        assert!(v.iter().all(|v| *v == 0.0), "{feed:?}: the planner drove on a scan that shows nothing: {v:?}");
+        assert!(s.logs.drive.iter().all(|(_, d)| d.v_x == 0.0), "{feed:?}: the shim moved the base");
+        assert!(st.invalid_beams >= 360, "{feed:?}: {st:?}");
+        drop(feeder);
+        for (role, status) in s.terminate_all(Duration::from_secs(20)) {
+            assert!(status.is_some_and(|x| x.success()), "{role:?}: {status:?}\n{}", s.log_text(role));
+        }
+    }
+}
+
+#[test]
+fn implausible_scan_headers_are_rejected_with_the_reason_and_stop_the_robot() {
+    let (mut s, feeder) = still_stack("implau");
+    goal_ahead(&mut s);
+    // With free scans the planner drives (odometry stands still: the base never arrives).
+    assert!(
+        s.pump_until(Duration::from_secs(30), |s| s.logs.cmd.last().is_some_and(|(_, c)| c.v_x > 0.1)),
+        "the planner does not drive in the reference setup:\n{}",
+        s.log_text(Role::Planner)
+    );
+    let cases = [
+        (Feed::AngleMin, "angle_min"),
+        (Feed::MountYaw, "mount_yaw"),
+        (Feed::MountX, "mount offset"),
+        (Feed::Increment, "minimum of 60"),
+        (Feed::Narrow, "minimum of 60"),
+    ];
+    for (feed, reason) in cases {
+        let before = s.status().unwrap().rejected_scans;
+        feeder.set(feed);
+        // Scan stale after 0.3 s without an accepted scan: the planner commands zero.
+        let stopped = s.pump_until(Duration::from_secs(10), |s| {
+            s.status().is_some_and(|st| {
+                st.planner_state() == Some(PlannerState::SensorStale)
+                    && st.status_reason() == Some(StatusReason::ScanStale)
+            })
+        });
+        assert!(stopped, "{feed:?}: the planner went on with implausible scans: {:?}", s.status());
+        let from = s.logs.cmd.len();
+        s.pump(Duration::from_secs(1));
+        let v = forward_commands(&s, from);
+        assert!(!v.is_empty() && v.iter().all(|v| *v == 0.0), "{feed:?}: commands {v:?}");
+        let st = s.status().unwrap();
+        assert!(
+            st.rejected_scans >= before + 10,
+            "{feed:?}: {} rejections in over a second",
+            st.rejected_scans - before
+        );
+        let log = s.log_text(Role::Planner);
+        assert!(
+            log.lines().any(|l| l.contains("scan rejected") && l.contains(reason)),
+            "{feed:?}: no 'scan rejected' line naming '{reason}'"
+        );
+        // Good scans again: it drives again.
+        feeder.set(Feed::Free);
+        assert!(
+            s.pump_until(Duration::from_secs(30), |s| s.logs.cmd.last().is_some_and(|(_, c)| c.v_x > 0.1)),
+            "{feed:?}: no driving after good scans returned: {:?}",
+            s.status()
+        );
+    }
+    drop(feeder);
+    for (role, status) in s.terminate_all(Duration::from_secs(20)) {
+        assert!(status.is_some_and(|x| x.success()), "{role:?}: {status:?}\n{}", s.log_text(role));
+    }
+    assert!(s.panics().is_empty(), "{:?}", s.panics());
+}
+
+/// Runs `bin` in the stack's domain with default settings and returns its exit status and
+/// standard error, killing it after `timeout`.
+fn run_second(s: &Stack, bin: &str, timeout: Duration) -> (Option<std::process::ExitStatus>, String) {
+    let mut child = Command::new(pgap_tests::bin(bin))
+        .env("PGAP_DOMAIN", s.domain().name())
+        .env("PGAP_IPC_ROOT", s.domain().root())
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let end = Instant::now() + timeout;
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break Some(st);
+        }
+        if Instant::now() > end {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut err);
+    }
+    (status, err)
+}
+
+#[test]
+fn a_second_planner_or_shim_is_refused_and_a_second_command_publisher_stops_the_base() {
+    let mut s = Stack::new("second");
+    s.start_all();
+    s.send_goal(GOAL.0, GOAL.1);
+    assert!(s.drive_on(UP), "the robot did not start driving");
+
+    // A second planner and a second shim in the domain refuse to start, with the reason.
+    for bin in ["planner-service", "driver-shim"] {
+        let (status, err) = run_second(&s, bin, Duration::from_secs(60));
+        let status = status.unwrap_or_else(|| panic!("a second {bin} kept running"));
+        assert!(!status.success(), "a second {bin} exited with {status}");
+        assert!(err.contains("refusing to start") && err.contains("another live process"), "{bin}: {err}");
+        s.pump(Duration::from_millis(100));
+    }
+    assert!(s.drive_on(UP), "the refused second processes disturbed the stack");
+
+    // Another process publishing commands next to the planner (0.44 and 0 alternating, as two
+    // planners did): the shim stops the base and says why; when it is gone, driving resumes.
+    let ipc = Ipc::open(s.domain(), "second-planner").unwrap();
+    let rogue = ipc.publisher(&topics::CMD_VEL).unwrap();
+    let started = Instant::now();
+    let mut k = 0u64;
+    let mut stopped = None;
+    while started.elapsed() < Duration::from_secs(20) {
+        k += 1;
+        let v_x = if k % 2 == 0 { 0.44 } else { 0.0 };
+        rogue.publish(&VelocityCommand { stamp_ns: wall_now_ns(), seq: k, v_x, v_y: 0.0, omega: 0.0 }).unwrap();
+        s.pump(Duration::from_millis(25));
+        let at_rest = s.logs.odom.last().is_some_and(|(_, o)| o.twist.v_x.abs() < 0.01 && o.twist.omega.abs() < 0.01);
+        if s.drive().is_some_and(|d| conflict(&d) && d.v_x == 0.0) && at_rest {
+            stopped = Some(started.elapsed());
+            break;
+        }
+    }
+    let stopped = stopped.unwrap_or_else(|| panic!("the base was not stopped: {:?}", s.drive()));
+    // Once stopped it stays stopped while both publish.
+    let from = s.logs.drive.len();
+    for _ in 0..40 {
+        k += 1;
+        rogue.publish(&VelocityCommand { stamp_ns: wall_now_ns(), seq: k, v_x: 0.44, v_y: 0.0, omega: 0.0 }).unwrap();
+        s.pump(Duration::from_millis(25));
+    }
+    for (_, d) in &s.logs.drive[from..] {
+        assert!(conflict(d) && d.v_x == 0.0 && d.left_rad_s == 0.0, "{d:?}");
+    }
+    eprintln!("a second command publisher stopped the base after {:.2} s", stopped.as_secs_f64());
+    drop(rogue);
+    assert!(s.drive_on(UP), "no driving after the second publisher left: {:?}", s.drive());
+    assert!(s.drive().is_some_and(|d| !conflict(&d)));
+
+    for (role, status) in s.terminate_all(Duration::from_secs(20)) {
+        assert!(status.is_some_and(|x| x.success()), "{role:?}: {status:?}\n{}", s.log_text(role));
+    }
+    let shim_log = s.log_text(Role::Shim);
+    assert!(shim_log.contains("more than one live process publishes the drive commands"), "{shim_log}");
+    assert!(shim_log.contains("one publisher of the drive commands again"), "{shim_log}");
+    assert!(s.panics().is_empty(), "{:?}", s.panics());
 }
