@@ -667,7 +667,7 @@ fn a_second_planner_or_shim_is_refused_and_a_second_command_publisher_stops_the_
     let mut stopped = None;
     while started.elapsed() < Duration::from_secs(20) {
         k += 1;
-        let v_x = if k % 2 == 0 { 0.44 } else { 0.0 };
+        let v_x = if k.is_multiple_of(2) { 0.44 } else { 0.0 };
         rogue.publish(&VelocityCommand { stamp_ns: wall_now_ns(), seq: k, v_x, v_y: 0.0, omega: 0.0 }).unwrap();
         s.pump(Duration::from_millis(25));
         let at_rest = s.logs.odom.last().is_some_and(|(_, o)| o.twist.v_x.abs() < 0.01 && o.twist.omega.abs() < 0.01);
