@@ -700,3 +700,39 @@ fn a_second_planner_or_shim_is_refused_and_a_second_command_publisher_stops_the_
     assert!(shim_log.contains("one publisher of the drive commands again"), "{shim_log}");
     assert!(s.panics().is_empty(), "{:?}", s.panics());
 }
+
+#[test]
+fn a_run_with_an_intruding_publisher_reports_its_rejections_in_the_result() {
+    use pgap_tests::sim::{Scratch, Script, attached_run, write_world};
+    let td = pgap_tests::TestDomain::new("intrud");
+    let dir = Scratch::new("intrude");
+    let csv = write_world(&dir.0);
+    // Another process publishing into the run's domain (a second simulator, a stray tool): here
+    // non-finite commands for the simulated unicycle, which the base rejects.
+    let stop = Arc::new(AtomicBool::new(false));
+    let intruder = std::thread::spawn({
+        let (domain, stop) = (td.domain().clone(), Arc::clone(&stop));
+        move || {
+            let ipc = Ipc::open(&domain, "intruder").unwrap();
+            let cmd = ipc.publisher(&topics::CMD_VEL).unwrap();
+            let mut seq = 0;
+            while !stop.load(Ordering::Relaxed) {
+                seq += 1;
+                let c = VelocityCommand { stamp_ns: wall_now_ns(), seq, v_x: f64::NAN, v_y: 0.0, omega: 0.0 };
+                cmd.publish(&c).unwrap();
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            seq
+        }
+    });
+    let out = dir.0.join("out");
+    let (o, r) = attached_run(&td, &csv, 0, &out, Script::Drive, &[]);
+    stop.store(true, Ordering::Relaxed);
+    let sent = intruder.join().unwrap();
+    let line = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rejected = r["rejected_inputs"].as_u64().unwrap();
+    assert!(rejected > 0, "{sent} intruding commands, none reported: {line}\n{r}");
+    assert_eq!(rejected, r["commands"]["not_finite"].as_u64().unwrap(), "{r}");
+    assert!(line.contains(&format!("rejected_inputs={rejected}")), "{line}");
+    assert!(r["planner"].get("rejected_scans").is_some(), "{r}");
+}
