@@ -613,9 +613,21 @@ fn implausible_scan_headers_are_rejected_with_the_reason_and_stop_the_robot() {
 /// Runs `bin` in the stack's domain with default settings and returns its exit status and
 /// standard error, killing it after `timeout`.
 fn run_second(s: &Stack, bin: &str, timeout: Duration) -> (Option<std::process::ExitStatus>, String) {
+    run_in(s.domain(), bin, &[], timeout)
+}
+
+/// Runs `bin` with `args` in `domain`; returns its exit status (None: killed after `timeout`)
+/// and standard error.
+fn run_in(
+    domain: &interfaces::Domain,
+    bin: &str,
+    args: &[&str],
+    timeout: Duration,
+) -> (Option<std::process::ExitStatus>, String) {
     let mut child = Command::new(pgap_tests::bin(bin))
-        .env("PGAP_DOMAIN", s.domain().name())
-        .env("PGAP_IPC_ROOT", s.domain().root())
+        .args(args)
+        .env("PGAP_DOMAIN", domain.name())
+        .env("PGAP_IPC_ROOT", domain.root())
         .env("NO_COLOR", "1")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -735,4 +747,37 @@ fn a_run_with_an_intruding_publisher_reports_its_rejections_in_the_result() {
     assert_eq!(rejected, r["commands"]["not_finite"].as_u64().unwrap(), "{r}");
     assert!(line.contains(&format!("rejected_inputs={rejected}")), "{line}");
     assert!(r["planner"].get("rejected_scans").is_some(), "{r}");
+}
+
+#[test]
+fn a_second_shim_on_the_same_serial_device_refuses_to_start() {
+    // A pseudo-terminal stands in for the ODrive's serial port.
+    // SAFETY: plain libc calls on a descriptor we own; `name` is a valid buffer of its length.
+    let (master, device) = unsafe {
+        let master = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY | libc::O_NONBLOCK);
+        assert!(master >= 0, "posix_openpt");
+        assert_eq!(libc::grantpt(master), 0);
+        assert_eq!(libc::unlockpt(master), 0);
+        let mut name = [0 as libc::c_char; 128];
+        assert_eq!(libc::ptsname_r(master, name.as_mut_ptr(), name.len()), 0);
+        (master, std::ffi::CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned())
+    };
+    let kind = "backend.kind=\"odrive\"".to_owned();
+    let dev = format!("backend.odrive.device={device:?}");
+    let args = ["--set", kind.as_str(), "--set", dev.as_str()];
+    let mut s = Stack::new("serial");
+    s.extra_args(Role::Shim, &args);
+    s.spawn(Role::Shim);
+    s.wait_up(Role::Shim, 0);
+    assert!(s.log_text(Role::Shim).contains("ODrive port open"), "{}", s.log_text(Role::Shim));
+    let (status, err) = run_in(s.domain(), "driver-shim", &args, Duration::from_secs(60));
+    let status = status.expect("a second shim on the same port kept running");
+    assert!(!status.success(), "{status}");
+    assert!(err.contains("in use by another process") && err.contains("refusing to start"), "{err}");
+    assert!(s.alive(Role::Shim), "the first shim died:\n{}", s.log_text(Role::Shim));
+    for (role, status) in s.terminate_all(Duration::from_secs(20)) {
+        assert!(status.is_some_and(|x| x.success()), "{role:?}: {status:?}\n{}", s.log_text(role));
+    }
+    // SAFETY: closing our own descriptor once.
+    unsafe { libc::close(master) };
 }
