@@ -165,7 +165,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     assert_eq!(seen_invalid, 309, "NaN, inf, negative and out-of-limit ranges are counted as invalid beams");
 
     // --- pgap/odom ---------------------------------------------------------------------------
-    let bad_odom: [(&str, fn(&mut Odometry)); 10] = [
+    let bad_odom: [(&str, fn(&mut Odometry)); 12] = [
         ("pose NaN", |o| o.pose.x = f64::NAN),
         ("yaw inf", |o| o.pose.yaw = f64::INFINITY),
         ("twist NaN", |o| o.twist.v_x = f64::NAN),
@@ -176,6 +176,9 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
         ("stamp u64::MAX", |o| o.stamp_ns = u64::MAX),
         ("stamp going backwards", |o| o.stamp_ns -= 150 * MS),
         ("a 5 m jump", |o| o.pose.x += 5.0),
+        // Finite but beyond any base: taken as a reset after two, the distance became NaN.
+        ("x 1e308", |o| o.pose.x = 1e308),
+        ("omega 1e9", |o| o.twist.omega = 1e9),
     ];
     for (what, mutate) in bad_odom {
         counted(&mut s, what, rejected_odometry, |s| {
@@ -188,7 +191,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
 
     // --- pgap/goal: malformed goals are rejected and the current goal goes on ----------------
     let goal_id = s.goal.unwrap().0;
-    let bad_goals: [(&str, fn(&mut NavGoal)); 11] = [
+    let bad_goals: [(&str, fn(&mut NavGoal)); 12] = [
         ("x NaN", |g| g.x = f64::NAN),
         ("y inf", |g| g.y = f64::INFINITY),
         ("tolerance negative", |g| g.tolerance = -1.0),
@@ -200,6 +203,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
         ("stamp an hour old", |g| g.stamp_ns -= 3600 * S),
         ("stamp 0", |g| g.stamp_ns = 0),
         ("stamp u64::MAX", |g| g.stamp_ns = u64::MAX),
+        ("cancel of a goal never sent", |g| g.command = GoalCommand::Cancel.code()),
     ];
     for (k, (what, mutate)) in bad_goals.into_iter().enumerate() {
         counted(&mut s, what, rejected_goals, |_| {
@@ -337,8 +341,8 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     let end = s.status().unwrap();
     let end_drive = s.drive().unwrap();
     assert!(end.rejected_scans - start.rejected_scans >= 24, "{end:?}");
-    assert!(end.rejected_odometry - start.rejected_odometry >= 10, "{end:?}");
-    assert!(end.rejected_goals - start.rejected_goals >= 11, "{end:?}");
+    assert!(end.rejected_odometry - start.rejected_odometry >= 12, "{end:?}");
+    assert!(end.rejected_goals - start.rejected_goals >= 12, "{end:?}");
     assert!(end_drive.rejected_commands - start_drive.rejected_commands >= 9, "{end_drive:?}");
     assert_eq!(end.heap_allocs_after_warmup, 0, "bad input made the planning cycle allocate");
     assert_eq!(end_drive.flags & drive_flags::COMMAND_CONFLICT, 0, "{end_drive:?}");
