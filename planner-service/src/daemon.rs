@@ -97,6 +97,17 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
     let shutdown = ShutdownFlag::install()?;
     let ipc = Ipc::open(&domain, "planner-service")?;
     let ports = Ports::open(&ipc)?;
+    // Two planners in one domain would alternate their commands at the shim (which also stops
+    // the base on seeing two): the second refuses to start. A dead predecessor's publisher, not
+    // yet cleaned up, is not counted.
+    let live = ports.cmd.live_publishers()?;
+    if live > 1 {
+        anyhow::bail!(
+            "another live process publishes {} in domain '{}' (a second planner-service?): refusing to start",
+            topics::CMD_VEL.name,
+            domain.name()
+        );
+    }
     let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
     let timer = match cfg.clock.mode {
         ClockMode::Wall => CycleTimer::wall(period),
@@ -579,7 +590,7 @@ fn log(r: Record) {
     match r {
         Record::Nav(e) => match e {
             NavEvent::GoalAccepted { id, x, y } => tracing::info!(goal = id, x, y, "goal accepted"),
-            NavEvent::GoalRejected(why) => tracing::warn!(?why, "goal rejected"),
+            NavEvent::GoalRejected(why) => tracing::warn!(%why, "goal rejected"),
             NavEvent::GoalReached { id } => tracing::info!(goal = id, "goal reached"),
             NavEvent::GoalEnded { id, reason } => match reason {
                 StatusReason::Cancelled | StatusReason::Preempted => {
@@ -587,8 +598,8 @@ fn log(r: Record) {
                 }
                 _ => tracing::warn!(goal = id, reason = reason.name(), "goal aborted"),
             },
-            NavEvent::ScanRejected(why) => tracing::warn!(?why, "scan rejected"),
-            NavEvent::OdometryRejected(why) => tracing::warn!(?why, "odometry rejected"),
+            NavEvent::ScanRejected(why) => tracing::warn!(%why, "scan rejected"),
+            NavEvent::OdometryRejected(why) => tracing::warn!(%why, "odometry rejected"),
             NavEvent::OdometryReset => {
                 tracing::warn!("odometry jumped and stayed: taken as a reset, perception cleared")
             }
