@@ -1,5 +1,6 @@
 //! Loading of the daemons' TOML configuration files, with errors that name the file and field.
 
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -22,12 +23,10 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// The file is larger than [`MAX_CONFIG_BYTES`].
-    #[error("configuration file '{path}' is {size} bytes, more than the {max} allowed")]
+    #[error("configuration file '{path}' is larger than the {max} bytes allowed")]
     TooLarge {
         /// The file.
         path: PathBuf,
-        /// Its size [bytes].
-        size: u64,
         /// The limit [bytes].
         max: u64,
     },
@@ -55,15 +54,85 @@ pub fn parse_toml<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, Con
         .map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string().trim_end().to_owned() })
 }
 
-/// Reads and parses a TOML file, refusing files over [`MAX_CONFIG_BYTES`].
+/// Reads and parses a TOML file, refusing anything but a regular file and files over
+/// [`MAX_CONFIG_BYTES`].
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let read = |source| ConfigError::Read { path: path.to_owned(), source };
-    let size = std::fs::metadata(path).map_err(read)?.len();
-    if size > MAX_CONFIG_BYTES {
-        return Err(ConfigError::TooLarge { path: path.to_owned(), size, max: MAX_CONFIG_BYTES });
-    }
-    let text = std::fs::read_to_string(path).map_err(read)?;
+    let text = match read_text_limited(path, MAX_CONFIG_BYTES) {
+        Ok(t) => t,
+        Err(LimitedReadError::TooLarge { max }) => return Err(ConfigError::TooLarge { path: path.to_owned(), max }),
+        Err(LimitedReadError::Io(source)) => return Err(ConfigError::Read { path: path.to_owned(), source }),
+    };
     parse_toml(&text, path)
+}
+
+/// A file could not be read by [`read_limited`].
+#[derive(Debug, Error)]
+pub enum LimitedReadError {
+    /// Opening or reading failed, or the path is not a regular file (kind `InvalidInput`).
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// The file holds more than the limit.
+    #[error("larger than the {max} bytes allowed")]
+    TooLarge {
+        /// The limit [bytes].
+        max: u64,
+    },
+}
+
+/// Opens `path` for reading if it is a regular file (symbolic links followed). A device, FIFO,
+/// socket or directory is refused before it is opened: opening a FIFO blocks until a writer
+/// appears, and opening some devices acts (a watchdog starts, a tape rewinds). The opened file is
+/// checked again, so a path swapped between the two looks is refused too.
+pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    check_regular(&std::fs::metadata(path)?)?;
+    // O_NONBLOCK: if the path became a FIFO after the first look, the open returns instead of
+    // waiting for a writer (and is refused below); regular files ignore the flag.
+    let file = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY).open(path)?;
+    check_regular(&file.metadata()?)?;
+    Ok(file)
+}
+
+fn check_regular(meta: &std::fs::Metadata) -> std::io::Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    let t = meta.file_type();
+    if t.is_file() {
+        return Ok(());
+    }
+    let kind = if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a file"
+    };
+    Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("is {kind}, not a regular file")))
+}
+
+/// Reads a regular file of at most `max` bytes ([`open_regular`]). The limit applies to what is
+/// read (at most `max + 1` bytes), not to the size the file system reports, which a file growing
+/// while it is read, or one in /proc, misstates.
+pub fn read_limited(path: &Path, max: u64) -> Result<Vec<u8>, LimitedReadError> {
+    let file = open_regular(path)?;
+    let mut bytes = Vec::new();
+    file.take(max.saturating_add(1)).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max {
+        return Err(LimitedReadError::TooLarge { max });
+    }
+    Ok(bytes)
+}
+
+/// [`read_limited`] for UTF-8 text.
+pub fn read_text_limited(path: &Path, max: u64) -> Result<String, LimitedReadError> {
+    String::from_utf8(read_limited(path, max)?).map_err(|_| {
+        LimitedReadError::Io(std::io::Error::new(std::io::ErrorKind::InvalidData, "stream did not contain valid UTF-8"))
+    })
 }
 
 /// Builds a configuration in layers: `defaults`, then the file (if any), then `KEY=VALUE`
@@ -180,6 +249,50 @@ mod tests {
         assert!(e.contains("sigmaa"), "{e}");
         let e = layered(&defaults, None, &["inner.bins=\"many\"".into()]).unwrap_err().to_string();
         assert!(e.contains("bins") || e.contains("integer"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    fn scratch(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("pgap-config-{}-{tag}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn devices_fifos_and_directories_are_refused_before_reading() {
+        let dir = scratch("special");
+        let fifo = dir.join("fifo.toml");
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        // Without a writer, reading a FIFO would block forever; /dev/zero would never end.
+        for (path, kind) in
+            [(Path::new("/dev/zero"), "character device"), (fifo.as_path(), "FIFO"), (dir.as_path(), "directory")]
+        {
+            let e = load_toml::<Demo>(path).unwrap_err();
+            assert!(matches!(e, ConfigError::Read { .. }), "{e:?}");
+            let chain = format!("{:#}", anyhow::Error::new(e));
+            assert!(chain.contains(&path.display().to_string()) && chain.contains(kind), "{chain}");
+        }
+        // A symbolic link to a device is the device.
+        let link = dir.join("zero.toml");
+        std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+        assert!(matches!(load_toml::<Demo>(&link), Err(ConfigError::Read { .. })));
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn the_limit_counts_the_bytes_read() {
+        let dir = scratch("limit");
+        let f = dir.join("f");
+        std::fs::write(&f, [b'x'; 10]).unwrap();
+        assert_eq!(read_limited(&f, 10).unwrap().len(), 10);
+        assert!(matches!(read_limited(&f, 9), Err(LimitedReadError::TooLarge { max: 9 })));
+        // /proc reports size 0 for files that hold more.
+        let status = Path::new("/proc/self/status");
+        assert_eq!(std::fs::metadata(status).unwrap().len(), 0);
+        assert!(matches!(read_limited(status, 8), Err(LimitedReadError::TooLarge { max: 8 })));
+        assert!(read_limited(status, 1 << 20).unwrap().len() > 8);
         let _ = std::fs::remove_dir_all(dir);
     }
 

@@ -223,9 +223,10 @@ pub struct LogReader<R: Read> {
 }
 
 impl LogReader<BufReader<std::fs::File>> {
-    /// Opens the log at `path` and reads its header.
+    /// Opens the log at `path` (a regular file: a FIFO or device is refused, see
+    /// [`crate::config::open_regular`]) and reads its header.
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        Self::new(BufReader::new(std::fs::File::open(path)?))
+        Self::new(BufReader::new(crate::config::open_regular(path)?))
     }
 }
 

@@ -17,10 +17,14 @@ use std::path::{Component, Path, PathBuf};
 use serde::Deserialize;
 use thiserror::Error;
 
+use crate::config::LimitedReadError;
+
 /// Largest accepted map, in cells (e.g. 8000 x 8000 at 2 cm is a 160 m square).
 pub const MAX_MAP_CELLS: u64 = 64_000_000;
 /// Largest accepted YAML file [bytes].
 pub const MAX_YAML_BYTES: u64 = 64 * 1024;
+/// Largest accepted image file [bytes]: a 16-bit PGM of [`MAX_MAP_CELLS`] with room to spare.
+pub const MAX_IMAGE_BYTES: u64 = 4 * MAX_MAP_CELLS;
 
 /// Cell value: free space.
 pub const FREE: u8 = 0;
@@ -109,15 +113,16 @@ impl OccupancyMap {
 
     /// Loads a map_server YAML file and its image.
     pub fn load(yaml_path: &Path) -> Result<Self, MapError> {
-        let read = |source| MapError::Read { path: yaml_path.to_owned(), source };
-        let size = std::fs::metadata(yaml_path).map_err(read)?.len();
-        if size > MAX_YAML_BYTES {
-            return Err(MapError::TooLarge {
-                path: yaml_path.to_owned(),
-                message: format!("{size} bytes, more than the {MAX_YAML_BYTES} allowed for a map YAML"),
-            });
-        }
-        let text = std::fs::read_to_string(yaml_path).map_err(read)?;
+        let text = match crate::config::read_text_limited(yaml_path, MAX_YAML_BYTES) {
+            Ok(t) => t,
+            Err(LimitedReadError::TooLarge { max }) => {
+                return Err(MapError::TooLarge {
+                    path: yaml_path.to_owned(),
+                    message: format!("more than the {max} bytes allowed for a map YAML"),
+                });
+            }
+            Err(LimitedReadError::Io(source)) => return Err(MapError::Read { path: yaml_path.to_owned(), source }),
+        };
         let meta: MapYaml = serde_norway::from_str(&text)
             .map_err(|e| MapError::Yaml { path: yaml_path.to_owned(), message: e.to_string() })?;
         let field = |field, message: String| MapError::Field { path: yaml_path.to_owned(), field, message };
@@ -257,28 +262,60 @@ fn resolve_image(yaml_path: &Path, image: &str) -> Result<PathBuf, String> {
 }
 
 fn decode_image(path: &Path) -> Result<image::GrayImage, MapError> {
-    let reader = image::ImageReader::open(path)
-        .map_err(|source| MapError::Read { path: path.to_owned(), source })?
-        .with_guessed_format()
-        .map_err(|source| MapError::Read { path: path.to_owned(), source })?;
+    let open = || -> Result<image::ImageReader<std::io::BufReader<Capped>>, MapError> {
+        let read = |source| MapError::Read { path: path.to_owned(), source };
+        let file = crate::config::open_regular(path).map_err(read)?;
+        let capped = Capped { file, pos: 0, max: MAX_IMAGE_BYTES };
+        image::ImageReader::new(std::io::BufReader::new(capped)).with_guessed_format().map_err(read)
+    };
     let image_err = |e: image::ImageError| MapError::Image { path: path.to_owned(), message: e.to_string() };
-    let (w, h) = reader.into_dimensions().map_err(image_err)?;
+    let (w, h) = open()?.into_dimensions().map_err(image_err)?;
     if w == 0 || h == 0 || w as u64 * h as u64 > MAX_MAP_CELLS {
         return Err(MapError::TooLarge {
             path: path.to_owned(),
             message: format!("image is {w} x {h} pixels; maps must be non-empty and at most {MAX_MAP_CELLS} cells"),
         });
     }
-    let mut reader = image::ImageReader::open(path)
-        .map_err(|source| MapError::Read { path: path.to_owned(), source })?
-        .with_guessed_format()
-        .map_err(|source| MapError::Read { path: path.to_owned(), source })?;
+    let mut reader = open()?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(w);
     limits.max_image_height = Some(h);
     limits.max_alloc = Some(MAX_MAP_CELLS * 4);
     reader.limits(limits);
     Ok(reader.decode().map_err(image_err)?.to_luma8())
+}
+
+/// A regular file from which at most `max` bytes are read: reading past them is an error, so a
+/// file that grows while decoded cannot keep the decoder reading.
+struct Capped {
+    file: std::fs::File,
+    pos: u64,
+    max: u64,
+}
+
+impl std::io::Read for Capped {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let left = self.max.saturating_sub(self.pos);
+        if left == 0 {
+            // At the limit: only the end of the file is acceptable.
+            let mut probe = [0u8; 1];
+            return match self.file.read(&mut probe)? {
+                0 => Ok(0),
+                _ => Err(std::io::Error::other(format!("image file larger than the {} bytes allowed", self.max))),
+            };
+        }
+        let n = buf.len().min(usize::try_from(left).unwrap_or(usize::MAX));
+        let got = self.file.read(&mut buf[..n])?;
+        self.pos += got as u64;
+        Ok(got)
+    }
+}
+
+impl std::io::Seek for Capped {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.pos = self.file.seek(to)?;
+        Ok(self.pos)
+    }
 }
 
 #[cfg(test)]
@@ -383,6 +420,45 @@ mod tests {
         let p = write_map(&dir, &GOOD.replace("m.png", "huge.png"), None);
         let err = OccupancyMap::load(&p).unwrap_err().to_string();
         assert!(err.contains("huge.png") && err.contains("100000"), "{err}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn devices_and_fifos_are_refused_as_yaml_and_as_image() {
+        let dir = temp_dir("special");
+        let chain = |e: MapError| format!("{:#}", anyhow::Error::new(e));
+        // The YAML itself on /dev/zero: never ends.
+        let e = chain(OccupancyMap::load(Path::new("/dev/zero")).unwrap_err());
+        assert!(e.contains("/dev/zero") && e.contains("character device"), "{e}");
+        // An image inside the directory that is a link to /dev/zero, or a FIFO without a writer.
+        std::os::unix::fs::symlink("/dev/zero", dir.join("zero.png")).unwrap();
+        let fifo = std::ffi::CString::new(dir.join("fifo.png").as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(fifo.as_ptr(), 0o600) }, 0);
+        for (image, kind) in [("zero.png", "character device"), ("fifo.png", "FIFO")] {
+            let p = write_map(&dir, &GOOD.replace("m.png", image), None);
+            let e = chain(OccupancyMap::load(&p).unwrap_err());
+            assert!(e.contains(image) && e.contains(kind), "{e}");
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn capped_reads_stop_at_the_limit() {
+        use std::io::{Read, Seek};
+        let dir = temp_dir("capped");
+        let f = dir.join("f");
+        std::fs::write(&f, [7u8; 100]).unwrap();
+        let mut c = Capped { file: std::fs::File::open(&f).unwrap(), pos: 0, max: 100 };
+        let mut all = Vec::new();
+        c.read_to_end(&mut all).unwrap();
+        assert_eq!(all.len(), 100);
+        let mut c = Capped { file: std::fs::File::open(&f).unwrap(), pos: 0, max: 99 };
+        assert!(c.read_to_end(&mut Vec::new()).is_err());
+        // Seeking back makes the bytes readable again (the decoder probes, then rewinds).
+        c.rewind().unwrap();
+        let mut head = [0u8; 10];
+        c.read_exact(&mut head).unwrap();
         let _ = std::fs::remove_dir_all(dir);
     }
 

@@ -88,15 +88,9 @@ pub fn parse_scenarios(text: &str, path: &Path) -> Result<Vec<Scenario>, SimErro
 
 /// Reads and parses a scenario file.
 pub fn load_scenarios(path: &Path) -> Result<Vec<Scenario>, SimError> {
-    let read = |e: std::io::Error| SimError::Scenario { path: path.to_owned(), message: e.to_string() };
-    let size = std::fs::metadata(path).map_err(read)?.len();
-    if size > MAX_SCENARIO_BYTES {
-        return Err(SimError::Scenario {
-            path: path.to_owned(),
-            message: format!("{size} bytes, more than the {MAX_SCENARIO_BYTES} allowed"),
-        });
-    }
-    let text = std::fs::read_to_string(path).map_err(read)?;
+    // A regular file only, and at most the limit read (not trusting the reported size).
+    let text = interfaces::config::read_text_limited(path, MAX_SCENARIO_BYTES)
+        .map_err(|e| SimError::Scenario { path: path.to_owned(), message: e.to_string() })?;
     parse_scenarios(&text, path)
 }
 
