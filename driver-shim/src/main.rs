@@ -104,8 +104,10 @@ fn real_main() -> Result<()> {
     interfaces::logging::init();
     let config = load_config(&cli)?;
     if cli.check_config {
+        // The domain as start-up resolves it (flags, environment, file): name, root, lengths.
+        let domain = cli.domain.resolve(&config.ipc)?;
         print!("{}", toml::to_string(&config).context("printing the configuration")?);
-        eprintln!("configuration OK");
+        eprintln!("configuration OK (domain '{}', IPC root '{}')", domain.name(), domain.root().display());
         return Ok(());
     }
     run(&cli, &config)

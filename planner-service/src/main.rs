@@ -106,6 +106,8 @@ fn run() -> Result<()> {
     };
     // Without a map the planning window is centred on the odom origin, where odometry starts.
     let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0)).context("building the global planner")?;
+    // Before the check's exit: a domain that start-up would refuse fails the check too.
+    let domain = cli.domain.resolve(&cfg.ipc)?;
     if cli.check_config {
         let (w, h) = global.size();
         println!(
@@ -122,7 +124,6 @@ fn run() -> Result<()> {
         );
         return Ok(());
     }
-    let domain = cli.domain.resolve(&cfg.ipc)?;
     daemon::run(cfg, global, domain)
 }
 

@@ -54,6 +54,10 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     // The planner loads it too; checking here gives the error before anything starts.
     OccupancyMap::load(&known_map)?;
     let mut sim = Sim::new(world, &cfg, sc.start, args.seed, SIM_START_NS)?;
+    if check_only && args.attach {
+        // The daemons' domain this run would join.
+        args.domain.resolve(&cfg.ipc)?;
+    }
     if check_only {
         println!("configuration and scenario {} {} are valid", sc.family, sc.seed);
         return Ok(0);

@@ -32,6 +32,8 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     if let Some(c) = sim.collision() {
         tracing::warn!(x = c.x, y = c.y, "the start pose touches an obstacle: the base will not move");
     }
+    // Before the check's exit: a domain that start-up would refuse fails the check too.
+    let domain = args.domain.resolve(&cfg.ipc)?;
     if check_only {
         println!("configuration and map '{}' are valid", args.map.display());
         return Ok(0);
@@ -45,7 +47,6 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     for w in cfg.realtime.apply_to_current_thread() {
         tracing::warn!("{w}");
     }
-    let domain = args.domain.resolve(&cfg.ipc)?;
     let ipc = Ipc::open(&domain, "sim-feeder")?;
     let mut robot = RobotPorts::open(&ipc, sim.model())?;
     let step = Duration::from_nanos(cfg.step_ns());
