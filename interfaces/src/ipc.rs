@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use iceoryx2::config::Config;
+use iceoryx2::node::NodeView;
 use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
@@ -206,6 +207,114 @@ fn prepare_root(domain: &Domain) -> Result<(), IpcError> {
     std::fs::DirBuilder::new().recursive(true).mode(0o700).create(root).map_err(err)?;
     // `recursive` leaves an existing directory's mode alone: enforce it.
     std::fs::set_permissions(root, std::fs::Permissions::from_mode(0o700)).map_err(err)
+}
+
+/// What [`clean_domain`] removed.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CleanReport {
+    /// Dead nodes (killed or crashed processes) whose resources iceoryx2 removed.
+    pub dead_nodes: usize,
+    /// Whether iceoryx2's management segment (`/dev/shm/<prefix>...global_mgmt`) was removed.
+    pub management_segment: bool,
+    /// Whether the root directory was removed (it was left empty).
+    pub root_removed: bool,
+    /// Entries left in the root that iceoryx2's records do not account for; never deleted.
+    pub remaining: Vec<std::path::PathBuf>,
+}
+
+/// Removes everything a domain leaves behind once no process of it is alive: the resources of
+/// dead nodes (iceoryx2's own dead-node cleanup), the management segment iceoryx2 keeps by
+/// design, and the then empty `nodes`, `services` and root directories. Refuses, naming them,
+/// while a live (or unidentifiable) node is in the domain; deletes no file it cannot account for.
+///
+/// A process that joins the domain while this runs is not protected: stop the domain's units
+/// first.
+pub fn clean_domain(domain: &Domain) -> Result<CleanReport, IpcError> {
+    let config = iceoryx_config(domain)?;
+    let mut report = CleanReport::default();
+    if domain.root().is_dir() {
+        let mut live = Vec::new();
+        let mut failed = 0usize;
+        let listed = Node2::list(&config, |state| {
+            match state {
+                NodeState::Alive(view) => live.push(describe(view.details().as_ref())),
+                NodeState::Dead(view) => match view.try_remove_stale_resources() {
+                    Ok(()) => report.dead_nodes += 1,
+                    Err(_) => failed += 1,
+                },
+                NodeState::Inaccessible(id) => live.push(format!("node {} (no permission to inspect it)", id.value())),
+                NodeState::Undefined(id) => live.push(format!("node {} (inconsistent records)", id.value())),
+            }
+            CallbackProgression::Continue
+        });
+        listed.map_err(|e| IpcError::Domain(format!("cannot list the nodes of domain '{}': {e:?}", domain.name())))?;
+        if !live.is_empty() {
+            return Err(IpcError::Domain(format!(
+                "domain '{}' is in use, not cleaned: {}; stop its processes first",
+                domain.name(),
+                live.join(", ")
+            )));
+        }
+        if failed > 0 {
+            return Err(IpcError::Domain(format!(
+                "domain '{}': the resources of {failed} dead process(es) could not be removed (another user's, or \
+                 being removed by another process); nothing else was touched",
+                domain.name()
+            )));
+        }
+    }
+    // Shared-memory names carry the prefix but not the root: a domain of the same name with
+    // another root (a configuration mistake) would share the segment. Any other segment of the
+    // prefix still present after the dead nodes' cleanup belongs to such live processes.
+    let prefix = domain.prefix();
+    let others: Vec<_> = std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| {
+            let n = e.file_name();
+            let n = n.to_string_lossy();
+            n.starts_with(&prefix) && !n.ends_with(".global_mgmt")
+        })
+        .map(|e| e.path())
+        .collect();
+    if others.is_empty() {
+        // SAFETY: no node of the domain is alive (checked above) and no other segment of its
+        // prefix exists, so no process uses the segment; one that starts now creates it again.
+        report.management_segment =
+            unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }.unwrap_or(false);
+    } else {
+        report.remaining.extend(others);
+    }
+    let root = domain.root();
+    for sub in ["nodes", "services"] {
+        remove_empty_dir(&root.join(sub), &mut report.remaining);
+    }
+    if root.is_dir() && report.remaining.is_empty() {
+        remove_empty_dir(root, &mut report.remaining);
+        report.root_removed = !root.exists();
+    }
+    Ok(report)
+}
+
+fn describe(details: Option<&iceoryx2::node::NodeDetails>) -> String {
+    match details {
+        Some(d) => format!("{} (pid {}, {})", d.name().as_str(), d.process_id().value(), d.executable()),
+        None => "a node without details".into(),
+    }
+}
+
+/// Removes `dir` if it is empty; otherwise records what it holds (and removes nothing).
+fn remove_empty_dir(dir: &std::path::Path, remaining: &mut Vec<std::path::PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let held: Vec<_> = entries.flatten().map(|e| e.path()).collect();
+    if held.is_empty() {
+        if std::fs::remove_dir(dir).is_err() {
+            remaining.push(dir.to_path_buf());
+        }
+    } else {
+        remaining.extend(held);
+    }
 }
 
 /// iceoryx2 0.10 creates the domain's node counter (`/dev/shm/<prefix><hash>_node.<version>.global_mgmt`)
