@@ -2,7 +2,8 @@
 //!
 //! A domain is an iceoryx2 prefix (for shared-memory names) plus a root path (for iceoryx2's node
 //! and service records). Processes in different domains never interfere, so several robots, or
-//! many parallel tests, share one host. The domain comes from, in order: the environment
+//! many parallel tests, share one host, as long as their names differ: shared-memory names carry
+//! the prefix, not the root. The domain comes from, in order: the environment
 //! (`PGAP_DOMAIN`, `PGAP_IPC_ROOT`), the process's configuration file, the defaults.
 
 use std::path::{Path, PathBuf};
@@ -28,7 +29,8 @@ pub struct IpcConfig {
     /// Directory for iceoryx2's records of this domain, created with mode 0700. Default:
     /// `$XDG_RUNTIME_DIR/pgap/<domain>` when that variable is set, else `/run/pgap/<domain>`
     /// (systemd's `RuntimeDirectory=pgap`); never under /tmp, whose cleaners would delete the
-    /// records of a running daemon. `PGAP_IPC_ROOT` overrides it.
+    /// records of a running daemon. At most [`max_root_len`] bytes (56 for domain "pgap").
+    /// `PGAP_IPC_ROOT` overrides it.
     pub root_path: Option<PathBuf>,
 }
 
