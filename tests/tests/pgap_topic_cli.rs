@@ -293,3 +293,41 @@ fn clean_removes_a_dead_domain_entirely_and_refuses_a_live_one() {
     let out = topic(&td, &["clean"]).output().unwrap();
     assert!(out.status.success() && text(&out.stdout).contains("nothing to clean"));
 }
+
+/// The `pgap-topic pub` examples of a text (shell lines, `\` continuations joined), as
+/// (topic, JSON) pairs.
+fn pub_examples(text: &str) -> Vec<(String, String)> {
+    let joined = text.replace("\\\n", " ");
+    joined
+        .lines()
+        .filter_map(|l| {
+            let rest = l.split_once("pgap-topic pub ")?.1;
+            let (topic, json) = rest.split_once(" '")?;
+            Some((topic.trim().to_owned(), json.split_once('\'')?.0.to_owned()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_pub_examples_of_the_help_and_of_deployment_md_work_against_the_stack() {
+    let mut td = TestDomain::new("tpdoc");
+    let help = topic(&td, &["--help"]).output().unwrap();
+    let help = pub_examples(&text(&help.stdout));
+    let deployment = std::fs::read_to_string(pgap_tests::repo_root().join("docs/DEPLOYMENT.md")).unwrap();
+    let deployment = pub_examples(&deployment);
+    for (name, examples) in [("--help", &help), ("DEPLOYMENT.md", &deployment)] {
+        let mut topics: Vec<&str> = examples.iter().map(|(t, _)| t.as_str()).collect();
+        topics.sort();
+        assert_eq!(topics, ["estop", "estop", "goal"], "{name}: {examples:?}");
+    }
+    td.spawn(td.command("driver-shim").stdout(Stdio::null()).stderr(Stdio::null()));
+    td.spawn(td.command("planner-service").stdout(Stdio::null()).stderr(Stdio::null()));
+    for (name, examples) in [("--help", help), ("DEPLOYMENT.md", deployment)] {
+        for (t, json) in examples {
+            // The goal examples share goal_id 1: the second would be ignored as a repeat.
+            let json = if name == "DEPLOYMENT.md" { json.replace("\"goal_id\":1", "\"goal_id\":2") } else { json };
+            let out = topic(&td, &["pub", &t, &json, "--wait-subscriber", "30"]).output().unwrap();
+            assert!(out.status.success(), "{name}: pub {t} {json}: {}", text(&out.stderr));
+        }
+    }
+}

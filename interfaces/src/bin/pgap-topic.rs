@@ -29,10 +29,10 @@ use serde::Deserialize;
         pgap/planner_status, or the command fails.\n\n\
         Examples:\n  pgap-topic list\n  pgap-topic echo planner_status --count 5\n  \
         pgap-topic pub estop '{\"stamp_ns\":0,\"engage\":1,\"source\":7}'\n  \
-        pgap-topic pub estop '{\"stamp_ns\":0,\"engage\":0,\"source\":7}'     (release)\n  \
-        pgap-topic pub goal '{\"stamp_ns\":0,\"goal_id\":1,\"x\":3.0,\"y\":1.0,\"yaw\":0.0,\
+        pgap-topic pub estop '{\"stamp_ns\":0,\"engage\":0,\"source\":7}'   # release\n  \
+        pgap-topic pub goal \\\n    '{\"stamp_ns\":0,\"goal_id\":1,\"x\":3.0,\"y\":1.0,\"yaw\":0.0,\
         \"tolerance\":0.5,\"command\":0,\"_reserved\":0}'\n  \
-        pgap-topic clean          (remove what a stopped domain left in /dev/shm and its root)"
+        pgap-topic clean   # remove what a stopped domain left in /dev/shm and its root"
 )]
 struct Cli {
     #[command(flatten)]
