@@ -81,15 +81,18 @@ fn a_one_shot_estop_reaches_a_driving_shim_and_is_confirmed_by_its_drive_state()
         let err = text(&out.stderr);
         assert!(out.status.success(), "round {round}: {err}");
         assert!(err.contains("e-stop engaged"), "{err}");
-        // The confirmation is the shim's: its drive state shows the latch and no motion.
-        let latched = probe.wait_state(UP, |_| {}, |_| true).expect("drive state");
+        // The confirmation is the shim's: its newest drive state (published before the tool
+        // exited) shows the latch and no motion.
+        probe.poll();
+        let latched = *probe.state_log.last().expect("drive state");
         assert!(latched.flags & drive_flags::ESTOP_LATCHED != 0 && latched.v_x == 0.0, "{latched:?}");
 
         let child = topic(&td, &["pub", "estop", RELEASE]).spawn().unwrap();
         let out = output_while(child, || probe.poll());
         assert!(out.status.success(), "round {round}: {}", text(&out.stderr));
         assert!(text(&out.stderr).contains("e-stop released"));
-        let released = probe.wait_state(UP, |_| {}, |_| true).expect("drive state");
+        probe.poll();
+        let released = *probe.state_log.last().expect("drive state");
         assert_eq!(released.flags & drive_flags::ESTOP_LATCHED, 0, "{released:?}");
     }
 }
@@ -261,26 +264,30 @@ fn clean_removes_a_dead_domain_entirely_and_refuses_a_live_one() {
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert!(segments(&td).is_empty() && !td.domain().root().exists(), "{}", text(&out.stdout));
 
-    // A live process: refused, naming it, and nothing of it removed.
+    // A live process: refused, naming it, and nothing of it removed. The publisher's first
+    // message arriving shows that its segments exist.
     let ipc = Ipc::open(td.domain(), "live-peer").unwrap();
-    let _sub = ipc.subscriber(&topics::ESTOP).unwrap();
-    let echo = td.spawn(td.command("pgap-topic").args(["echo", "estop"]).stdout(Stdio::null()));
-    let echo_pid = echo.id();
-    let nodes = td.domain().root().join("nodes");
-    let node_dirs = || std::fs::read_dir(&nodes).unwrap().flatten().filter(|e| e.path().is_dir()).count();
-    pgap_tests::eventually(UP, || (node_dirs() == 2).then_some(())).expect("the echo joined");
+    let sub = ipc.subscriber(&topics::CMD_VEL).unwrap();
+    let publisher = td.spawn(td.command("pgap-topic").stdout(Stdio::null()).stderr(Stdio::null()).args([
+        "pub",
+        "cmd_vel",
+        &cmd_json(0.1),
+        "--repeat",
+        "100000",
+        "--rate",
+        "20",
+    ]));
+    let pub_pid = publisher.id();
+    pgap_tests::eventually(UP, || (sub.drain(|_| {}).unwrap() > 0).then_some(())).expect("the publisher runs");
     let before = segments(&td);
     let out = topic(&td, &["clean"]).output().unwrap();
     let err = text(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("is in use") && err.contains("live-peer") && err.contains(&format!("pid {echo_pid}")),
-        "{err}"
-    );
+    assert!(err.contains("is in use") && err.contains("live-peer") && err.contains(&format!("pid {pub_pid}")), "{err}");
     assert_eq!(segments(&td), before, "clean removed segments of live processes");
 
     // Killed (kill -9) with the peer gone too: its resources stay until cleaned.
-    drop(_sub);
+    drop(sub);
     drop(ipc);
     td.children()[0].kill().unwrap();
     td.children()[0].wait().unwrap();
