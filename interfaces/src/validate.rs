@@ -58,6 +58,11 @@ pub enum ScanError {
         /// `beam_count * angle_increment` [deg].
         fov_deg: f32,
     },
+    /// Not one beam carries information: every range is NaN or a finite value outside
+    /// `[range_min, range_max]`. Such a scan says nothing about obstacles or free space (a
+    /// blinded or failing sensor), so it must not count as a fresh scan.
+    #[error("none of the {0} beams is a return, +inf (nothing in range) or -inf (too close)")]
+    NoInformation(u32),
 }
 
 /// Largest offset of the sensor from the base origin, in x and in y [m]: a few metres, more than
@@ -100,7 +105,8 @@ pub fn check_scan(scan: &LaserScan) -> Result<(), ScanError> {
 /// Checks the header of a scan as [`check_scan`] does, and against the physical bounds: mount
 /// within [`MAX_MOUNT_OFFSET`] of the base, `angle_min` and `mount_yaw` within one turn, and an
 /// increment that gives the declared beam count a field of view of at least
-/// [`MIN_FIELD_OF_VIEW`] (`beam_count * angle_increment`; each beam covers one increment).
+/// [`MIN_FIELD_OF_VIEW`] (`beam_count * angle_increment`; each beam covers one increment); and
+/// at least one beam that carries information ([`ScanError::NoInformation`]).
 pub fn check_scan_bounds(scan: &LaserScan) -> Result<(), ScanError> {
     check_scan(scan)?;
     if !(scan.mount_x.abs() <= MAX_MOUNT_OFFSET && scan.mount_y.abs() <= MAX_MOUNT_OFFSET) {
@@ -119,6 +125,10 @@ pub fn check_scan_bounds(scan: &LaserScan) -> Result<(), ScanError> {
             increment: scan.angle_increment,
             fov_deg: fov.to_degrees(),
         });
+    }
+    let ranges = &scan.ranges[..scan.beam_count as usize];
+    if !ranges.iter().any(|&r| r.is_infinite() || beam_is_valid(scan, r)) {
+        return Err(ScanError::NoInformation(scan.beam_count));
     }
     Ok(())
 }
@@ -377,6 +387,21 @@ mod tests {
         let s =
             LaserScan { mount_x: 0.3, mount_y: -0.1, mount_yaw: core::f32::consts::PI, angle_min: 0.0, ..good_scan() };
         assert_eq!(check_scan_bounds(&s), Ok(()));
+    }
+
+    #[test]
+    fn a_scan_without_one_informative_beam_is_rejected_and_one_informative_beam_suffices() {
+        let mut s = good_scan();
+        for r in [-1.0, f32::NAN, 0.5 * s.range_min, s.range_max + 1.0] {
+            s.ranges[..360].fill(r);
+            assert_eq!(check_scan_bounds(&s), Err(ScanError::NoInformation(360)), "{r}");
+        }
+        // One return, one "nothing in range" or one "too close" is information.
+        for r in [2.0, f32::INFINITY, f32::NEG_INFINITY] {
+            s.ranges[..360].fill(-1.0);
+            s.ranges[359] = r;
+            assert_eq!(check_scan_bounds(&s), Ok(()), "{r}");
+        }
     }
 
     #[test]

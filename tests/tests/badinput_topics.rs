@@ -530,10 +530,10 @@ fn goal_ahead(s: &mut Stack) -> u64 {
     id
 }
 
-// Needs the egocircle fix of issue 11.2 (planner-service/src/pg/egocircle.rs, another change):
-// until then invalid beams count as observed free space and the planner drives at about 0.48 m/s.
+// Issue 11.2: invalid beams once counted as observed free space and the planner drove at about
+// 0.48 m/s on such scans. Now an invalid beam leaves its egocircle bin as it was, and a scan with
+// no informative beam at all is rejected like any other malformed scan.
 #[test]
-#[ignore = "needs egocircle fix (issue 11.2)"]
 fn a_scan_without_a_single_valid_beam_never_moves_the_robot() {
     for feed in [Feed::AllNegative, Feed::AllTooClose] {
         let (mut s, feeder) = still_stack("noval");
@@ -548,7 +548,15 @@ fn a_scan_without_a_single_valid_beam_never_moves_the_robot() {
         assert!(v.len() > 20, "{feed:?}: {} commands in 3 s", v.len());
         assert!(v.iter().all(|v| *v == 0.0), "{feed:?}: the planner drove on a scan that shows nothing: {v:?}");
         assert!(s.logs.drive.iter().all(|(_, d)| d.v_x == 0.0), "{feed:?}: the shim moved the base");
-        assert!(st.invalid_beams >= 360, "{feed:?}: {st:?}");
+        // Such a scan is rejected as a whole (it says nothing), so the scan goes stale: the
+        // counted rejection, the logged reason and the stale state are the safe outcome.
+        assert!(st.rejected_scans >= 20, "{feed:?}: {st:?}");
+        assert_eq!(st.planner_state(), Some(PlannerState::SensorStale), "{feed:?}: {st:?}");
+        let log = s.log_text(Role::Planner);
+        assert!(
+            log.lines().any(|l| l.contains("scan rejected") && l.contains("none of the 360 beams")),
+            "{feed:?}: no 'scan rejected' line with the reason"
+        );
         drop(feeder);
         for (role, status) in s.terminate_all(Duration::from_secs(20)) {
             assert!(status.is_some_and(|x| x.success()), "{role:?}: {status:?}\n{}", s.log_text(role));
