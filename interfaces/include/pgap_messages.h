@@ -40,7 +40,7 @@ extern "C" {
 #define PGAP_VELOCITY_COMMAND_TYPE_NAME "pgap::VelocityCommand.v1"
 #define PGAP_WHEEL_COMMAND_TYPE_NAME "pgap::WheelCommand.v1"
 #define PGAP_NAV_GOAL_TYPE_NAME "pgap::NavGoal.v1"
-#define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v1"
+#define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v2"
 #define PGAP_SIM_CLOCK_TYPE_NAME "pgap::SimClock.v1"
 #define PGAP_TRAJECTORY_TYPE_NAME "pgap::Trajectory.v1"
 #define PGAP_DRIVE_STATE_TYPE_NAME "pgap::DriveState.v1"
@@ -134,7 +134,19 @@ typedef struct pgap_NavGoal {
 #define PGAP_REASON_SCAN_STALE 7u
 #define PGAP_REASON_ODOMETRY_STALE 8u
 
-/* pgap/planner_status */
+/* PlannerStatus.candidate: what the local planner executed this cycle */
+#define PGAP_CANDIDATE_NOT_PLANNED 0u   /* no local planning (no goal, reached, stale, aborted) */
+#define PGAP_CANDIDATE_GAP 1u           /* a new trajectory through a gap */
+#define PGAP_CANDIDATE_DIRECT_GOAL 2u   /* the straight way to a visible local goal */
+#define PGAP_CANDIDATE_KEPT 3u          /* the executing trajectory, kept */
+#define PGAP_CANDIDATE_NONE 4u          /* nothing feasible: stop or look-around turn */
+#define PGAP_CANDIDATE_SAMPLED 5u       /* a velocity sample of the DWA baseline */
+
+/* PlannerStatus.candidate_flags */
+#define PGAP_CANDIDATE_RELAXED (1u << 0)     /* scored at the relaxed clearance */
+#define PGAP_CANDIDATE_LOOK_AROUND (1u << 1) /* turning in place to look */
+
+/* pgap/planner_status (version 2: candidate, candidate_flags appended) */
 typedef struct pgap_PlannerStatus {
     uint64_t stamp_ns;
     uint64_t cycle;
@@ -155,6 +167,8 @@ typedef struct pgap_PlannerStatus {
     uint32_t invalid_beams;
     uint32_t replans;
     double distance_to_goal;        /* [m] */
+    uint32_t candidate;             /* PGAP_CANDIDATE_* */
+    uint32_t candidate_flags;       /* PGAP_CANDIDATE_RELAXED | PGAP_CANDIDATE_LOOK_AROUND */
 } pgap_PlannerStatus;
 
 /* pgap/sim/clock */

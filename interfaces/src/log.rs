@@ -27,8 +27,9 @@ use crate::topics::TopicId;
 
 /// First bytes of every log.
 pub const MAGIC: [u8; 8] = *b"PGAPLOG\0";
-/// Version of the format this code writes and reads.
-pub const FORMAT_VERSION: u16 = 1;
+/// Version of the format this code writes and reads. Version 2 holds `PlannerStatus.v2`;
+/// version 1 logs (`PlannerStatus.v1`, without the candidate fields) are still read.
+pub const FORMAT_VERSION: u16 = 2;
 /// Largest frame accepted [bytes] (a 3840-beam scan takes about 15 KB).
 pub const MAX_FRAME_BYTES: u32 = 1 << 20;
 /// Largest header accepted [bytes].
@@ -309,6 +310,15 @@ impl<R: Read> LogReader<R> {
         let recv_ns = u64::from_le_bytes(self.buf[1..9].try_into().expect("8 bytes"));
         let body = &self.buf[9..];
         let corrupt = |e: postcard::Error| LogError::Corrupt { offset: at, reason: format!("{}: {e}", topic.name()) };
+        // A version 1 status lacks the two u32 fields appended in v2: postcard writes them last,
+        // as one byte each when zero, so the v1 body plus two zero bytes is the v2 encoding.
+        let padded;
+        let body = if self.header.version < 2 && topic == TopicId::PlannerStatus {
+            padded = [body, &[0, 0]].concat();
+            &padded[..]
+        } else {
+            body
+        };
         let message = match topic {
             TopicId::Scan => LogMessage::Scan(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
             TopicId::Odom => LogMessage::Odom(postcard::from_bytes(body).map_err(corrupt)?),
@@ -383,6 +393,67 @@ mod tests {
             LogMessage::CmdVel(VelocityCommand { stamp_ns: 7, v_x: 0.25, ..Default::default() })
         );
         assert_eq!(frames[3].message.topic(), TopicId::SimClock);
+    }
+
+    #[test]
+    fn a_version_1_log_reads_its_statuses_without_the_candidate_fields() {
+        /// `PlannerStatus.v1`: the v2 layout without `candidate` and `candidate_flags`.
+        #[derive(Serialize)]
+        struct StatusV1 {
+            stamp_ns: u64,
+            cycle: u64,
+            goal_id: u64,
+            state: u32,
+            reason: u32,
+            compute_ns: u64,
+            worst_compute_ns: u64,
+            deadline_overruns: u64,
+            cycle_heap_allocs: u32,
+            gaps: u32,
+            heap_allocs_after_warmup: u64,
+            trajectories_evaluated: u32,
+            trajectories_feasible: u32,
+            rejected_scans: u64,
+            rejected_odometry: u64,
+            rejected_goals: u64,
+            invalid_beams: u32,
+            replans: u32,
+            distance_to_goal: f64,
+        }
+        let v1 = StatusV1 {
+            stamp_ns: 1,
+            cycle: 300,
+            goal_id: 7,
+            state: 1,
+            reason: 0,
+            compute_ns: 250_000,
+            worst_compute_ns: 400_000,
+            deadline_overruns: 2,
+            cycle_heap_allocs: 0,
+            gaps: 4,
+            heap_allocs_after_warmup: 0,
+            trajectories_evaluated: 5,
+            trajectories_feasible: 3,
+            rejected_scans: 1,
+            rejected_odometry: 0,
+            rejected_goals: 0,
+            invalid_beams: 9,
+            replans: 2,
+            distance_to_goal: 4.5,
+        };
+        let mut h = LogHeader::new("old", "d");
+        h.version = 1;
+        let mut w = LogWriter::new(Vec::new(), &h).unwrap();
+        let body = postcard::to_allocvec(&v1).unwrap();
+        w.out.write_all(&(9 + body.len() as u32).to_le_bytes()).unwrap();
+        w.out.write_all(&[TopicId::PlannerStatus.code()]).unwrap();
+        w.out.write_all(&5u64.to_le_bytes()).unwrap();
+        w.out.write_all(&body).unwrap();
+        let bytes = w.into_inner().unwrap();
+        let frames: Vec<Frame> = LogReader::new(&bytes[..]).unwrap().map(|f| f.unwrap()).collect();
+        let LogMessage::PlannerStatus(s) = frames[0].message else { panic!("{:?}", frames[0]) };
+        assert_eq!((s.cycle, s.gaps, s.invalid_beams, s.distance_to_goal), (300, 4, 9, 4.5));
+        assert_eq!((s.candidate, s.candidate_flags), (0, 0));
     }
 
     #[test]

@@ -379,9 +379,88 @@ impl StatusReason {
     }
 }
 
+/// Which candidate the local planner executed in a cycle, carried in [`PlannerStatus::candidate`]:
+/// what carries the navigation, cycle by cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Candidate {
+    /// No local planning this cycle (no goal, goal reached, stale sensors, aborted).
+    NotPlanned,
+    /// A new trajectory through a gap of the perception space.
+    Gap,
+    /// A new trajectory of the direct-goal candidate (the straight way to a visible local goal,
+    /// `planner.gaps.direct_goal`), which is not a gap.
+    DirectGoal,
+    /// The executing trajectory, kept (still feasible, no new one better by the margin).
+    Kept,
+    /// No feasible trajectory: the planner stopped or turned in place to look around.
+    NoneFeasible,
+    /// A velocity sample of the DWA baseline (no gaps).
+    Sampled,
+}
+
+impl Candidate {
+    /// Every candidate, in code order.
+    pub const ALL: [Candidate; 6] = [
+        Candidate::NotPlanned,
+        Candidate::Gap,
+        Candidate::DirectGoal,
+        Candidate::Kept,
+        Candidate::NoneFeasible,
+        Candidate::Sampled,
+    ];
+
+    /// Wire code of the candidate.
+    pub const fn code(self) -> u32 {
+        match self {
+            Candidate::NotPlanned => 0,
+            Candidate::Gap => 1,
+            Candidate::DirectGoal => 2,
+            Candidate::Kept => 3,
+            Candidate::NoneFeasible => 4,
+            Candidate::Sampled => 5,
+        }
+    }
+
+    /// Checked conversion from the wire code.
+    pub const fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(Candidate::NotPlanned),
+            1 => Some(Candidate::Gap),
+            2 => Some(Candidate::DirectGoal),
+            3 => Some(Candidate::Kept),
+            4 => Some(Candidate::NoneFeasible),
+            5 => Some(Candidate::Sampled),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name used in logs and result files.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Candidate::NotPlanned => "not_planned",
+            Candidate::Gap => "gap",
+            Candidate::DirectGoal => "direct",
+            Candidate::Kept => "kept",
+            Candidate::NoneFeasible => "none",
+            Candidate::Sampled => "sampled",
+        }
+    }
+}
+
+/// Bits of [`PlannerStatus::candidate_flags`].
+pub mod candidate_flags {
+    /// Nothing was feasible at the nominal clearance: the trajectories were scored at the relaxed
+    /// one (`planner.scoring.relaxed_inflation_ratio`).
+    pub const RELAXED: u32 = 1 << 0;
+    /// No feasible trajectory, and the command is a turn in place to look around.
+    pub const LOOK_AROUND: u32 = 1 << 1;
+}
+
 /// Planner state and per-cycle figures, published every planning cycle on `pgap/planner_status`.
+///
+/// Version 2 added `candidate` and `candidate_flags` at the end; every earlier offset is unchanged.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::PlannerStatus.v1")]
+#[type_name("pgap::PlannerStatus.v2")]
 #[repr(C)]
 pub struct PlannerStatus {
     /// Cycle time [ns].
@@ -422,6 +501,10 @@ pub struct PlannerStatus {
     pub replans: u32,
     /// Straight-line distance to the goal [m] (NaN without goal).
     pub distance_to_goal: f64,
+    /// [`Candidate`] code: the candidate executed this cycle.
+    pub candidate: u32,
+    /// Bit set of [`candidate_flags`].
+    pub candidate_flags: u32,
 }
 
 impl PlannerStatus {
@@ -433,6 +516,11 @@ impl PlannerStatus {
     /// Decoded reason, `None` for an unknown code.
     pub fn status_reason(&self) -> Option<StatusReason> {
         StatusReason::from_code(self.reason)
+    }
+
+    /// Decoded candidate, `None` for an unknown code.
+    pub fn executed_candidate(&self) -> Option<Candidate> {
+        Candidate::from_code(self.candidate)
     }
 }
 
@@ -727,7 +815,7 @@ impl_message! {
     VelocityCommand => "pgap::VelocityCommand.v1",
     WheelCommand => "pgap::WheelCommand.v1",
     NavGoal => "pgap::NavGoal.v1",
-    PlannerStatus => "pgap::PlannerStatus.v1",
+    PlannerStatus => "pgap::PlannerStatus.v2",
     SimClock => "pgap::SimClock.v1",
     Trajectory => "pgap::Trajectory.v1",
     DriveState => "pgap::DriveState.v1",
@@ -765,6 +853,10 @@ mod tests {
         for r in StatusReason::ALL {
             assert_eq!(StatusReason::from_code(r.code()), Some(r));
         }
+        for c in Candidate::ALL {
+            assert_eq!(Candidate::from_code(c.code()), Some(c));
+        }
+        assert_eq!(Candidate::from_code(6), None);
         assert_eq!(PlannerState::from_code(7), None);
         assert_eq!(StatusReason::from_code(u32::MAX), None);
         assert_eq!(GoalCommand::from_code(2), None);

@@ -78,7 +78,9 @@ fn layouts() -> Vec<Layout> {
                 rejected_goals,
                 invalid_beams,
                 replans,
-                distance_to_goal
+                distance_to_goal,
+                candidate,
+                candidate_flags
             ]
         ),
         layout!(SimClock, "pgap_SimClock", [stamp_ns, tick, step_ns]),
@@ -115,7 +117,7 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         ("pgap_VelocityCommand", 40, 8),
         ("pgap_WheelCommand", 32, 8),
         ("pgap_NavGoal", 56, 8),
-        ("pgap_PlannerStatus", 120, 8),
+        ("pgap_PlannerStatus", 128, 8),
         ("pgap_SimClock", 24, 8),
         ("pgap_TrajectoryPose", 12, 4),
         ("pgap_Trajectory", 1_560, 8),
@@ -190,6 +192,14 @@ fn c_header_matches_the_rust_layout() {
         ("PGAP_STATE_ABORTED", PlannerState::Aborted.code()),
         ("PGAP_STATE_FAULT", PlannerState::Fault.code()),
         ("PGAP_REASON_ODOMETRY_STALE", StatusReason::OdometryStale.code()),
+        ("PGAP_CANDIDATE_NOT_PLANNED", Candidate::NotPlanned.code()),
+        ("PGAP_CANDIDATE_GAP", Candidate::Gap.code()),
+        ("PGAP_CANDIDATE_DIRECT_GOAL", Candidate::DirectGoal.code()),
+        ("PGAP_CANDIDATE_KEPT", Candidate::Kept.code()),
+        ("PGAP_CANDIDATE_NONE", Candidate::NoneFeasible.code()),
+        ("PGAP_CANDIDATE_SAMPLED", Candidate::Sampled.code()),
+        ("PGAP_CANDIDATE_RELAXED", candidate_flags::RELAXED),
+        ("PGAP_CANDIDATE_LOOK_AROUND", candidate_flags::LOOK_AROUND),
         ("PGAP_DRIVE_BACKEND_FAULT", drive_flags::BACKEND_FAULT),
     ] {
         let _ = writeln!(c, "    bad |= {name} != {value}u;");
@@ -262,6 +272,8 @@ fn every_message_survives_a_postcard_round_trip() {
         trajectories_evaluated: 4,
         trajectories_feasible: 3,
         distance_to_goal: 12.5,
+        candidate: Candidate::DirectGoal.code(),
+        candidate_flags: candidate_flags::RELAXED,
         ..Default::default()
     });
     round_trip(SimClock { stamp_ns: 10_000_000, tick: 1, step_ns: 10_000_000 });

@@ -417,6 +417,8 @@ impl Cycle<'_, '_> {
             invalid_beams: out.invalid_beams,
             replans: self.nav.replans(),
             distance_to_goal: out.distance_to_goal,
+            candidate: out.candidate.code(),
+            candidate_flags: out.candidate_flags(),
         };
         if let Some(f) = self.flight.active.as_mut() {
             if let Some(r) = f.records_mut_last() {

@@ -293,6 +293,7 @@ impl DwaPlanner {
             executing_score: score,
             scan,
             relaxed: false,
+            direct_goal: false,
         };
         &self.output
     }

@@ -3,7 +3,9 @@
 //! an exchange of [`GlobalRequest`] and [`GlobalResult`] that the caller carries out (on another
 //! thread in the daemon, in-line in replay and tests).
 
-use interfaces::msg::{GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason};
+use interfaces::msg::{
+    Candidate, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
+};
 use interfaces::validate::{self, GoalError, OdometryError, ScanError, StampError, StampPolicy};
 
 use crate::config::{LocalPlannerKind, ServiceConfig};
@@ -78,6 +80,17 @@ impl LocalPlanner {
         match self {
             Self::PotentialGap(p) => p.reset(),
             Self::Dwa(p) => p.reset(),
+        }
+    }
+
+    /// Which candidate a cycle of this planner with output `plan` executed.
+    pub fn candidate(&self, plan: &PlanOutput) -> Candidate {
+        match (plan.decision, self) {
+            (Decision::NoFeasibleGap, _) => Candidate::NoneFeasible,
+            (Decision::Kept, _) => Candidate::Kept,
+            (Decision::Switched { .. }, Self::Dwa(_)) => Candidate::Sampled,
+            (Decision::Switched { .. }, Self::PotentialGap(_)) if plan.direct_goal => Candidate::DirectGoal,
+            (Decision::Switched { .. }, Self::PotentialGap(_)) => Candidate::Gap,
         }
     }
 
@@ -331,6 +344,22 @@ pub struct NavOutput {
     pub planned: bool,
     /// Beams read as no return in the scan of this cycle.
     pub invalid_beams: u32,
+    /// The candidate executed ([`Candidate::NotPlanned`] when the local planner did not run).
+    pub candidate: Candidate,
+}
+
+impl NavOutput {
+    /// [`candidate_flags`] of the cycle, from the plan and the command finally given.
+    pub fn candidate_flags(&self) -> u32 {
+        let mut f = 0;
+        if self.planned && self.plan.relaxed {
+            f |= candidate_flags::RELAXED;
+        }
+        if self.candidate == Candidate::NoneFeasible && self.command.omega != 0.0 {
+            f |= candidate_flags::LOOK_AROUND;
+        }
+        f
+    }
 }
 
 /// Navigation state and the local planner.
@@ -695,6 +724,7 @@ impl Navigator {
             plan: PlanOutput::default(),
             planned: false,
             invalid_beams: 0,
+            candidate: Candidate::NotPlanned,
         };
 
         if odom_stale || scan_stale {
@@ -781,6 +811,7 @@ impl Navigator {
         let plan = self.planner.plan(&PlanInput { scan, pose, local_goal, velocity: self.odom_twist });
         out.plan = plan;
         out.planned = true;
+        out.candidate = self.planner.candidate(&plan);
         out.invalid_beams = plan.scan.invalid_beams;
         out.command = plan.command;
 
@@ -989,6 +1020,41 @@ mod tests {
         }
         let out = n.cycle(3 * S, None);
         assert_eq!((out.state, out.reason), (PlannerState::Aborted, StatusReason::NoGlobalPath));
+    }
+
+    #[test]
+    fn every_cycle_reports_the_candidate_it_executed() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        // Without sensor data nothing is planned.
+        let out = n.cycle(S, None);
+        assert_eq!((out.candidate, out.candidate_flags()), (Candidate::NotPlanned, 0));
+        // Open space: a new trajectory through the open-space gap, then it is kept.
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let scan = empty_scan(S);
+        n.check_scan(&scan, S).unwrap();
+        let out = n.cycle(S, Some(&scan));
+        assert_eq!((out.candidate, out.candidate_flags()), (Candidate::Gap, 0), "{:?}", out.plan);
+        let t = S + 50_000_000;
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        assert_eq!(n.cycle(t, None).candidate, Candidate::Kept);
+        // Enclosed at 0.3 m: nothing is feasible; the flag tells a look-around turn from a stop.
+        let mut boxed = empty_scan(t);
+        boxed.ranges[..360].fill(0.3);
+        n.check_scan(&boxed, t).unwrap();
+        let out = n.cycle(t, Some(&boxed));
+        assert_eq!(out.candidate, Candidate::NoneFeasible, "{:?}", out.plan);
+        let looking = out.candidate_flags() & candidate_flags::LOOK_AROUND != 0;
+        assert_eq!(looking, out.command.omega != 0.0, "{:?}", out.command);
+        // The goal reached: not planned again.
+        n.on_goal(&goal(2, 0.1, 0.0, t), t);
+        assert_eq!(n.cycle(t, None).candidate, Candidate::NotPlanned);
+        // DWA's trajectories are velocity samples, not gaps.
+        let mut d = Navigator::new(&ServiceConfig { local_planner: LocalPlannerKind::Dwa, ..Default::default() });
+        d.on_goal(&goal(1, 3.0, 0.0, S), S);
+        d.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        d.check_scan(&scan, S).unwrap();
+        assert_eq!(d.cycle(S, Some(&scan)).candidate, Candidate::Sampled);
     }
 
     #[test]

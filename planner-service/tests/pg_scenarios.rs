@@ -298,3 +298,29 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_output_tells_the_direct_goal_candidate_from_a_gap() {
+    // A goal 1 m ahead, in front of a long wall: it lies in no gap (the openings are at the
+    // wall's ends), so the direct-goal candidate is what leads to it.
+    let w = World { walls: vec![(V2::new(1.5, -4.0), V2::new(1.5, 4.0))], ..Default::default() };
+    let goal = V2::new(1.0, 0.0);
+    let p = one_cycle(&w, PgConfig::default(), goal);
+    let out = *p.output();
+    let Decision::Switched { gap } = out.decision else { panic!("{out:?}") };
+    // The candidate is the one whose "gap" is the goal itself.
+    let g = p.gaps()[gap];
+    assert!(out.direct_goal && g.p1 == goal && g.p2 == goal, "{out:?} {g:?}");
+    // Without it only gaps remain.
+    let mut cfg = PgConfig::default();
+    cfg.gaps.direct_goal = false;
+    let p = one_cycle(&w, cfg, goal);
+    assert!(!p.output().direct_goal, "{:?}", p.output());
+    // Through a gap: not the direct-goal candidate.
+    let opening = World {
+        walls: vec![(V2::new(1.5, -4.0), V2::new(1.5, 0.15)), (V2::new(1.5, 1.05), V2::new(1.5, 4.0))],
+        ..Default::default()
+    };
+    let p = one_cycle(&opening, PgConfig::default(), V2::new(3.0, 0.0));
+    assert!(matches!(p.output().decision, Decision::Switched { .. }) && !p.output().direct_goal);
+}

@@ -64,6 +64,8 @@ pub struct PlanOutput {
     /// Nothing was feasible at the nominal clearance; trajectories were scored at the relaxed
     /// one.
     pub relaxed: bool,
+    /// The trajectory switched to is the direct-goal candidate, not a gap's.
+    pub direct_goal: bool,
 }
 
 impl Default for PlanOutput {
@@ -79,6 +81,7 @@ impl Default for PlanOutput {
             executing_score: f64::NEG_INFINITY,
             scan: ScanStats::default(),
             relaxed: false,
+            direct_goal: false,
         }
     }
 }
@@ -194,7 +197,7 @@ impl Planner {
         let scan = self.observe(input.scan, input.pose);
         let to_robot = input.pose.inverse();
         let goal = to_robot.apply(input.local_goal);
-        self.find_gaps(goal);
+        let direct_at = self.find_gaps(goal).then(|| self.gaps.len() - 1);
 
         // One trajectory per gap, scored.
         let traj_cfg = &self.cfg.trajectory;
@@ -314,6 +317,7 @@ impl Planner {
             executing_score,
             scan,
             relaxed,
+            direct_goal: matches!(decision, Decision::Switched { gap } if Some(gap) == direct_at),
         };
         &self.output
     }
@@ -342,8 +346,9 @@ impl Planner {
         if turns_clear { Command { v_x: 0.0, v_y: 0.0, omega } } else { Command::STOP }
     }
 
-    /// Gap detection, simplification and manipulation for the local goal `goal` (robot frame).
-    fn find_gaps(&mut self, goal: V2) {
+    /// Gap detection, simplification and manipulation for the local goal `goal` (robot frame);
+    /// true when the direct-goal candidate was added (it is then the last).
+    fn find_gaps(&mut self, goal: V2) -> bool {
         let cfg = &self.cfg;
         let r_ins = cfg.robot.inscribed_radius;
         let tau_alpha = cfg.gaps.tau_alpha;
@@ -379,7 +384,9 @@ impl Planner {
                     let last = self.gaps.len() - 1;
                     self.gaps[last] = pg;
                 }
+                return true;
             }
         }
+        false
     }
 }
