@@ -1,8 +1,9 @@
 //! The planner's figures of a run, from its `pgap/planner_status` stream: cycles seen, compute
-//! time per cycle, heap allocations and trajectories evaluated; and the compute-time histogram
-//! that lets a bench merge the distributions of many runs.
+//! time per cycle, heap allocations, trajectories evaluated and the candidate executed per
+//! cycle; the compute-time histogram that lets a bench merge the distributions of many runs; and
+//! the Wilson score interval of a rate.
 
-use interfaces::msg::PlannerStatus;
+use interfaces::msg::{Candidate, PlannerStatus, candidate_flags};
 use serde::{Deserialize, Serialize};
 
 /// Cycles excluded from the compute-time and allocation figures: the planner's own warm-up
@@ -176,6 +177,91 @@ impl TryFrom<HistogramJson> for CycleHistogram {
     }
 }
 
+/// z of a two-sided 95 % normal interval (the 0.975 quantile of the standard normal).
+pub const Z_95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval of `k` successes in `n` trials for the normal quantile `z`:
+/// `(low, high)`, within 0..=1; `None` without trials or with `k > n`.
+///
+/// Unlike the normal approximation p ± z sqrt(p (1 - p) / n) it stays inside 0..=1 and is not
+/// empty at 0 or n successes, which is the common case of a collision rate.
+pub fn wilson_interval(k: u64, n: u64, z: f64) -> Option<(f64, f64)> {
+    if n == 0 || k > n {
+        return None;
+    }
+    let n = n as f64;
+    let p = k as f64 / n;
+    let z2 = z * z;
+    let denominator = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denominator;
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+/// Planning cycles per executed candidate (`PlannerStatus::candidate`), over every cycle seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CandidateCounts {
+    /// A new trajectory through a gap.
+    pub gap: u64,
+    /// A new trajectory of the direct-goal candidate.
+    pub direct: u64,
+    /// The executing trajectory, kept.
+    pub kept: u64,
+    /// Nothing feasible: stop or look-around turn.
+    pub none: u64,
+    /// A velocity sample (DWA).
+    pub sampled: u64,
+    /// No local planning (no goal, goal reached, stale sensors, aborted).
+    pub not_planned: u64,
+    /// An unknown candidate code.
+    pub unknown: u64,
+    /// Planned cycles whose trajectories were scored at the relaxed clearance.
+    pub relaxed: u64,
+    /// Cycles with nothing feasible that turned in place to look around.
+    pub look_around: u64,
+}
+
+impl CandidateCounts {
+    /// Counts the candidate of one status.
+    pub fn add(&mut self, s: &PlannerStatus) {
+        let slot = match s.executed_candidate() {
+            Some(Candidate::Gap) => &mut self.gap,
+            Some(Candidate::DirectGoal) => &mut self.direct,
+            Some(Candidate::Kept) => &mut self.kept,
+            Some(Candidate::NoneFeasible) => &mut self.none,
+            Some(Candidate::Sampled) => &mut self.sampled,
+            Some(Candidate::NotPlanned) => &mut self.not_planned,
+            None => &mut self.unknown,
+        };
+        *slot += 1;
+        if s.candidate_flags & candidate_flags::RELAXED != 0 {
+            self.relaxed += 1;
+        }
+        if s.candidate_flags & candidate_flags::LOOK_AROUND != 0 {
+            self.look_around += 1;
+        }
+    }
+
+    /// Adds every count of `other`.
+    pub fn merge(&mut self, o: &CandidateCounts) {
+        self.gap += o.gap;
+        self.direct += o.direct;
+        self.kept += o.kept;
+        self.none += o.none;
+        self.sampled += o.sampled;
+        self.not_planned += o.not_planned;
+        self.unknown += o.unknown;
+        self.relaxed += o.relaxed;
+        self.look_around += o.look_around;
+    }
+
+    /// Cycles in which the local planner ran: gap + direct + kept + none + sampled.
+    pub fn planned(&self) -> u64 {
+        self.gap + self.direct + self.kept + self.none + self.sampled
+    }
+}
+
 /// The planner's figures of one run (`planner` in `result.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct PlannerFigures {
@@ -209,6 +295,9 @@ pub struct PlannerFigures {
     pub deadline_overruns: Option<u64>,
     /// The compute times after warm-up, for merging across runs.
     pub cycle_us_histogram: CycleHistogram,
+    /// Cycles per executed candidate, every cycle seen (warm-up included).
+    #[serde(default)]
+    pub candidates: CandidateCounts,
 }
 
 /// Collects [`PlannerFigures`] from statuses as they arrive. Not real-time: it keeps every
@@ -223,6 +312,7 @@ pub struct PlannerTally {
     histogram: CycleHistogram,
     trajectories: u64,
     allocs_max: Option<u32>,
+    candidates: CandidateCounts,
     last: Option<PlannerStatus>,
 }
 
@@ -244,6 +334,7 @@ impl PlannerTally {
         self.cycles += 1;
         self.first_cycle.get_or_insert(s.cycle);
         self.last_cycle = Some(s.cycle);
+        self.candidates.add(s);
         if s.cycle > WARMUP_CYCLES {
             let us = micros(s.compute_ns);
             self.samples_us.push(us);
@@ -274,6 +365,7 @@ impl PlannerTally {
             trajectories_evaluated_mean: (n > 0).then(|| self.trajectories as f64 / n as f64),
             deadline_overruns: self.last.map(|s| s.deadline_overruns),
             cycle_us_histogram: self.histogram.clone(),
+            candidates: self.candidates,
         }
     }
 }
@@ -355,6 +447,60 @@ mod tests {
             prop_assert!(approx >= exact);
             prop_assert!(approx as f64 <= exact as f64 * (1.0 + 1.0 / 64.0) + 1.0, "{} vs {}", approx, exact);
         }
+    }
+
+    /// Published values: Newcombe (1998), "Two-sided confidence intervals for the single
+    /// proportion", Statistics in Medicine 17, 857-872, table I, method 3 (score interval
+    /// without continuity correction), to four decimals.
+    #[test]
+    fn wilson_intervals_match_published_values() {
+        for (k, n, lo, hi) in
+            [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)]
+        {
+            let (l, h) = wilson_interval(k, n, Z_95).unwrap();
+            assert!((l - lo).abs() < 5e-5 && (h - hi).abs() < 5e-5, "{k}/{n}: {l:.5} {h:.5}");
+        }
+        // Closed forms at the ends: 0 of n gives [0, z^2 / (n + z^2)], n of n its mirror.
+        let (l, h) = wilson_interval(0, 10, Z_95).unwrap();
+        assert_eq!(l, 0.0);
+        assert!((h - Z_95 * Z_95 / (10.0 + Z_95 * Z_95)).abs() < 1e-12);
+        let (l, h) = wilson_interval(10, 10, Z_95).unwrap();
+        assert!((l - 10.0 / (10.0 + Z_95 * Z_95)).abs() < 1e-12 && (h - 1.0).abs() < 1e-12, "{l} {h}");
+        // Symmetric around one half.
+        let (l, h) = wilson_interval(5, 10, Z_95).unwrap();
+        assert!((l + h - 1.0).abs() < 1e-12 && (l - 0.2366).abs() < 5e-5, "{l} {h}");
+        assert_eq!(wilson_interval(0, 0, Z_95), None);
+        assert_eq!(wilson_interval(3, 2, Z_95), None);
+    }
+
+    #[test]
+    fn candidates_are_counted_per_cycle_with_their_flags() {
+        let mut t = PlannerTally::default();
+        let codes = [Candidate::NotPlanned, Candidate::Gap, Candidate::Gap, Candidate::DirectGoal, Candidate::Kept];
+        for (i, c) in codes.iter().enumerate() {
+            t.status(&PlannerStatus { cycle: i as u64 + 1, candidate: c.code(), ..Default::default() });
+        }
+        let flags = candidate_flags::RELAXED | candidate_flags::LOOK_AROUND;
+        let none = Candidate::NoneFeasible.code();
+        t.status(&PlannerStatus { cycle: 6, candidate: none, candidate_flags: flags, ..Default::default() });
+        t.status(&PlannerStatus { cycle: 6, candidate: none, ..Default::default() }); // a repeat
+        t.status(&PlannerStatus { cycle: 7, candidate: 99, ..Default::default() });
+        let c = t.figures().candidates;
+        assert_eq!((c.not_planned, c.gap, c.direct, c.kept, c.none, c.unknown), (1, 2, 1, 1, 1, 1));
+        assert_eq!((c.relaxed, c.look_around, c.planned()), (1, 1, 5));
+        let mut sum = c;
+        sum.merge(&c);
+        assert_eq!((sum.gap, sum.planned()), (4, 10));
+        // A result.json written before the candidates were counted still parses.
+        let old: PlannerFigures = serde_json::from_str(
+            r#"{"cycles":0,"first_cycle":null,"last_cycle":null,"missed_cycles":0,"warmup_cycles":20,
+            "measured_cycles":0,"cycle_us_p50":null,"cycle_us_p99":null,"cycle_us_max":null,
+            "cycle_us_mean":null,"heap_allocs_after_warmup":null,"cycle_heap_allocs_max":null,
+            "trajectories_evaluated_mean":null,"deadline_overruns":null,
+            "cycle_us_histogram":{"count":0,"sum_us":0,"max_us":0,"buckets":[]}}"#,
+        )
+        .unwrap();
+        assert_eq!(old.candidates, CandidateCounts::default());
     }
 
     fn status(cycle: u64, compute_us: u64, allocs: u32, total_allocs: u64) -> PlannerStatus {
