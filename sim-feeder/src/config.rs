@@ -58,6 +58,9 @@ range_max = 5.0
 rate_hz = 30.0
 # Standard deviation of the Gaussian range noise [m] (seeded).
 noise_std = 0.0
+# Probability that a beam is dropped (reads NaN, an erroneous measurement per REP-117), 0..<1,
+# drawn per beam and scan (seeded).
+dropout = 0.0
 # Sensor pose on the base: forward [m], left [m], heading [rad].
 mount_x = 0.0
 mount_y = 0.0
@@ -166,6 +169,9 @@ pub struct LidarConfig {
     pub rate_hz: f64,
     /// Standard deviation of the Gaussian range noise [m], >= 0 (seeded). Default 0.
     pub noise_std: f64,
+    /// Probability that a beam is dropped: it reads NaN (REP-117: an erroneous measurement),
+    /// whatever it would have hit; 0..<1, drawn per beam and scan (seeded). Default 0.
+    pub dropout: f64,
     /// Sensor position on the base, forward [m]. Default 0.
     pub mount_x: f64,
     /// Sensor position on the base, left [m]. Default 0.
@@ -183,6 +189,7 @@ impl Default for LidarConfig {
             range_max: 5.0,
             rate_hz: 30.0,
             noise_std: 0.0,
+            dropout: 0.0,
             mount_x: 0.0,
             mount_y: 0.0,
             mount_yaw: 0.0,
@@ -194,6 +201,44 @@ impl LidarConfig {
     /// The beam count in use: `beams`, or the benchmark's resolution for `fov_deg`.
     pub fn beam_count(&self) -> u32 {
         self.beams.unwrap_or_else(|| ((self.fov_deg * BEAMS_PER_DEGREE).round() as u32).clamp(2, MAX_BEAMS as u32))
+    }
+}
+
+/// Sensor and odometry imperfections as a whole, selectable in a bench (`--noise`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoisePreset {
+    /// Exact odometry and lidar (the defaults).
+    None,
+    /// A real base on a real floor; see [`NoisePreset::overrides`].
+    Realistic,
+}
+
+impl NoisePreset {
+    /// Name on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            NoisePreset::None => "none",
+            NoisePreset::Realistic => "realistic",
+        }
+    }
+
+    /// The preset as configuration overrides (`KEY=VALUE`), applied before `--sim-set`.
+    ///
+    /// `realistic`: wheel slip makes odometry read 1.5 % more travel than driven, with white
+    /// noise of 0.02 m/s and 0.03 rad/s per 10 ms step on the measured speeds (a random walk of
+    /// about 2 mm and 0.2 degrees in 10 s); 1 cm Gaussian range noise; 0.5 % of the beams
+    /// dropped (about 3 of the 640 beams of a 60-degree scan, 19 of 3840 at 360 degrees).
+    pub const fn overrides(self) -> &'static [&'static str] {
+        match self {
+            NoisePreset::None => &[],
+            NoisePreset::Realistic => &[
+                "odometry.linear_scale_error=0.015",
+                "odometry.linear_noise_std=0.02",
+                "odometry.angular_noise_std=0.03",
+                "lidar.noise_std=0.01",
+                "lidar.dropout=0.005",
+            ],
+        }
     }
 }
 
@@ -409,6 +454,9 @@ impl SimConfig {
         if !finite_nonneg(l.noise_std) {
             return bad(format!("lidar.noise_std = {}: must be a finite number of metres >= 0", l.noise_std));
         }
+        if !(finite_nonneg(l.dropout) && l.dropout < 1.0) {
+            return bad(format!("lidar.dropout = {}: must be a probability within [0, 1)", l.dropout));
+        }
         for (name, v) in [("mount_x", l.mount_x), ("mount_y", l.mount_y), ("mount_yaw", l.mount_yaw)] {
             if !(v.is_finite() && v.abs() <= 10.0) {
                 return bad(format!("lidar.{name} = {v}: must be finite with magnitude at most 10"));
@@ -530,11 +578,12 @@ mod tests {
     #[test]
     fn out_of_range_values_name_the_field() {
         type Case = (fn(&mut SimConfig), &'static str);
-        let cases: [Case; 10] = [
+        let cases: [Case; 11] = [
             (|c| c.lidar.fov_deg = 30.0, "lidar.fov_deg"),
             (|c| c.lidar.beams = Some(5000), "lidar.beams"),
             (|c| c.lidar.range_max = 0.01, "lidar.range_max"),
             (|c| c.lidar.rate_hz = 500.0, "lidar.rate_hz"),
+            (|c| c.lidar.dropout = 1.0, "lidar.dropout"),
             (|c| c.base.wheel_radius = f64::NAN, "base.wheel_radius"),
             (|c| c.base.substeps = 0, "base.substeps"),
             (|c| c.clock.step_ms = 0, "clock.step_ms"),
@@ -548,6 +597,16 @@ mod tests {
             let e = c.validate().unwrap_err().to_string();
             assert!(e.contains(field), "{e} should name {field}");
         }
+    }
+
+    #[test]
+    fn the_realistic_noise_preset_is_valid_and_sets_what_it_documents() {
+        let o: Vec<String> = NoisePreset::Realistic.overrides().iter().map(|s| (*s).to_owned()).collect();
+        let c: SimConfig = interfaces::config::layered(&SimConfig::default(), None, &o).unwrap();
+        c.validate().unwrap();
+        assert_eq!((c.odometry.linear_scale_error, c.lidar.noise_std, c.lidar.dropout), (0.015, 0.01, 0.005));
+        assert!(!c.odometry.is_exact());
+        assert!(NoisePreset::None.overrides().is_empty());
     }
 
     #[test]

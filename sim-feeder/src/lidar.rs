@@ -1,5 +1,5 @@
-//! The simulated planar lidar: exact ray casts into the [`World`], seeded Gaussian range noise,
-//! REP-117 readings (+inf: no return within range, -inf: closer than the minimum range).
+//! The simulated planar lidar: exact ray casts into the [`World`], seeded Gaussian range noise
+//! and beam dropout, REP-117 readings (+inf: no return within range, -inf: closer than the minimum range).
 //!
 //! Beam convention: centred on the sensor's forward axis, `angle_min = -fov / 2`, counter-clockwise
 //! increments of `fov / (beams - 1)`; a full turn uses `2 pi / beams` so no direction repeats.
@@ -15,6 +15,8 @@ use crate::world::{ScanScratch, World};
 
 /// RNG stream of the lidar noise (independent of the other noise sources of a run).
 const NOISE_STREAM: u64 = 1;
+/// RNG stream of the beam dropout: its own, so turning dropout on leaves the range noise as it was.
+const DROPOUT_STREAM: u64 = 2;
 
 /// A lidar with its beam table and noise source.
 #[derive(Debug, Clone)]
@@ -32,6 +34,8 @@ pub struct Lidar {
     scratch: ScanScratch,
     noise: Option<Normal<f64>>,
     rng: ChaCha8Rng,
+    dropout: f64,
+    drop_rng: ChaCha8Rng,
 }
 
 impl Lidar {
@@ -52,8 +56,13 @@ impl Lidar {
         } else {
             None
         };
+        if !(cfg.dropout >= 0.0 && cfg.dropout < 1.0) {
+            return Err(SimError::Config(format!("lidar.dropout = {}: must be within [0, 1)", cfg.dropout)));
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(NOISE_STREAM);
+        let mut drop_rng = ChaCha8Rng::seed_from_u64(seed);
+        drop_rng.set_stream(DROPOUT_STREAM);
         Ok(Self {
             angle_min,
             increment,
@@ -66,6 +75,8 @@ impl Lidar {
             beams,
             noise,
             rng,
+            dropout: cfg.dropout,
+            drop_rng,
         })
     }
 
@@ -124,6 +135,9 @@ impl Lidar {
                 };
                 if r < self.range_min { f32::NEG_INFINITY } else { r as f32 }
             };
+            if self.dropout > 0.0 && self.drop_rng.random_bool(self.dropout) {
+                *out = f32::NAN;
+            }
         }
     }
 
@@ -201,6 +215,37 @@ mod tests {
         let mut near = Lidar::new(&cfg, 0).unwrap();
         near.scan(&w, &Pose2D { x: 1.7, y: 0.0, yaw: 0.0 }, &mut r);
         assert_eq!(r[2], f32::NEG_INFINITY, "{r:?}");
+    }
+
+    #[test]
+    fn dropout_reads_nan_at_its_rate_seeded_and_leaves_the_noise_as_it_was() {
+        let w = walled_room();
+        let noisy = LidarConfig { noise_std: 0.01, ..Default::default() };
+        let dropping = LidarConfig { dropout: 0.05, ..noisy.clone() };
+        let (mut plain, mut a, mut b) =
+            (Lidar::new(&noisy, 3).unwrap(), Lidar::new(&dropping, 3).unwrap(), Lidar::new(&dropping, 3).unwrap());
+        let n = a.beam_count();
+        let (mut rp, mut ra, mut rb) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+        let mut dropped = 0;
+        for _ in 0..10 {
+            plain.scan(&w, &Pose2D::default(), &mut rp);
+            a.scan(&w, &Pose2D::default(), &mut ra);
+            b.scan(&w, &Pose2D::default(), &mut rb);
+            assert_eq!(
+                ra.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                rb.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            for (d, p) in ra.iter().zip(&rp) {
+                if d.is_nan() {
+                    dropped += 1;
+                } else {
+                    assert_eq!(d, p, "a beam that is not dropped has its noisy range");
+                }
+            }
+        }
+        // 38 400 beams at 5 %: 1920 expected, standard deviation 43.
+        assert!((1700..2150).contains(&dropped), "{dropped}");
+        assert!(Lidar::new(&LidarConfig { dropout: 1.0, ..Default::default() }, 0).is_err());
     }
 
     #[test]
