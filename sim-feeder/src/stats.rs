@@ -195,7 +195,10 @@ pub fn wilson_interval(k: u64, n: u64, z: f64) -> Option<(f64, f64)> {
     let denominator = 1.0 + z2 / n;
     let centre = (p + z2 / (2.0 * n)) / denominator;
     let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
-    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+    // At 0 and n successes the bound is exactly 0 or 1; rounding must not move it.
+    let low = if k == 0 { 0.0 } else { (centre - half).max(0.0) };
+    let high = if k as f64 == n { 1.0 } else { (centre + half).min(1.0) };
+    Some((low, high))
 }
 
 /// Planning cycles per executed candidate (`PlannerStatus::candidate`), over every cycle seen.
@@ -465,7 +468,7 @@ mod tests {
         assert_eq!(l, 0.0);
         assert!((h - Z_95 * Z_95 / (10.0 + Z_95 * Z_95)).abs() < 1e-12);
         let (l, h) = wilson_interval(10, 10, Z_95).unwrap();
-        assert!((l - 10.0 / (10.0 + Z_95 * Z_95)).abs() < 1e-12 && (h - 1.0).abs() < 1e-12, "{l} {h}");
+        assert!((l - 10.0 / (10.0 + Z_95 * Z_95)).abs() < 1e-12 && h == 1.0, "{l} {h}");
         // Symmetric around one half.
         let (l, h) = wilson_interval(5, 10, Z_95).unwrap();
         assert!((l + h - 1.0).abs() < 1e-12 && (l - 0.2366).abs() < 5e-5, "{l} {h}");
