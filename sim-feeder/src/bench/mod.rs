@@ -1,8 +1,9 @@
 //! Benchmarks of many runs (`sim-feeder bench`): which runs to make, what each one gave, and the
 //! bench's outputs rendered as strings (the binary runs the processes and writes the files).
 //!
-//! - this module: the selection (families, seeds, fields of view, robots, planners), the
-//!   paper's experiment matrix, one [`Job`] per run and the [`RunRow`] it produced;
+//! - this module: the selection (families, seeds, fields of view, robots, planners, planner
+//!   variants), the paper's experiment matrix, one [`Job`] per run and the [`RunRow`] it
+//!   produced;
 //! - [`summary`]: counts and merged compute-time figures, overall and per group;
 //! - [`render`]: `runs.csv`, `summary.json`, `report.md`;
 //! - [`plot`]: the outcome-share bar charts (SVG).
@@ -67,6 +68,96 @@ impl PlannerKind {
     }
 }
 
+/// Name of the variant a bench runs when none is given: the planner's configuration as it is.
+pub const DEFAULT_VARIANT: &str = "default";
+
+/// A planner configuration under test: a name and planner-service `--set KEY=VALUE` overrides
+/// (the same mechanism as `--planner-arg=--set --planner-arg=KEY=VALUE`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Variant {
+    /// Name in results and run directories.
+    pub name: String,
+    /// `KEY=VALUE` overrides, in order.
+    pub sets: Vec<String>,
+}
+
+impl Variant {
+    /// The implicit variant: no overrides.
+    pub fn baseline() -> Self {
+        Self { name: DEFAULT_VARIANT.to_owned(), sets: Vec::new() }
+    }
+
+    /// planner-service arguments of the variant: `--set KEY=VALUE` for each override.
+    pub fn planner_args(&self) -> Vec<String> {
+        self.sets.iter().flat_map(|s| ["--set".to_owned(), s.clone()]).collect()
+    }
+}
+
+/// Parses `NAME` or `NAME:KEY=VALUE[,KEY=VALUE..]`. The name is 1 to 64 letters, digits, '-',
+/// '_', '.', '+', not starting with '.' (it becomes part of directory names and CSV cells); a
+/// comma inside brackets, braces or quotes belongs to the value (`footprint=[[0.1,0.2],...]`).
+pub fn parse_variant(text: &str) -> Result<Variant, SimError> {
+    let err = |m: String| SimError::Selection(format!("variant '{text}': {m}"));
+    let (name, rest) = match text.split_once(':') {
+        Some((n, r)) => (n.trim(), Some(r)),
+        None => (text.trim(), None),
+    };
+    let name_ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.' | '+');
+    if name.is_empty() || name.len() > 64 || name.starts_with('.') || !name.chars().all(name_ok) {
+        return Err(err(format!(
+            "the name '{name}' must be 1 to 64 letters, digits, '-', '_', '.', '+' (no commas, colons or path separators), not starting with '.'"
+        )));
+    }
+    let mut sets = Vec::new();
+    if let Some(rest) = rest.filter(|r| !r.trim().is_empty()) {
+        for part in split_top_level(rest).map_err(err)? {
+            let part = part.trim();
+            match part.split_once('=') {
+                Some((k, v)) if !k.trim().is_empty() && !v.trim().is_empty() => {
+                    sets.push(format!("{}={}", k.trim(), v.trim()))
+                }
+                _ => return Err(err(format!("'{part}' is not KEY=VALUE"))),
+            }
+        }
+    }
+    Ok(Variant { name: name.to_owned(), sets })
+}
+
+/// Splits at the commas outside brackets, braces and double quotes.
+fn split_top_level(text: &str) -> Result<Vec<&str>, String> {
+    let (mut depth, mut quoted, mut escaped, mut start) = (0i32, false, false, 0);
+    let mut parts = Vec::new();
+    for (i, c) in text.char_indices() {
+        if quoted {
+            match c {
+                _ if escaped => escaped = false,
+                '\\' => escaped = true,
+                '"' => quoted = false,
+                _ => {}
+            }
+            continue;
+        }
+        match c {
+            '"' => quoted = true,
+            '[' | '{' => depth += 1,
+            ']' | '}' => depth -= 1,
+            ',' if depth == 0 => {
+                parts.push(&text[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+        if depth < 0 {
+            return Err("unbalanced brackets".into());
+        }
+    }
+    if quoted || depth != 0 {
+        return Err("unbalanced brackets or quotes".into());
+    }
+    parts.push(&text[start..]);
+    Ok(parts)
+}
+
 /// An inclusive set of seeds, e.g. `0-9` or `0-4,7`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SeedSet(Vec<RangeInclusive<u64>>);
@@ -122,8 +213,8 @@ pub fn fov_key(fov: f64) -> String {
     format!("{fov}")
 }
 
-/// What a bench runs: every combination of the selected scenarios, fields of view, robots and
-/// planners.
+/// What a bench runs: every combination of the selected scenarios, fields of view, robots,
+/// planners and planner variants.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Selection {
     /// Families to run, in this order; empty: every family of the file, in file order.
@@ -136,6 +227,8 @@ pub struct Selection {
     pub robots: Vec<RobotModel>,
     /// Local planners.
     pub planners: Vec<PlannerKind>,
+    /// Planner variants, each run on the same scenarios; empty: the [`Variant::baseline`].
+    pub variants: Vec<Variant>,
 }
 
 /// One run of a bench.
@@ -151,33 +244,64 @@ pub struct Job {
     pub robot: RobotModel,
     /// Local planner.
     pub planner: PlannerKind,
+    /// Planner variant.
+    pub variant: Variant,
     /// The scenario's extra columns (header, value), in file order.
     pub extra: Vec<(String, String)>,
 }
 
 impl Job {
-    /// The run's directory name: `potential-gap_diff-drive_fov360_dense_3` (characters other than
-    /// letters, digits, '-', '.' in the family become '_').
+    /// The run's directory name: `potential-gap_diff-drive_fov360_dense_3`, prefixed by the
+    /// variant's name and '_' unless it is the default variant (characters other than letters,
+    /// digits, '-', '.' in the family become '_').
     pub fn dir_name(&self) -> String {
         let family: String = self
             .family
             .chars()
             .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '.' { c } else { '_' })
             .collect();
-        format!("{}_{}_fov{}_{}_{}", self.planner.name(), self.robot.name(), fov_key(self.fov_deg), family, self.seed)
+        let prefix =
+            if self.variant.name == DEFAULT_VARIANT { String::new() } else { format!("{}_", self.variant.name) };
+        format!(
+            "{prefix}{}_{}_fov{}_{}_{}",
+            self.planner.name(),
+            self.robot.name(),
+            fov_key(self.fov_deg),
+            family,
+            self.seed
+        )
     }
 
-    /// One line naming the run: `dense 3, fov 60, diff-drive, potential-gap`.
+    /// One line naming the run: `dense 3, fov 60, diff-drive, potential-gap`, with `, variant
+    /// NAME` for a variant other than the default.
     pub fn title(&self) -> String {
-        format!(
+        let mut t = format!(
             "{} {}, fov {}, {}, {}",
             self.family,
             self.seed,
             fov_key(self.fov_deg),
             self.robot.name(),
             self.planner.name()
-        )
+        );
+        if self.variant.name != DEFAULT_VARIANT {
+            t.push_str(", variant ");
+            t.push_str(&self.variant.name);
+        }
+        t
     }
+}
+
+/// The variants of `sel` (the baseline when none); two variants of one name are an error.
+fn variants(sel: &Selection) -> Result<Vec<Variant>, SimError> {
+    if sel.variants.is_empty() {
+        return Ok(vec![Variant::baseline()]);
+    }
+    for (i, v) in sel.variants.iter().enumerate() {
+        if sel.variants[..i].iter().any(|w| w.name == v.name) {
+            return Err(SimError::Selection(format!("variant '{}' is given twice", v.name)));
+        }
+    }
+    Ok(sel.variants.clone())
 }
 
 /// Sorts and de-duplicates fields of view; de-duplicates robots and planners keeping their order.
@@ -200,10 +324,11 @@ fn normalise(sel: &Selection) -> (Vec<f64>, Vec<RobotModel>, Vec<PlannerKind>) {
     (fovs, robots, planners)
 }
 
-/// The runs of `sel` over `scenarios`: for each planner, robot and field of view, every selected
-/// scenario in file order (families in the order given, if given).
+/// The runs of `sel` over `scenarios`: for each planner, variant, robot and field of view, every
+/// selected scenario in file order (families in the order given, if given).
 pub fn plan(scenarios: &[Scenario], sel: &Selection) -> Result<Vec<Job>, SimError> {
     let (fovs, robots, planners) = normalise(sel);
+    let variants = variants(sel)?;
     if fovs.is_empty() || robots.is_empty() || planners.is_empty() {
         return Err(SimError::Selection("no field of view, robot or planner selected".into()));
     }
@@ -232,19 +357,22 @@ pub fn plan(scenarios: &[Scenario], sel: &Selection) -> Result<Vec<Job>, SimErro
     if chosen.is_empty() {
         return Err(SimError::Selection("the families and seeds given select no scenario".into()));
     }
-    let mut jobs = Vec::with_capacity(chosen.len() * fovs.len() * robots.len() * planners.len());
+    let mut jobs = Vec::with_capacity(chosen.len() * fovs.len() * robots.len() * planners.len() * variants.len());
     for &planner in &planners {
-        for &robot in &robots {
-            for &fov_deg in &fovs {
-                for s in &chosen {
-                    jobs.push(Job {
-                        family: s.family.clone(),
-                        seed: s.seed,
-                        fov_deg,
-                        robot,
-                        planner,
-                        extra: s.extra.clone(),
-                    });
+        for variant in &variants {
+            for &robot in &robots {
+                for &fov_deg in &fovs {
+                    for s in &chosen {
+                        jobs.push(Job {
+                            family: s.family.clone(),
+                            seed: s.seed,
+                            fov_deg,
+                            robot,
+                            planner,
+                            variant: variant.clone(),
+                            extra: s.extra.clone(),
+                        });
+                    }
                 }
             }
         }
@@ -405,6 +533,7 @@ pub(crate) mod tests {
             fovs: vec![360.0, 60.0, 360.0],
             robots: vec![RobotModel::DiffDrive, RobotModel::Holonomic],
             planners: vec![PlannerKind::PotentialGap, PlannerKind::Dwa],
+            variants: vec![],
         };
         let jobs = plan(&scenarios(), &sel).unwrap();
         // 4 scenarios (dense 0-1, office 0-1; sector 5 is out) x 2 fovs x 2 robots x 2 planners.
@@ -428,6 +557,56 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn variants_parse_with_their_overrides_and_bad_names_are_refused() {
+        let v = parse_variant("nodirect:planner.gaps.direct_goal=false, planner.control.guard_horizon = 0").unwrap();
+        assert_eq!(v.name, "nodirect");
+        assert_eq!(v.sets, ["planner.gaps.direct_goal=false", "planner.control.guard_horizon=0"]);
+        assert_eq!(
+            v.planner_args(),
+            ["--set", "planner.gaps.direct_goal=false", "--set", "planner.control.guard_horizon=0"]
+        );
+        // Commas inside a TOML array or string stay in the value.
+        let v = parse_variant(r#"fp:a.b=[[0.1,0.2],[0.3,0.4]],c="x,y""#).unwrap();
+        assert_eq!(v.sets, ["a.b=[[0.1,0.2],[0.3,0.4]]", r#"c="x,y""#]);
+        assert_eq!(parse_variant("plain").unwrap(), Variant { name: "plain".into(), sets: vec![] });
+        assert_eq!(parse_variant("plain:").unwrap().sets, Vec::<String>::new());
+        for bad in ["", ":a=1", "a/b:x=1", "a,b:x=1", "..:x=1", ".hidden", "a b", "v:x", "v:=1", "v:x=", "v:a=[1,2"] {
+            let e = parse_variant(bad).unwrap_err().to_string();
+            assert!(e.contains("variant"), "{bad}: {e}");
+        }
+        assert!(parse_variant(&"x".repeat(65)).is_err());
+        // ':' separates the name, so a name cannot hold one; a value can.
+        assert_eq!(parse_variant("t:a.b=\"1:2\"").unwrap().sets, ["a.b=\"1:2\""]);
+    }
+
+    #[test]
+    fn every_variant_runs_the_same_scenarios_in_its_own_directories() {
+        let base = Selection {
+            families: vec!["dense".into()],
+            seeds: Some(parse_seeds("0-1").unwrap()),
+            fovs: vec![60.0],
+            robots: vec![RobotModel::DiffDrive],
+            planners: vec![PlannerKind::PotentialGap],
+            variants: vec![Variant::baseline(), parse_variant("nodirect:planner.gaps.direct_goal=false").unwrap()],
+        };
+        let jobs = plan(&scenarios(), &base).unwrap();
+        assert_eq!(jobs.len(), 4);
+        assert_eq!((jobs[0].variant.name.as_str(), jobs[2].variant.name.as_str()), ("default", "nodirect"));
+        assert_eq!((jobs[0].seed, jobs[1].seed), (jobs[2].seed, jobs[3].seed), "the same seeds");
+        assert_eq!(jobs[0].dir_name(), "potential-gap_diff-drive_fov60_dense_0");
+        assert_eq!(jobs[2].dir_name(), "nodirect_potential-gap_diff-drive_fov60_dense_0");
+        assert_eq!(jobs[2].title(), "dense 0, fov 60, diff-drive, potential-gap, variant nodirect");
+        assert!(jobs[0].variant.planner_args().is_empty());
+        assert_eq!(jobs[2].variant.planner_args(), ["--set", "planner.gaps.direct_goal=false"]);
+        // No variant: the baseline alone.
+        let one = plan(&scenarios(), &Selection { variants: vec![], ..base.clone() }).unwrap();
+        assert_eq!(one.len(), 2);
+        assert_eq!(one[0].variant, Variant::baseline());
+        let twice = Selection { variants: vec![Variant::baseline(), Variant::baseline()], ..base };
+        assert!(plan(&scenarios(), &twice).unwrap_err().to_string().contains("twice"));
+    }
+
+    #[test]
     fn dwa_is_selected_through_a_planner_setting() {
         assert!(PlannerKind::PotentialGap.planner_args().is_empty());
         assert_eq!(PlannerKind::Dwa.planner_args(), ["--set", "local_planner=\"dwa\""]);
@@ -443,6 +622,7 @@ pub(crate) mod tests {
                 fovs: vec![90.0],
                 robots: vec![RobotModel::Unicycle],
                 planners: vec![PlannerKind::PotentialGap],
+                variants: vec![],
             },
         )
         .unwrap()

@@ -9,12 +9,13 @@ use crate::error::SimError;
 use crate::report::Outcome;
 
 /// The fixed columns of `runs.csv`, before the scenario's extra columns.
-pub const RUN_COLUMNS: [&str; 17] = [
+pub const RUN_COLUMNS: [&str; 22] = [
     "family",
     "seed",
     "fov",
     "robot",
     "planner",
+    "variant",
     "outcome",
     "sim_time_s",
     "wall_time_s",
@@ -27,6 +28,10 @@ pub const RUN_COLUMNS: [&str; 17] = [
     "planner_allocs_per_cycle_max",
     "planner_heap_allocs_after_warmup",
     "trajectories_evaluated_mean",
+    "cycles_gap",
+    "cycles_direct",
+    "cycles_kept",
+    "cycles_none",
 ];
 /// The columns after the extra ones.
 pub const TRAILING_COLUMNS: [&str; 3] = ["run_dir", "log", "error"];
@@ -65,6 +70,7 @@ pub fn runs_csv(rows: &[RunRow]) -> Result<String, SimError> {
             fov_key(r.job.fov_deg),
             r.job.robot.name().to_owned(),
             r.job.planner.name().to_owned(),
+            r.job.variant.name.clone(),
             r.outcome.name().to_owned(),
             fixed(r.sim_time_s, 2),
             fixed(r.wall_time_s, 3),
@@ -77,6 +83,10 @@ pub fn runs_csv(rows: &[RunRow]) -> Result<String, SimError> {
             opt(p.and_then(|p| p.cycle_heap_allocs_max)),
             opt(p.and_then(|p| p.heap_allocs_after_warmup)),
             fixed(p.and_then(|p| p.trajectories_evaluated_mean), 2),
+            opt(p.map(|p| p.candidates.gap)),
+            opt(p.map(|p| p.candidates.direct)),
+            opt(p.map(|p| p.candidates.kept)),
+            opt(p.map(|p| p.candidates.none)),
         ];
         for k in &extra {
             rec.push(r.job.extra.iter().find(|(h, _)| h == k).map(|(_, v)| v.clone()).unwrap_or_default());
@@ -120,11 +130,26 @@ fn num<T: std::fmt::Display>(v: Option<T>) -> String {
     v.map_or_else(|| "–".to_owned(), |v| v.to_string())
 }
 
-const TABLE_HEAD: &str = "| runs | success | collision | abort | timeout | error | success % | time to goal s | sim s | realtime factor | cycle p50 µs | cycle p99 µs | cycle max µs | allocs/cycle max |";
+/// A 95 % interval in percent: `93.1–99.4`.
+fn interval(v: Option<[f64; 2]>) -> String {
+    v.map_or_else(|| "–".to_owned(), |[l, h]| format!("{:.1}–{:.1}", 100.0 * l, 100.0 * h))
+}
+
+/// A rate with its interval: `97.5 [93.1–99.4]`.
+fn rate_ci(rate: Option<f64>, ci: Option<[f64; 2]>) -> String {
+    match rate {
+        Some(_) => format!("{} [{}]", pct(rate), interval(ci)),
+        None => "–".to_owned(),
+    }
+}
+
+const TABLE_COLUMNS: usize = 20;
+const TABLE_HEAD: &str = "| runs | success | collision | abort | timeout | error | success % | success 95 % CI | collision % | collision 95 % CI | time to goal s | sim s | realtime factor | cycle p50 µs | cycle p99 µs | cycle max µs | allocs/cycle max | gap % of cycles | direct % | kept % / none % |";
 
 fn counts_cells(c: &Counts) -> String {
+    let sh = &c.candidate_shares;
     format!(
-        "| {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} |",
+        "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} / {} |",
         c.runs,
         c.success,
         c.collision,
@@ -132,6 +157,9 @@ fn counts_cells(c: &Counts) -> String {
         c.timeout,
         c.error,
         pct(c.success_rate),
+        interval(c.success_ci95),
+        pct(c.collision_rate),
+        interval(c.collision_ci95),
         c.time_to_goal_s_mean.map_or_else(|| "–".to_owned(), |t| format!("{t:.1}")),
         c.sim_s,
         c.realtime_factor.map_or_else(|| "–".to_owned(), |f| format!("{f:.1}")),
@@ -139,20 +167,106 @@ fn counts_cells(c: &Counts) -> String {
         num(c.planner_cycle_us_p99),
         num(c.planner_cycle_us_max),
         num(c.planner_allocs_per_cycle_max),
+        pct(sh.gap),
+        pct(sh.direct),
+        pct(sh.kept),
+        pct(sh.none),
     )
 }
 
 fn counts_table(out: &mut String, key: &str, groups: &Groups<Counts>) {
     let _ = writeln!(out, "| {key} {TABLE_HEAD}");
-    let _ = writeln!(out, "|---{}", "|---:".repeat(14) + "|");
+    let _ = writeln!(out, "|---{}", "|---:".repeat(TABLE_COLUMNS) + "|");
     for (k, c) in &groups.0 {
         let _ = writeln!(out, "| {} {}", cell(k), counts_cells(c));
     }
     out.push('\n');
 }
 
-/// `report.md`: the tables (overall, per planner, per family, per field of view, per robot), the
-/// charts, and every run that did not succeed with its picture and kept log.
+/// Per variant: one row each, then a table per variant by field of view, and the variants side
+/// by side when there are several.
+fn variant_tables(out: &mut String, s: &Summary) {
+    let _ = writeln!(out, "## Per variant\n");
+    counts_table(out, "variant", &s.per_variant);
+    for (name, per_fov) in &s.per_variant_fov.0 {
+        let sets = s.variants.get(name).map_or_else(String::new, |v| v.join(", "));
+        let what =
+            if sets.is_empty() { "the planner's configuration as it is".to_owned() } else { format!("`{sets}`") };
+        let _ = writeln!(out, "### Variant {}: {}\n", cell(name), cell(&what));
+        counts_table(out, "fov", per_fov);
+    }
+    if s.per_variant.0.len() > 1 {
+        let _ =
+            writeln!(out, "Variants side by side per field of view (success and collision %, 95 % Wilson interval):\n");
+        let _ = write!(out, "| fov |");
+        for (name, _) in &s.per_variant.0 {
+            let _ = write!(out, " {} success % | {} collision % | runs |", cell(name), cell(name));
+        }
+        let _ = writeln!(out, "\n|---:|{}", "---:|".repeat(3 * s.per_variant.0.len()));
+        for (fov, _) in &s.per_fov.0 {
+            let _ = write!(out, "| {fov} |");
+            for (name, _) in &s.per_variant.0 {
+                match s.per_variant_fov.get(name).and_then(|g| g.get(fov)) {
+                    Some(c) => {
+                        let _ = write!(
+                            out,
+                            " {} | {} | {} |",
+                            rate_ci(c.success_rate, c.success_ci95),
+                            rate_ci(c.collision_rate, c.collision_ci95),
+                            c.runs
+                        );
+                    }
+                    None => out.push_str(" – | – | – |"),
+                }
+            }
+            out.push('\n');
+        }
+        out.push('\n');
+    }
+}
+
+/// The matrix of each configuration (planner/variant): rows robot, columns field of view, the
+/// success and the collision rate with their 95 % Wilson intervals.
+fn matrix_tables(out: &mut String, s: &Summary) {
+    let _ = writeln!(out, "## Matrix: robot x field of view\n");
+    let _ = writeln!(
+        out,
+        "Success and collision rate in % with the 95 % Wilson score interval, runs per cell in brackets.\n"
+    );
+    let fovs: Vec<&String> = s.per_fov.0.iter().map(|(k, _)| k).collect();
+    for (config, robots) in &s.matrix.0 {
+        for (what, success) in [("success", true), ("collision", false)] {
+            let _ = writeln!(out, "### {} {what} %\n", cell(config));
+            let _ = write!(out, "| robot |");
+            for f in &fovs {
+                let _ = write!(out, " {f}° |");
+            }
+            let _ = writeln!(out, "\n|---|{}", "---:|".repeat(fovs.len()));
+            for (robot, per_fov) in &robots.0 {
+                let _ = write!(out, "| {} |", cell(robot));
+                for f in &fovs {
+                    match per_fov.get(f) {
+                        Some(c) => {
+                            let v = if success {
+                                rate_ci(c.success_rate, c.success_ci95)
+                            } else {
+                                rate_ci(c.collision_rate, c.collision_ci95)
+                            };
+                            let _ = write!(out, " {v} ({}) |", c.runs);
+                        }
+                        None => out.push_str(" – |"),
+                    }
+                }
+                out.push('\n');
+            }
+            out.push('\n');
+        }
+    }
+}
+
+/// `report.md`: the tables (overall, per planner, per variant, the robot x field of view matrix,
+/// per family, per field of view, per robot), the charts, and every run that did not succeed
+/// with its picture and kept log.
 pub fn report_md(input: &ReportInput<'_>) -> String {
     let s = input.summary;
     let o = &s.overall;
@@ -180,7 +294,7 @@ pub fn report_md(input: &ReportInput<'_>) -> String {
 
     let _ = writeln!(out, "## Overall\n");
     let _ = writeln!(out, "{TABLE_HEAD}");
-    let _ = writeln!(out, "{}", "|---:".repeat(14) + "|");
+    let _ = writeln!(out, "{}", "|---:".repeat(TABLE_COLUMNS) + "|");
     let _ = writeln!(out, "{}\n", counts_cells(o));
     let _ = writeln!(out, "## Per planner\n");
     counts_table(&mut out, "planner", &s.per_planner);
@@ -215,6 +329,8 @@ pub fn report_md(input: &ReportInput<'_>) -> String {
             .collect(),
     );
     counts_table(&mut out, "planner / fov", &flat);
+    variant_tables(&mut out, s);
+    matrix_tables(&mut out, s);
     let _ = writeln!(out, "## Per family\n");
     counts_table(&mut out, "family", &s.per_family);
     let _ = writeln!(out, "## Per field of view\n");
@@ -293,6 +409,8 @@ mod tests {
         assert_eq!(&first[col("family")], "dense");
         assert_eq!(&first[col("fov")], "60");
         assert_eq!(&first[col("planner")], "potential-gap");
+        assert_eq!(&first[col("variant")], "default");
+        assert_eq!(&first[col("cycles_gap")], "0");
         assert_eq!(&first[col("outcome")], "success");
         assert_eq!(&first[col("sim_time_s")], "100.00");
         assert_eq!(&first[col("planner_cycle_us_p50")], "2000");
@@ -329,12 +447,23 @@ mod tests {
         assert!(md.contains("PG success %"), "side by side table:\n{md}");
         assert!(md.contains("(outcomes_fov_unicycle.svg)"));
         // 4 runs did not succeed: collision, error, timeout, abort.
-        assert_eq!(md.matches("\n### ").count() - plots.len(), 4, "{md}");
+        let failed = (1..=9).filter(|i| md.contains(&format!("\n### {i}. "))).count();
+        assert_eq!(failed, 4, "{md}");
         assert!(md.contains("office 0, fov 60, unicycle, potential-gap: collision"), "{md}");
         assert!(md.contains("![office 0, fov 60, unicycle, potential-gap](runs/b/run.svg)"));
         assert!(md.contains("`runs/b/run.pgaplog`"));
         assert!(md.contains("Error: `child failed`"));
-        // Overall row: 6 runs, 2 successes of 5 executed.
-        assert!(md.contains("| 6 | 2 | 1 | 1 | 1 | 1 | 40.0 |"), "{md}");
+        // Overall row: 6 runs, 2 successes of 5 executed, with the Wilson intervals of 2 of 5
+        // (11.8-76.9 %) and 1 of 5 collisions (3.6-62.4 %).
+        assert!(md.contains("| 6 | 2 | 1 | 1 | 1 | 1 | 40.0 | 11.8–76.9 | 20.0 | 3.6–62.4 |"), "{md}");
+        assert!(
+            md.contains("## Per variant") && md.contains("### Variant default: the planner's configuration as it is")
+        );
+        // The matrix: rows robot, columns fov, for each configuration.
+        assert!(md.contains("### potential-gap/default success %"), "{md}");
+        assert!(md.contains("### dwa/default collision %"), "{md}");
+        assert!(md.contains("| robot | 60° | 360° |"), "{md}");
+        // PG unicycle at 60: dense 0 success, office 0 collision: 50 % [9.5–90.5] of 2.
+        assert!(md.contains("| unicycle | 50.0 [9.5–90.5] (2) |"), "{md}");
     }
 }

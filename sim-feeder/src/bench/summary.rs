@@ -1,21 +1,36 @@
-//! Aggregation of a bench's runs: outcome counts, simulated and wall time, and the planner's
-//! compute-time distribution merged over runs, overall and per planner, family, field of view,
-//! robot, and planner x field of view.
+//! Aggregation of a bench's runs: outcome counts with 95 % Wilson intervals, simulated and wall
+//! time, the planner's compute-time distribution merged over runs and the shares of the
+//! candidates it executed, overall and per planner, variant, family, field of view, robot,
+//! planner x field of view, variant x field of view, and the matrix of configuration x robot x
+//! field of view.
 
 use serde::Serialize;
 use serde::ser::SerializeMap;
 
 use super::{PlannerKind, ROBOT_ORDER, RunRow, fov_key};
 use crate::report::Outcome;
-use crate::stats::CycleHistogram;
+use crate::stats::{CandidateCounts, CycleHistogram, Z_95, wilson_interval};
 
 /// What the definitions in `summary.json` say, also shown in the report.
-pub const DEFINITIONS: [(&str, &str); 9] = [
+pub const DEFINITIONS: [(&str, &str); 13] = [
     (
         "runs",
         "runs that ended (each with exactly one outcome: success, collision, abort, timeout, or error when it could not be executed or gave no usable result); runs stopped by an interruption are not counted",
     ),
     ("success_rate", "success / (runs - error): the share of the executed runs that reached the goal"),
+    ("collision_rate", "collision / (runs - error)"),
+    (
+        "success_ci95, collision_ci95",
+        "95 % Wilson score interval [low, high] of the rate (z = 1.96, no continuity correction); null without executed runs",
+    ),
+    (
+        "candidate_cycles",
+        "planning cycles of all runs by the candidate the planner executed (PlannerStatus.candidate): gap (a new trajectory through a gap), direct (the direct-goal candidate), kept (the executing trajectory), none (nothing feasible: stop or look-around), sampled (DWA), not_planned (no goal, reached, stale, aborted); relaxed and look_around count the cycles with those flags",
+    ),
+    (
+        "candidate_shares",
+        "each candidate's cycles / the planned cycles (gap + direct + kept + none + sampled), over all runs of the group",
+    ),
     ("sim_s", "sum of the runs' simulated time [s]"),
     ("time_to_goal_s_mean", "mean simulated time of the successful runs, start to goal reached [s]"),
     ("run_wall_s", "sum of the runs' wall time of the simulation loop [s] (without process start-up and shut-down)"),
@@ -47,6 +62,7 @@ pub struct Tally {
     cycles: u64,
     histogram: CycleHistogram,
     allocs_max: Option<u32>,
+    candidates: CandidateCounts,
 }
 
 impl Tally {
@@ -63,6 +79,7 @@ impl Tally {
         if let Some(p) = &row.planner {
             self.cycles += p.cycles;
             self.histogram.merge(&p.cycle_us_histogram);
+            self.candidates.merge(&p.candidates);
             if let Some(a) = p.cycle_heap_allocs_max {
                 self.allocs_max = Some(self.allocs_max.unwrap_or(0).max(a));
             }
@@ -78,6 +95,11 @@ impl Tally {
     pub fn counts(&self) -> Counts {
         let runs = self.counts.iter().sum();
         let executed = runs - self.count(Outcome::Error);
+        let rate = |k: u64| (executed > 0).then(|| k as f64 / executed as f64);
+        let ci = |k: u64| wilson_interval(k, executed, Z_95).map(|(l, h)| [l, h]);
+        let c = &self.candidates;
+        let planned = c.planned();
+        let share = |k: u64| (planned > 0).then(|| k as f64 / planned as f64);
         Counts {
             runs,
             success: self.count(Outcome::Success),
@@ -85,7 +107,10 @@ impl Tally {
             abort: self.count(Outcome::Abort),
             timeout: self.count(Outcome::Timeout),
             error: self.count(Outcome::Error),
-            success_rate: (executed > 0).then(|| self.count(Outcome::Success) as f64 / executed as f64),
+            success_rate: rate(self.count(Outcome::Success)),
+            success_ci95: ci(self.count(Outcome::Success)),
+            collision_rate: rate(self.count(Outcome::Collision)),
+            collision_ci95: ci(self.count(Outcome::Collision)),
             sim_s: self.sim_s,
             time_to_goal_s_mean: {
                 let n = self.count(Outcome::Success);
@@ -100,8 +125,37 @@ impl Tally {
             planner_cycle_us_max: self.histogram.max(),
             planner_cycle_us_mean: self.histogram.mean(),
             planner_allocs_per_cycle_max: self.allocs_max,
+            candidate_cycles: *c,
+            candidate_shares: CandidateShares {
+                gap: share(c.gap),
+                direct: share(c.direct),
+                kept: share(c.kept),
+                none: share(c.none),
+                sampled: share(c.sampled),
+                relaxed: share(c.relaxed),
+                look_around: share(c.look_around),
+            },
         }
     }
+}
+
+/// Shares of the planned cycles (see [`DEFINITIONS`]); `None` without planned cycles.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CandidateShares {
+    /// A new trajectory through a gap.
+    pub gap: Option<f64>,
+    /// The direct-goal candidate.
+    pub direct: Option<f64>,
+    /// The executing trajectory, kept.
+    pub kept: Option<f64>,
+    /// Nothing feasible.
+    pub none: Option<f64>,
+    /// DWA's velocity samples.
+    pub sampled: Option<f64>,
+    /// Scored at the relaxed clearance.
+    pub relaxed: Option<f64>,
+    /// Turned in place to look around.
+    pub look_around: Option<f64>,
 }
 
 /// The figures of a set of runs (see [`DEFINITIONS`]).
@@ -121,6 +175,12 @@ pub struct Counts {
     pub error: u64,
     /// success / (runs - error).
     pub success_rate: Option<f64>,
+    /// 95 % Wilson interval of the success rate.
+    pub success_ci95: Option<[f64; 2]>,
+    /// collision / (runs - error).
+    pub collision_rate: Option<f64>,
+    /// 95 % Wilson interval of the collision rate.
+    pub collision_ci95: Option<[f64; 2]>,
     /// Sum of simulated time [s].
     pub sim_s: f64,
     /// Mean simulated time of the successful runs [s].
@@ -143,6 +203,10 @@ pub struct Counts {
     pub planner_cycle_us_mean: Option<f64>,
     /// Largest heap allocations of one cycle after warm-up.
     pub planner_allocs_per_cycle_max: Option<u32>,
+    /// Planning cycles per executed candidate.
+    pub candidate_cycles: CandidateCounts,
+    /// Their shares of the planned cycles.
+    pub candidate_shares: CandidateShares,
 }
 
 /// Named groups in a fixed order; serialised as a JSON object in that order.
@@ -201,6 +265,21 @@ pub fn by_planner(rows: &[RunRow]) -> Vec<(String, Vec<&RunRow>)> {
     group(rows, |r| (r.job.planner, r.job.planner.name().to_owned()))
 }
 
+/// The rows grouped per planner variant, in the order given.
+pub fn by_variant(rows: &[RunRow]) -> Vec<(String, Vec<&RunRow>)> {
+    group(rows, |r| (0, r.job.variant.name.clone()))
+}
+
+/// The rows grouped per configuration (planner and variant): `potential-gap/default`.
+pub fn by_configuration(rows: &[RunRow]) -> Vec<(String, Vec<&RunRow>)> {
+    group(rows, |r| (r.job.planner, configuration_key(r)))
+}
+
+/// The key of a run's configuration: `planner/variant`.
+pub fn configuration_key(r: &RunRow) -> String {
+    format!("{}/{}", r.job.planner.name(), r.job.variant.name)
+}
+
 /// The rows grouped per family, in first-appearance (file) order.
 pub fn by_family(rows: &[RunRow]) -> Vec<(String, Vec<&RunRow>)> {
     group(rows, |r| (0, r.job.family.clone()))
@@ -218,6 +297,22 @@ pub fn by_robot(rows: &[RunRow]) -> Vec<(String, Vec<&RunRow>)> {
 
 fn counts_of(groups: Vec<(String, Vec<&RunRow>)>) -> Groups<Counts> {
     Groups(groups.into_iter().map(|(k, rs)| (k, tally(&rs))).collect())
+}
+
+/// `outer` groups, each split by `inner`.
+fn nested(
+    outer: Vec<(String, Vec<&RunRow>)>,
+    inner: impl Fn(&[RunRow]) -> Vec<(String, Vec<&RunRow>)>,
+) -> Groups<Groups<Counts>> {
+    Groups(
+        outer
+            .into_iter()
+            .map(|(k, rs)| {
+                let owned: Vec<RunRow> = rs.into_iter().cloned().collect();
+                (k, counts_of(inner(&owned)))
+            })
+            .collect(),
+    )
 }
 
 /// `summary.json`.
@@ -248,6 +343,14 @@ pub struct Summary {
     pub per_robot: Groups<Counts>,
     /// Per local planner, then per field of view.
     pub per_planner_fov: Groups<Groups<Counts>>,
+    /// Per planner variant (the same scenarios each).
+    pub per_variant: Groups<Counts>,
+    /// Per planner variant, then per field of view.
+    pub per_variant_fov: Groups<Groups<Counts>>,
+    /// Per configuration (`planner/variant`), then robot, then field of view: the paper's matrix.
+    pub matrix: Groups<Groups<Groups<Counts>>>,
+    /// The variants' planner overrides (`KEY=VALUE`), by name.
+    pub variants: Groups<Vec<String>>,
     /// What the figures mean.
     pub definitions: Groups<&'static str>,
 }
@@ -270,15 +373,21 @@ impl Summary {
     pub fn new(rows: &[RunRow], info: BenchInfo) -> Self {
         let all: Vec<&RunRow> = rows.iter().collect();
         let overall = tally(&all);
-        let per_planner_fov = Groups(
-            by_planner(rows)
+        let matrix = Groups(
+            by_configuration(rows)
                 .into_iter()
                 .map(|(k, rs)| {
                     let owned: Vec<RunRow> = rs.into_iter().cloned().collect();
-                    (k, counts_of(by_fov(&owned)))
+                    (k, nested(by_robot(&owned), by_fov))
                 })
                 .collect(),
         );
+        let mut variants: Vec<(String, Vec<String>)> = Vec::new();
+        for r in rows {
+            if !variants.iter().any(|(n, _)| *n == r.job.variant.name) {
+                variants.push((r.job.variant.name.clone(), r.job.variant.sets.clone()));
+            }
+        }
         Self {
             bench_realtime_factor: (info.wall_s > 0.0).then(|| overall.sim_s / info.wall_s),
             wall_s: info.wall_s,
@@ -290,7 +399,11 @@ impl Summary {
             per_family: counts_of(by_family(rows)),
             per_fov: counts_of(by_fov(rows)),
             per_robot: counts_of(by_robot(rows)),
-            per_planner_fov,
+            per_planner_fov: nested(by_planner(rows), by_fov),
+            per_variant: counts_of(by_variant(rows)),
+            per_variant_fov: nested(by_variant(rows), by_fov),
+            matrix,
+            variants: Groups(variants),
             definitions: Groups(DEFINITIONS.to_vec().into_iter().map(|(k, v)| (k.to_owned(), v)).collect()),
             overall,
         }
@@ -306,7 +419,7 @@ impl Summary {
 pub(crate) mod tests {
     use super::*;
     use crate::bench::tests::scenarios;
-    use crate::bench::{Job, Selection, parse_seeds, plan};
+    use crate::bench::{Job, Selection, Variant, parse_seeds, parse_variant, plan};
     use crate::config::RobotModel;
     use crate::stats::{PlannerFigures, PlannerTally};
     use interfaces::msg::PlannerStatus;
@@ -342,6 +455,7 @@ pub(crate) mod tests {
             fovs: vec![60.0, 360.0],
             robots: vec![RobotModel::Unicycle],
             planners: vec![PlannerKind::PotentialGap, PlannerKind::Dwa],
+            variants: vec![],
         };
         let jobs = plan(&scenarios(), &sel).unwrap();
         assert_eq!(jobs.len(), 8);
@@ -390,6 +504,70 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn rates_have_wilson_intervals_and_candidates_their_shares_in_every_group() {
+        let variants = vec![Variant::baseline(), parse_variant("nodirect:planner.gaps.direct_goal=false").unwrap()];
+        let sel = Selection {
+            families: vec!["dense".into()],
+            seeds: Some(parse_seeds("0-1").unwrap()),
+            fovs: vec![60.0, 360.0],
+            robots: vec![RobotModel::DiffDrive, RobotModel::Holonomic],
+            planners: vec![PlannerKind::PotentialGap],
+            variants,
+        };
+        let jobs = plan(&scenarios(), &sel).unwrap();
+        assert_eq!(jobs.len(), 16);
+        let rows: Vec<RunRow> = jobs
+            .iter()
+            .enumerate()
+            .map(|(i, j)| {
+                // The variant "nodirect" collides in its first run of each robot and fov pair.
+                let o = if j.variant.name == "nodirect" && j.seed == 0 { Outcome::Collision } else { Outcome::Success };
+                let mut r = row(j, o, 10.0, 1.0, &[100]);
+                let c = &mut r.planner.as_mut().unwrap().candidates;
+                (c.gap, c.direct, c.kept, c.none, c.not_planned, c.relaxed) = (i as u64 % 2, 1, 2, 0, 5, 1);
+                r
+            })
+            .collect();
+        let s = Summary::new(&rows, BenchInfo { wall_s: 1.0, planned: 16, interrupted: false, jobs: 2 });
+        let d = s.per_variant.get("default").unwrap();
+        assert_eq!((d.runs, d.success, d.collision), (8, 8, 0));
+        assert_eq!((d.success_rate, d.collision_rate), (Some(1.0), Some(0.0)));
+        let (lo, hi) = wilson_interval(8, 8, Z_95).unwrap();
+        assert_eq!(d.success_ci95, Some([lo, hi]));
+        let [c_lo, c_hi] = d.collision_ci95.unwrap();
+        assert!(c_lo == 0.0 && (c_hi - (1.0 - lo)).abs() < 1e-12, "mirror of 8 of 8: {c_lo} {c_hi}");
+        let n = s.per_variant.get("nodirect").unwrap();
+        assert_eq!((n.runs, n.collision), (8, 4));
+        let (lo, hi) = wilson_interval(4, 8, Z_95).unwrap();
+        assert_eq!(n.collision_ci95, Some([lo, hi]));
+        assert_eq!(s.per_variant_fov.get("nodirect").unwrap().get("60").unwrap().collision, 2);
+        // Configuration, robot, field of view: 2 runs per cell.
+        let cell = s.matrix.get("potential-gap/nodirect").unwrap().get("holonomic").unwrap().get("360").unwrap();
+        assert_eq!((cell.runs, cell.success, cell.collision), (2, 1, 1));
+        assert_eq!(s.matrix.get("potential-gap/default").unwrap().0.len(), 2);
+        assert_eq!(s.variants.get("nodirect").unwrap(), &["planner.gaps.direct_goal=false".to_owned()]);
+        assert_eq!(s.variants.get("default").unwrap(), &Vec::<String>::new());
+        // Candidates: per run gap 0 or 1, direct 1, kept 2: 16 runs plan 8 + 16 + 32 = 56 cycles.
+        let c = &s.overall.candidate_cycles;
+        assert_eq!((c.gap, c.direct, c.kept, c.not_planned, c.planned()), (8, 16, 32, 80, 56));
+        let sh = &s.overall.candidate_shares;
+        assert_eq!(
+            (sh.gap, sh.direct, sh.kept, sh.none),
+            (Some(8.0 / 56.0), Some(16.0 / 56.0), Some(32.0 / 56.0), Some(0.0))
+        );
+        assert_eq!(sh.relaxed, Some(16.0 / 56.0));
+        // Every group has them.
+        assert_eq!(s.per_family.get("dense").unwrap().candidate_shares, *sh);
+        // No executed run: no rate, no interval.
+        let err = Summary::new(
+            &super::tests::rows()[3..4],
+            BenchInfo { wall_s: 1.0, planned: 1, interrupted: false, jobs: 1 },
+        );
+        assert_eq!((err.overall.success_ci95, err.overall.collision_rate), (None, None));
+        assert_eq!(err.overall.candidate_shares.gap, None);
+    }
+
+    #[test]
     fn summary_json_has_the_documented_fields_in_order() {
         let s = Summary::new(&rows(), BenchInfo { wall_s: 8.0, planned: 6, interrupted: false, jobs: 2 });
         let text = serde_json::to_string(&s).unwrap();
@@ -413,6 +591,15 @@ pub(crate) mod tests {
             "per_robot",
             "per_planner",
             "per_planner_fov",
+            "per_variant",
+            "per_variant_fov",
+            "matrix",
+            "variants",
+            "success_ci95",
+            "collision_rate",
+            "collision_ci95",
+            "candidate_cycles",
+            "candidate_shares",
             "definitions",
         ] {
             assert!(v.get(k).is_some(), "{k} missing in {text}");

@@ -153,7 +153,8 @@ fn selection(args: &BenchArgs) -> Result<Selection> {
     } else {
         args.planner.iter().map(|p| p.kind()).collect()
     };
-    Ok(Selection { families: args.family.clone(), seeds, fovs, robots, planners })
+    let variants = args.variant.iter().map(|v| bench::parse_variant(v)).collect::<Result<_, _>>()?;
+    Ok(Selection { families: args.family.clone(), seeds, fovs, robots, planners, variants })
 }
 
 /// The `sim-feeder` arguments of one run.
@@ -189,7 +190,10 @@ fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) ->
     if let Some(b) = &spec.args.children.bin_dir {
         a.extend(["--bin-dir".to_owned(), b.display().to_string()]);
     }
-    for p in job.planner.planner_args().into_iter().chain(spec.args.children.planner_arg.iter().cloned()) {
+    // The planner's selection, the user's arguments for every run, then the variant's overrides,
+    // which thus win where they name the same key.
+    let planner_args = job.planner.planner_args().into_iter().chain(spec.args.children.planner_arg.iter().cloned());
+    for p in planner_args.chain(job.variant.planner_args()) {
         a.push(format!("--planner-arg={p}"));
     }
     for p in &spec.args.children.shim_arg {

@@ -134,9 +134,21 @@ struct BenchArgs {
     #[arg(long, value_enum, value_name = "PLANNER", value_delimiter = ',')]
     planner: Vec<Planner>,
     /// The paper's experiment matrix: robots holonomic, unicycle, diff-drive times fields of view
-    /// 60, 90, 120, 180, 240, 300, 360 (an explicit --robot or --fov narrows it)
+    /// 60, 90, 120, 180, 240, 300, 360 (an explicit --robot or --fov narrows it; --family and
+    /// --seeds select the scenarios, e.g. --seeds 0-9,40-59 for 30 per family)
     #[arg(long)]
     paper: bool,
+    /// A planner variant, NAME or NAME:KEY=VALUE[,KEY=VALUE..] (repeatable): every selected run is
+    /// made once per variant with the same seeds, the pairs passed to planner-service as --set
+    /// overrides, e.g. --variant default --variant nodirect:planner.gaps.direct_goal=false
+    /// [default: one variant "default" without overrides]
+    #[arg(long, value_name = "NAME[:KEY=VALUE,..]")]
+    variant: Vec<String>,
+    /// Simulated sensor and odometry imperfections: "realistic" is 1.5 % wheel slip with odometry
+    /// noise, 1 cm range noise and 0.5 % dropped beams (sim-feeder/README.md); applied before
+    /// --sim-set
+    #[arg(long, value_enum, default_value = "none")]
+    noise: Noise,
     /// Runs in parallel, each with its own three processes and domain [default: one per core]
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -153,6 +165,24 @@ struct BenchArgs {
     keep_failed_logs: bool,
     #[command(flatten)]
     children: ChildArgs,
+}
+
+/// Noise preset on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Noise {
+    /// Exact odometry and lidar
+    None,
+    /// Wheel slip, odometry noise, range noise and dropped beams of a real base
+    Realistic,
+}
+
+impl Noise {
+    fn preset(self) -> sim_feeder::config::NoisePreset {
+        match self {
+            Noise::None => sim_feeder::config::NoisePreset::None,
+            Noise::Realistic => sim_feeder::config::NoisePreset::Realistic,
+        }
+    }
 }
 
 /// Robot model on the command line.
@@ -324,9 +354,11 @@ pub fn main(cli: Cli) -> Result<u8> {
         }
         Command::Bench(args) => {
             // The runs load and validate the configuration themselves; this catches a mistake
-            // once, before anything starts.
-            load_config(&cli.config, &["clock.lockstep=true".to_owned()])?;
-            bench::bench(&args, &cli.config)
+            // once, before anything starts. The noise preset comes first, as in the runs.
+            let preset: Vec<String> = args.noise.preset().overrides().iter().map(|s| (*s).to_owned()).collect();
+            let config = ConfigArgs { set: [preset, cli.config.set.clone()].concat(), ..cli.config };
+            load_config(&config, &["clock.lockstep=true".to_owned()])?;
+            bench::bench(&args, &config)
         }
         Command::Serve(args) => {
             let mut extra = args.robot.overrides();
