@@ -324,8 +324,8 @@ fn normalise(sel: &Selection) -> (Vec<f64>, Vec<RobotModel>, Vec<PlannerKind>) {
     (fovs, robots, planners)
 }
 
-/// The runs of `sel` over `scenarios`: for each planner, variant, robot and field of view, every
-/// selected scenario in file order (families in the order given, if given).
+/// The runs of `sel` over `scenarios`: for each planner, robot and field of view, every selected
+/// scenario in file order (families in the order given, if given), each once per variant.
 pub fn plan(scenarios: &[Scenario], sel: &Selection) -> Result<Vec<Job>, SimError> {
     let (fovs, robots, planners) = normalise(sel);
     let variants = variants(sel)?;
@@ -358,11 +358,13 @@ pub fn plan(scenarios: &[Scenario], sel: &Selection) -> Result<Vec<Job>, SimErro
         return Err(SimError::Selection("the families and seeds given select no scenario".into()));
     }
     let mut jobs = Vec::with_capacity(chosen.len() * fovs.len() * robots.len() * planners.len() * variants.len());
+    // Variants innermost: a scenario's runs of every variant are next to each other, so an
+    // interrupted bench has compared the variants on the same scenarios.
     for &planner in &planners {
-        for variant in &variants {
-            for &robot in &robots {
-                for &fov_deg in &fovs {
-                    for s in &chosen {
+        for &robot in &robots {
+            for &fov_deg in &fovs {
+                for s in &chosen {
+                    for variant in &variants {
                         jobs.push(Job {
                             family: s.family.clone(),
                             seed: s.seed,
@@ -591,13 +593,14 @@ pub(crate) mod tests {
         };
         let jobs = plan(&scenarios(), &base).unwrap();
         assert_eq!(jobs.len(), 4);
-        assert_eq!((jobs[0].variant.name.as_str(), jobs[2].variant.name.as_str()), ("default", "nodirect"));
-        assert_eq!((jobs[0].seed, jobs[1].seed), (jobs[2].seed, jobs[3].seed), "the same seeds");
+        // Each scenario once per variant, side by side.
+        assert_eq!((jobs[0].variant.name.as_str(), jobs[1].variant.name.as_str()), ("default", "nodirect"));
+        assert_eq!((jobs[0].seed, jobs[2].seed), (jobs[1].seed, jobs[3].seed), "the same seeds");
         assert_eq!(jobs[0].dir_name(), "potential-gap_diff-drive_fov60_dense_0");
-        assert_eq!(jobs[2].dir_name(), "nodirect_potential-gap_diff-drive_fov60_dense_0");
-        assert_eq!(jobs[2].title(), "dense 0, fov 60, diff-drive, potential-gap, variant nodirect");
+        assert_eq!(jobs[1].dir_name(), "nodirect_potential-gap_diff-drive_fov60_dense_0");
+        assert_eq!(jobs[1].title(), "dense 0, fov 60, diff-drive, potential-gap, variant nodirect");
         assert!(jobs[0].variant.planner_args().is_empty());
-        assert_eq!(jobs[2].variant.planner_args(), ["--set", "planner.gaps.direct_goal=false"]);
+        assert_eq!(jobs[1].variant.planner_args(), ["--set", "planner.gaps.direct_goal=false"]);
         // No variant: the baseline alone.
         let one = plan(&scenarios(), &Selection { variants: vec![], ..base.clone() }).unwrap();
         assert_eq!(one.len(), 2);
