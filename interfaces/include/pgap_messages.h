@@ -145,6 +145,7 @@ typedef struct pgap_NavGoal {
 /* PlannerStatus.candidate_flags */
 #define PGAP_CANDIDATE_RELAXED (1u << 0)     /* scored at the relaxed clearance */
 #define PGAP_CANDIDATE_LOOK_AROUND (1u << 1) /* turning in place to look */
+#define PGAP_CANDIDATE_DIRECT_GOAL_TRAJECTORY (1u << 2) /* executing (new or kept) a direct-goal trajectory */
 
 /* pgap/planner_status (version 2: candidate, candidate_flags appended) */
 typedef struct pgap_PlannerStatus {
@@ -168,7 +169,7 @@ typedef struct pgap_PlannerStatus {
     uint32_t replans;
     double distance_to_goal;        /* [m] */
     uint32_t candidate;             /* PGAP_CANDIDATE_* */
-    uint32_t candidate_flags;       /* PGAP_CANDIDATE_RELAXED | PGAP_CANDIDATE_LOOK_AROUND */
+    uint32_t candidate_flags;       /* PGAP_CANDIDATE_RELAXED | _LOOK_AROUND | _DIRECT_GOAL_TRAJECTORY */
 } pgap_PlannerStatus;
 
 /* pgap/sim/clock */

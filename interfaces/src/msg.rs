@@ -454,6 +454,9 @@ pub mod candidate_flags {
     pub const RELAXED: u32 = 1 << 0;
     /// No feasible trajectory, and the command is a turn in place to look around.
     pub const LOOK_AROUND: u32 = 1 << 1;
+    /// The trajectory executed, new or kept, is one the direct-goal candidate gave: with
+    /// [`Candidate::Kept`] it tells what the robot is still following.
+    pub const DIRECT_GOAL_TRAJECTORY: u32 = 1 << 2;
 }
 
 /// Planner state and per-cycle figures, published every planning cycle on `pgap/planner_status`.

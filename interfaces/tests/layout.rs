@@ -200,6 +200,7 @@ fn c_header_matches_the_rust_layout() {
         ("PGAP_CANDIDATE_SAMPLED", Candidate::Sampled.code()),
         ("PGAP_CANDIDATE_RELAXED", candidate_flags::RELAXED),
         ("PGAP_CANDIDATE_LOOK_AROUND", candidate_flags::LOOK_AROUND),
+        ("PGAP_CANDIDATE_DIRECT_GOAL_TRAJECTORY", candidate_flags::DIRECT_GOAL_TRAJECTORY),
         ("PGAP_DRIVE_BACKEND_FAULT", drive_flags::BACKEND_FAULT),
     ] {
         let _ = writeln!(c, "    bad |= {name} != {value}u;");

@@ -346,6 +346,8 @@ pub struct NavOutput {
     pub invalid_beams: u32,
     /// The candidate executed ([`Candidate::NotPlanned`] when the local planner did not run).
     pub candidate: Candidate,
+    /// The trajectory executed, new or kept, came from the direct-goal candidate.
+    pub direct_goal_trajectory: bool,
 }
 
 impl NavOutput {
@@ -357,6 +359,9 @@ impl NavOutput {
         }
         if self.candidate == Candidate::NoneFeasible && self.command.omega != 0.0 {
             f |= candidate_flags::LOOK_AROUND;
+        }
+        if self.direct_goal_trajectory {
+            f |= candidate_flags::DIRECT_GOAL_TRAJECTORY;
         }
         f
     }
@@ -395,6 +400,8 @@ pub struct Navigator {
     rejected_odometry: u64,
     rejected_goals: u64,
     replans: u32,
+    /// The executing trajectory came from the direct-goal candidate (what a kept cycle follows).
+    executing_direct: bool,
     events: FixedVec<NavEvent>,
 }
 
@@ -439,6 +446,7 @@ impl Navigator {
             rejected_odometry: 0,
             rejected_goals: 0,
             replans: 0,
+            executing_direct: false,
             events: FixedVec::with_capacity(64),
         }
     }
@@ -725,6 +733,7 @@ impl Navigator {
             planned: false,
             invalid_beams: 0,
             candidate: Candidate::NotPlanned,
+            direct_goal_trajectory: false,
         };
 
         if odom_stale || scan_stale {
@@ -812,6 +821,12 @@ impl Navigator {
         out.plan = plan;
         out.planned = true;
         out.candidate = self.planner.candidate(&plan);
+        // A kept trajectory is only ever one switched to earlier (an emptied one cannot be kept).
+        match out.candidate {
+            Candidate::Kept => {}
+            c => self.executing_direct = c == Candidate::DirectGoal,
+        }
+        out.direct_goal_trajectory = self.executing_direct;
         out.invalid_beams = plan.scan.invalid_beams;
         out.command = plan.command;
 
@@ -1037,7 +1052,8 @@ mod tests {
         assert_eq!((out.candidate, out.candidate_flags()), (Candidate::Gap, 0), "{:?}", out.plan);
         let t = S + 50_000_000;
         n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
-        assert_eq!(n.cycle(t, None).candidate, Candidate::Kept);
+        let out = n.cycle(t, None);
+        assert_eq!((out.candidate, out.candidate_flags()), (Candidate::Kept, 0), "a kept gap trajectory");
         // Enclosed at 0.3 m: nothing is feasible; the flag tells a look-around turn from a stop.
         let mut boxed = empty_scan(t);
         boxed.ranges[..360].fill(0.3);
@@ -1049,6 +1065,26 @@ mod tests {
         // The goal reached: not planned again.
         n.on_goal(&goal(2, 0.1, 0.0, t), t);
         assert_eq!(n.cycle(t, None).candidate, Candidate::NotPlanned);
+        // A goal 1 m ahead of a long wall lies in no gap: the direct-goal candidate leads there,
+        // and the kept cycles after it say that they follow it.
+        let mut n = nav();
+        n.on_goal(&goal(3, 1.0, 0.0, S), S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        let mut wall = empty_scan(S);
+        for (i, r) in wall.ranges[..360].iter_mut().enumerate() {
+            let c = (-core::f64::consts::PI + i as f64 * core::f64::consts::TAU / 360.0).cos();
+            if c > 0.3 {
+                *r = (1.5 / c) as f32;
+            }
+        }
+        n.check_scan(&wall, S).unwrap();
+        let out = n.cycle(S, Some(&wall));
+        assert_eq!(out.candidate, Candidate::DirectGoal, "{:?}", out.plan);
+        assert_ne!(out.candidate_flags() & candidate_flags::DIRECT_GOAL_TRAJECTORY, 0);
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let out = n.cycle(t, None);
+        assert_eq!(out.candidate, Candidate::Kept);
+        assert_ne!(out.candidate_flags() & candidate_flags::DIRECT_GOAL_TRAJECTORY, 0, "kept, still the direct one");
         // DWA's trajectories are velocity samples, not gaps.
         let mut d = Navigator::new(&ServiceConfig { local_planner: LocalPlannerKind::Dwa, ..Default::default() });
         d.on_goal(&goal(1, 3.0, 0.0, S), S);

@@ -223,6 +223,8 @@ pub struct CandidateCounts {
     pub relaxed: u64,
     /// Cycles with nothing feasible that turned in place to look around.
     pub look_around: u64,
+    /// Cycles executing (new or kept) a trajectory of the direct-goal candidate.
+    pub on_direct_trajectory: u64,
 }
 
 impl CandidateCounts {
@@ -244,6 +246,9 @@ impl CandidateCounts {
         if s.candidate_flags & candidate_flags::LOOK_AROUND != 0 {
             self.look_around += 1;
         }
+        if s.candidate_flags & candidate_flags::DIRECT_GOAL_TRAJECTORY != 0 {
+            self.on_direct_trajectory += 1;
+        }
     }
 
     /// Adds every count of `other`.
@@ -257,6 +262,7 @@ impl CandidateCounts {
         self.unknown += o.unknown;
         self.relaxed += o.relaxed;
         self.look_around += o.look_around;
+        self.on_direct_trajectory += o.on_direct_trajectory;
     }
 
     /// Cycles in which the local planner ran: gap + direct + kept + none + sampled.
@@ -483,14 +489,14 @@ mod tests {
         for (i, c) in codes.iter().enumerate() {
             t.status(&PlannerStatus { cycle: i as u64 + 1, candidate: c.code(), ..Default::default() });
         }
-        let flags = candidate_flags::RELAXED | candidate_flags::LOOK_AROUND;
+        let flags = candidate_flags::RELAXED | candidate_flags::LOOK_AROUND | candidate_flags::DIRECT_GOAL_TRAJECTORY;
         let none = Candidate::NoneFeasible.code();
         t.status(&PlannerStatus { cycle: 6, candidate: none, candidate_flags: flags, ..Default::default() });
         t.status(&PlannerStatus { cycle: 6, candidate: none, ..Default::default() }); // a repeat
         t.status(&PlannerStatus { cycle: 7, candidate: 99, ..Default::default() });
         let c = t.figures().candidates;
         assert_eq!((c.not_planned, c.gap, c.direct, c.kept, c.none, c.unknown), (1, 2, 1, 1, 1, 1));
-        assert_eq!((c.relaxed, c.look_around, c.planned()), (1, 1, 5));
+        assert_eq!((c.relaxed, c.look_around, c.on_direct_trajectory, c.planned()), (1, 1, 1, 5));
         let mut sum = c;
         sum.merge(&c);
         assert_eq!((sum.gap, sum.planned()), (4, 10));

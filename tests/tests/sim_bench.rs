@@ -142,6 +142,7 @@ fn variants_run_the_same_scenario_side_by_side_and_report_intervals_and_candidat
     }
     assert_eq!(summary["variants"]["nodirect"][0], "planner.gaps.direct_goal=false");
     assert_eq!(summary["per_variant"]["nodirect"]["candidate_cycles"]["direct"], 0);
+    assert_eq!(summary["per_variant"]["nodirect"]["candidate_shares"]["on_direct_trajectory"], 0.0);
     for group in ["per_family", "per_fov", "per_robot", "per_planner"] {
         assert!(summary[group].as_object().unwrap().values().all(|g| g["success_ci95"].is_array()), "{group}");
     }

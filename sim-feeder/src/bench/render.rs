@@ -143,13 +143,13 @@ fn rate_ci(rate: Option<f64>, ci: Option<[f64; 2]>) -> String {
     }
 }
 
-const TABLE_COLUMNS: usize = 20;
-const TABLE_HEAD: &str = "| runs | success | collision | abort | timeout | error | success % | success 95 % CI | collision % | collision 95 % CI | time to goal s | sim s | realtime factor | cycle p50 µs | cycle p99 µs | cycle max µs | allocs/cycle max | gap % of cycles | direct % | kept % / none % |";
+const TABLE_COLUMNS: usize = 22;
+const TABLE_HEAD: &str = "| runs | success | collision | abort | timeout | error | success % | success 95 % CI | collision % | collision 95 % CI | time to goal s | sim s | realtime factor | cycle p50 µs | cycle p99 µs | cycle max µs | allocs/cycle max | cycles gap % | direct % | kept % | none % | on direct-goal trajectory % |";
 
 fn counts_cells(c: &Counts) -> String {
     let sh = &c.candidate_shares;
     format!(
-        "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} / {} |",
+        "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
         c.runs,
         c.success,
         c.collision,
@@ -171,6 +171,7 @@ fn counts_cells(c: &Counts) -> String {
         pct(sh.direct),
         pct(sh.kept),
         pct(sh.none),
+        pct(sh.on_direct_trajectory),
     )
 }
 

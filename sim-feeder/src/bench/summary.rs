@@ -29,7 +29,7 @@ pub const DEFINITIONS: [(&str, &str); 13] = [
     ),
     (
         "candidate_shares",
-        "each candidate's cycles / the planned cycles (gap + direct + kept + none + sampled), over all runs of the group",
+        "each candidate's cycles / the planned cycles (gap + direct + kept + none + sampled), over all runs of the group; on_direct_trajectory: the cycles executing a direct-goal trajectory, new or kept (what the robot drove on); direct_of_new: direct / (gap + direct), of the new trajectories chosen",
     ),
     ("sim_s", "sum of the runs' simulated time [s]"),
     ("time_to_goal_s_mean", "mean simulated time of the successful runs, start to goal reached [s]"),
@@ -134,6 +134,8 @@ impl Tally {
                 sampled: share(c.sampled),
                 relaxed: share(c.relaxed),
                 look_around: share(c.look_around),
+                on_direct_trajectory: share(c.on_direct_trajectory),
+                direct_of_new: (c.gap + c.direct > 0).then(|| c.direct as f64 / (c.gap + c.direct) as f64),
             },
         }
     }
@@ -156,6 +158,10 @@ pub struct CandidateShares {
     pub relaxed: Option<f64>,
     /// Turned in place to look around.
     pub look_around: Option<f64>,
+    /// Executing (new or kept) a direct-goal trajectory: what the robot drove on.
+    pub on_direct_trajectory: Option<f64>,
+    /// direct / (gap + direct): of the new trajectories chosen, the direct-goal ones.
+    pub direct_of_new: Option<f64>,
 }
 
 /// The figures of a set of runs (see [`DEFINITIONS`]).
@@ -556,6 +562,7 @@ pub(crate) mod tests {
             (Some(8.0 / 56.0), Some(16.0 / 56.0), Some(32.0 / 56.0), Some(0.0))
         );
         assert_eq!(sh.relaxed, Some(16.0 / 56.0));
+        assert_eq!((sh.direct_of_new, sh.on_direct_trajectory), (Some(16.0 / 24.0), Some(0.0)));
         // Every group has them.
         assert_eq!(s.per_family.get("dense").unwrap().candidate_shares, *sh);
         // No executed run: no rate, no interval.
