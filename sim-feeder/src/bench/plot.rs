@@ -1,10 +1,11 @@
 //! Outcome-share bar charts in the style of the paper's figures: one stacked bar per group
 //! (success, collision, abort, timeout as shares of the executed runs) with the success
-//! percentage above it, and one bar per planner within a group when several planners ran.
+//! percentage above it, and one bar per configuration (planner, variant) within a group when
+//! several ran.
 
 use std::fmt::Write as _;
 
-use super::summary::{Tally, by_family, by_fov, by_planner, by_robot};
+use super::summary::{Tally, by_family, by_fov, by_planner, by_robot, by_variant};
 use super::{PlannerKind, RunRow};
 use crate::report::Outcome;
 
@@ -16,10 +17,10 @@ const SEGMENTS: [(Outcome, &str); 4] = [
     (Outcome::Timeout, "#78909c"),
 ];
 
-/// One bar: the runs of one planner in one group.
+/// One bar: the runs of one configuration in one group.
 #[derive(Debug, Clone)]
 pub struct Bar {
-    /// Label under the bar (the planner), empty with a single planner.
+    /// Label under the bar (the planner, the variant, or both), empty with a single one.
     pub label: String,
     /// The runs.
     pub tally: Tally,
@@ -167,18 +168,48 @@ pub fn outcome_chart_svg(chart: &Chart) -> String {
     s
 }
 
-/// Groups `rows` into bars per planner within the groups `groups` makes.
-fn chart(title: String, groups: Vec<(String, Vec<&RunRow>)>, planners: &[PlannerKind]) -> Chart {
+/// A configuration of a bench: a planner and a variant, with its bar label.
+struct Config {
+    planner: PlannerKind,
+    variant: String,
+    label: String,
+}
+
+/// The configurations that ran, in report order, labelled by what tells them apart.
+fn configurations(rows: &[RunRow]) -> Vec<Config> {
+    let planners: Vec<PlannerKind> =
+        by_planner(rows).iter().filter_map(|(k, _)| PlannerKind::ALL.into_iter().find(|p| p.name() == k)).collect();
+    let variants: Vec<String> = by_variant(rows).into_iter().map(|(k, _)| k).collect();
+    let mut configs = Vec::new();
+    for &planner in &planners {
+        for variant in &variants {
+            if rows.iter().any(|r| r.job.planner == planner && r.job.variant.name == *variant) {
+                let label = match (planners.len() > 1, variants.len() > 1) {
+                    (true, true) => format!("{}/{variant}", planner.label()),
+                    (false, true) => variant.clone(),
+                    _ => planner.label().to_owned(),
+                };
+                configs.push(Config { planner, variant: variant.clone(), label });
+            }
+        }
+    }
+    configs
+}
+
+/// Groups `rows` into bars per configuration within the groups `groups` makes.
+fn chart(title: String, groups: Vec<(String, Vec<&RunRow>)>, configs: &[Config]) -> Chart {
     let groups = groups
         .into_iter()
         .map(|(label, rs)| BarGroup {
             label,
-            bars: planners
+            bars: configs
                 .iter()
-                .map(|p| {
+                .map(|c| {
                     let mut tally = Tally::default();
-                    rs.iter().filter(|r| r.job.planner == *p).for_each(|r| tally.add(r));
-                    Bar { label: if planners.len() > 1 { p.label().to_owned() } else { String::new() }, tally }
+                    rs.iter()
+                        .filter(|r| r.job.planner == c.planner && r.job.variant.name == c.variant)
+                        .for_each(|r| tally.add(r));
+                    Bar { label: if configs.len() > 1 { c.label.clone() } else { String::new() }, tally }
                 })
                 .collect(),
         })
@@ -187,28 +218,27 @@ fn chart(title: String, groups: Vec<(String, Vec<&RunRow>)>, planners: &[Planner
 }
 
 /// The report's charts: outcomes per field of view for each robot model, per robot model and
-/// per family; with one bar per planner in each group when several planners ran.
+/// per family; with one bar per configuration (planner, variant) in each group when several ran.
 pub fn report_plots(rows: &[RunRow]) -> Vec<Plot> {
-    let planners: Vec<PlannerKind> =
-        by_planner(rows).iter().filter_map(|(k, _)| PlannerKind::ALL.into_iter().find(|p| p.name() == k)).collect();
-    let which = if planners.len() > 1 {
-        format!(" ({})", planners.iter().map(|p| p.label()).collect::<Vec<_>>().join(" vs "))
+    let configs = configurations(rows);
+    let which = if configs.is_empty() {
+        String::new()
     } else {
-        planners.first().map(|p| format!(" ({})", p.label())).unwrap_or_default()
+        format!(" ({})", configs.iter().map(|c| c.label.as_str()).collect::<Vec<_>>().join(" vs "))
     };
     let mut plots = Vec::new();
     for (robot, rs) in by_robot(rows) {
         let owned: Vec<RunRow> = rs.into_iter().cloned().collect();
         let groups = by_fov(&owned).into_iter().map(|(k, v)| (format!("{k}°"), v)).collect();
         let title = format!("Outcomes per field of view, {robot}{which}");
-        let c = chart(title.clone(), groups, &planners);
+        let c = chart(title.clone(), groups, &configs);
         plots.push(Plot { file: format!("outcomes_fov_{robot}.svg"), title, svg: outcome_chart_svg(&c) });
     }
     let title = format!("Outcomes per robot model{which}");
-    let c = chart(title.clone(), by_robot(rows), &planners);
+    let c = chart(title.clone(), by_robot(rows), &configs);
     plots.push(Plot { file: "outcomes_robot.svg".into(), title, svg: outcome_chart_svg(&c) });
     let title = format!("Outcomes per scenario family{which}");
-    let c = chart(title.clone(), by_family(rows), &planners);
+    let c = chart(title.clone(), by_family(rows), &configs);
     plots.push(Plot { file: "outcomes_family.svg".into(), title, svg: outcome_chart_svg(&c) });
     plots
 }
@@ -234,6 +264,15 @@ mod tests {
         assert!(fov.contains("timeout: 1 of 1") && fov.contains("abort: 1 of 1"));
         assert!(fov.contains(">60°<") && fov.contains(">360°<") && fov.contains(">DWA<"));
         assert_eq!(fov.matches(">PG<").count(), 2);
+        // Variants of one planner: a bar each, labelled by the variant.
+        let mut two = rows();
+        for r in &mut two[3..] {
+            r.job.variant = crate::bench::parse_variant("nodirect:a=1").unwrap();
+        }
+        two.retain(|r| r.job.planner == PlannerKind::PotentialGap || r.job.variant.name == "nodirect");
+        let fov = &report_plots(&two)[0];
+        assert!(fov.title.contains("(PG/default vs PG/nodirect vs DWA/nodirect)"), "{}", fov.title);
+        assert!(fov.svg.contains(">PG/nodirect<"), "{}", fov.svg);
         // A group without executed runs is drawn as an empty outline.
         let empty = outcome_chart_svg(&Chart {
             title: "t".into(),
