@@ -40,7 +40,7 @@ extern "C" {
 #define PGAP_VELOCITY_COMMAND_TYPE_NAME "pgap::VelocityCommand.v1"
 #define PGAP_WHEEL_COMMAND_TYPE_NAME "pgap::WheelCommand.v1"
 #define PGAP_NAV_GOAL_TYPE_NAME "pgap::NavGoal.v1"
-#define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v1"
+#define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v2"
 #define PGAP_SIM_CLOCK_TYPE_NAME "pgap::SimClock.v1"
 #define PGAP_TRAJECTORY_TYPE_NAME "pgap::Trajectory.v1"
 #define PGAP_DRIVE_STATE_TYPE_NAME "pgap::DriveState.v1"
@@ -134,7 +134,20 @@ typedef struct pgap_NavGoal {
 #define PGAP_REASON_SCAN_STALE 7u
 #define PGAP_REASON_ODOMETRY_STALE 8u
 
-/* pgap/planner_status */
+/* PlannerStatus.candidate: what the local planner executed this cycle */
+#define PGAP_CANDIDATE_NOT_PLANNED 0u   /* no local planning (no goal, reached, stale, aborted) */
+#define PGAP_CANDIDATE_GAP 1u           /* a new trajectory through a gap */
+#define PGAP_CANDIDATE_DIRECT_GOAL 2u   /* the straight way to a visible local goal */
+#define PGAP_CANDIDATE_KEPT 3u          /* the executing trajectory, kept */
+#define PGAP_CANDIDATE_NONE 4u          /* nothing feasible: stop or look-around turn */
+#define PGAP_CANDIDATE_SAMPLED 5u       /* a velocity sample of the DWA baseline */
+
+/* PlannerStatus.candidate_flags */
+#define PGAP_CANDIDATE_RELAXED (1u << 0)     /* scored at the relaxed clearance */
+#define PGAP_CANDIDATE_LOOK_AROUND (1u << 1) /* turning in place to look */
+#define PGAP_CANDIDATE_DIRECT_GOAL_TRAJECTORY (1u << 2) /* executing (new or kept) a direct-goal trajectory */
+
+/* pgap/planner_status (version 2: candidate, candidate_flags appended) */
 typedef struct pgap_PlannerStatus {
     uint64_t stamp_ns;
     uint64_t cycle;
@@ -155,6 +168,8 @@ typedef struct pgap_PlannerStatus {
     uint32_t invalid_beams;
     uint32_t replans;
     double distance_to_goal;        /* [m] */
+    uint32_t candidate;             /* PGAP_CANDIDATE_* */
+    uint32_t candidate_flags;       /* PGAP_CANDIDATE_RELAXED | _LOOK_AROUND | _DIRECT_GOAL_TRAJECTORY */
 } pgap_PlannerStatus;
 
 /* pgap/sim/clock */
@@ -280,7 +295,7 @@ PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, tolerance) == 40, "offset of pgap_NavG
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, command) == 48, "offset of pgap_NavGoal.command");
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, _reserved) == 52, "offset of pgap_NavGoal._reserved");
 
-PGAP_STATIC_ASSERT(sizeof(pgap_PlannerStatus) == 120, "size of pgap_PlannerStatus");
+PGAP_STATIC_ASSERT(sizeof(pgap_PlannerStatus) == 128, "size of pgap_PlannerStatus");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_PlannerStatus) == 8, "alignment of pgap_PlannerStatus");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, stamp_ns) == 0, "offset of pgap_PlannerStatus.stamp_ns");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, cycle) == 8, "offset of pgap_PlannerStatus.cycle");
@@ -301,6 +316,8 @@ PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, rejected_goals) == 96, "offset o
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, invalid_beams) == 104, "offset of pgap_PlannerStatus.invalid_beams");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, replans) == 108, "offset of pgap_PlannerStatus.replans");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, distance_to_goal) == 112, "offset of pgap_PlannerStatus.distance_to_goal");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, candidate) == 120, "offset of pgap_PlannerStatus.candidate");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, candidate_flags) == 124, "offset of pgap_PlannerStatus.candidate_flags");
 
 PGAP_STATIC_ASSERT(sizeof(pgap_SimClock) == 24, "size of pgap_SimClock");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_SimClock) == 8, "alignment of pgap_SimClock");
