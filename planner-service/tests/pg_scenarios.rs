@@ -146,6 +146,31 @@ fn a_fully_blocked_scan_has_no_feasible_gap_and_stops() {
     assert_eq!((c.v_x, c.v_y, c.omega), (0.0, 0.0, 0.0), "without looking around it stops");
 }
 
+#[test]
+fn a_scan_of_invalid_beams_is_not_free_space() {
+    // Issue 11 item 2: every beam -1.0, NaN or below range_min (no information), or -inf (an
+    // obstacle at the sensor), on a fresh planner with still odometry and a goal 3 m ahead: the
+    // robot must not drive.
+    for bad in [-1.0f32, f32::NAN, 0.01, f32::NEG_INFINITY] {
+        for cfg in [PgConfig::default(), PgConfig::holonomic()] {
+            let mut p = Planner::new(cfg);
+            let mut s = World::default().scan(&Pose::default(), 360, 2.0 * PI);
+            s.ranges[..360].fill(bad);
+            for _ in 0..10 {
+                let input = PlanInput {
+                    scan: Some(&s),
+                    pose: Pose::default(),
+                    local_goal: V2::new(3.0, 0.0),
+                    velocity: Default::default(),
+                };
+                let out = *p.plan(&input);
+                assert_eq!((out.command.v_x, out.command.v_y), (0.0, 0.0), "range {bad}: {out:?}");
+                assert_eq!(out.scan.invalid_beams, 360);
+            }
+        }
+    }
+}
+
 fn ring(r: f64, sides: usize) -> Vec<(V2, V2)> {
     (0..sides)
         .map(|i| (dir(i as f64 * 2.0 * PI / sides as f64) * r, dir((i + 1) as f64 * 2.0 * PI / sides as f64) * r))

@@ -6,7 +6,8 @@
 //!
 //! With a limited field of view, points seen earlier are moved by the odometry delta every update
 //! and kept while within `max_depth`; bins inside the current field of view take the new
-//! readings, including "no return" (free).
+//! readings, including "no return" (free) and "too close" (an obstacle at the sensor); a beam
+//! that says nothing (NaN, negative, below range_min) leaves its bin as it was.
 //!
 //! Besides the obstacles the egocircle tracks how far each bearing is *known* to be free: up to
 //! the nearest return, or up to the sensor's range where it saw nothing, carried along with the
@@ -403,22 +404,36 @@ impl Egocircle {
             } else {
                 stats.invalid_beams += 1;
             }
-            // Only "nothing within range" (+inf or beyond range_max, REP-117) shows free space;
-            // NaN, negative and too-close readings say nothing about it.
+            // Only "nothing within range" (+inf or beyond range_max, REP-117) shows free space,
+            // and only "too close" (-inf) shows an obstacle, at the sensor's minimum range. NaN,
+            // negative and other too-close readings say nothing: the bin keeps what it held
+            // (an unobserved beam), and no interpolation runs across it.
             let clear = !valid && (r == f32::INFINITY || (r.is_finite() && r > scan.range_max));
-            let t = if valid { r as f64 } else { reach };
+            let too_close = r == f32::NEG_INFINITY;
+            if !(valid || clear || too_close) {
+                prev = None;
+                continue;
+            }
+            let t = if valid {
+                r as f64
+            } else if too_close {
+                (scan.range_min as f64).max(0.0)
+            } else {
+                reach
+            };
+            let point = valid || too_close;
             let (k, range, ex, ey) = if centred {
                 (self.beams.bin[i] as usize, t, dc * t, ds * t)
             } else {
                 let (ex, ey) = (mx + dc * t, my + ds * t);
                 (self.index_of(fast_atan2(ey, ex)), (ex * ex + ey * ey).sqrt(), ex, ey)
             };
-            if valid && range < self.max_depth {
+            if point && range < self.max_depth {
                 self.mark_scan_point(k, ex, ey, range);
             }
-            if valid {
+            if point {
                 self.mark_free_boundary(k, ex, ey, range);
-            } else if clear {
+            } else {
                 let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
                 self.mark_free_boundary(k, fx, fy, (fx * fx + fy * fy).sqrt());
             }
@@ -426,7 +441,7 @@ impl Egocircle {
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
             // covered too; they take the nearer of the two readings along their own bearing,
             // which never invents free space.
-            let this_range = if valid { range } else { f64::INFINITY };
+            let this_range = if point { range } else { f64::INFINITY };
             if let Some((pk, pr)) = prev {
                 let gap = if k >= pk { k - pk } else { k + self.n - pk };
                 if gap > 1 && gap < self.n / 4 {
@@ -753,6 +768,36 @@ mod tests {
         assert_eq!(stats.valid_beams, 60);
         assert!(e.ranges().iter().all(|r| r.is_finite()));
         assert_eq!(e.range(4), 3.0, "a no-return bin reads free");
+    }
+
+    #[test]
+    fn a_scan_of_invalid_beams_says_nothing_and_too_close_is_an_obstacle() {
+        // A post 1 m ahead, seen once.
+        let mut e = Egocircle::new(512, 3.0);
+        let post = |a: f64| if a.abs() < 0.05 { 1.0 } else { f32::INFINITY };
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, post)), 0.0);
+        let ahead = e.index_of(0.0) as isize;
+        assert!((e.range(ahead) - 1.0).abs() < 1e-3);
+        // Scans in which every beam is invalid (negative, NaN, below range_min) neither erase it
+        // nor add knowledge of free space.
+        for bad in [-1.0f32, f32::NAN, 0.01] {
+            let st = e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| bad)), 0.0);
+            assert_eq!(st.invalid_beams, 3840);
+            assert!((e.range(ahead) - 1.0).abs() < 1e-3, "the post is kept after {bad}");
+        }
+        let mut fresh = Egocircle::new(512, 3.0);
+        for bad in [-1.0f32, f32::NAN, 0.01] {
+            fresh.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| bad)), 0.0);
+            for k in 0..512 {
+                assert!(fresh.is_unknown(k), "bin {k} unknown after a scan of {bad}");
+                assert!(fresh.is_empty_bin(k));
+            }
+        }
+        // "Too close" (-inf, REP-117) is an obstacle at the sensor's minimum range.
+        fresh.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| f32::NEG_INFINITY)), 0.0);
+        for k in 0..512 {
+            assert!((fresh.range(k) - 0.05).abs() < 1e-6, "bin {k}: {}", fresh.range(k));
+        }
     }
 
     #[test]
