@@ -344,41 +344,48 @@ impl Planner {
 
     /// Gap detection, simplification and manipulation for the local goal `goal` (robot frame).
     fn find_gaps(&mut self, goal: V2) {
-        let cfg = &self.cfg;
-        let r_ins = cfg.robot.inscribed_radius;
-        let tau_alpha = cfg.gaps.tau_alpha;
-        let has_endpoints = gap::detect(&self.ego, r_ins, tau_alpha, &mut self.raw);
-        if has_endpoints {
-            let merge_bins = ((cfg.gaps.merge_angle / self.ego.bin_width()).round() as usize).max(1);
-            gap::simplify(
-                &self.ego,
-                &self.raw,
-                r_ins,
-                merge_bins,
-                cfg.gaps.merge_distance,
-                tau_alpha,
-                &mut self.simplified,
-            );
-        } else {
-            self.simplified.clear();
-            let _ = self.simplified.push(manip::open_space_gap(&self.ego, goal, cfg));
+        build_gaps(&self.ego, goal, &self.cfg, &mut self.raw, &mut self.simplified, &mut self.gaps);
+    }
+}
+
+/// The gap pipeline of one cycle, for the local goal `goal` (robot frame): detection into `raw`,
+/// swept gap prioritisation into `simplified` (or the open-space gap when no bin holds a point),
+/// then per gap closing, radial conversion, radial extension and the gap goal into `out`, plus
+/// the direct-goal candidate if configured. Public so that property tests check exactly what the
+/// planner runs.
+pub fn build_gaps(
+    ego: &Egocircle,
+    goal: V2,
+    cfg: &PgConfig,
+    raw: &mut FixedVec<Gap>,
+    simplified: &mut FixedVec<Gap>,
+    out: &mut FixedVec<PlanGap>,
+) {
+    let r_ins = cfg.robot.inscribed_radius;
+    let tau_alpha = cfg.gaps.tau_alpha;
+    let has_endpoints = gap::detect(ego, r_ins, tau_alpha, raw);
+    if has_endpoints {
+        let merge_bins = ((cfg.gaps.merge_angle / ego.bin_width()).round() as usize).max(1);
+        gap::simplify(ego, raw, r_ins, merge_bins, cfg.gaps.merge_distance, tau_alpha, simplified);
+    } else {
+        simplified.clear();
+        let _ = simplified.push(manip::open_space_gap(ego, goal, cfg));
+    }
+    out.clear();
+    for g in simplified.iter() {
+        if out.is_full() {
+            break;
         }
-        self.gaps.clear();
-        for g in self.simplified.iter() {
-            if self.gaps.is_full() {
-                break;
-            }
-            if let Some(pg) = manip::build(&self.ego, g, goal, cfg) {
-                let _ = self.gaps.push(pg);
-            }
+        if let Some(pg) = manip::build(ego, g, goal, cfg) {
+            let _ = out.push(pg);
         }
-        if cfg.gaps.direct_goal && !self.gaps.iter().any(|g| g.direct) {
-            if let Some(pg) = manip::direct_goal(&self.ego, goal) {
-                if self.gaps.push(pg).is_err() {
-                    // Full: the direct way matters more than the last gap.
-                    let last = self.gaps.len() - 1;
-                    self.gaps[last] = pg;
-                }
+    }
+    if cfg.gaps.direct_goal && !out.iter().any(|g| g.direct) {
+        if let Some(pg) = manip::direct_goal(ego, goal) {
+            if out.push(pg).is_err() {
+                // Full: the direct way matters more than the last gap.
+                let last = out.len() - 1;
+                out[last] = pg;
             }
         }
     }
