@@ -98,7 +98,9 @@ pub fn detect(ego: &Egocircle, r_ins: f64, tau_alpha: f64, out: &mut FixedVec<Ga
         };
         if let Some((l, r, jump)) = candidate {
             let mut g = Gap { l, r, l_range: ego.range(l as isize), r_range: ego.range(r as isize), radial: jump };
-            if g.chord(n) <= width {
+            // The chord measures the opening only the short way round: a free run of pi or more
+            // (all of space around a lone obstacle, say) is open whatever its endpoints' distance.
+            if g.angle(n) < PI && g.chord(n) <= width {
                 continue;
             }
             if !jump {
@@ -338,6 +340,17 @@ mod tests {
         let e = ego_from(512, |_| 0.8);
         assert!(detect(&e, R_INS, TAU_ALPHA, &mut raw));
         assert!(raw.is_empty());
+    }
+
+    #[test]
+    fn the_free_space_around_a_lone_narrow_obstacle_is_one_gap() {
+        // A post 0.15 m wide 1.5 m ahead and nothing else: the free run from one side of it
+        // round the back to the other side is a gap, although its endpoints are close.
+        let e = ego_from(512, |a| if a.abs() < 0.05 { 1.5 } else { f32::INFINITY });
+        let mut raw = FixedVec::with_capacity(64);
+        assert!(detect(&e, R_INS, TAU_ALPHA, &mut raw));
+        assert_eq!(raw.len(), 1, "{raw:?}");
+        assert!(raw[0].angle(512) > 1.9 * PI && !raw[0].radial, "{raw:?}");
     }
 
     #[test]
