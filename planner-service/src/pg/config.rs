@@ -303,11 +303,16 @@ pub struct ProjectionConfig {
     /// r_nom: beyond this obstacle distance the command is untouched [m]. Default 1.0, range
     /// (r_min, 10].
     pub r_nom: f64,
+    /// Nonholonomic base: apply the projection to the velocity the base realises, (v, 0), as
+    /// well as to the planar control u: the forward speed becomes v (1 - psi n_x^2) while it
+    /// approaches the nearest obstacle (n: unit vector away from it), so a head-on approach
+    /// ends at r_min. Default true.
+    pub realized: bool,
 }
 
 impl Default for ProjectionConfig {
     fn default() -> Self {
-        Self { enabled: true, r_min: 0.36, r_nom: 1.0 }
+        Self { enabled: true, r_min: 0.36, r_nom: 1.0, realized: true }
     }
 }
 

@@ -40,17 +40,23 @@ pub fn nearest_pose(poses: &[Pose]) -> usize {
 /// at d = r_min the approaching component is cancelled, beyond r_nom nothing changes, and
 /// motion away from the obstacle is never touched.
 pub fn project(u: V2, ego: &Egocircle, cfg: &PgConfig) -> V2 {
-    let p = &cfg.projection;
-    if !p.enabled {
-        return u;
-    }
-    let (d, obstacle) = ego.nearest(V2::zeros(), p.r_nom);
-    let Some(obstacle) = obstacle else { return u };
-    let d = d.max(1e-3);
-    let psi = (p.r_min / d - p.r_min / p.r_nom) / (1.0 - p.r_min / p.r_nom);
-    let n = unit(-obstacle);
+    let Some((psi, n)) = barrier(ego, cfg) else { return u };
     let along = u.dot(&n);
     if psi >= 0.0 && along <= 0.0 { u - n * (psi * along) } else { u }
+}
+
+/// psi(d) of the nearest obstacle and the unit vector away from it, if one lies within r_nom
+/// and the projection is enabled.
+fn barrier(ego: &Egocircle, cfg: &PgConfig) -> Option<(f64, V2)> {
+    let p = &cfg.projection;
+    if !p.enabled {
+        return None;
+    }
+    let (d, obstacle) = ego.nearest(V2::zeros(), p.r_nom);
+    let obstacle = obstacle?;
+    let d = d.max(1e-3);
+    let psi = (p.r_min / d - p.r_min / p.r_nom) / (1.0 - p.r_min / p.r_nom);
+    Some((psi, unit(-obstacle)))
 }
 
 /// Tracks `poses` (robot frame): SE(2) error to the pose `lookahead_poses` after the nearest,
@@ -103,7 +109,20 @@ fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgConfig) -> Co
     match cfg.robot.kinematics {
         Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega },
         Kinematics::Nonholonomic => {
-            Command { v_x: projected.x.min(u.x).max(0.0), v_y: 0.0, omega: omega + cfg.control.lambda_y * projected.y }
+            let mut v = projected.x.min(u.x).max(0.0);
+            // The base realises (v, 0), not u: the part of u that the projection removed may
+            // have been lateral, leaving a forward speed that still approaches the obstacle.
+            // The projection of the realised velocity w = (v, 0) keeps the forward part of
+            // w - psi (w.n) n, i.e. v (1 - psi n_x^2): a head-on approach ends at r_min, an
+            // oblique one slows in proportion.
+            if cfg.projection.realized {
+                if let Some((psi, n)) = barrier(ego, cfg) {
+                    if psi > 0.0 && n.x < 0.0 {
+                        v = (v * (1.0 - psi * n.x * n.x)).max(0.0);
+                    }
+                }
+            }
+            Command { v_x: v, v_y: 0.0, omega: omega + cfg.control.lambda_y * projected.y }
         }
     }
 }
@@ -151,6 +170,7 @@ pub fn arc_guard(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
 mod tests {
     use super::*;
     use crate::pg::config::PgConfig;
+    use core::f64::consts::PI;
 
     fn line(dx: f64, dy: f64, n: usize) -> Vec<Pose> {
         (0..n).map(|i| Pose::new(dx * i as f64, dy * i as f64, dy.atan2(dx))).collect()
@@ -199,6 +219,32 @@ mod tests {
         let mut e = Egocircle::known_open(512, 3.0);
         e.set_bin(e.index_of(0.0) as isize, 1.2, 0.2);
         assert_eq!(project(towards, &e, &cfg), towards);
+    }
+
+    #[test]
+    fn a_nonholonomic_base_is_slowed_by_the_projection_of_what_it_realises() {
+        // An obstacle 0.3 m away, 45 degrees to the right, and a target ahead and to the left:
+        // the projection of u removes little (u points half away from the obstacle), but the
+        // base realises (v, 0), which approaches the obstacle head-on at v cos 45.
+        let mut cfg = PgConfig::default();
+        cfg.control.guard_horizon = 0.0;
+        let mut e = Egocircle::known_open(512, 3.0);
+        e.set_bin(e.index_of(-PI / 4.0) as isize, 0.3, 0.2);
+        let left_ahead: Vec<Pose> = (0..40).map(|i| Pose::new(0.05 * i as f64, 0.04 * i as f64, 0.67)).collect();
+        cfg.projection.realized = false;
+        let planar = track(&left_ahead, &e, &cfg);
+        cfg.projection.realized = true;
+        let realized = track(&left_ahead, &e, &cfg);
+        // psi(0.3) = (1.2 - 0.36) / 0.64 = 1.31 and n_x^2 = 0.5: v (1 - 0.66).
+        assert!(planar.v_x > 0.3, "{planar:?}");
+        assert!(realized.v_x < 0.5 * planar.v_x && realized.v_x > 0.0, "{realized:?} vs {planar:?}");
+        assert_eq!(realized.omega, planar.omega, "the turn is the projection's of u");
+        // Moving away from the obstacle is untouched.
+        let mut behind = Egocircle::known_open(512, 3.0);
+        behind.set_bin(behind.index_of(-3.0 * PI / 4.0) as isize, 0.3, 0.2);
+        let c = track(&left_ahead, &behind, &cfg);
+        cfg.projection.realized = false;
+        assert_eq!(c, track(&left_ahead, &behind, &cfg));
     }
 
     #[test]
