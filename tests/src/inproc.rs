@@ -114,10 +114,11 @@ pub fn run_with_snapshots(
             if trace.is_some_and(|(a, b)| sim.elapsed_s() >= a && sim.elapsed_s() <= b) {
                 let t = sim.truth();
                 let lg = nav.local_goal().unwrap_or_default();
-                let near = nav.planner().egocircle().nearest(planner_service::pg::V2::zeros(), 2.0).0;
+                let (near, near_p) = nav.planner().egocircle().nearest(planner_service::pg::V2::zeros(), 2.0);
+                let near_bearing = near_p.map_or(f64::NAN, |p| p.y.atan2(p.x));
                 let truth_clear = sim.world().clearance(sim.footprint(), &t, 2.0);
                 eprintln!(
-                    "t={:.2} truth=({:.2},{:.2},{:.2}) ego_d={near:.3} true_clear={truth_clear:.3} cmd=({:.3},{:.3}) {:?} gaps={} feas={} best={:.1} exec={:.1} lg=({:.2},{:.2}) state={}",
+                    "t={:.2} truth=({:.2},{:.2},{:.2}) ego_d={near:.3}@{near_bearing:.2} true_clear={truth_clear:.3} cmd=({:.3},{:.3}) {:?} gaps={} feas={} best={:.1} exec={:.1} lg=({:.2},{:.2}) state={}",
                     sim.elapsed_s(),
                     t.x,
                     t.y,
