@@ -33,7 +33,7 @@ pub fn bin(name: &str) -> PathBuf {
     let path = bin_dir().join(name);
     assert!(
         path.exists(),
-        "{} is missing: run the README's test command (`cargo nextest run --workspace`), \
+        "{} is missing: run the README's test command (`cargo test --workspace`), \
          which builds every binary first",
         path.display()
     );
