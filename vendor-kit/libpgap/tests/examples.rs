@@ -27,13 +27,17 @@ fn compile(compiler: &str, args: &[&str], source: &str, out: &Path, link: &[Stri
     assert!(output.status.success(), "{cmd:?}:\n{}", String::from_utf8_lossy(&output.stderr));
 }
 
+/// Where cargo put `libpgap.a` and `libpgap.so` for this build: `deps/` holds them after both
+/// `cargo build` and `cargo test` (only `cargo build` copies them up into the profile directory,
+/// and that copy may be older).
 fn lib_dir() -> PathBuf {
+    let built = |d: &Path| d.join("libpgap.a").exists() && d.join("libpgap.so").exists();
     let dir = bin_dir();
-    assert!(
-        dir.join("libpgap.a").exists() && dir.join("libpgap.so").exists(),
-        "libpgap not built in {}",
-        dir.display()
-    );
+    let deps = dir.join("deps");
+    if built(&deps) {
+        return deps;
+    }
+    assert!(built(&dir), "libpgap not built in {} or {}", deps.display(), dir.display());
     dir
 }
 
