@@ -170,6 +170,9 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
     } else {
         CycleTimer::wall(period)
     };
+    // systemd: the watchdog is fed by the cycle's timer; READY once the cycle is about to start.
+    let mut service = interfaces::service::Service::from_env("driver-shim");
+    timer.set_heartbeat(service.heartbeat());
     tracing::info!(
         domain = domain.name(),
         backend = backend.name(),
@@ -180,6 +183,7 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
 
     let telemetry = Arc::new(Telemetry::default());
     let reporter = Reporter::start(Arc::clone(&telemetry)).context("starting the reporter thread")?;
+    service.ready(&format!("driving at {} Hz, back end {}", config.rate_hz, backend.name()))?;
     for w in config.realtime.apply_to_current_thread() {
         tracing::warn!("realtime: {w}");
     }
@@ -284,6 +288,7 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
         t.ignored_while_conflicting.store(core.counters().ignored_while_conflicting, Relaxed);
     };
 
+    service.stopping();
     // Orderly stop: zero to the motors (and in the published state) before anything else.
     let stop_now = if timer.is_lockstep() { last_now } else { wall_now_ns() };
     let stopped = backend.stop(stop_now, STOP_TIMEOUT);

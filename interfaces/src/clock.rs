@@ -19,6 +19,7 @@ use std::time::Duration;
 use crate::error::IpcError;
 use crate::ipc::{Ipc, Listener, Notifier, Publisher, ShutdownFlag, Subscriber};
 use crate::msg::SimClock;
+use crate::service::Heartbeat;
 use crate::topics;
 
 /// A process taking part in lockstep simulation.
@@ -163,6 +164,7 @@ struct LockstepPort {
 pub struct CycleTimer {
     period_ns: u64,
     source: Source,
+    heartbeat: Option<Heartbeat>,
 }
 
 impl fmt::Debug for CycleTimer {
@@ -204,7 +206,7 @@ impl CycleTimer {
     /// A timer on the wall clock with the given period.
     pub fn wall(period: Duration) -> Self {
         let period_ns = period.as_nanos().max(1) as u64;
-        Self { period_ns, source: Source::Wall { next_mono_ns: clock_ns(libc::CLOCK_MONOTONIC) } }
+        Self { period_ns, source: Source::Wall { next_mono_ns: clock_ns(libc::CLOCK_MONOTONIC) }, heartbeat: None }
     }
 
     /// A timer on the simulator's clock, taking part in lockstep as `participant`.
@@ -219,7 +221,15 @@ impl CycleTimer {
             pending_ack: false,
             next_due_ns: None,
         };
-        Ok(Self { period_ns, source: Source::Lockstep(port) })
+        Ok(Self { period_ns, source: Source::Lockstep(port), heartbeat: None })
+    }
+
+    /// Beats `heartbeat` (the systemd watchdog's, `interfaces::service`) once per cycle on the
+    /// wall clock, and once per wait round (at least every 50 ms) while waiting for a lockstep
+    /// tick: a paused simulator is not the participant's fault, so its watchdog stays fed; a
+    /// cycle that never returns to `wait` starves it.
+    pub fn set_heartbeat(&mut self, heartbeat: Heartbeat) {
+        self.heartbeat = Some(heartbeat);
     }
 
     /// The cycle period [ns].
@@ -239,8 +249,12 @@ impl CycleTimer {
     /// Allocation-free.
     pub fn wait(&mut self, shutdown: &ShutdownFlag) -> Result<Option<Tick>, IpcError> {
         let period_ns = self.period_ns;
+        let heartbeat = self.heartbeat.as_ref();
         match &mut self.source {
             Source::Wall { next_mono_ns } => {
+                if let Some(h) = heartbeat {
+                    h.beat();
+                }
                 sleep_until_monotonic(*next_mono_ns);
                 if shutdown.is_set() {
                     return Ok(None);
@@ -255,7 +269,7 @@ impl CycleTimer {
                 }
                 Ok(Some(Tick { now_ns: wall_now_ns(), skipped }))
             }
-            Source::Lockstep(port) => port.wait(period_ns, shutdown),
+            Source::Lockstep(port) => port.wait(period_ns, shutdown, heartbeat),
         }
     }
 
@@ -277,10 +291,18 @@ impl LockstepPort {
         Ok(())
     }
 
-    fn wait(&mut self, period_ns: u64, shutdown: &ShutdownFlag) -> Result<Option<Tick>, IpcError> {
+    fn wait(
+        &mut self,
+        period_ns: u64,
+        shutdown: &ShutdownFlag,
+        heartbeat: Option<&Heartbeat>,
+    ) -> Result<Option<Tick>, IpcError> {
         self.acknowledge()?;
         let mut spun = false;
         loop {
+            if let Some(h) = heartbeat {
+                h.beat();
+            }
             if shutdown.is_set() {
                 return Ok(None);
             }
@@ -331,6 +353,7 @@ pub struct LockstepMaster {
     step_ns: u64,
     tick: u64,
     ack_timeout: Duration,
+    heartbeat: Option<Heartbeat>,
 }
 
 impl fmt::Debug for LockstepMaster {
@@ -368,7 +391,21 @@ impl LockstepMaster {
             step_ns: step.as_nanos() as u64,
             tick: 0,
             ack_timeout,
+            heartbeat: None,
         })
+    }
+
+    /// Beats `heartbeat` (the systemd watchdog's) once per tick and once per wait round while
+    /// waiting for participants to join or acknowledge (at least every 100 ms): slow or absent
+    /// participants are reported by the master itself, not by a watchdog restart.
+    pub fn set_heartbeat(&mut self, heartbeat: Heartbeat) {
+        self.heartbeat = Some(heartbeat);
+    }
+
+    fn beat(&self) {
+        if let Some(h) = &self.heartbeat {
+            h.beat();
+        }
     }
 
     /// Simulated time per tick [ns].
@@ -389,6 +426,7 @@ impl LockstepMaster {
         // Ticks start at 1 so that a participant's "newer than the last tick" test is simple.
         self.tick = 1;
         while !acked.contains_all(self.expected) {
+            self.beat();
             if shutdown.is_set() || started.elapsed() > timeout {
                 return Ok(self.expected.minus(acked));
             }
@@ -419,6 +457,7 @@ impl LockstepMaster {
 
     /// Waits for every participant's acknowledgement of the last published tick.
     pub fn wait_acks(&mut self, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
+        self.beat();
         let started = std::time::Instant::now();
         let mut acked = ParticipantSet::EMPTY;
         let (acks, expected) = (&self.acks, self.expected);
@@ -429,6 +468,7 @@ impl LockstepMaster {
             Ok(acked.contains_all(expected))
         })?;
         while !acked.contains_all(self.expected) {
+            self.beat();
             let left = self.ack_timeout.saturating_sub(started.elapsed());
             if left.is_zero() || shutdown.is_set() {
                 return Ok(TickReport { missing: self.expected.minus(acked) });

@@ -11,6 +11,7 @@
 //! - [`map`]: ROS map_server maps (YAML + PNG/PGM), for the simulator and the global planner.
 //! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
+//! - [`service`]: systemd notification (READY, STOPPING, the watchdog fed by the cycle).
 #![warn(missing_docs)]
 
 pub mod clock;
@@ -23,6 +24,7 @@ pub mod logging;
 pub mod map;
 pub mod msg;
 pub mod rt;
+pub mod service;
 pub mod topics;
 pub mod validate;
 

@@ -109,10 +109,13 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
         );
     }
     let period = Duration::from_secs_f64(1.0 / cfg.rate_hz);
-    let timer = match cfg.clock.mode {
+    let mut timer = match cfg.clock.mode {
         ClockMode::Wall => CycleTimer::wall(period),
         ClockMode::Lockstep => CycleTimer::lockstep(&ipc, Participant::Planner, period)?,
     };
+    // systemd: READY now that every topic is open; the watchdog is fed by the cycle's timer.
+    let mut service = interfaces::service::Service::from_env("planner-service");
+    timer.set_heartbeat(service.heartbeat());
     tracing::info!(
         domain = domain.name(),
         rate_hz = cfg.rate_hz,
@@ -120,6 +123,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
         kinematics = ?cfg.planner.robot.kinematics,
         "planner-service started"
     );
+    service.ready(&format!("planning at {} Hz in domain {}", cfg.rate_hz, domain.name()))?;
     let nav = Navigator::new(&cfg);
     let (req_in, req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
     let (res_in, res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
@@ -181,6 +185,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             },
         };
         let result = cycle.run(&shutdown);
+        service.stopping();
         // Leave the base stopped whatever happened.
         let _ =
             ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });

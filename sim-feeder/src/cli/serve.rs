@@ -49,6 +49,10 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     }
     let ipc = Ipc::open(&domain, "sim-feeder")?;
     let mut robot = RobotPorts::open(&ipc, sim.model())?;
+    // systemd: READY once the robot's topics (and in lockstep the clock) are open; the watchdog
+    // is fed by the stepping loop.
+    let mut service = interfaces::service::Service::from_env("sim-feeder");
+    let status = format!("simulating {} in domain {}", args.map.display(), domain.name());
     let step = Duration::from_nanos(cfg.step_ns());
     let end_ns = args.duration.map(|d| end_time_ns(start_ns, d));
     let wall = Instant::now();
@@ -69,6 +73,8 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
             if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
         let mut master =
             LockstepMaster::new(&ipc, &participants, step, Duration::from_secs_f64(cfg.clock.ack_timeout_s))?;
+        master.set_heartbeat(service.heartbeat());
+        service.ready(&status)?;
         robot.publish_due(&mut sim);
         let missing = match master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), &stop) {
             // A signal interrupts the wait, which the IPC layer reports as an error.
@@ -98,6 +104,8 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
         }
     } else {
         let mut timer = CycleTimer::wall(step);
+        timer.set_heartbeat(service.heartbeat());
+        service.ready(&status)?;
         robot.publish_due(&mut sim);
         while let Some(tick) = timer.wait(&stop)? {
             robot.receive_commands(&mut sim);
@@ -114,6 +122,7 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
         }
     }
 
+    service.stopping();
     let s = sim.stats();
     let c = s.commands;
     tracing::info!(

@@ -101,8 +101,13 @@ fn run(cli: &Cli) -> Result<()> {
     let ipc = Ipc::open(&domain, "pgap-rplidar")?;
     let scans = ipc.publisher(&topics::SCAN)?;
     tracing::info!(domain = domain.name(), device = %config.device.path.display(), mode = ?config.device.mode, "pgap-rplidar started");
+    // systemd: READY once pgap/scan is open (the device may still be absent: the driver keeps
+    // reconnecting). No watchdog: its waits on the device are long and bounded by the config.
+    let mut service = interfaces::service::Service::from_env("pgap-rplidar");
+    service.ready(&format!("publishing pgap/scan from {}", config.device.path.display()))?;
     let mut driver = Driver::new(config, scans);
     driver.run(&shutdown);
+    service.stopping();
     tracing::info!(
         revolutions = driver.published,
         reconnects = driver.sessions.saturating_sub(1),
