@@ -96,8 +96,15 @@ fn units_keep_what_the_stack_depends_on() {
         assert!(s("Restart").is_some_and(|r| r != "no"), "{unit_file}: Restart");
         assert_eq!(value(&unit, "Unit", "PartOf"), Some("pgap.target"), "{unit_file}");
         assert_eq!(value(&unit, "Install", "WantedBy"), Some("pgap.target"), "{unit_file}");
+        // systemd waits for READY=1 and restarts a daemon whose cycle stops feeding the watchdog;
+        // only the main process may notify (a child's message is ignored).
+        assert_eq!(s("Type"), Some("notify"), "{unit_file}: Type");
+        assert_eq!(s("NotifyAccess"), Some("main"), "{unit_file}: NotifyAccess");
+        let watchdog = s("WatchdogSec").unwrap_or_else(|| panic!("{unit_file}: WatchdogSec"));
+        assert!(watchdog.ends_with('s') && watchdog.trim_end_matches('s').parse::<f64>().is_ok_and(|w| w > 0.0));
+        // Where the package installs the binaries (Debian policy: /usr/bin).
         let exec = s("ExecStart").unwrap();
-        assert!(exec.starts_with(&format!("/usr/local/bin/{binary} ")), "{unit_file}: ExecStart runs {binary}: {exec}");
+        assert!(exec.starts_with(&format!("/usr/bin/{binary} ")), "{unit_file}: ExecStart runs {binary}: {exec}");
         if let Some(config) = config {
             assert!(exec.contains(&format!("--config /etc/pgap/{config}")), "{unit_file}: {exec}");
             let example = deploy(&format!("config/{config}"));
@@ -130,7 +137,7 @@ fn units_pass_systemd_analyze_verify() {
     let mut units = Vec::new();
     for entry in std::fs::read_dir(deploy("systemd")).unwrap() {
         let path = entry.unwrap().path();
-        let text = std::fs::read_to_string(&path).unwrap().replace("/usr/local/bin/", &bin_dir);
+        let text = std::fs::read_to_string(&path).unwrap().replace("/usr/bin/", &bin_dir);
         let copy = dir.join(path.file_name().unwrap());
         std::fs::write(&copy, text).unwrap();
         units.push(copy);
