@@ -274,3 +274,26 @@ fn logs_have_no_ansi_escapes_off_a_terminal_and_journal_priorities_under_journal
         }
     }
 }
+
+/// The lidar driver reports READY=1 once pgap/scan is open, even with its device absent (it keeps
+/// reconnecting by itself), and STOPPING=1 on SIGTERM. Its unit has no watchdog.
+#[test]
+fn pgap_rplidar_notifies_ready_without_its_device_and_stopping_on_sigterm() {
+    let mut td = TestDomain::new("sdlid");
+    let dir = Scratch::new("sdnotify-lidar");
+    let double = NotifyDouble::bind(&dir.0);
+    let mut cmd = td.command("pgap-rplidar");
+    cmd.arg("--set")
+        .arg(format!("device.path=\"{}\"", dir.0.join("no-such-tty").display()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .env("NOTIFY_SOCKET", &double.path);
+    td.spawn(&mut cmd);
+    double.wait_for("READY=1", START);
+    let ipc = Ipc::open(td.domain(), "notify-test").unwrap();
+    assert_eq!(live_publishers(&ipc, &topics::SCAN), 1, "pgap/scan open at READY=1");
+    let child = td.children().last_mut().unwrap();
+    signal(child, libc::SIGTERM);
+    double.wait_for("STOPPING=1", Duration::from_secs(10));
+    assert!(wait_exit(child, Duration::from_secs(10)).success());
+}

@@ -47,8 +47,11 @@ fn the_unit_runs_as_the_stack_user_before_the_planner() {
         "Before=pgap-planner.service",
         "PartOf=pgap.target",
         "WantedBy=pgap.target",
-        "ExecStartPre=/usr/local/bin/pgap-rplidar --check-config --config /etc/pgap/rplidar.toml",
-        "ExecStart=/usr/local/bin/pgap-rplidar --config /etc/pgap/rplidar.toml",
+        // Where the pgap package installs it; READY=1 once pgap/scan is open.
+        "ExecStartPre=/usr/bin/pgap-rplidar --check-config --config /etc/pgap/rplidar.toml",
+        "ExecStart=/usr/bin/pgap-rplidar --config /etc/pgap/rplidar.toml",
+        "Type=notify",
+        "NotifyAccess=main",
     ] {
         assert!(has(line), "pgap-rplidar.service lacks `{line}`");
     }
