@@ -215,23 +215,66 @@ fn sim_feeder_serve_notifies_ready_feeds_the_watchdog_and_stops_cleanly() {
     });
 }
 
-/// In lockstep a participant's cycle waits for the simulator's ticks: a paused (or absent)
-/// simulator is not the planner's fault and restarting it would not help, so it keeps pinging
-/// while it waits.
+/// In lockstep a participant's cycle waits for the simulator's ticks: a paused simulator is not
+/// the planner's fault and restarting it would not help, so the planner keeps pinging while it
+/// waits; likewise the simulator keeps pinging while it waits for a frozen participant's
+/// acknowledgement (it drops the participant itself after its ack timeout).
 #[test]
-fn a_lockstep_planner_waiting_for_a_paused_simulator_keeps_its_watchdog_fed() {
+fn in_lockstep_a_paused_simulator_or_participant_does_not_starve_the_others_watchdog() {
     let mut td = TestDomain::new("sdls");
     let dir = Scratch::new("sdnotify-lockstep");
-    let double = NotifyDouble::bind(&dir.0);
-    let mut cmd = td.command("planner-service");
-    cmd.arg("--lockstep").stdout(Stdio::null()).stderr(Stdio::null());
-    double.configure(&mut cmd);
-    td.spawn(&mut cmd);
-    let (ready_at, _) = double.wait_for("READY=1", START);
-    let waiting = double.collect(WATCHDOG * 3);
-    let p = pings(&waiting);
-    assert!(p.len() >= 4, "pings while waiting for ticks: {waiting:?}");
-    assert!(largest_gap(ready_at, &p) < WATCHDOG);
+    write_world(&dir.0);
+    let (sim_dir, planner_dir) = (dir.0.join("sim"), dir.0.join("planner"));
+    std::fs::create_dir_all(&sim_dir).unwrap();
+    std::fs::create_dir_all(&planner_dir).unwrap();
+    let (sim_double, planner_double) = (NotifyDouble::bind(&sim_dir), NotifyDouble::bind(&planner_dir));
+    let mut sim = td.command("sim-feeder");
+    sim.args(["serve", "--lockstep", "--participants", "planner", "--start", "1.0,3.2,0", "--robot", "unicycle"])
+        .arg("--map")
+        .arg(dir.0.join("room.yaml"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    sim_double.configure(&mut sim);
+    td.spawn(&mut sim);
+    sim_double.wait_for("READY=1", START);
+    let mut planner = td.command("planner-service");
+    planner.arg("--lockstep").stdout(Stdio::null()).stderr(Stdio::null());
+    planner_double.configure(&mut planner);
+    td.spawn(&mut planner);
+    planner_double.wait_for("READY=1", START);
+
+    let steady = |double: &NotifyDouble, what: &str| {
+        let from = Instant::now();
+        let msgs = double.collect(WATCHDOG * 3);
+        let p = pings(&msgs);
+        assert!(p.len() >= 4, "{what}: pings in 3 timeouts: {msgs:?}");
+        let gap = largest_gap(from, &p);
+        assert!(gap < WATCHDOG, "{what}: a gap of {gap:?} between pings");
+    };
+    // The planner runs on the simulator's ticks: its status advances, and stands still while the
+    // simulator is paused (the pings then come from the waiting cycle, not from cycles run).
+    let ipc = Ipc::open(td.domain(), "notify-test").unwrap();
+    let status = ipc.subscriber(&topics::PLANNER_STATUS).unwrap();
+    let newest_cycle = || {
+        let mut cycle = None;
+        status.drain(|s| cycle = Some(s.cycle)).unwrap();
+        cycle
+    };
+    steady(&planner_double, "planner in lockstep");
+    assert!(newest_cycle().is_some_and(|c| c > 0), "the planner ran lockstep cycles");
+
+    signal(&td.children()[0], libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(100));
+    let _ = newest_cycle();
+    steady(&planner_double, "planner while the simulator is paused");
+    assert_eq!(newest_cycle(), None, "no planner cycle while the simulator is paused");
+    signal(&td.children()[0], libc::SIGCONT);
+
+    // Drain what the simulator sent meanwhile, then freeze the planner.
+    sim_double.collect(Duration::from_millis(10));
+    signal(&td.children()[1], libc::SIGSTOP);
+    steady(&sim_double, "simulator while the planner is frozen");
+    signal(&td.children()[1], libc::SIGCONT);
 }
 
 /// Without a terminal the log has no colour codes; under the journal (stderr is the stream that
