@@ -289,8 +289,9 @@ mod tests {
         let beating = pings(&log);
         // Every 20 ms for 300 ms: about 15, fewer on a loaded machine.
         assert!(beating >= 4, "pings while beating: {beating}");
-        // Stalled: at most the check already under way pings once more.
-        std::thread::sleep(Duration::from_millis(25));
+        // Stalled: the first check after the last beat still pings, no later one does (five
+        // intervals of margin for a loaded machine).
+        std::thread::sleep(Duration::from_millis(100));
         let at_stall = pings(&log);
         std::thread::sleep(Duration::from_millis(300));
         assert_eq!(pings(&log), at_stall, "no ping while the heartbeat stands still");

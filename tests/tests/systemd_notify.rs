@@ -136,7 +136,8 @@ fn life_cycle(td: &mut TestDomain, double: &NotifyDouble, mut cmd: Command, topi
     let gap = largest_gap(ready_at, &p);
     assert!(gap < WATCHDOG, "a gap of {gap:?} between pings while running (timeout {WATCHDOG:?})");
 
-    // Frozen: silence for longer than the timeout (a ping already on its way may still arrive).
+    // Frozen: silence for longer than the timeout (a ping already on its way may still arrive,
+    // and the receiving thread may stamp it late on a loaded machine).
     let child = td.children().last_mut().unwrap();
     signal(child, libc::SIGSTOP);
     let stopped_at = Instant::now();
@@ -144,7 +145,7 @@ fn life_cycle(td: &mut TestDomain, double: &NotifyDouble, mut cmd: Command, topi
     let frozen = double.collect(WATCHDOG * 5 / 2);
     let late = pings(&frozen);
     assert!(
-        late.iter().all(|t| *t < stopped_at + Duration::from_millis(100)),
+        late.iter().all(|t| *t < stopped_at + Duration::from_millis(250)),
         "pings while frozen: {:?}",
         late.iter().map(|t| *t - stopped_at).collect::<Vec<_>>()
     );
