@@ -5,8 +5,9 @@
 //! Each daemon sends `READY=1` only once its topics are open, then `WATCHDOG=1` at half the
 //! watchdog timeout while its cycle runs; frozen with SIGSTOP it falls silent for longer than the
 //! timeout (systemd would restart it), after SIGCONT it pings again, and SIGTERM brings
-//! `STOPPING=1` and a clean exit. The logs carry no ANSI escapes when stderr is not a terminal,
-//! and under the journal they carry journald priority prefixes with the fields intact.
+//! `STOPPING=1` and a clean exit. The logs carry no ANSI escapes when stderr is not a terminal
+//! (or `NO_COLOR` is set), and under the journal they carry journald priority prefixes with the
+//! fields intact.
 
 use std::os::unix::fs::MetadataExt;
 use std::os::unix::net::UnixDatagram;
@@ -340,4 +341,58 @@ fn pgap_rplidar_notifies_ready_without_its_device_and_stopping_on_sigterm() {
     signal(child, libc::SIGTERM);
     double.wait_for("STOPPING=1", Duration::from_secs(10));
     assert!(wait_exit(child, Duration::from_secs(10)).success());
+}
+
+/// On a terminal the log is coloured, unless `NO_COLOR` is set (no-color.org).
+#[test]
+fn a_terminal_gets_colour_unless_no_color_is_set() {
+    for no_color in [false, true] {
+        let (mut master, mut slave) = (0, 0);
+        // SAFETY: openpty writes the two descriptors; null name, termios and winsize are allowed.
+        let rc =
+            unsafe { libc::openpty(&mut master, &mut slave, std::ptr::null_mut(), std::ptr::null(), std::ptr::null()) };
+        assert_eq!(rc, 0, "openpty");
+        // SAFETY: both descriptors were just opened and are owned here alone.
+        let (master, slave) = unsafe {
+            use std::os::fd::FromRawFd;
+            (std::fs::File::from_raw_fd(master), std::os::fd::OwnedFd::from_raw_fd(slave))
+        };
+        let mut td = TestDomain::new("sdtty");
+        let mut cmd = td.command("planner-service");
+        cmd.env("RUST_LOG", "info").env_remove("JOURNAL_STREAM").stdout(Stdio::null()).stderr(Stdio::from(slave));
+        if no_color {
+            cmd.env("NO_COLOR", "1");
+        } else {
+            cmd.env_remove("NO_COLOR");
+        }
+        td.spawn(&mut cmd);
+        // The command holds our copy of the terminal's slave side; the child has its own.
+        drop(cmd);
+        // Read the master side until the start-up line has arrived.
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            use std::io::Read;
+            let mut master = master;
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = master.read(&mut buf) {
+                if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
+                    break;
+                }
+            }
+        });
+        let deadline = Instant::now() + START;
+        let mut seen = Vec::new();
+        while !String::from_utf8_lossy(&seen).contains("planner-service started") {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(bytes) => seen.extend(bytes),
+                Err(_) => panic!("no start-up line on the terminal: {}", String::from_utf8_lossy(&seen)),
+            }
+        }
+        let child = td.children().last_mut().unwrap();
+        signal(child, libc::SIGTERM);
+        wait_exit(child, Duration::from_secs(10));
+        let escapes = seen.contains(&0x1b);
+        assert_eq!(escapes, !no_color, "NO_COLOR set: {no_color}; log: {:?}", String::from_utf8_lossy(&seen));
+    }
 }
