@@ -16,6 +16,7 @@
 //! A reader stops cleanly at the end of the file; a truncated last frame (a recorder killed
 //! mid-write) is reported as such, everything before it is usable.
 
+use std::borrow::Borrow;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
@@ -66,48 +67,47 @@ impl LogHeader {
     }
 }
 
-/// A decoded message of any topic.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LogMessage {
-    /// `pgap/scan`
-    Scan(Box<LaserScan>),
-    /// `pgap/odom`
-    Odom(Odometry),
-    /// `pgap/cmd_vel`
-    CmdVel(VelocityCommand),
-    /// `pgap/wheel_cmd`
-    WheelCmd(WheelCommand),
-    /// `pgap/goal`
-    Goal(NavGoal),
-    /// `pgap/planner_status`
-    PlannerStatus(PlannerStatus),
-    /// `pgap/trajectory`
-    Trajectory(Box<Trajectory>),
-    /// `pgap/drive_state`
-    DriveState(DriveState),
-    /// `pgap/estop`
-    Estop(EmergencyStop),
-    /// `pgap/sim/clock`
-    SimClock(SimClock),
+/// How [`LogMessage`] holds a small message: as it is (large ones are boxed).
+pub type Inline<T> = T;
+
+/// Generates [`LogMessage`] and its per-topic encoding and decoding from the topic table.
+macro_rules! define_log_message {
+    ($( $(#[$doc:meta])* $variant:ident = $code:literal, $konst:ident, $name:literal, $msg:ty, $qos:ident, $holder:ident; )*) => {
+        /// A decoded message of any topic.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum LogMessage {
+            $(
+                #[doc = concat!("`", $name, "`")]
+                $variant($holder<$msg>),
+            )*
+        }
+
+        impl LogMessage {
+            /// The topic the message belongs to.
+            pub fn topic(&self) -> TopicId {
+                match self {
+                    $(LogMessage::$variant(_) => TopicId::$variant,)*
+                }
+            }
+
+            /// Decodes a frame's postcard body as a message of `topic`.
+            fn decode(topic: TopicId, body: &[u8]) -> Result<Self, postcard::Error> {
+                Ok(match topic {
+                    $(TopicId::$variant => LogMessage::$variant(<$holder<$msg>>::from(postcard::from_bytes::<$msg>(body)?)),)*
+                })
+            }
+
+            /// Appends the message to `log` as a frame received at `recv_ns`.
+            fn write_to<W: Write>(&self, log: &mut LogWriter<W>, recv_ns: u64) -> Result<(), LogError> {
+                match self {
+                    $(LogMessage::$variant(m) => log.write(TopicId::$variant, recv_ns, Borrow::<$msg>::borrow(m)),)*
+                }
+            }
+        }
+    };
 }
 
-impl LogMessage {
-    /// The topic the message belongs to.
-    pub fn topic(&self) -> TopicId {
-        match self {
-            LogMessage::Scan(_) => TopicId::Scan,
-            LogMessage::Odom(_) => TopicId::Odom,
-            LogMessage::CmdVel(_) => TopicId::CmdVel,
-            LogMessage::WheelCmd(_) => TopicId::WheelCmd,
-            LogMessage::Goal(_) => TopicId::Goal,
-            LogMessage::PlannerStatus(_) => TopicId::PlannerStatus,
-            LogMessage::Trajectory(_) => TopicId::Trajectory,
-            LogMessage::DriveState(_) => TopicId::DriveState,
-            LogMessage::Estop(_) => TopicId::Estop,
-            LogMessage::SimClock(_) => TopicId::SimClock,
-        }
-    }
-}
+crate::topics::topic_table!(define_log_message);
 
 /// One frame of a log.
 #[derive(Debug, Clone, PartialEq)]
@@ -137,6 +137,14 @@ pub enum LogError {
         offset: u64,
         /// What is wrong.
         reason: String,
+    },
+    /// A message was written under a topic of another message type.
+    #[error("a {type_name} cannot be logged as {}, which carries {}", topic.name(), topic.type_name())]
+    WrongType {
+        /// The topic given.
+        topic: TopicId,
+        /// The message's type.
+        type_name: &'static str,
     },
     /// The file ends inside a frame (the writer was stopped mid-frame).
     #[error("log truncated at byte {offset} (the recorder stopped mid-frame)")]
@@ -172,6 +180,10 @@ impl<W: Write> LogWriter<W> {
 
     /// Appends one message of `topic` received at `recv_ns`.
     pub fn write<T: Message>(&mut self, topic: TopicId, recv_ns: u64, msg: &T) -> Result<(), LogError> {
+        // A frame under the wrong topic would decode as another type, or not at all.
+        if topic.type_name() != T::TYPE_NAME {
+            return Err(LogError::WrongType { topic, type_name: T::TYPE_NAME });
+        }
         self.buf.clear();
         self.buf.extend_from_slice(&[0; 4]);
         self.buf.push(topic.code());
@@ -187,18 +199,7 @@ impl<W: Write> LogWriter<W> {
 
     /// Appends a decoded message.
     pub fn write_message(&mut self, recv_ns: u64, m: &LogMessage) -> Result<(), LogError> {
-        match m {
-            LogMessage::Scan(x) => self.write(TopicId::Scan, recv_ns, &**x),
-            LogMessage::Odom(x) => self.write(TopicId::Odom, recv_ns, x),
-            LogMessage::CmdVel(x) => self.write(TopicId::CmdVel, recv_ns, x),
-            LogMessage::WheelCmd(x) => self.write(TopicId::WheelCmd, recv_ns, x),
-            LogMessage::Goal(x) => self.write(TopicId::Goal, recv_ns, x),
-            LogMessage::PlannerStatus(x) => self.write(TopicId::PlannerStatus, recv_ns, x),
-            LogMessage::Trajectory(x) => self.write(TopicId::Trajectory, recv_ns, &**x),
-            LogMessage::DriveState(x) => self.write(TopicId::DriveState, recv_ns, x),
-            LogMessage::Estop(x) => self.write(TopicId::Estop, recv_ns, x),
-            LogMessage::SimClock(x) => self.write(TopicId::SimClock, recv_ns, x),
-        }
+        m.write_to(self, recv_ns)
     }
 
     /// Flushes buffered frames to the underlying writer.
@@ -320,18 +321,7 @@ impl<R: Read> LogReader<R> {
         } else {
             body
         };
-        let message = match topic {
-            TopicId::Scan => LogMessage::Scan(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
-            TopicId::Odom => LogMessage::Odom(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::CmdVel => LogMessage::CmdVel(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::WheelCmd => LogMessage::WheelCmd(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::Goal => LogMessage::Goal(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::PlannerStatus => LogMessage::PlannerStatus(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::Trajectory => LogMessage::Trajectory(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
-            TopicId::DriveState => LogMessage::DriveState(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::Estop => LogMessage::Estop(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::SimClock => LogMessage::SimClock(postcard::from_bytes(body).map_err(corrupt)?),
-        };
+        let message = LogMessage::decode(topic, body).map_err(corrupt)?;
         Ok(Some(Frame { recv_ns, message }))
     }
 }
@@ -394,6 +384,41 @@ mod tests {
             LogMessage::CmdVel(VelocityCommand { stamp_ns: 7, v_x: 0.25, ..Default::default() })
         );
         assert_eq!(frames[3].message.topic(), TopicId::SimClock);
+    }
+
+    #[test]
+    fn every_topic_round_trips_through_a_log_and_a_wrong_topic_is_refused() {
+        let mut w = LogWriter::new(Vec::new(), &LogHeader::new("test", "d")).unwrap();
+        let mut traj = Trajectory { stamp_ns: 3, pose_count: 2, ..Trajectory::EMPTY };
+        traj.poses[1] = TrajectoryPose { x: 1.0, y: 2.0, yaw: 0.5 };
+        let messages = [
+            LogMessage::Scan(Box::new(LaserScan { stamp_ns: 1, beam_count: 1, ..LaserScan::EMPTY })),
+            LogMessage::Odom(Odometry { stamp_ns: 2, ..Default::default() }),
+            LogMessage::CmdVel(VelocityCommand { v_x: 0.5, ..Default::default() }),
+            LogMessage::WheelCmd(WheelCommand { left_rad_s: 1.0, ..Default::default() }),
+            LogMessage::Goal(NavGoal { goal_id: 4, ..Default::default() }),
+            LogMessage::PlannerStatus(PlannerStatus { cycle: 5, ..Default::default() }),
+            LogMessage::Trajectory(Box::new(traj)),
+            LogMessage::DriveState(DriveState { cycle: 6, ..Default::default() }),
+            LogMessage::Estop(EmergencyStop { engage: 1, ..Default::default() }),
+            LogMessage::SimClock(SimClock { tick: 7, ..Default::default() }),
+        ];
+        assert_eq!(messages.len(), TopicId::COUNT);
+        for (i, m) in messages.iter().enumerate() {
+            assert_eq!(m.topic(), TopicId::ALL[i]);
+            w.write_message(i as u64, m).unwrap();
+        }
+        let bytes = w.into_inner().unwrap();
+        let back: Vec<LogMessage> = LogReader::new(&bytes[..]).unwrap().map(|f| f.unwrap().message).collect();
+        assert_eq!(back, messages);
+
+        let mut w = LogWriter::new(Vec::new(), &LogHeader::new("test", "d")).unwrap();
+        let e = w.write(TopicId::Scan, 0, &Odometry::default()).unwrap_err();
+        assert!(matches!(e, LogError::WrongType { topic: TopicId::Scan, .. }), "{e}");
+        assert_eq!(
+            w.into_inner().unwrap().len(),
+            LogWriter::new(Vec::new(), &LogHeader::new("test", "d")).unwrap().into_inner().unwrap().len()
+        );
     }
 
     #[test]

@@ -17,6 +17,80 @@ use core::fmt;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
+/// Declares a message type: the struct as written, with its versioned iceoryx2 type name given
+/// once (the `ZeroCopySend` derive's `#[type_name]` and [`Message::TYPE_NAME`] both come from
+/// it), and its [`Message`] implementation.
+macro_rules! message {
+    ($type_name:tt => $(#[$meta:meta])* pub struct $name:ident $body:tt) => {
+        $(#[$meta])*
+        #[type_name($type_name)]
+        pub struct $name $body
+
+        impl Message for $name {
+            const TYPE_NAME: &'static str = $type_name;
+            fn stamp_ns(&self) -> u64 {
+                self.stamp_ns
+            }
+        }
+    };
+}
+
+/// [`message!`] for a message that ends in a fixed-capacity array with a count field
+/// (`counted_by COUNT:` before the array). Its serde form, generated here from the same field
+/// list, is the plain fields as they are and then the array's valid prefix (a length and the
+/// elements), so recorded logs stay compact; the count itself is kept as it was, so a malformed
+/// message (a count beyond the capacity) replays faithfully.
+macro_rules! counted_message {
+    (
+        $type_name:tt =>
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[$fmeta:meta])* pub $field:ident : $fty:ty, )*
+            counted_by $count:ident:
+            $(#[$ameta:meta])* pub $array:ident : [$elem:ty; $cap:expr],
+        }
+    ) => {
+        message! {
+            $type_name =>
+            $(#[$meta])*
+            pub struct $name {
+                $( $(#[$fmeta])* pub $field: $fty, )*
+                $(#[$ameta])* pub $array: [$elem; $cap],
+            }
+        }
+
+        const _: () = {
+            #[derive(Serialize)]
+            struct Ref<'a> {
+                $( $field: &'a $fty, )*
+                $array: &'a [$elem],
+            }
+
+            #[derive(Deserialize)]
+            struct Owned {
+                $( $field: $fty, )*
+                $array: heapless::Vec<$elem, { $cap }>,
+            }
+
+            impl Serialize for $name {
+                fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                    let valid = (self.$count as usize).min($cap);
+                    Ref { $( $field: &self.$field, )* $array: &self.$array[..valid] }.serialize(serializer)
+                }
+            }
+
+            impl<'de> Deserialize<'de> for $name {
+                fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                    let w = Owned::deserialize(deserializer)?;
+                    let mut m = Self { $( $field: w.$field, )* $array: [<$elem>::default(); $cap] };
+                    m.$array[..w.$array.len()].copy_from_slice(&w.$array);
+                    Ok(m)
+                }
+            }
+        };
+    };
+}
+
 /// Largest number of beams a [`LaserScan`] carries: the 3840-beam lidar of the paper's benchmark.
 pub const MAX_BEAMS: usize = 3840;
 
@@ -47,38 +121,40 @@ pub struct Twist2D {
     pub omega: f64,
 }
 
-/// One planar laser scan, published by the lidar driver (or the simulator) on `pgap/scan`.
-///
-/// Beam `i` (for `i < beam_count`) points at `angle_min + i * angle_increment` radians in the
-/// sensor frame, whose pose on the robot base is `mount_*`. A range is valid when it is finite and
-/// within `[range_min, range_max]`; anything else (NaN, +inf, negative, out of limits) means
-/// "no return" and is counted by the consumer, never trusted.
-#[derive(Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pgap::LaserScan.v1")]
-#[repr(C)]
-pub struct LaserScan {
-    /// Acquisition time of the scan [ns].
-    pub stamp_ns: u64,
-    /// Sequence number, incremented by one per scan by the publisher.
-    pub seq: u64,
-    /// Sensor position on the base, x [m].
-    pub mount_x: f32,
-    /// Sensor position on the base, y [m].
-    pub mount_y: f32,
-    /// Sensor heading on the base [rad].
-    pub mount_yaw: f32,
-    /// Angle of beam 0 in the sensor frame [rad].
-    pub angle_min: f32,
-    /// Angle between consecutive beams [rad], > 0 (beams are counter-clockwise).
-    pub angle_increment: f32,
-    /// Smallest valid range [m].
-    pub range_min: f32,
-    /// Largest valid range [m].
-    pub range_max: f32,
-    /// Number of valid entries at the start of `ranges` (1..=MAX_BEAMS).
-    pub beam_count: u32,
-    /// Ranges [m]; entries at and beyond `beam_count` are ignored.
-    pub ranges: [f32; MAX_BEAMS],
+counted_message! { "pgap::LaserScan.v1" =>
+    /// One planar laser scan, published by the lidar driver (or the simulator) on `pgap/scan`.
+    ///
+    /// Beam `i` (for `i < beam_count`) points at `angle_min + i * angle_increment` radians in the
+    /// sensor frame, whose pose on the robot base is `mount_*`. A range is valid when it is finite and
+    /// within `[range_min, range_max]`; anything else (NaN, +inf, negative, out of limits) means
+    /// "no return" and is counted by the consumer, never trusted.
+    #[derive(Clone, Copy, PartialEq, ZeroCopySend)]
+    #[repr(C)]
+    pub struct LaserScan {
+        /// Acquisition time of the scan [ns].
+        pub stamp_ns: u64,
+        /// Sequence number, incremented by one per scan by the publisher.
+        pub seq: u64,
+        /// Sensor position on the base, x [m].
+        pub mount_x: f32,
+        /// Sensor position on the base, y [m].
+        pub mount_y: f32,
+        /// Sensor heading on the base [rad].
+        pub mount_yaw: f32,
+        /// Angle of beam 0 in the sensor frame [rad].
+        pub angle_min: f32,
+        /// Angle between consecutive beams [rad], > 0 (beams are counter-clockwise).
+        pub angle_increment: f32,
+        /// Smallest valid range [m].
+        pub range_min: f32,
+        /// Largest valid range [m].
+        pub range_max: f32,
+        /// Number of valid entries at the start of `ranges` (1..=MAX_BEAMS).
+        pub beam_count: u32,
+        counted_by beam_count:
+        /// Ranges [m]; entries at and beyond `beam_count` are ignored.
+        pub ranges: [f32; MAX_BEAMS],
+    }
 }
 
 impl LaserScan {
@@ -123,52 +199,55 @@ impl fmt::Debug for LaserScan {
     }
 }
 
-/// Odometry of the base in the `odom` frame, published on `pgap/odom`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::Odometry.v1")]
-#[repr(C)]
-pub struct Odometry {
-    /// Time of the estimate [ns].
-    pub stamp_ns: u64,
-    /// Sequence number.
-    pub seq: u64,
-    /// Pose of the base in the odom frame.
-    pub pose: Pose2D,
-    /// Velocity of the base in its own frame.
-    pub twist: Twist2D,
+message! { "pgap::Odometry.v1" =>
+    /// Odometry of the base in the `odom` frame, published on `pgap/odom`.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct Odometry {
+        /// Time of the estimate [ns].
+        pub stamp_ns: u64,
+        /// Sequence number.
+        pub seq: u64,
+        /// Pose of the base in the odom frame.
+        pub pose: Pose2D,
+        /// Velocity of the base in its own frame.
+        pub twist: Twist2D,
+    }
 }
 
-/// Velocity command for the base in its own frame, published by the planner on `pgap/cmd_vel`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::VelocityCommand.v1")]
-#[repr(C)]
-pub struct VelocityCommand {
-    /// Time the command was computed [ns].
-    pub stamp_ns: u64,
-    /// Sequence number.
-    pub seq: u64,
-    /// Forward velocity [m/s].
-    pub v_x: f64,
-    /// Leftward velocity [m/s]; a differential-drive base ignores it.
-    pub v_y: f64,
-    /// Yaw rate [rad/s].
-    pub omega: f64,
+message! { "pgap::VelocityCommand.v1" =>
+    /// Velocity command for the base in its own frame, published by the planner on `pgap/cmd_vel`.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct VelocityCommand {
+        /// Time the command was computed [ns].
+        pub stamp_ns: u64,
+        /// Sequence number.
+        pub seq: u64,
+        /// Forward velocity [m/s].
+        pub v_x: f64,
+        /// Leftward velocity [m/s]; a differential-drive base ignores it.
+        pub v_y: f64,
+        /// Yaw rate [rad/s].
+        pub omega: f64,
+    }
 }
 
-/// Wheel angular velocities for a differential-drive base, published by the driver shim on
-/// `pgap/wheel_cmd` (consumed by the simulator's base model).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::WheelCommand.v1")]
-#[repr(C)]
-pub struct WheelCommand {
-    /// Time the command was computed [ns].
-    pub stamp_ns: u64,
-    /// Sequence number.
-    pub seq: u64,
-    /// Left wheel angular velocity [rad/s], positive drives the robot forward.
-    pub left_rad_s: f64,
-    /// Right wheel angular velocity [rad/s], positive drives the robot forward.
-    pub right_rad_s: f64,
+message! { "pgap::WheelCommand.v1" =>
+    /// Wheel angular velocities for a differential-drive base, published by the driver shim on
+    /// `pgap/wheel_cmd` (consumed by the simulator's base model).
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct WheelCommand {
+        /// Time the command was computed [ns].
+        pub stamp_ns: u64,
+        /// Sequence number.
+        pub seq: u64,
+        /// Left wheel angular velocity [rad/s], positive drives the robot forward.
+        pub left_rad_s: f64,
+        /// Right wheel angular velocity [rad/s], positive drives the robot forward.
+        pub right_rad_s: f64,
+    }
 }
 
 /// What a [`NavGoal`] message asks for.
@@ -199,28 +278,29 @@ impl GoalCommand {
     }
 }
 
-/// Navigation goal (or cancellation), published by an operator, a mission layer or the scenario
-/// runner on `pgap/goal`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::NavGoal.v1")]
-#[repr(C)]
-pub struct NavGoal {
-    /// Time the goal was issued [ns].
-    pub stamp_ns: u64,
-    /// Caller-chosen identifier (non-zero), echoed in [`PlannerStatus::goal_id`].
-    pub goal_id: u64,
-    /// Goal position in the odom frame, x [m].
-    pub x: f64,
-    /// Goal position in the odom frame, y [m].
-    pub y: f64,
-    /// Goal heading [rad]; the Potential Gap planner ignores it (position goals).
-    pub yaw: f64,
-    /// Distance [m] within which the goal counts as reached; 0 means the planner's default.
-    pub tolerance: f64,
-    /// [`GoalCommand`] code: 0 navigate, 1 cancel.
-    pub command: u32,
-    /// Always zero.
-    pub _reserved: u32,
+message! { "pgap::NavGoal.v1" =>
+    /// Navigation goal (or cancellation), published by an operator, a mission layer or the scenario
+    /// runner on `pgap/goal`.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct NavGoal {
+        /// Time the goal was issued [ns].
+        pub stamp_ns: u64,
+        /// Caller-chosen identifier (non-zero), echoed in [`PlannerStatus::goal_id`].
+        pub goal_id: u64,
+        /// Goal position in the odom frame, x [m].
+        pub x: f64,
+        /// Goal position in the odom frame, y [m].
+        pub y: f64,
+        /// Goal heading [rad]; the Potential Gap planner ignores it (position goals).
+        pub yaw: f64,
+        /// Distance [m] within which the goal counts as reached; 0 means the planner's default.
+        pub tolerance: f64,
+        /// [`GoalCommand`] code: 0 navigate, 1 cancel.
+        pub command: u32,
+        /// Always zero.
+        pub _reserved: u32,
+    }
 }
 
 /// Planner state codes carried in [`PlannerStatus::state`].
@@ -459,55 +539,56 @@ pub mod candidate_flags {
     pub const DIRECT_GOAL_TRAJECTORY: u32 = 1 << 2;
 }
 
-/// Planner state and per-cycle figures, published every planning cycle on `pgap/planner_status`.
-///
-/// Version 2 added `candidate` and `candidate_flags` at the end; every earlier offset is unchanged.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::PlannerStatus.v2")]
-#[repr(C)]
-pub struct PlannerStatus {
-    /// Cycle time [ns].
-    pub stamp_ns: u64,
-    /// Number of cycles run since start.
-    pub cycle: u64,
-    /// Goal the state refers to (0: none).
-    pub goal_id: u64,
-    /// [`PlannerState`] code.
-    pub state: u32,
-    /// [`StatusReason`] code.
-    pub reason: u32,
-    /// Compute time of this cycle (receive, plan, publish) [ns].
-    pub compute_ns: u64,
-    /// Worst compute time since start [ns].
-    pub worst_compute_ns: u64,
-    /// Cycles whose compute time exceeded the cycle period, since start.
-    pub deadline_overruns: u64,
-    /// Heap allocations made by the planning thread in this cycle (must be 0 after warm-up).
-    pub cycle_heap_allocs: u32,
-    /// Gaps found in this cycle (after simplification).
-    pub gaps: u32,
-    /// Heap allocations by the planning thread in all cycles after warm-up.
-    pub heap_allocs_after_warmup: u64,
-    /// Trajectories synthesised and scored in this cycle.
-    pub trajectories_evaluated: u32,
-    /// Of those, the collision-free ones.
-    pub trajectories_feasible: u32,
-    /// Scans rejected as malformed since start.
-    pub rejected_scans: u64,
-    /// Odometry messages rejected as malformed since start.
-    pub rejected_odometry: u64,
-    /// Goals rejected as malformed since start.
-    pub rejected_goals: u64,
-    /// Beams read as "no return" (NaN, inf, negative, out of limits) in the last scan.
-    pub invalid_beams: u32,
-    /// Global replans since the goal was set.
-    pub replans: u32,
-    /// Straight-line distance to the goal [m] (NaN without goal).
-    pub distance_to_goal: f64,
-    /// [`Candidate`] code: the candidate executed this cycle.
-    pub candidate: u32,
-    /// Bit set of [`candidate_flags`].
-    pub candidate_flags: u32,
+message! { "pgap::PlannerStatus.v2" =>
+    /// Planner state and per-cycle figures, published every planning cycle on `pgap/planner_status`.
+    ///
+    /// Version 2 added `candidate` and `candidate_flags` at the end; every earlier offset is unchanged.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct PlannerStatus {
+        /// Cycle time [ns].
+        pub stamp_ns: u64,
+        /// Number of cycles run since start.
+        pub cycle: u64,
+        /// Goal the state refers to (0: none).
+        pub goal_id: u64,
+        /// [`PlannerState`] code.
+        pub state: u32,
+        /// [`StatusReason`] code.
+        pub reason: u32,
+        /// Compute time of this cycle (receive, plan, publish) [ns].
+        pub compute_ns: u64,
+        /// Worst compute time since start [ns].
+        pub worst_compute_ns: u64,
+        /// Cycles whose compute time exceeded the cycle period, since start.
+        pub deadline_overruns: u64,
+        /// Heap allocations made by the planning thread in this cycle (must be 0 after warm-up).
+        pub cycle_heap_allocs: u32,
+        /// Gaps found in this cycle (after simplification).
+        pub gaps: u32,
+        /// Heap allocations by the planning thread in all cycles after warm-up.
+        pub heap_allocs_after_warmup: u64,
+        /// Trajectories synthesised and scored in this cycle.
+        pub trajectories_evaluated: u32,
+        /// Of those, the collision-free ones.
+        pub trajectories_feasible: u32,
+        /// Scans rejected as malformed since start.
+        pub rejected_scans: u64,
+        /// Odometry messages rejected as malformed since start.
+        pub rejected_odometry: u64,
+        /// Goals rejected as malformed since start.
+        pub rejected_goals: u64,
+        /// Beams read as "no return" (NaN, inf, negative, out of limits) in the last scan.
+        pub invalid_beams: u32,
+        /// Global replans since the goal was set.
+        pub replans: u32,
+        /// Straight-line distance to the goal [m] (NaN without goal).
+        pub distance_to_goal: f64,
+        /// [`Candidate`] code: the candidate executed this cycle.
+        pub candidate: u32,
+        /// Bit set of [`candidate_flags`].
+        pub candidate_flags: u32,
+    }
 }
 
 impl PlannerStatus {
@@ -527,20 +608,21 @@ impl PlannerStatus {
     }
 }
 
-/// Simulated time, published by the simulator on `pgap/sim/clock` in lockstep mode.
-///
-/// Every participant runs the cycles due at `stamp_ns`, then acknowledges the tick on the
-/// `pgap/sim/ack` event service; the simulator advances only when every participant has.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::SimClock.v1")]
-#[repr(C)]
-pub struct SimClock {
-    /// Simulated time [ns].
-    pub stamp_ns: u64,
-    /// Tick number, +1 per step.
-    pub tick: u64,
-    /// Simulated time between ticks [ns].
-    pub step_ns: u64,
+message! { "pgap::SimClock.v1" =>
+    /// Simulated time, published by the simulator on `pgap/sim/clock` in lockstep mode.
+    ///
+    /// Every participant runs the cycles due at `stamp_ns`, then acknowledges the tick on the
+    /// `pgap/sim/ack` event service; the simulator advances only when every participant has.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct SimClock {
+        /// Simulated time [ns].
+        pub stamp_ns: u64,
+        /// Tick number, +1 per step.
+        pub tick: u64,
+        /// Simulated time between ticks [ns].
+        pub step_ns: u64,
+    }
 }
 
 /// One pose of a [`Trajectory`], single precision to keep the message small.
@@ -555,21 +637,23 @@ pub struct TrajectoryPose {
     pub yaw: f32,
 }
 
-/// The trajectory the planner is executing, in the odom frame, on `pgap/trajectory`.
-#[derive(Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("pgap::Trajectory.v1")]
-#[repr(C)]
-pub struct Trajectory {
-    /// Cycle time [ns].
-    pub stamp_ns: u64,
-    /// Goal the trajectory serves.
-    pub goal_id: u64,
-    /// Score J(T) of the trajectory (higher is better).
-    pub score: f32,
-    /// Number of valid entries in `poses`.
-    pub pose_count: u32,
-    /// Poses in the odom frame; entries at and beyond `pose_count` are ignored.
-    pub poses: [TrajectoryPose; MAX_TRAJECTORY_POSES],
+counted_message! { "pgap::Trajectory.v1" =>
+    /// The trajectory the planner is executing, in the odom frame, on `pgap/trajectory`.
+    #[derive(Clone, Copy, PartialEq, ZeroCopySend)]
+    #[repr(C)]
+    pub struct Trajectory {
+        /// Cycle time [ns].
+        pub stamp_ns: u64,
+        /// Goal the trajectory serves.
+        pub goal_id: u64,
+        /// Score J(T) of the trajectory (higher is better).
+        pub score: f32,
+        /// Number of valid entries in `poses`.
+        pub pose_count: u32,
+        counted_by pose_count:
+        /// Poses in the odom frame; entries at and beyond `pose_count` are ignored.
+        pub poses: [TrajectoryPose; MAX_TRAJECTORY_POSES],
+    }
 }
 
 impl Trajectory {
@@ -620,177 +704,55 @@ pub mod drive_flags {
     pub const COMMAND_CONFLICT: u32 = 1 << 4;
 }
 
-/// The driver shim's own state, published every control cycle on `pgap/drive_state`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::DriveState.v1")]
-#[repr(C)]
-pub struct DriveState {
-    /// Control cycle time [ns].
-    pub stamp_ns: u64,
-    /// Control cycles since start.
-    pub cycle: u64,
-    /// Applied left wheel angular velocity [rad/s].
-    pub left_rad_s: f64,
-    /// Applied right wheel angular velocity [rad/s].
-    pub right_rad_s: f64,
-    /// Applied forward velocity [m/s].
-    pub v_x: f64,
-    /// Applied yaw rate [rad/s].
-    pub omega: f64,
-    /// Bit set of [`drive_flags`].
-    pub flags: u32,
-    /// Always zero.
-    pub _reserved: u32,
-    /// Commands rejected (non-finite, stale, from the future) since start.
-    pub rejected_commands: u64,
-    /// Failed writes to the motor back end since start.
-    pub backend_failures: u64,
-    /// Age of the command in use [ns] (u64::MAX when none was ever received).
-    pub command_age_ns: u64,
+message! { "pgap::DriveState.v1" =>
+    /// The driver shim's own state, published every control cycle on `pgap/drive_state`.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct DriveState {
+        /// Control cycle time [ns].
+        pub stamp_ns: u64,
+        /// Control cycles since start.
+        pub cycle: u64,
+        /// Applied left wheel angular velocity [rad/s].
+        pub left_rad_s: f64,
+        /// Applied right wheel angular velocity [rad/s].
+        pub right_rad_s: f64,
+        /// Applied forward velocity [m/s].
+        pub v_x: f64,
+        /// Applied yaw rate [rad/s].
+        pub omega: f64,
+        /// Bit set of [`drive_flags`].
+        pub flags: u32,
+        /// Always zero.
+        pub _reserved: u32,
+        /// Commands rejected (non-finite, stale, from the future) since start.
+        pub rejected_commands: u64,
+        /// Failed writes to the motor back end since start.
+        pub backend_failures: u64,
+        /// Age of the command in use [ns] (u64::MAX when none was ever received).
+        pub command_age_ns: u64,
+    }
 }
 
-/// Emergency stop request on `pgap/estop`: engaging stops the base at once and latches until a
-/// release is received.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pgap::EmergencyStop.v1")]
-#[repr(C)]
-pub struct EmergencyStop {
-    /// Time of the request [ns].
-    pub stamp_ns: u64,
-    /// 1 engages the stop, 0 releases it; any other value engages (fail safe).
-    pub engage: u32,
-    /// Identifier of the requesting source (free for the integrator).
-    pub source: u32,
+message! { "pgap::EmergencyStop.v1" =>
+    /// Emergency stop request on `pgap/estop`: engaging stops the base at once and latches until a
+    /// release is received.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct EmergencyStop {
+        /// Time of the request [ns].
+        pub stamp_ns: u64,
+        /// 1 engages the stop, 0 releases it; any other value engages (fail safe).
+        pub engage: u32,
+        /// Identifier of the requesting source (free for the integrator).
+        pub source: u32,
+    }
 }
 
 impl EmergencyStop {
     /// True unless the message is an explicit release (fail safe for unknown values).
     pub fn engages(&self) -> bool {
         self.engage != 0
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// serde for the fixed-capacity messages: only the valid prefix of the array is written, so that
-// recorded logs stay compact; the count itself is kept so malformed messages replay faithfully.
-
-mod wire {
-    use super::*;
-
-    #[derive(Serialize)]
-    pub(super) struct LaserScanRef<'a> {
-        pub stamp_ns: u64,
-        pub seq: u64,
-        pub mount_x: f32,
-        pub mount_y: f32,
-        pub mount_yaw: f32,
-        pub angle_min: f32,
-        pub angle_increment: f32,
-        pub range_min: f32,
-        pub range_max: f32,
-        pub beam_count: u32,
-        pub ranges: &'a [f32],
-    }
-
-    #[derive(Deserialize)]
-    pub(super) struct LaserScanOwned {
-        pub stamp_ns: u64,
-        pub seq: u64,
-        pub mount_x: f32,
-        pub mount_y: f32,
-        pub mount_yaw: f32,
-        pub angle_min: f32,
-        pub angle_increment: f32,
-        pub range_min: f32,
-        pub range_max: f32,
-        pub beam_count: u32,
-        pub ranges: heapless::Vec<f32, MAX_BEAMS>,
-    }
-
-    #[derive(Serialize)]
-    pub(super) struct TrajectoryRef<'a> {
-        pub stamp_ns: u64,
-        pub goal_id: u64,
-        pub score: f32,
-        pub pose_count: u32,
-        pub poses: &'a [TrajectoryPose],
-    }
-
-    #[derive(Deserialize)]
-    pub(super) struct TrajectoryOwned {
-        pub stamp_ns: u64,
-        pub goal_id: u64,
-        pub score: f32,
-        pub pose_count: u32,
-        pub poses: heapless::Vec<TrajectoryPose, MAX_TRAJECTORY_POSES>,
-    }
-}
-
-impl Serialize for LaserScan {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        wire::LaserScanRef {
-            stamp_ns: self.stamp_ns,
-            seq: self.seq,
-            mount_x: self.mount_x,
-            mount_y: self.mount_y,
-            mount_yaw: self.mount_yaw,
-            angle_min: self.angle_min,
-            angle_increment: self.angle_increment,
-            range_min: self.range_min,
-            range_max: self.range_max,
-            beam_count: self.beam_count,
-            ranges: self.valid_ranges(),
-        }
-        .serialize(serializer)
-    }
-}
-
-impl<'de> Deserialize<'de> for LaserScan {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let w = wire::LaserScanOwned::deserialize(deserializer)?;
-        let mut scan = LaserScan {
-            stamp_ns: w.stamp_ns,
-            seq: w.seq,
-            mount_x: w.mount_x,
-            mount_y: w.mount_y,
-            mount_yaw: w.mount_yaw,
-            angle_min: w.angle_min,
-            angle_increment: w.angle_increment,
-            range_min: w.range_min,
-            range_max: w.range_max,
-            beam_count: w.beam_count,
-            ..LaserScan::EMPTY
-        };
-        scan.ranges[..w.ranges.len()].copy_from_slice(&w.ranges);
-        Ok(scan)
-    }
-}
-
-impl Serialize for Trajectory {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        wire::TrajectoryRef {
-            stamp_ns: self.stamp_ns,
-            goal_id: self.goal_id,
-            score: self.score,
-            pose_count: self.pose_count,
-            poses: self.valid_poses(),
-        }
-        .serialize(serializer)
-    }
-}
-
-impl<'de> Deserialize<'de> for Trajectory {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let w = wire::TrajectoryOwned::deserialize(deserializer)?;
-        let mut t = Trajectory {
-            stamp_ns: w.stamp_ns,
-            goal_id: w.goal_id,
-            score: w.score,
-            pose_count: w.pose_count,
-            ..Trajectory::EMPTY
-        };
-        t.poses[..w.poses.len()].copy_from_slice(&w.poses);
-        Ok(t)
     }
 }
 
@@ -804,52 +766,9 @@ pub trait Message:
     fn stamp_ns(&self) -> u64;
 }
 
-macro_rules! impl_message {
-    ($($t:ty => $name:literal),* $(,)?) => {$(
-        impl Message for $t {
-            const TYPE_NAME: &'static str = $name;
-            fn stamp_ns(&self) -> u64 {
-                self.stamp_ns
-            }
-        }
-    )*};
-}
-
-impl_message! {
-    LaserScan => "pgap::LaserScan.v1",
-    Odometry => "pgap::Odometry.v1",
-    VelocityCommand => "pgap::VelocityCommand.v1",
-    WheelCommand => "pgap::WheelCommand.v1",
-    NavGoal => "pgap::NavGoal.v1",
-    PlannerStatus => "pgap::PlannerStatus.v2",
-    SimClock => "pgap::SimClock.v1",
-    Trajectory => "pgap::Trajectory.v1",
-    DriveState => "pgap::DriveState.v1",
-    EmergencyStop => "pgap::EmergencyStop.v1",
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn type_name_of<T: ZeroCopySend>() -> &'static str {
-        // SAFETY: `type_name` only returns the static name given by the derive.
-        unsafe { <T as ZeroCopySend>::type_name() }
-    }
-
-    #[test]
-    fn message_trait_names_match_the_iceoryx2_type_names() {
-        assert_eq!(type_name_of::<LaserScan>(), LaserScan::TYPE_NAME);
-        assert_eq!(type_name_of::<Odometry>(), Odometry::TYPE_NAME);
-        assert_eq!(type_name_of::<VelocityCommand>(), VelocityCommand::TYPE_NAME);
-        assert_eq!(type_name_of::<WheelCommand>(), WheelCommand::TYPE_NAME);
-        assert_eq!(type_name_of::<NavGoal>(), NavGoal::TYPE_NAME);
-        assert_eq!(type_name_of::<PlannerStatus>(), PlannerStatus::TYPE_NAME);
-        assert_eq!(type_name_of::<SimClock>(), SimClock::TYPE_NAME);
-        assert_eq!(type_name_of::<Trajectory>(), Trajectory::TYPE_NAME);
-        assert_eq!(type_name_of::<DriveState>(), DriveState::TYPE_NAME);
-        assert_eq!(type_name_of::<EmergencyStop>(), EmergencyStop::TYPE_NAME);
-    }
 
     #[test]
     fn state_and_reason_codes_round_trip_and_reject_unknown_codes() {

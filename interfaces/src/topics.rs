@@ -8,10 +8,7 @@
 
 use core::marker::PhantomData;
 
-use crate::msg::{
-    DriveState, EmergencyStop, LaserScan, Message, NavGoal, Odometry, PlannerStatus, SimClock, Trajectory,
-    VelocityCommand, WheelCommand,
-};
+use crate::msg::Message;
 
 /// Quality of service of a publish-subscribe topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -92,114 +89,140 @@ impl<T: Message> Topic<T> {
     }
 }
 
-/// Lidar scans (driver or simulator → planner).
-pub const SCAN: Topic<LaserScan> = Topic::new("pgap/scan", SENSOR_QOS);
-/// Odometry (base or simulator → planner).
-pub const ODOM: Topic<Odometry> = Topic::new("pgap/odom", SENSOR_QOS);
-/// Velocity commands (planner → driver shim).
-pub const CMD_VEL: Topic<VelocityCommand> = Topic::new("pgap/cmd_vel", COMMAND_QOS);
-/// Wheel commands (driver shim → simulated base).
-pub const WHEEL_CMD: Topic<WheelCommand> = Topic::new("pgap/wheel_cmd", COMMAND_QOS);
-/// Navigation goals and cancellations (operator → planner).
-pub const GOAL: Topic<NavGoal> = Topic::new("pgap/goal", EVENT_QOS);
-/// Planner state and per-cycle figures (planner → anyone).
-pub const PLANNER_STATUS: Topic<PlannerStatus> = Topic::new("pgap/planner_status", LATCHED_QOS);
-/// Trajectory being executed (planner → anyone).
-pub const TRAJECTORY: Topic<Trajectory> = Topic::new("pgap/trajectory", SENSOR_QOS);
-/// Driver shim state (shim → anyone).
-pub const DRIVE_STATE: Topic<DriveState> = Topic::new("pgap/drive_state", LATCHED_QOS);
-/// Emergency stop requests (anyone → shim).
-pub const ESTOP: Topic<EmergencyStop> = Topic::new("pgap/estop", LATCHED_QOS);
-/// Simulated time (simulator → lockstep participants).
-pub const SIM_CLOCK: Topic<SimClock> = Topic::new("pgap/sim/clock", SENSOR_QOS);
+/// The topic table, written once: every other list of topics (the constants below, [`TopicId`]
+/// and its tables, the log format's per-topic code in `log.rs`, `pgap-topic`) is generated from
+/// it. Adding a topic is one row here plus its message type in `msg.rs`.
+///
+/// A row is `Variant = code, CONSTANT, "service/name", MessageType, QOS, Holder;`:
+/// - `code` is the topic's byte in recorded logs: stable, never reused;
+/// - `Holder` is how a decoded log message holds the type (`Box` for the large ones, so that
+///   [`crate::log::LogMessage`] stays small; `Inline` otherwise).
+///
+/// The macro hands the table to `$then!`, which generates what it needs from the rows.
+macro_rules! topic_table {
+    ($then:ident) => {
+        $then! {
+            /// Lidar scans (driver or simulator → planner).
+            Scan = 0, SCAN, "pgap/scan", $crate::msg::LaserScan, SENSOR_QOS, Box;
+            /// Odometry (base or simulator → planner).
+            Odom = 1, ODOM, "pgap/odom", $crate::msg::Odometry, SENSOR_QOS, Inline;
+            /// Velocity commands (planner → driver shim).
+            CmdVel = 2, CMD_VEL, "pgap/cmd_vel", $crate::msg::VelocityCommand, COMMAND_QOS, Inline;
+            /// Wheel commands (driver shim → simulated base).
+            WheelCmd = 3, WHEEL_CMD, "pgap/wheel_cmd", $crate::msg::WheelCommand, COMMAND_QOS, Inline;
+            /// Navigation goals and cancellations (operator → planner).
+            Goal = 4, GOAL, "pgap/goal", $crate::msg::NavGoal, EVENT_QOS, Inline;
+            /// Planner state and per-cycle figures (planner → anyone).
+            PlannerStatus = 5, PLANNER_STATUS, "pgap/planner_status", $crate::msg::PlannerStatus, LATCHED_QOS, Inline;
+            /// Trajectory being executed (planner → anyone).
+            Trajectory = 6, TRAJECTORY, "pgap/trajectory", $crate::msg::Trajectory, SENSOR_QOS, Box;
+            /// Driver shim state (shim → anyone).
+            DriveState = 7, DRIVE_STATE, "pgap/drive_state", $crate::msg::DriveState, LATCHED_QOS, Inline;
+            /// Emergency stop requests (anyone → shim).
+            Estop = 8, ESTOP, "pgap/estop", $crate::msg::EmergencyStop, LATCHED_QOS, Inline;
+            /// Simulated time (simulator → lockstep participants).
+            SimClock = 9, SIM_CLOCK, "pgap/sim/clock", $crate::msg::SimClock, SENSOR_QOS, Inline;
+        }
+    };
+}
+pub(crate) use topic_table;
+
+/// Code run for one topic with its message type known: [`TopicId::visit`] calls [`visit`]
+/// with the typed topic of an id, so code that handles every topic (echo, record, publish) is
+/// written once, generically, and never lists the topics.
+///
+/// [`visit`]: TopicVisitor::visit
+pub trait TopicVisitor {
+    /// What a visit returns.
+    type Output;
+    /// Called with the topic `id` and its typed constant.
+    fn visit<T: Message>(&mut self, id: TopicId, topic: &'static Topic<T>) -> Self::Output;
+}
+
+macro_rules! define_topics {
+    ($( $(#[$doc:meta])* $variant:ident = $code:literal, $konst:ident, $name:literal, $msg:ty, $qos:ident, $holder:ident; )*) => {
+        $(
+            $(#[$doc])*
+            pub const $konst: Topic<$msg> = Topic::new($name, $qos);
+        )*
+
+        /// Identifies a topic at run time (recorder frames, diagnostics); the discriminant is
+        /// the topic's code in recorded logs.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        #[repr(u8)]
+        pub enum TopicId {
+            $(
+                #[doc = concat!("`", $name, "`")]
+                $variant = $code,
+            )*
+        }
+
+        impl TopicId {
+            /// Number of topics.
+            pub const COUNT: usize = [$(TopicId::$variant),*].len();
+
+            /// Every topic, in code order.
+            pub const ALL: [TopicId; Self::COUNT] = [$(TopicId::$variant),*];
+
+            /// Stable one-byte code (recorded logs).
+            pub const fn code(self) -> u8 {
+                self as u8
+            }
+
+            /// Checked conversion from the code.
+            pub const fn from_code(code: u8) -> Option<Self> {
+                match code {
+                    $($code => Some(TopicId::$variant),)*
+                    _ => None,
+                }
+            }
+
+            /// The iceoryx2 service name.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(TopicId::$variant => $konst.name,)*
+                }
+            }
+
+            /// The versioned message type name.
+            pub const fn type_name(self) -> &'static str {
+                match self {
+                    $(TopicId::$variant => $konst.type_name(),)*
+                }
+            }
+
+            /// The topic's quality of service.
+            pub const fn qos(self) -> Qos {
+                match self {
+                    $(TopicId::$variant => $konst.qos,)*
+                }
+            }
+
+            /// Size of the message in shared memory [bytes].
+            pub const fn message_size(self) -> usize {
+                match self {
+                    $(TopicId::$variant => core::mem::size_of::<$msg>(),)*
+                }
+            }
+
+            /// Runs `visitor` with the typed topic of this id.
+            pub fn visit<V: TopicVisitor>(self, visitor: &mut V) -> V::Output {
+                match self {
+                    $(TopicId::$variant => visitor.visit(self, &$konst),)*
+                }
+            }
+        }
+    };
+}
+
+topic_table!(define_topics);
 
 /// Event service the simulator notifies after publishing each [`SIM_CLOCK`] tick.
 pub const SIM_CLOCK_EVENT: &str = "pgap/sim/clock";
 /// Event service lockstep participants notify (event id = participant code) when a tick is done.
 pub const SIM_ACK_EVENT: &str = "pgap/sim/ack";
 
-/// Identifies a topic at run time (recorder frames, diagnostics).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum TopicId {
-    /// [`SCAN`]
-    Scan,
-    /// [`ODOM`]
-    Odom,
-    /// [`CMD_VEL`]
-    CmdVel,
-    /// [`WHEEL_CMD`]
-    WheelCmd,
-    /// [`GOAL`]
-    Goal,
-    /// [`PLANNER_STATUS`]
-    PlannerStatus,
-    /// [`TRAJECTORY`]
-    Trajectory,
-    /// [`DRIVE_STATE`]
-    DriveState,
-    /// [`ESTOP`]
-    Estop,
-    /// [`SIM_CLOCK`]
-    SimClock,
-}
-
 impl TopicId {
-    /// Every topic, in code order.
-    pub const ALL: [TopicId; 10] = [
-        TopicId::Scan,
-        TopicId::Odom,
-        TopicId::CmdVel,
-        TopicId::WheelCmd,
-        TopicId::Goal,
-        TopicId::PlannerStatus,
-        TopicId::Trajectory,
-        TopicId::DriveState,
-        TopicId::Estop,
-        TopicId::SimClock,
-    ];
-
-    /// Stable one-byte code (recorded logs).
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// Checked conversion from the code.
-    pub fn from_code(code: u8) -> Option<Self> {
-        Self::ALL.get(code as usize).copied()
-    }
-
-    /// The iceoryx2 service name.
-    pub const fn name(self) -> &'static str {
-        match self {
-            TopicId::Scan => SCAN.name,
-            TopicId::Odom => ODOM.name,
-            TopicId::CmdVel => CMD_VEL.name,
-            TopicId::WheelCmd => WHEEL_CMD.name,
-            TopicId::Goal => GOAL.name,
-            TopicId::PlannerStatus => PLANNER_STATUS.name,
-            TopicId::Trajectory => TRAJECTORY.name,
-            TopicId::DriveState => DRIVE_STATE.name,
-            TopicId::Estop => ESTOP.name,
-            TopicId::SimClock => SIM_CLOCK.name,
-        }
-    }
-
-    /// The versioned message type name.
-    pub const fn type_name(self) -> &'static str {
-        match self {
-            TopicId::Scan => SCAN.type_name(),
-            TopicId::Odom => ODOM.type_name(),
-            TopicId::CmdVel => CMD_VEL.type_name(),
-            TopicId::WheelCmd => WHEEL_CMD.type_name(),
-            TopicId::Goal => GOAL.type_name(),
-            TopicId::PlannerStatus => PLANNER_STATUS.type_name(),
-            TopicId::Trajectory => TRAJECTORY.type_name(),
-            TopicId::DriveState => DRIVE_STATE.type_name(),
-            TopicId::Estop => ESTOP.type_name(),
-            TopicId::SimClock => SIM_CLOCK.type_name(),
-        }
-    }
-
     /// Looks a topic up by its service name or its short name (`scan`, `cmd_vel`, ...).
     pub fn parse(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|t| {
@@ -226,6 +249,30 @@ mod tests {
         assert_eq!(TopicId::parse("cmd_vel"), Some(TopicId::CmdVel));
         assert_eq!(TopicId::parse("clock"), Some(TopicId::SimClock));
         assert_eq!(TopicId::from_code(200), None);
+    }
+
+    /// Checks one topic's message type through the visitor.
+    struct TypeNames;
+
+    impl TopicVisitor for TypeNames {
+        type Output = ();
+        fn visit<T: Message>(&mut self, id: TopicId, topic: &'static Topic<T>) {
+            // SAFETY: `type_name` only returns the static name given to the derive.
+            let iceoryx2_name = unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() };
+            assert_eq!(iceoryx2_name, T::TYPE_NAME, "{}", id.name());
+            assert_eq!(id.type_name(), T::TYPE_NAME);
+            assert_eq!((id.name(), id.qos()), (topic.name, topic.qos));
+            assert_eq!(id.message_size(), core::mem::size_of::<T>());
+        }
+    }
+
+    #[test]
+    fn every_topic_visits_its_own_typed_constant_and_type_name() {
+        for t in TopicId::ALL {
+            t.visit(&mut TypeNames);
+        }
+        assert_eq!(TopicId::PlannerStatus.type_name(), "pgap::PlannerStatus.v2");
+        assert_eq!(TopicId::Trajectory.message_size(), 1_560);
     }
 
     #[test]

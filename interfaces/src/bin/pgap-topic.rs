@@ -3,7 +3,8 @@
 //! Messages are JSON on the command line and one JSON object per line on output, with the field
 //! names of the message types (docs/INTERFACES.md).
 
-use std::io::Write;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -11,8 +12,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use interfaces::domain::DomainArgs;
+use interfaces::log::LogWriter;
 use interfaces::msg::*;
-use interfaces::topics::{self, Topic, TopicId};
+use interfaces::topics::{self, Topic, TopicId, TopicVisitor};
 use interfaces::{Ipc, IpcConfig, ShutdownFlag, Subscriber};
 use serde::Deserialize;
 
@@ -136,24 +138,6 @@ fn rate_hz(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Runs `$go!(topic)` with the typed topic constant of a [`TopicId`].
-macro_rules! with_topic {
-    ($id:expr, $go:ident) => {
-        match $id {
-            TopicId::Scan => $go!(topics::SCAN),
-            TopicId::Odom => $go!(topics::ODOM),
-            TopicId::CmdVel => $go!(topics::CMD_VEL),
-            TopicId::WheelCmd => $go!(topics::WHEEL_CMD),
-            TopicId::Goal => $go!(topics::GOAL),
-            TopicId::PlannerStatus => $go!(topics::PLANNER_STATUS),
-            TopicId::Trajectory => $go!(topics::TRAJECTORY),
-            TopicId::DriveState => $go!(topics::DRIVE_STATE),
-            TopicId::Estop => $go!(topics::ESTOP),
-            TopicId::SimClock => $go!(topics::SIM_CLOCK),
-        }
-    };
-}
-
 /// A signal ended `pub` before it was done: the exit code says so (128 + SIGINT, as a shell).
 #[derive(Debug, thiserror::Error)]
 #[error("interrupted by a signal after {sent} message(s), before {what}")]
@@ -180,7 +164,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::List => {
             println!("{:<22} {:<28} {:>7}  QoS", "topic", "type", "bytes");
             for t in TopicId::ALL {
-                let (size, qos) = dispatch_info(t);
+                let (size, qos) = (t.message_size(), t.qos());
                 println!(
                     "{:<22} {:<28} {:>7}  history {} buffer {} publishers {} subscribers {}",
                     t.name(),
@@ -199,12 +183,7 @@ fn run(cli: Cli) -> Result<()> {
             let ipc = Ipc::open(&domain, "pgap-topic")?;
             let stop = ShutdownFlag::install()?;
             let deadline = timeout.and_then(|s| Instant::now().checked_add(Duration::from_secs_f64(s)));
-            macro_rules! go {
-                ($t:expr) => {
-                    echo(&ipc, &$t, count, deadline, &stop)
-                };
-            }
-            with_topic!(id, go)
+            id.visit(&mut Echo { ipc: &ipc, count, deadline, stop: &stop })
         }
         Command::Pub { topic, json, repeat, rate, wait_subscriber, confirm_timeout, no_confirm, linger } => {
             let id = parse_topic(&topic)?;
@@ -219,12 +198,7 @@ fn run(cli: Cli) -> Result<()> {
                 confirm_timeout: Duration::from_secs_f64(confirm_timeout),
                 linger: Duration::from_secs_f64(linger),
             };
-            macro_rules! go {
-                ($t:expr) => {
-                    publish(&ipc, &$t, value, &opts, confirm, &stop)
-                };
-            }
-            with_topic!(id, go)
+            id.visit(&mut Publish { ipc: &ipc, value: Some(value), opts: &opts, confirm, stop: &stop })
         }
         Command::Record { file, duration, planner_args, note } => {
             let ipc = Ipc::open(&domain, "pgap-recorder")?;
@@ -262,8 +236,8 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-/// Drains every topic each millisecond into the log; losses (a subscriber buffer overflowing
-/// between two drains) show as gaps in the messages' sequence numbers.
+/// Drains every topic each millisecond into the log, in topic-code order; losses (a subscriber
+/// buffer overflowing between two drains) show as gaps in the messages' sequence numbers.
 fn record(
     ipc: &Ipc,
     file: &std::path::Path,
@@ -271,47 +245,15 @@ fn record(
     duration: Option<Duration>,
     stop: &ShutdownFlag,
 ) -> Result<()> {
-    use interfaces::log::LogWriter;
     let mut log = LogWriter::create(file, header).with_context(|| format!("cannot create '{}'", file.display()))?;
-    let scan = ipc.subscriber(&topics::SCAN)?;
-    let odom = ipc.subscriber(&topics::ODOM)?;
-    let cmd = ipc.subscriber(&topics::CMD_VEL)?;
-    let wheel = ipc.subscriber(&topics::WHEEL_CMD)?;
-    let goal = ipc.subscriber(&topics::GOAL)?;
-    let status = ipc.subscriber(&topics::PLANNER_STATUS)?;
-    let traj = ipc.subscriber(&topics::TRAJECTORY)?;
-    let drive = ipc.subscriber(&topics::DRIVE_STATE)?;
-    let estop = ipc.subscriber(&topics::ESTOP)?;
-    let clock = ipc.subscriber(&topics::SIM_CLOCK)?;
+    let mut subscribe = Subscribe { ipc };
+    let subs = TopicId::ALL.into_iter().map(|t| t.visit(&mut subscribe)).collect::<Result<Vec<_>>>()?;
     let started = Instant::now();
     let mut frames = 0u64;
-    let mut failure: Option<anyhow::Error> = None;
     while !stop.is_set() && duration.is_none_or(|d| started.elapsed() < d) {
         let now = interfaces::clock::wall_now_ns();
-        macro_rules! take {
-            ($sub:expr, $id:expr) => {
-                $sub.drain(|m| {
-                    if failure.is_none() {
-                        match log.write($id, now, m) {
-                            Ok(()) => frames += 1,
-                            Err(e) => failure = Some(e.into()),
-                        }
-                    }
-                })?;
-            };
-        }
-        take!(clock, TopicId::SimClock);
-        take!(scan, TopicId::Scan);
-        take!(odom, TopicId::Odom);
-        take!(goal, TopicId::Goal);
-        take!(cmd, TopicId::CmdVel);
-        take!(wheel, TopicId::WheelCmd);
-        take!(status, TopicId::PlannerStatus);
-        take!(traj, TopicId::Trajectory);
-        take!(drive, TopicId::DriveState);
-        take!(estop, TopicId::Estop);
-        if let Some(e) = failure {
-            return Err(e);
+        for sub in &subs {
+            frames += sub.drain_into(&mut log, now)?;
         }
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -320,17 +262,42 @@ fn record(
     Ok(())
 }
 
-fn dispatch_info(id: TopicId) -> (usize, topics::Qos) {
-    macro_rules! go {
-        ($t:expr) => {
-            info(&$t)
-        };
-    }
-    with_topic!(id, go)
+/// One topic's subscriber in the recorder, its message type erased.
+trait RecordedTopic {
+    /// Writes every waiting message into `log`, received at `now`; the count written.
+    fn drain_into(&self, log: &mut LogWriter<BufWriter<File>>, now: u64) -> Result<u64>;
 }
 
-fn info<T: Message>(t: &Topic<T>) -> (usize, topics::Qos) {
-    (core::mem::size_of::<T>(), t.qos)
+impl<T: Message> RecordedTopic for (TopicId, Subscriber<T>) {
+    fn drain_into(&self, log: &mut LogWriter<BufWriter<File>>, now: u64) -> Result<u64> {
+        let (id, sub) = self;
+        let mut written = 0;
+        let mut failure = None;
+        sub.drain(|m| {
+            if failure.is_none() {
+                match log.write(*id, now, m) {
+                    Ok(()) => written += 1,
+                    Err(e) => failure = Some(e),
+                }
+            }
+        })?;
+        match failure {
+            Some(e) => Err(e.into()),
+            None => Ok(written),
+        }
+    }
+}
+
+/// Subscribes to a topic for the recorder.
+struct Subscribe<'a> {
+    ipc: &'a Ipc,
+}
+
+impl TopicVisitor for Subscribe<'_> {
+    type Output = Result<Box<dyn RecordedTopic>>;
+    fn visit<T: Message>(&mut self, id: TopicId, topic: &'static Topic<T>) -> Self::Output {
+        Ok(Box::new((id, self.ipc.subscriber(topic)?)))
+    }
 }
 
 fn parse_topic(name: &str) -> Result<TopicId> {
@@ -340,38 +307,44 @@ fn parse_topic(name: &str) -> Result<TopicId> {
     }
 }
 
-fn echo<T: Message>(
-    ipc: &Ipc,
-    topic: &Topic<T>,
+/// `echo`: prints a topic's messages as JSON lines.
+struct Echo<'a> {
+    ipc: &'a Ipc,
     count: Option<usize>,
     deadline: Option<Instant>,
-    stop: &ShutdownFlag,
-) -> Result<()> {
-    let sub = ipc.subscriber(topic)?;
-    let mut seen = 0usize;
-    let stdout = std::io::stdout();
-    while !stop.is_set() && count.is_none_or(|c| seen < c) && deadline.is_none_or(|d| Instant::now() < d) {
-        let mut out = stdout.lock();
-        let mut failure = None;
-        sub.drain(|m| {
-            if count.is_none_or(|c| seen < c) {
-                seen += 1;
-                if let Err(e) = serde_json::to_writer(&mut out, m).map_err(anyhow::Error::from).and_then(|_| {
-                    writeln!(out)?;
-                    Ok(())
-                }) {
-                    failure = Some(e);
+    stop: &'a ShutdownFlag,
+}
+
+impl TopicVisitor for Echo<'_> {
+    type Output = Result<()>;
+    fn visit<T: Message>(&mut self, _: TopicId, topic: &'static Topic<T>) -> Result<()> {
+        let Echo { ipc, count, deadline, stop } = *self;
+        let sub = ipc.subscriber(topic)?;
+        let mut seen = 0usize;
+        let stdout = std::io::stdout();
+        while !stop.is_set() && count.is_none_or(|c| seen < c) && deadline.is_none_or(|d| Instant::now() < d) {
+            let mut out = stdout.lock();
+            let mut failure = None;
+            sub.drain(|m| {
+                if count.is_none_or(|c| seen < c) {
+                    seen += 1;
+                    if let Err(e) = serde_json::to_writer(&mut out, m).map_err(anyhow::Error::from).and_then(|_| {
+                        writeln!(out)?;
+                        Ok(())
+                    }) {
+                        failure = Some(e);
+                    }
                 }
+            })?;
+            out.flush()?;
+            drop(out);
+            if let Some(e) = failure {
+                return Err(e);
             }
-        })?;
-        out.flush()?;
-        drop(out);
-        if let Some(e) = failure {
-            return Err(e);
+            std::thread::sleep(Duration::from_millis(2));
         }
-        std::thread::sleep(Duration::from_millis(2));
+        Ok(())
     }
-    Ok(())
 }
 
 fn parse_json_object(json: &str) -> Result<serde_json::Value> {
@@ -429,6 +402,23 @@ const RESEND: Duration = Duration::from_millis(200);
 const PRIME: Duration = Duration::from_millis(500);
 /// Polling step of every wait (also how quickly a signal is noticed).
 const POLL: Duration = Duration::from_millis(5);
+
+/// `pub`: publishes the message (taken on the first visit) on the visited topic.
+struct Publish<'a> {
+    ipc: &'a Ipc,
+    value: Option<serde_json::Value>,
+    opts: &'a PubOptions,
+    confirm: Option<Confirmation>,
+    stop: &'a ShutdownFlag,
+}
+
+impl TopicVisitor for Publish<'_> {
+    type Output = Result<()>;
+    fn visit<T: Message>(&mut self, _: TopicId, topic: &'static Topic<T>) -> Result<()> {
+        let value = self.value.take().context("the message was already published")?;
+        publish(self.ipc, topic, value, self.opts, self.confirm.take(), self.stop)
+    }
+}
 
 fn publish<T: Message>(
     ipc: &Ipc,
