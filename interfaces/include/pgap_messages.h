@@ -40,7 +40,7 @@ extern "C" {
 #define PGAP_VELOCITY_COMMAND_TYPE_NAME "pgap::VelocityCommand.v1"
 #define PGAP_WHEEL_COMMAND_TYPE_NAME "pgap::WheelCommand.v1"
 #define PGAP_NAV_GOAL_TYPE_NAME "pgap::NavGoal.v1"
-#define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v2"
+#define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v3"
 #define PGAP_SIM_CLOCK_TYPE_NAME "pgap::SimClock.v1"
 #define PGAP_TRAJECTORY_TYPE_NAME "pgap::Trajectory.v1"
 #define PGAP_DRIVE_STATE_TYPE_NAME "pgap::DriveState.v1"
@@ -147,7 +147,8 @@ typedef struct pgap_NavGoal {
 #define PGAP_CANDIDATE_LOOK_AROUND (1u << 1) /* turning in place to look */
 #define PGAP_CANDIDATE_DIRECT_GOAL_TRAJECTORY (1u << 2) /* executing (new or kept) a direct-goal trajectory */
 
-/* pgap/planner_status (version 2: candidate, candidate_flags appended) */
+/* pgap/planner_status (version 2: candidate, candidate_flags appended; version 3:
+   cycle_pool_allocs, cycle_loans appended) */
 typedef struct pgap_PlannerStatus {
     uint64_t stamp_ns;
     uint64_t cycle;
@@ -170,6 +171,8 @@ typedef struct pgap_PlannerStatus {
     double distance_to_goal;        /* [m] */
     uint32_t candidate;             /* PGAP_CANDIDATE_* */
     uint32_t candidate_flags;       /* PGAP_CANDIDATE_RELAXED | _LOOK_AROUND | _DIRECT_GOAL_TRAJECTORY */
+    uint32_t cycle_pool_allocs;     /* reserved-pool allocations this cycle: == cycle_loans after warm-up */
+    uint32_t cycle_loans;           /* shared-memory samples loaned this cycle */
 } pgap_PlannerStatus;
 
 /* pgap/sim/clock */
@@ -295,7 +298,7 @@ PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, tolerance) == 40, "offset of pgap_NavG
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, command) == 48, "offset of pgap_NavGoal.command");
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, _reserved) == 52, "offset of pgap_NavGoal._reserved");
 
-PGAP_STATIC_ASSERT(sizeof(pgap_PlannerStatus) == 128, "size of pgap_PlannerStatus");
+PGAP_STATIC_ASSERT(sizeof(pgap_PlannerStatus) == 136, "size of pgap_PlannerStatus");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_PlannerStatus) == 8, "alignment of pgap_PlannerStatus");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, stamp_ns) == 0, "offset of pgap_PlannerStatus.stamp_ns");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, cycle) == 8, "offset of pgap_PlannerStatus.cycle");
@@ -318,6 +321,8 @@ PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, replans) == 108, "offset of pgap
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, distance_to_goal) == 112, "offset of pgap_PlannerStatus.distance_to_goal");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, candidate) == 120, "offset of pgap_PlannerStatus.candidate");
 PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, candidate_flags) == 124, "offset of pgap_PlannerStatus.candidate_flags");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, cycle_pool_allocs) == 128, "offset of pgap_PlannerStatus.cycle_pool_allocs");
+PGAP_STATIC_ASSERT(offsetof(pgap_PlannerStatus, cycle_loans) == 132, "offset of pgap_PlannerStatus.cycle_loans");
 
 PGAP_STATIC_ASSERT(sizeof(pgap_SimClock) == 24, "size of pgap_SimClock");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_SimClock) == 8, "alignment of pgap_SimClock");

@@ -396,6 +396,7 @@ impl<T: Message> Publisher<T> {
     /// starts as `T::default()`. Use this for large messages to avoid a copy on the stack.
     pub fn publish_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
         let sample = self.port.loan_uninit().map_err(|source| IpcError::Loan { topic: self.topic, source })?;
+        crate::rt::count_loan();
         let mut sample = sample.write_payload(T::default());
         fill(sample.payload_mut());
         sample.send().map_err(|source| IpcError::Send { topic: self.topic, source })
@@ -406,6 +407,7 @@ impl<T: Message> Publisher<T> {
     /// such as the C binding `libpgap`; at most two loans are outstanding per publisher.
     pub fn loan(&self) -> Result<Loan<T>, IpcError> {
         let sample = self.port.loan_uninit().map_err(|source| IpcError::Loan { topic: self.topic, source })?;
+        crate::rt::count_loan();
         Ok(Loan { sample: sample.write_payload(T::default()), topic: self.topic })
     }
 

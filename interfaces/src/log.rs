@@ -28,9 +28,27 @@ use crate::topics::TopicId;
 
 /// First bytes of every log.
 pub const MAGIC: [u8; 8] = *b"PGAPLOG\0";
-/// Version of the format this code writes and reads. Version 2 holds `PlannerStatus.v2`;
-/// version 1 logs (`PlannerStatus.v1`, without the candidate fields) are still read.
-pub const FORMAT_VERSION: u16 = 2;
+/// Version of the format this code writes and reads. Version 3 holds `PlannerStatus.v3`;
+/// version 2 logs (`PlannerStatus.v2`, without `cycle_pool_allocs` and `cycle_loans`) and
+/// version 1 logs (`PlannerStatus.v1`, without the candidate fields either) are still read, with
+/// the missing fields zero.
+///
+/// Compatibility rules: a message type may only grow by fields appended at its end (a new `.vN`
+/// type name), the format version is raised with it, and the reader pads an older frame's body
+/// (see [`status_fields_missing`]); topic codes are never reused.
+pub const FORMAT_VERSION: u16 = 3;
+
+/// `u32` fields appended to `PlannerStatus` since version 1 of the format.
+const STATUS_FIELDS_APPENDED: usize = 4;
+
+/// How many of the appended `PlannerStatus` fields a log of `version` lacks.
+const fn status_fields_missing(version: u16) -> usize {
+    match version {
+        0 | 1 => STATUS_FIELDS_APPENDED, // v2: candidate, candidate_flags; v3: the two below
+        2 => 2,                          // v3: cycle_pool_allocs, cycle_loans
+        _ => 0,
+    }
+}
 /// Largest frame accepted [bytes] (a 3840-beam scan takes about 15 KB).
 pub const MAX_FRAME_BYTES: u32 = 1 << 20;
 /// Largest header accepted [bytes].
@@ -312,11 +330,13 @@ impl<R: Read> LogReader<R> {
         let recv_ns = u64::from_le_bytes(self.buf[1..9].try_into().expect("8 bytes"));
         let body = &self.buf[9..];
         let corrupt = |e: postcard::Error| LogError::Corrupt { offset: at, reason: format!("{}: {e}", topic.name()) };
-        // A version 1 status lacks the two u32 fields appended in v2: postcard writes them last,
-        // as one byte each when zero, so the v1 body plus two zero bytes is the v2 encoding.
+        // An older status lacks the u32 fields appended since: postcard writes them last, as one
+        // byte each when zero, so the old body plus one zero byte per missing field is the
+        // current encoding of the same status with those fields zero.
         let padded;
-        let body = if self.header.version < 2 && topic == TopicId::PlannerStatus {
-            padded = [body, &[0, 0]].concat();
+        let missing = status_fields_missing(self.header.version);
+        let body = if missing > 0 && topic == TopicId::PlannerStatus {
+            padded = [body, &[0; STATUS_FIELDS_APPENDED][..missing]].concat();
             &padded[..]
         } else {
             body
@@ -397,7 +417,12 @@ mod tests {
             LogMessage::CmdVel(VelocityCommand { v_x: 0.5, ..Default::default() }),
             LogMessage::WheelCmd(WheelCommand { left_rad_s: 1.0, ..Default::default() }),
             LogMessage::Goal(NavGoal { goal_id: 4, ..Default::default() }),
-            LogMessage::PlannerStatus(PlannerStatus { cycle: 5, ..Default::default() }),
+            LogMessage::PlannerStatus(PlannerStatus {
+                cycle: 5,
+                cycle_pool_allocs: 3,
+                cycle_loans: 3,
+                ..Default::default()
+            }),
             LogMessage::Trajectory(Box::new(traj)),
             LogMessage::DriveState(DriveState { cycle: 6, ..Default::default() }),
             LogMessage::Estop(EmergencyStop { engage: 1, ..Default::default() }),
@@ -421,9 +446,29 @@ mod tests {
         );
     }
 
+    /// A version 2 log (`PlannerStatus.v2`) reads with the v3 fields zero.
+    #[test]
+    fn a_version_2_log_reads_its_statuses_without_the_pool_fields() {
+        let v3 = PlannerStatus { cycle: 42, candidate: 3, candidate_flags: 1, ..Default::default() };
+        let body = postcard::to_allocvec(&v3).unwrap();
+        // The v2 encoding is the v3 one without its last two (zero, one byte each) fields.
+        let v2_body = &body[..body.len() - 2];
+        let mut h = LogHeader::new("old", "d");
+        h.version = 2;
+        let mut w = LogWriter::new(Vec::new(), &h).unwrap();
+        w.out.write_all(&(9 + v2_body.len() as u32).to_le_bytes()).unwrap();
+        w.out.write_all(&[TopicId::PlannerStatus.code()]).unwrap();
+        w.out.write_all(&5u64.to_le_bytes()).unwrap();
+        w.out.write_all(v2_body).unwrap();
+        let bytes = w.into_inner().unwrap();
+        let frames: Vec<Frame> = LogReader::new(&bytes[..]).unwrap().map(|f| f.unwrap()).collect();
+        assert_eq!(frames[0].message, LogMessage::PlannerStatus(v3));
+    }
+
     #[test]
     fn a_version_1_log_reads_its_statuses_without_the_candidate_fields() {
-        /// `PlannerStatus.v1`: the v2 layout without `candidate` and `candidate_flags`.
+        /// `PlannerStatus.v1`: the v3 layout without `candidate`, `candidate_flags`,
+        /// `cycle_pool_allocs` and `cycle_loans`.
         #[derive(Serialize)]
         struct StatusV1 {
             stamp_ns: u64,
@@ -480,6 +525,7 @@ mod tests {
         let LogMessage::PlannerStatus(s) = frames[0].message else { panic!("{:?}", frames[0]) };
         assert_eq!((s.cycle, s.gaps, s.invalid_beams, s.distance_to_goal), (300, 4, 9, 4.5));
         assert_eq!((s.candidate, s.candidate_flags), (0, 0));
+        assert_eq!((s.cycle_pool_allocs, s.cycle_loans), (0, 0));
     }
 
     #[test]

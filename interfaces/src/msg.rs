@@ -539,10 +539,11 @@ pub mod candidate_flags {
     pub const DIRECT_GOAL_TRAJECTORY: u32 = 1 << 2;
 }
 
-message! { "pgap::PlannerStatus.v2" =>
+message! { "pgap::PlannerStatus.v3" =>
     /// Planner state and per-cycle figures, published every planning cycle on `pgap/planner_status`.
     ///
-    /// Version 2 added `candidate` and `candidate_flags` at the end; every earlier offset is unchanged.
+    /// Version 2 added `candidate` and `candidate_flags` at the end, version 3 `cycle_pool_allocs`
+    /// and `cycle_loans`; every earlier offset is unchanged.
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct PlannerStatus {
@@ -588,6 +589,12 @@ message! { "pgap::PlannerStatus.v2" =>
         pub candidate: u32,
         /// Bit set of [`candidate_flags`].
         pub candidate_flags: u32,
+        /// Small allocations the planning thread's reserved pool served in this cycle (measured like
+        /// `cycle_heap_allocs`). iceoryx2 makes one per loan and nothing else may: after warm-up it
+        /// equals `cycle_loans`, and any difference is an allocation on the real-time path.
+        pub cycle_pool_allocs: u32,
+        /// Shared-memory samples the planning thread loaned in this cycle (counted at the loan).
+        pub cycle_loans: u32,
     }
 }
 

@@ -12,6 +12,10 @@
 //! heap: an O(1) lock-free bitmap, no system call, no heap growth. Those are counted separately
 //! ([`thread_pool_allocs`]), so the report stays honest: heap allocations must be zero after
 //! warm-up; pool allocations are bounded and reused.
+//!
+//! The pool would hide any other small allocation of the cycle (a stray `format!`), so the IPC
+//! layer also counts, per thread, the samples it loans ([`thread_loans`], counted at the loan
+//! itself): after warm-up a cycle's pool allocations must equal its loans, exactly.
 
 use core::alloc::{GlobalAlloc, Layout};
 use core::cell::{Cell, UnsafeCell};
@@ -78,13 +82,19 @@ impl Pool {
 struct ThreadState {
     heap_allocs: Cell<u64>,
     pool_allocs: Cell<u64>,
+    loans: Cell<u64>,
     use_pool: Cell<bool>,
 }
 
 thread_local! {
     // `const` initialisation and no destructor: access never allocates and works at any time.
     static THREAD: ThreadState = const {
-        ThreadState { heap_allocs: Cell::new(0), pool_allocs: Cell::new(0), use_pool: Cell::new(false) }
+        ThreadState {
+            heap_allocs: Cell::new(0),
+            pool_allocs: Cell::new(0),
+            loans: Cell::new(0),
+            use_pool: Cell::new(false),
+        }
     };
 }
 
@@ -174,6 +184,17 @@ pub fn thread_pool_allocs() -> u64 {
     THREAD.try_with(|t| t.pool_allocs.get()).unwrap_or(0)
 }
 
+/// Samples the calling thread loaned from iceoryx2 so far (through `interfaces::ipc`).
+pub fn thread_loans() -> u64 {
+    THREAD.try_with(|t| t.loans.get()).unwrap_or(0)
+}
+
+/// Counts one loaned sample on the calling thread; called by `interfaces::ipc` at every
+/// successful loan, where iceoryx2 makes its one small allocation.
+pub(crate) fn count_loan() {
+    let _ = THREAD.try_with(|t| t.loans.set(t.loans.get() + 1));
+}
+
 /// Serves the calling thread's small allocations from the reserved pool from now on.
 pub fn use_reserved_pool() {
     let _ = THREAD.try_with(|t| t.use_pool.set(true));
@@ -189,12 +210,13 @@ pub fn pool_blocks_in_use() -> u32 {
 pub struct AllocWindow {
     heap: u64,
     pool: u64,
+    loans: u64,
 }
 
 impl AllocWindow {
     /// Starts a window now.
     pub fn start() -> Self {
-        Self { heap: thread_heap_allocs(), pool: thread_pool_allocs() }
+        Self { heap: thread_heap_allocs(), pool: thread_pool_allocs(), loans: thread_loans() }
     }
 
     /// Heap allocations of this thread since the window started.
@@ -205,6 +227,11 @@ impl AllocWindow {
     /// Pool allocations of this thread since the window started.
     pub fn pool_allocs(&self) -> u64 {
         thread_pool_allocs() - self.pool
+    }
+
+    /// Samples this thread loaned since the window started.
+    pub fn loans(&self) -> u64 {
+        thread_loans() - self.loans
     }
 }
 

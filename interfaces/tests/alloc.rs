@@ -57,16 +57,17 @@ fn publishing_uses_only_the_reserved_pool_and_receiving_never_allocates() {
                 listener.wait(Duration::from_millis(1), |_| {}).unwrap();
                 listener.poll(|_| {}).unwrap();
             }
-            (heap_per_loan, w.heap_allocs(), w.pool_allocs(), received, scan.seq, rt::pool_blocks_in_use())
+            (heap_per_loan, w.heap_allocs(), w.pool_allocs(), w.loans(), received, scan.seq, rt::pool_blocks_in_use())
         }
     })
     .join()
     .unwrap();
     domain.remove_leftovers();
-    let (heap_per_loan, heap, pool, received, last_seq, in_use) = result;
+    let (heap_per_loan, heap, pool, loans, received, last_seq, in_use) = result;
     assert!(heap_per_loan >= 1, "iceoryx2 is expected to allocate per loan");
     assert_eq!(heap, 0, "publish, drain, notify and wait must not touch the heap");
     assert_eq!(pool, 200, "one pool block per loan");
+    assert_eq!(loans, 200, "the IPC layer counts every loan");
     assert_eq!(received, 100);
     assert_eq!(last_seq, 99);
     assert_eq!(in_use, 0, "every pool block is returned after send");

@@ -80,7 +80,9 @@ fn layouts() -> Vec<Layout> {
                 replans,
                 distance_to_goal,
                 candidate,
-                candidate_flags
+                candidate_flags,
+                cycle_pool_allocs,
+                cycle_loans
             ]
         ),
         layout!(SimClock, "pgap_SimClock", [stamp_ns, tick, step_ns]),
@@ -117,7 +119,7 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         ("pgap_VelocityCommand", 40, 8),
         ("pgap_WheelCommand", 32, 8),
         ("pgap_NavGoal", 56, 8),
-        ("pgap_PlannerStatus", 128, 8),
+        ("pgap_PlannerStatus", 136, 8),
         ("pgap_SimClock", 24, 8),
         ("pgap_TrajectoryPose", 12, 4),
         ("pgap_Trajectory", 1_560, 8),
@@ -131,6 +133,9 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         assert_eq!((l.size, l.align), (*size, *align), "{name}: size, align");
     }
     assert_eq!(offset_of!(LaserScan, ranges), 48);
+    // v3 appended its fields: every v2 offset is unchanged.
+    assert_eq!(offset_of!(PlannerStatus, candidate_flags), 124);
+    assert_eq!(offset_of!(PlannerStatus, cycle_pool_allocs), 128);
     assert_eq!(MAX_BEAMS, 3840);
 }
 
@@ -276,6 +281,8 @@ fn every_message_survives_a_postcard_round_trip() {
         distance_to_goal: 12.5,
         candidate: Candidate::DirectGoal.code(),
         candidate_flags: candidate_flags::RELAXED,
+        cycle_pool_allocs: 3,
+        cycle_loans: 3,
         ..Default::default()
     });
     round_trip(SimClock { stamp_ns: 10_000_000, tick: 1, step_ns: 10_000_000 });

@@ -18,13 +18,11 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use heapless::spsc::Queue;
 use interfaces::clock::{CycleTimer, Participant};
-use interfaces::msg::{
-    LaserScan, MAX_TRAJECTORY_POSES, PlannerState, PlannerStatus, StatusReason, Trajectory, TrajectoryPose,
-    VelocityCommand,
-};
+use interfaces::msg::{LaserScan, PlannerState, PlannerStatus, StatusReason, Trajectory, VelocityCommand};
 use interfaces::rt::{self, AllocWindow};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
 use planner_service::config::{ClockMode, ServiceConfig};
+use planner_service::cycle::{self as glue, AllocCounts, CycleFigures};
 use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, Navigator, run_global};
@@ -71,6 +69,13 @@ enum Record {
     HeapAllocation {
         cycle: u64,
         allocs: u64,
+    },
+    /// The first cycle after warm-up whose pool allocations exceeded its loans: a small
+    /// allocation on the real-time path that the pool served.
+    PoolAllocation {
+        cycle: u64,
+        pool: u64,
+        loans: u64,
     },
     /// Periodic figures.
     Summary(Summary),
@@ -203,7 +208,9 @@ struct Stats {
     overruns: u64,
     heap_after_warmup: u64,
     reported_allocation: bool,
-    carry_heap: u64,
+    reported_pool_allocation: bool,
+    /// What the previous cycle's status publish did, counted in this cycle.
+    carry: AllocCounts,
     pool_allocs: u64,
     ipc_failures: u64,
     last_summary_ns: u64,
@@ -279,19 +286,25 @@ impl Cycle<'_, '_> {
                 self.stats.overruns += 1;
             }
             self.stats.overruns += tick.skipped;
-            let heap = window.heap_allocs() + std::mem::take(&mut self.stats.carry_heap);
-            self.stats.pool_allocs += window.pool_allocs();
+            let allocs = AllocCounts::since(&window).plus(std::mem::take(&mut self.stats.carry));
+            self.stats.pool_allocs += allocs.pool;
             if self.stats.cycles > WARMUP_CYCLES {
-                self.stats.heap_after_warmup += heap;
-                if heap > 0 && !self.stats.reported_allocation {
+                self.stats.heap_after_warmup += allocs.heap;
+                if allocs.heap > 0 && !self.stats.reported_allocation {
                     self.stats.reported_allocation = true;
-                    self.queue(Record::HeapAllocation { cycle: self.stats.cycles, allocs: heap });
+                    self.queue(Record::HeapAllocation { cycle: self.stats.cycles, allocs: allocs.heap });
+                }
+                if allocs.unexplained_pool() > 0 && !self.stats.reported_pool_allocation {
+                    self.stats.reported_pool_allocation = true;
+                    let (cycle, pool, loans) = (self.stats.cycles, allocs.pool, allocs.loans);
+                    self.queue(Record::PoolAllocation { cycle, pool, loans });
                 }
             }
-            // The status publish is the cycle's last act; what it allocates counts in the next.
+            // The status publish is the cycle's last act; what it allocates and loans counts in
+            // the next.
             let status_window = AllocWindow::start();
-            self.publish_status(now, &out, compute_ns, heap);
-            self.stats.carry_heap = status_window.heap_allocs();
+            self.publish_status(now, &out, compute_ns, allocs);
+            self.stats.carry = AllocCounts::since(&status_window);
             self.after_cycle(now, &out);
             self.timer.done()?;
         }
@@ -321,48 +334,15 @@ impl Cycle<'_, '_> {
         // The flight recorder keeps a copy of every input the cycle drains.
         let mut rec = self.flight.active.as_mut().map(|f| f.begin(now));
         let mut failed = None;
-        if self
-            .ports
-            .goal
-            .drain(|g| {
-                if let Some(r) = rec.as_mut() {
-                    r.goal(g);
-                }
-                nav.on_goal(g, now)
-            })
-            .is_err()
-        {
+        if self.ports.goal.drain(|g| glue::take_goal(nav, rec.as_deref_mut(), g, now)).is_err() {
             failed = Some("receive pgap/goal");
         }
         let mut have_scan = false;
-        let scan = &mut self.scan;
-        if self
-            .ports
-            .scan
-            .drain(|s| {
-                if let Some(r) = rec.as_mut() {
-                    r.scan(s);
-                }
-                if nav.check_scan(s, now).is_ok() {
-                    **scan = *s;
-                    have_scan = true;
-                }
-            })
-            .is_err()
-        {
+        let scan = &mut *self.scan;
+        if self.ports.scan.drain(|s| have_scan |= glue::take_scan(nav, rec.as_deref_mut(), s, now, scan)).is_err() {
             failed = Some("receive pgap/scan");
         }
-        if self
-            .ports
-            .odom
-            .drain(|o| {
-                if let Some(r) = rec.as_mut() {
-                    r.odometry(o);
-                }
-                let _ = nav.take_odometry(o, now);
-            })
-            .is_err()
-        {
+        if self.ports.odom.drain(|o| glue::take_odometry(nav, rec.as_deref_mut(), o, now)).is_err() {
             failed = Some("receive pgap/odom");
         }
         let out = self.nav.cycle(now, have_scan.then_some(&*self.scan));
@@ -378,59 +358,28 @@ impl Cycle<'_, '_> {
 
     fn publish(&mut self, now: u64, out: &NavOutput) {
         self.seq += 1;
-        let cmd = VelocityCommand {
-            stamp_ns: now,
-            seq: self.seq,
-            v_x: out.command.v_x,
-            v_y: out.command.v_y,
-            omega: out.command.omega,
-        };
+        let cmd = glue::command_message(now, self.seq, out);
         self.flight.command = cmd;
         if self.ports.cmd.publish(&cmd).is_err() {
             self.ipc_failed("publish pgap/cmd_vel");
         }
-        // The executing trajectory, thinned to the message's capacity.
-        let poses = self.nav.planner().executing();
-        let step = poses.len().div_ceil(MAX_TRAJECTORY_POSES).max(1);
-        let t = &mut self.trajectory;
-        t.stamp_ns = now;
-        t.goal_id = out.goal_id;
-        t.score = out.plan.executing_score as f32;
-        t.pose_count = 0;
-        for p in poses.iter().step_by(step).take(MAX_TRAJECTORY_POSES) {
-            t.poses[t.pose_count as usize] = TrajectoryPose { x: p.x as f32, y: p.y as f32, yaw: p.yaw as f32 };
-            t.pose_count += 1;
-        }
+        glue::fill_trajectory(&mut self.trajectory, now, out, &self.nav);
         let t = &*self.trajectory;
         if self.ports.trajectory.publish_with(|m| *m = *t).is_err() {
             self.ipc_failed("publish pgap/trajectory");
         }
     }
 
-    fn publish_status(&mut self, now: u64, out: &NavOutput, compute_ns: u64, heap: u64) {
-        let s = PlannerStatus {
-            stamp_ns: now,
+    fn publish_status(&mut self, now: u64, out: &NavOutput, compute_ns: u64, allocs: AllocCounts) {
+        let figures = CycleFigures {
             cycle: self.stats.cycles,
-            goal_id: out.goal_id,
-            state: out.state.code(),
-            reason: out.reason.code(),
             compute_ns,
             worst_compute_ns: self.stats.worst_ns,
             deadline_overruns: self.stats.overruns,
-            cycle_heap_allocs: heap.min(u32::MAX as u64) as u32,
-            gaps: out.plan.gaps,
+            allocs,
             heap_allocs_after_warmup: self.stats.heap_after_warmup,
-            trajectories_evaluated: out.plan.trajectories,
-            trajectories_feasible: out.plan.feasible,
-            rejected_scans: self.nav.rejected_scans(),
-            rejected_odometry: self.nav.rejected_odometry(),
-            rejected_goals: self.nav.rejected_goals(),
-            invalid_beams: out.invalid_beams,
-            replans: self.nav.replans(),
-            distance_to_goal: out.distance_to_goal,
-            candidate: out.candidate.code(),
-            candidate_flags: out.candidate_flags(),
         };
+        let s = glue::status_message(now, out, &self.nav, &figures);
         if let Some(f) = self.flight.active.as_mut() {
             if let Some(r) = f.records_mut_last() {
                 r.outputs(&self.flight.command, &s);
@@ -614,6 +563,12 @@ fn log(r: Record) {
         Record::HeapAllocation { cycle, allocs } => {
             tracing::error!(cycle, allocs, "heap allocation in the planning cycle after warm-up")
         }
+        Record::PoolAllocation { cycle, pool, loans } => tracing::error!(
+            cycle,
+            pool,
+            loans,
+            "small allocation in the planning cycle after warm-up: more pool allocations than loans"
+        ),
         Record::Summary(s) => tracing::info!(
             cycles = s.cycles,
             worst_us = s.worst_ns / 1000,

@@ -6,6 +6,7 @@
 //! call it in-process.
 
 pub mod config;
+pub mod cycle;
 pub mod dwa;
 pub mod flight;
 pub mod global;
