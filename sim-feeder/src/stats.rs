@@ -298,6 +298,11 @@ pub struct PlannerFigures {
     pub heap_allocs_after_warmup: Option<u64>,
     /// Largest `cycle_heap_allocs` of a cycle after warm-up.
     pub cycle_heap_allocs_max: Option<u32>,
+    /// Cycles after warm-up whose reserved-pool allocations differ from their loans
+    /// (`PlannerStatus.cycle_pool_allocs` against `cycle_loans`): small allocations on the
+    /// real-time path that the pool hid. 0 when sound; absent in results of older planners.
+    #[serde(default)]
+    pub cycles_pool_not_loans: Option<u64>,
     /// Mean trajectories synthesised and scored per cycle after warm-up.
     pub trajectories_evaluated_mean: Option<f64>,
     /// Cycles over their deadline since the planner started, from the last status.
@@ -338,6 +343,7 @@ pub struct PlannerTally {
     histogram: CycleHistogram,
     trajectories: u64,
     allocs_max: Option<u32>,
+    pool_not_loans: Option<u64>,
     candidates: CandidateCounts,
     last: Option<PlannerStatus>,
 }
@@ -367,6 +373,8 @@ impl PlannerTally {
             self.histogram.add(us);
             self.trajectories += s.trajectories_evaluated as u64;
             self.allocs_max = Some(self.allocs_max.unwrap_or(0).max(s.cycle_heap_allocs));
+            let unsound = u64::from(s.cycle_pool_allocs != s.cycle_loans);
+            self.pool_not_loans = Some(self.pool_not_loans.unwrap_or(0) + unsound);
         }
         self.last = Some(*s);
     }
@@ -388,6 +396,7 @@ impl PlannerTally {
             cycle_us_mean: self.histogram.mean(),
             heap_allocs_after_warmup: self.last.map(|s| s.heap_allocs_after_warmup),
             cycle_heap_allocs_max: self.allocs_max,
+            cycles_pool_not_loans: self.pool_not_loans,
             trajectories_evaluated_mean: (n > 0).then(|| self.trajectories as f64 / n as f64),
             deadline_overruns: self.last.map(|s| s.deadline_overruns),
             cycle_us_histogram: self.histogram.clone(),
@@ -553,6 +562,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(old.candidates, CandidateCounts::default());
+        assert_eq!(old.cycles_pool_not_loans, None);
     }
 
     fn status(cycle: u64, compute_us: u64, allocs: u32, total_allocs: u64) -> PlannerStatus {
@@ -561,6 +571,8 @@ mod tests {
             compute_ns: compute_us * 1000,
             cycle_heap_allocs: allocs,
             heap_allocs_after_warmup: total_allocs,
+            cycle_pool_allocs: if cycle == 27 { 4 } else { 3 },
+            cycle_loans: 3,
             trajectories_evaluated: 4,
             deadline_overruns: 1,
             ..Default::default()
@@ -583,6 +595,7 @@ mod tests {
         assert_eq!(f.measured_cycles, 11);
         assert_eq!((f.cycle_us_p50, f.cycle_us_p99, f.cycle_us_max), (Some(1026), Some(2000), Some(2000)));
         assert_eq!(f.cycle_heap_allocs_max, Some(2));
+        assert_eq!(f.cycles_pool_not_loans, Some(1), "cycle 27 allocated beside its loans");
         assert_eq!(f.heap_allocs_after_warmup, Some(2));
         assert_eq!(f.trajectories_evaluated_mean, Some(4.0));
         assert_eq!(f.cycle_us_histogram.count(), 11);

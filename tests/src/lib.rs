@@ -18,6 +18,34 @@ pub mod inproc;
 pub mod shim;
 pub mod sim;
 
+/// Cycles planner-service counts as warm-up (its `WARMUP_CYCLES`): first-use initialisation in
+/// iceoryx2 and the OS allocates in them.
+pub const PLANNER_WARMUP_CYCLES: u64 = 20;
+
+/// Checks what planner-service's statuses say of its real-time cycles after warm-up: no heap
+/// allocation, and exactly as many pool allocations as the cycle loaned samples (iceoryx2's one
+/// small allocation per loan), so that any other small allocation, which the pool would serve
+/// unseen, fails. Returns the number of cycles checked; the message names the first bad one.
+pub fn check_cycle_allocations<'a>(
+    statuses: impl IntoIterator<Item = &'a interfaces::msg::PlannerStatus>,
+) -> Result<usize, String> {
+    let mut checked = 0;
+    for s in statuses.into_iter().filter(|s| s.cycle > PLANNER_WARMUP_CYCLES) {
+        if s.cycle_heap_allocs != 0 || s.cycle_loans == 0 || s.cycle_pool_allocs != s.cycle_loans {
+            return Err(format!(
+                "cycle {}: {} heap allocation(s), {} pool allocation(s) for {} loan(s) (state {:?})",
+                s.cycle,
+                s.cycle_heap_allocs,
+                s.cycle_pool_allocs,
+                s.cycle_loans,
+                s.planner_state()
+            ));
+        }
+        checked += 1;
+    }
+    Ok(checked)
+}
+
 /// Directory holding the workspace's binaries (the profile directory of the test binary).
 pub fn bin_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("PGAP_BIN_DIR") {

@@ -345,6 +345,9 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     assert!(end.rejected_goals - start.rejected_goals >= 12, "{end:?}");
     assert!(end_drive.rejected_commands - start_drive.rejected_commands >= 9, "{end_drive:?}");
     assert_eq!(end.heap_allocs_after_warmup, 0, "bad input made the planning cycle allocate");
+    let checked = pgap_tests::check_cycle_allocations(s.logs.status.iter().map(|(_, st)| st))
+        .unwrap_or_else(|e| panic!("bad input made the planning cycle allocate: {e}"));
+    assert!(checked > 0);
     assert_eq!(end_drive.flags & drive_flags::COMMAND_CONFLICT, 0, "{end_drive:?}");
     eprintln!(
         "rejected: scans {}, odometry {}, goals {}, commands {}",

@@ -31,6 +31,8 @@ struct Feed {
     scans: interfaces::Publisher<LaserScan>,
     odom: interfaces::Publisher<Odometry>,
     seq: u64,
+    /// Every status received.
+    statuses: Vec<PlannerStatus>,
 }
 
 impl Feed {
@@ -57,7 +59,12 @@ fn feed_for(
     let started = Instant::now();
     while started.elapsed() < Duration::from_secs_f64(secs) {
         feed.tick(with_scan);
-        status.drain(|s| last_status = Some(*s)).unwrap();
+        status
+            .drain(|s| {
+                last_status = Some(*s);
+                feed.statuses.push(*s);
+            })
+            .unwrap();
         cmds.drain(|c| last_cmd = Some(*c)).unwrap();
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -69,8 +76,12 @@ fn a_stale_scan_stops_the_robot_until_fresh_data_returns() {
     let mut td = TestDomain::new("stale");
     td.spawn(td.command("planner-service").args(["--set", "rate_hz=20"]));
     let ipc = Ipc::open(td.domain(), "stale-test").unwrap();
-    let mut feed =
-        Feed { scans: ipc.publisher(&topics::SCAN).unwrap(), odom: ipc.publisher(&topics::ODOM).unwrap(), seq: 0 };
+    let mut feed = Feed {
+        scans: ipc.publisher(&topics::SCAN).unwrap(),
+        odom: ipc.publisher(&topics::ODOM).unwrap(),
+        seq: 0,
+        statuses: Vec::new(),
+    };
     let goals = ipc.publisher(&topics::GOAL).unwrap();
     let status = ipc.subscriber(&topics::PLANNER_STATUS).unwrap();
     let cmds = ipc.subscriber(&topics::CMD_VEL).unwrap();
@@ -118,11 +129,19 @@ fn a_stale_scan_stops_the_robot_until_fresh_data_returns() {
     let started = Instant::now();
     let mut last = None;
     while started.elapsed() < Duration::from_secs(1) {
-        status.drain(|s| last = Some(*s)).unwrap();
+        status
+            .drain(|s| {
+                last = Some(*s);
+                feed.statuses.push(*s);
+            })
+            .unwrap();
         std::thread::sleep(Duration::from_millis(20));
     }
     let last = last.unwrap();
     assert_eq!(last.planner_state(), Some(PlannerState::SensorStale));
     assert_eq!(last.status_reason(), Some(StatusReason::OdometryStale));
     assert_eq!(last.heap_allocs_after_warmup, 0, "the running daemon allocates nothing per cycle");
+    // Navigating, stopped and stale cycles alike: nothing but the loans' own small allocations.
+    let checked = pgap_tests::check_cycle_allocations(&feed.statuses).unwrap();
+    assert!(checked >= 40, "only {checked} statuses after warm-up were received");
 }

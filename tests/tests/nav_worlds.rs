@@ -35,6 +35,7 @@ fn check(r: &serde_json::Value) {
     assert!(p["measured_cycles"].as_u64().unwrap() >= 1000, "{p}");
     assert_eq!(p["heap_allocs_after_warmup"], 0, "the planning cycle allocated: {p}");
     assert_eq!(p["cycle_heap_allocs_max"], 0, "{p}");
+    assert_eq!(p["cycles_pool_not_loans"], 0, "a planning cycle made a small allocation besides its loans: {p}");
 }
 
 #[test]
