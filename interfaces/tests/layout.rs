@@ -166,29 +166,11 @@ fn c_header_matches_the_rust_layout() {
     }
     // String constants are compared at run time by the compiled check program.
     c.push_str("#include <string.h>\nint main(void) {\n    int bad = 0;\n");
-    for (name, value) in [
-        ("PGAP_LASER_SCAN_TYPE_NAME", LaserScan::TYPE_NAME),
-        ("PGAP_ODOMETRY_TYPE_NAME", Odometry::TYPE_NAME),
-        ("PGAP_VELOCITY_COMMAND_TYPE_NAME", VelocityCommand::TYPE_NAME),
-        ("PGAP_WHEEL_COMMAND_TYPE_NAME", WheelCommand::TYPE_NAME),
-        ("PGAP_NAV_GOAL_TYPE_NAME", NavGoal::TYPE_NAME),
-        ("PGAP_PLANNER_STATUS_TYPE_NAME", PlannerStatus::TYPE_NAME),
-        ("PGAP_SIM_CLOCK_TYPE_NAME", SimClock::TYPE_NAME),
-        ("PGAP_TRAJECTORY_TYPE_NAME", Trajectory::TYPE_NAME),
-        ("PGAP_DRIVE_STATE_TYPE_NAME", DriveState::TYPE_NAME),
-        ("PGAP_EMERGENCY_STOP_TYPE_NAME", EmergencyStop::TYPE_NAME),
-        ("PGAP_TOPIC_SCAN", interfaces::topics::SCAN.name),
-        ("PGAP_TOPIC_ODOM", interfaces::topics::ODOM.name),
-        ("PGAP_TOPIC_CMD_VEL", interfaces::topics::CMD_VEL.name),
-        ("PGAP_TOPIC_WHEEL_CMD", interfaces::topics::WHEEL_CMD.name),
-        ("PGAP_TOPIC_GOAL", interfaces::topics::GOAL.name),
-        ("PGAP_TOPIC_PLANNER_STATUS", interfaces::topics::PLANNER_STATUS.name),
-        ("PGAP_TOPIC_TRAJECTORY", interfaces::topics::TRAJECTORY.name),
-        ("PGAP_TOPIC_DRIVE_STATE", interfaces::topics::DRIVE_STATE.name),
-        ("PGAP_TOPIC_ESTOP", interfaces::topics::ESTOP.name),
-        ("PGAP_TOPIC_SIM_CLOCK", interfaces::topics::SIM_CLOCK.name),
-    ] {
-        let _ = writeln!(c, "    bad |= strcmp({name}, \"{value}\") != 0;");
+    // Every topic of the table: its service name and its message's type name, so that a new
+    // topic cannot be missing from the header.
+    for t in interfaces::topics::TopicId::ALL {
+        let _ = writeln!(c, "    bad |= strcmp({}, \"{}\") != 0;", c_topic_macro(t.name()), t.name());
+        let _ = writeln!(c, "    bad |= strcmp({}, \"{}\") != 0;", c_type_name_macro(t.type_name()), t.type_name());
     }
     for (name, value) in [
         ("PGAP_MAX_BEAMS", MAX_BEAMS as u32),
@@ -228,6 +210,24 @@ fn c_header_matches_the_rust_layout() {
     let status = std::process::Command::new(&exe).status().unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     assert!(status.success(), "a name or constant of the C header differs from Rust");
+}
+
+/// The header's macro of a topic name: `pgap/sim/clock` is `PGAP_TOPIC_SIM_CLOCK`.
+fn c_topic_macro(name: &str) -> String {
+    format!("PGAP_TOPIC_{}", name.trim_start_matches("pgap/").replace('/', "_").to_uppercase())
+}
+
+/// The header's macro of a type name: `pgap::LaserScan.v1` is `PGAP_LASER_SCAN_TYPE_NAME`.
+fn c_type_name_macro(type_name: &str) -> String {
+    let base = type_name.trim_start_matches("pgap::").split('.').next().unwrap_or_default();
+    let mut snake = String::new();
+    for (i, ch) in base.chars().enumerate() {
+        if ch.is_uppercase() && i > 0 {
+            snake.push('_');
+        }
+        snake.push(ch.to_ascii_uppercase());
+    }
+    format!("PGAP_{snake}_TYPE_NAME")
 }
 
 fn round_trip<T: Message + PartialEq>(msg: T) {
