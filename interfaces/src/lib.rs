@@ -2,7 +2,8 @@
 //!
 //! - [`msg`]: the `#[repr(C)]` message types (the layout a vendor's C or C++ driver writes; see
 //!   `include/pgap_messages.h` and docs/INTERFACES.md).
-//! - [`topics`]: topic names and QoS, defined once.
+//! - [`topics`]: topic names and QoS, defined once in a table from which `TopicId`, the log's
+//!   per-topic code and `pgap-topic`'s dispatch are generated.
 //! - [`validate`]: checks every consumer applies to what it receives.
 //! - [`domain`], [`ipc`]: domains, nodes, publishers, subscribers, events, shutdown.
 //! - [`clock`]: fixed-rate cycles on the wall clock or the simulator's lockstep clock.

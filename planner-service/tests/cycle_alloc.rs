@@ -113,7 +113,7 @@ fn run() -> Report {
             cycle::take_goal(&mut nav, rec.as_deref_mut(), g, now);
         }
         let have_scan = cycle::take_scan(&mut nav, rec.as_deref_mut(), &scan_in, now, &mut latest);
-        cycle::take_odometry(&mut nav, rec.as_deref_mut(), &odom, now);
+        cycle::take_odometry(&mut nav, rec, &odom, now);
         let out = nav.cycle(now, have_scan.then_some(&*latest));
         if let Some(req) = nav.take_request() {
             req_in.input_buffer_mut().assign_from(req);
