@@ -16,6 +16,7 @@
 //! A reader stops cleanly at the end of the file; a truncated last frame (a recorder killed
 //! mid-write) is reported as such, everything before it is usable.
 
+use std::borrow::Borrow;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
@@ -27,9 +28,27 @@ use crate::topics::TopicId;
 
 /// First bytes of every log.
 pub const MAGIC: [u8; 8] = *b"PGAPLOG\0";
-/// Version of the format this code writes and reads. Version 2 holds `PlannerStatus.v2`;
-/// version 1 logs (`PlannerStatus.v1`, without the candidate fields) are still read.
-pub const FORMAT_VERSION: u16 = 2;
+/// Version of the format this code writes and reads. Version 3 holds `PlannerStatus.v3`;
+/// version 2 logs (`PlannerStatus.v2`, without `cycle_pool_allocs` and `cycle_loans`) and
+/// version 1 logs (`PlannerStatus.v1`, without the candidate fields either) are still read, with
+/// the missing fields zero.
+///
+/// Compatibility rules: a message type may only grow by fields appended at its end (a new `.vN`
+/// type name), the format version is raised with it, and the reader pads an older frame's body
+/// (see [`status_fields_missing`]); topic codes are never reused.
+pub const FORMAT_VERSION: u16 = 3;
+
+/// `u32` fields appended to `PlannerStatus` since version 1 of the format.
+const STATUS_FIELDS_APPENDED: usize = 4;
+
+/// How many of the appended `PlannerStatus` fields a log of `version` lacks.
+const fn status_fields_missing(version: u16) -> usize {
+    match version {
+        0 | 1 => STATUS_FIELDS_APPENDED, // v2: candidate, candidate_flags; v3: the two below
+        2 => 2,                          // v3: cycle_pool_allocs, cycle_loans
+        _ => 0,
+    }
+}
 /// Largest frame accepted [bytes] (a 3840-beam scan takes about 15 KB).
 pub const MAX_FRAME_BYTES: u32 = 1 << 20;
 /// Largest header accepted [bytes].
@@ -66,48 +85,47 @@ impl LogHeader {
     }
 }
 
-/// A decoded message of any topic.
-#[derive(Debug, Clone, PartialEq)]
-pub enum LogMessage {
-    /// `pgap/scan`
-    Scan(Box<LaserScan>),
-    /// `pgap/odom`
-    Odom(Odometry),
-    /// `pgap/cmd_vel`
-    CmdVel(VelocityCommand),
-    /// `pgap/wheel_cmd`
-    WheelCmd(WheelCommand),
-    /// `pgap/goal`
-    Goal(NavGoal),
-    /// `pgap/planner_status`
-    PlannerStatus(PlannerStatus),
-    /// `pgap/trajectory`
-    Trajectory(Box<Trajectory>),
-    /// `pgap/drive_state`
-    DriveState(DriveState),
-    /// `pgap/estop`
-    Estop(EmergencyStop),
-    /// `pgap/sim/clock`
-    SimClock(SimClock),
+/// How [`LogMessage`] holds a small message: as it is (large ones are boxed).
+pub type Inline<T> = T;
+
+/// Generates [`LogMessage`] and its per-topic encoding and decoding from the topic table.
+macro_rules! define_log_message {
+    ($( $(#[$doc:meta])* $variant:ident = $code:literal, $konst:ident, $name:literal, $msg:ty, $qos:ident, $holder:ident; )*) => {
+        /// A decoded message of any topic.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum LogMessage {
+            $(
+                #[doc = concat!("`", $name, "`")]
+                $variant($holder<$msg>),
+            )*
+        }
+
+        impl LogMessage {
+            /// The topic the message belongs to.
+            pub fn topic(&self) -> TopicId {
+                match self {
+                    $(LogMessage::$variant(_) => TopicId::$variant,)*
+                }
+            }
+
+            /// Decodes a frame's postcard body as a message of `topic`.
+            fn decode(topic: TopicId, body: &[u8]) -> Result<Self, postcard::Error> {
+                Ok(match topic {
+                    $(TopicId::$variant => LogMessage::$variant(<$holder<$msg>>::from(postcard::from_bytes::<$msg>(body)?)),)*
+                })
+            }
+
+            /// Appends the message to `log` as a frame received at `recv_ns`.
+            fn write_to<W: Write>(&self, log: &mut LogWriter<W>, recv_ns: u64) -> Result<(), LogError> {
+                match self {
+                    $(LogMessage::$variant(m) => log.write(TopicId::$variant, recv_ns, Borrow::<$msg>::borrow(m)),)*
+                }
+            }
+        }
+    };
 }
 
-impl LogMessage {
-    /// The topic the message belongs to.
-    pub fn topic(&self) -> TopicId {
-        match self {
-            LogMessage::Scan(_) => TopicId::Scan,
-            LogMessage::Odom(_) => TopicId::Odom,
-            LogMessage::CmdVel(_) => TopicId::CmdVel,
-            LogMessage::WheelCmd(_) => TopicId::WheelCmd,
-            LogMessage::Goal(_) => TopicId::Goal,
-            LogMessage::PlannerStatus(_) => TopicId::PlannerStatus,
-            LogMessage::Trajectory(_) => TopicId::Trajectory,
-            LogMessage::DriveState(_) => TopicId::DriveState,
-            LogMessage::Estop(_) => TopicId::Estop,
-            LogMessage::SimClock(_) => TopicId::SimClock,
-        }
-    }
-}
+crate::topics::topic_table!(define_log_message);
 
 /// One frame of a log.
 #[derive(Debug, Clone, PartialEq)]
@@ -137,6 +155,14 @@ pub enum LogError {
         offset: u64,
         /// What is wrong.
         reason: String,
+    },
+    /// A message was written under a topic of another message type.
+    #[error("a {type_name} cannot be logged as {}, which carries {}", topic.name(), topic.type_name())]
+    WrongType {
+        /// The topic given.
+        topic: TopicId,
+        /// The message's type.
+        type_name: &'static str,
     },
     /// The file ends inside a frame (the writer was stopped mid-frame).
     #[error("log truncated at byte {offset} (the recorder stopped mid-frame)")]
@@ -172,6 +198,10 @@ impl<W: Write> LogWriter<W> {
 
     /// Appends one message of `topic` received at `recv_ns`.
     pub fn write<T: Message>(&mut self, topic: TopicId, recv_ns: u64, msg: &T) -> Result<(), LogError> {
+        // A frame under the wrong topic would decode as another type, or not at all.
+        if topic.type_name() != T::TYPE_NAME {
+            return Err(LogError::WrongType { topic, type_name: T::TYPE_NAME });
+        }
         self.buf.clear();
         self.buf.extend_from_slice(&[0; 4]);
         self.buf.push(topic.code());
@@ -187,18 +217,7 @@ impl<W: Write> LogWriter<W> {
 
     /// Appends a decoded message.
     pub fn write_message(&mut self, recv_ns: u64, m: &LogMessage) -> Result<(), LogError> {
-        match m {
-            LogMessage::Scan(x) => self.write(TopicId::Scan, recv_ns, &**x),
-            LogMessage::Odom(x) => self.write(TopicId::Odom, recv_ns, x),
-            LogMessage::CmdVel(x) => self.write(TopicId::CmdVel, recv_ns, x),
-            LogMessage::WheelCmd(x) => self.write(TopicId::WheelCmd, recv_ns, x),
-            LogMessage::Goal(x) => self.write(TopicId::Goal, recv_ns, x),
-            LogMessage::PlannerStatus(x) => self.write(TopicId::PlannerStatus, recv_ns, x),
-            LogMessage::Trajectory(x) => self.write(TopicId::Trajectory, recv_ns, &**x),
-            LogMessage::DriveState(x) => self.write(TopicId::DriveState, recv_ns, x),
-            LogMessage::Estop(x) => self.write(TopicId::Estop, recv_ns, x),
-            LogMessage::SimClock(x) => self.write(TopicId::SimClock, recv_ns, x),
-        }
+        m.write_to(self, recv_ns)
     }
 
     /// Flushes buffered frames to the underlying writer.
@@ -311,27 +330,18 @@ impl<R: Read> LogReader<R> {
         let recv_ns = u64::from_le_bytes(self.buf[1..9].try_into().expect("8 bytes"));
         let body = &self.buf[9..];
         let corrupt = |e: postcard::Error| LogError::Corrupt { offset: at, reason: format!("{}: {e}", topic.name()) };
-        // A version 1 status lacks the two u32 fields appended in v2: postcard writes them last,
-        // as one byte each when zero, so the v1 body plus two zero bytes is the v2 encoding.
+        // An older status lacks the u32 fields appended since: postcard writes them last, as one
+        // byte each when zero, so the old body plus one zero byte per missing field is the
+        // current encoding of the same status with those fields zero.
         let padded;
-        let body = if self.header.version < 2 && topic == TopicId::PlannerStatus {
-            padded = [body, &[0, 0]].concat();
+        let missing = status_fields_missing(self.header.version);
+        let body = if missing > 0 && topic == TopicId::PlannerStatus {
+            padded = [body, &[0; STATUS_FIELDS_APPENDED][..missing]].concat();
             &padded[..]
         } else {
             body
         };
-        let message = match topic {
-            TopicId::Scan => LogMessage::Scan(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
-            TopicId::Odom => LogMessage::Odom(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::CmdVel => LogMessage::CmdVel(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::WheelCmd => LogMessage::WheelCmd(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::Goal => LogMessage::Goal(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::PlannerStatus => LogMessage::PlannerStatus(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::Trajectory => LogMessage::Trajectory(Box::new(postcard::from_bytes(body).map_err(corrupt)?)),
-            TopicId::DriveState => LogMessage::DriveState(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::Estop => LogMessage::Estop(postcard::from_bytes(body).map_err(corrupt)?),
-            TopicId::SimClock => LogMessage::SimClock(postcard::from_bytes(body).map_err(corrupt)?),
-        };
+        let message = LogMessage::decode(topic, body).map_err(corrupt)?;
         Ok(Some(Frame { recv_ns, message }))
     }
 }
@@ -397,8 +407,68 @@ mod tests {
     }
 
     #[test]
+    fn every_topic_round_trips_through_a_log_and_a_wrong_topic_is_refused() {
+        let mut w = LogWriter::new(Vec::new(), &LogHeader::new("test", "d")).unwrap();
+        let mut traj = Trajectory { stamp_ns: 3, pose_count: 2, ..Trajectory::EMPTY };
+        traj.poses[1] = TrajectoryPose { x: 1.0, y: 2.0, yaw: 0.5 };
+        let messages = [
+            LogMessage::Scan(Box::new(LaserScan { stamp_ns: 1, beam_count: 1, ..LaserScan::EMPTY })),
+            LogMessage::Odom(Odometry { stamp_ns: 2, ..Default::default() }),
+            LogMessage::CmdVel(VelocityCommand { v_x: 0.5, ..Default::default() }),
+            LogMessage::WheelCmd(WheelCommand { left_rad_s: 1.0, ..Default::default() }),
+            LogMessage::Goal(NavGoal { goal_id: 4, ..Default::default() }),
+            LogMessage::PlannerStatus(PlannerStatus {
+                cycle: 5,
+                cycle_pool_allocs: 3,
+                cycle_loans: 3,
+                ..Default::default()
+            }),
+            LogMessage::Trajectory(Box::new(traj)),
+            LogMessage::DriveState(DriveState { cycle: 6, ..Default::default() }),
+            LogMessage::Estop(EmergencyStop { engage: 1, ..Default::default() }),
+            LogMessage::SimClock(SimClock { tick: 7, ..Default::default() }),
+        ];
+        assert_eq!(messages.len(), TopicId::COUNT);
+        for (i, m) in messages.iter().enumerate() {
+            assert_eq!(m.topic(), TopicId::ALL[i]);
+            w.write_message(i as u64, m).unwrap();
+        }
+        let bytes = w.into_inner().unwrap();
+        let back: Vec<LogMessage> = LogReader::new(&bytes[..]).unwrap().map(|f| f.unwrap().message).collect();
+        assert_eq!(back, messages);
+
+        let mut w = LogWriter::new(Vec::new(), &LogHeader::new("test", "d")).unwrap();
+        let e = w.write(TopicId::Scan, 0, &Odometry::default()).unwrap_err();
+        assert!(matches!(e, LogError::WrongType { topic: TopicId::Scan, .. }), "{e}");
+        assert_eq!(
+            w.into_inner().unwrap().len(),
+            LogWriter::new(Vec::new(), &LogHeader::new("test", "d")).unwrap().into_inner().unwrap().len()
+        );
+    }
+
+    /// A version 2 log (`PlannerStatus.v2`) reads with the v3 fields zero.
+    #[test]
+    fn a_version_2_log_reads_its_statuses_without_the_pool_fields() {
+        let v3 = PlannerStatus { cycle: 42, candidate: 3, candidate_flags: 1, ..Default::default() };
+        let body = postcard::to_allocvec(&v3).unwrap();
+        // The v2 encoding is the v3 one without its last two (zero, one byte each) fields.
+        let v2_body = &body[..body.len() - 2];
+        let mut h = LogHeader::new("old", "d");
+        h.version = 2;
+        let mut w = LogWriter::new(Vec::new(), &h).unwrap();
+        w.out.write_all(&(9 + v2_body.len() as u32).to_le_bytes()).unwrap();
+        w.out.write_all(&[TopicId::PlannerStatus.code()]).unwrap();
+        w.out.write_all(&5u64.to_le_bytes()).unwrap();
+        w.out.write_all(v2_body).unwrap();
+        let bytes = w.into_inner().unwrap();
+        let frames: Vec<Frame> = LogReader::new(&bytes[..]).unwrap().map(|f| f.unwrap()).collect();
+        assert_eq!(frames[0].message, LogMessage::PlannerStatus(v3));
+    }
+
+    #[test]
     fn a_version_1_log_reads_its_statuses_without_the_candidate_fields() {
-        /// `PlannerStatus.v1`: the v2 layout without `candidate` and `candidate_flags`.
+        /// `PlannerStatus.v1`: the v3 layout without `candidate`, `candidate_flags`,
+        /// `cycle_pool_allocs` and `cycle_loans`.
         #[derive(Serialize)]
         struct StatusV1 {
             stamp_ns: u64,
@@ -455,6 +525,7 @@ mod tests {
         let LogMessage::PlannerStatus(s) = frames[0].message else { panic!("{:?}", frames[0]) };
         assert_eq!((s.cycle, s.gaps, s.invalid_beams, s.distance_to_goal), (300, 4, 9, 4.5));
         assert_eq!((s.candidate, s.candidate_flags), (0, 0));
+        assert_eq!((s.cycle_pool_allocs, s.cycle_loans), (0, 0));
     }
 
     #[test]

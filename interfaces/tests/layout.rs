@@ -80,7 +80,9 @@ fn layouts() -> Vec<Layout> {
                 replans,
                 distance_to_goal,
                 candidate,
-                candidate_flags
+                candidate_flags,
+                cycle_pool_allocs,
+                cycle_loans
             ]
         ),
         layout!(SimClock, "pgap_SimClock", [stamp_ns, tick, step_ns]),
@@ -117,7 +119,7 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         ("pgap_VelocityCommand", 40, 8),
         ("pgap_WheelCommand", 32, 8),
         ("pgap_NavGoal", 56, 8),
-        ("pgap_PlannerStatus", 128, 8),
+        ("pgap_PlannerStatus", 136, 8),
         ("pgap_SimClock", 24, 8),
         ("pgap_TrajectoryPose", 12, 4),
         ("pgap_Trajectory", 1_560, 8),
@@ -131,6 +133,9 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         assert_eq!((l.size, l.align), (*size, *align), "{name}: size, align");
     }
     assert_eq!(offset_of!(LaserScan, ranges), 48);
+    // v3 appended its fields: every v2 offset is unchanged.
+    assert_eq!(offset_of!(PlannerStatus, candidate_flags), 124);
+    assert_eq!(offset_of!(PlannerStatus, cycle_pool_allocs), 128);
     assert_eq!(MAX_BEAMS, 3840);
 }
 
@@ -161,29 +166,11 @@ fn c_header_matches_the_rust_layout() {
     }
     // String constants are compared at run time by the compiled check program.
     c.push_str("#include <string.h>\nint main(void) {\n    int bad = 0;\n");
-    for (name, value) in [
-        ("PGAP_LASER_SCAN_TYPE_NAME", LaserScan::TYPE_NAME),
-        ("PGAP_ODOMETRY_TYPE_NAME", Odometry::TYPE_NAME),
-        ("PGAP_VELOCITY_COMMAND_TYPE_NAME", VelocityCommand::TYPE_NAME),
-        ("PGAP_WHEEL_COMMAND_TYPE_NAME", WheelCommand::TYPE_NAME),
-        ("PGAP_NAV_GOAL_TYPE_NAME", NavGoal::TYPE_NAME),
-        ("PGAP_PLANNER_STATUS_TYPE_NAME", PlannerStatus::TYPE_NAME),
-        ("PGAP_SIM_CLOCK_TYPE_NAME", SimClock::TYPE_NAME),
-        ("PGAP_TRAJECTORY_TYPE_NAME", Trajectory::TYPE_NAME),
-        ("PGAP_DRIVE_STATE_TYPE_NAME", DriveState::TYPE_NAME),
-        ("PGAP_EMERGENCY_STOP_TYPE_NAME", EmergencyStop::TYPE_NAME),
-        ("PGAP_TOPIC_SCAN", interfaces::topics::SCAN.name),
-        ("PGAP_TOPIC_ODOM", interfaces::topics::ODOM.name),
-        ("PGAP_TOPIC_CMD_VEL", interfaces::topics::CMD_VEL.name),
-        ("PGAP_TOPIC_WHEEL_CMD", interfaces::topics::WHEEL_CMD.name),
-        ("PGAP_TOPIC_GOAL", interfaces::topics::GOAL.name),
-        ("PGAP_TOPIC_PLANNER_STATUS", interfaces::topics::PLANNER_STATUS.name),
-        ("PGAP_TOPIC_TRAJECTORY", interfaces::topics::TRAJECTORY.name),
-        ("PGAP_TOPIC_DRIVE_STATE", interfaces::topics::DRIVE_STATE.name),
-        ("PGAP_TOPIC_ESTOP", interfaces::topics::ESTOP.name),
-        ("PGAP_TOPIC_SIM_CLOCK", interfaces::topics::SIM_CLOCK.name),
-    ] {
-        let _ = writeln!(c, "    bad |= strcmp({name}, \"{value}\") != 0;");
+    // Every topic of the table: its service name and its message's type name, so that a new
+    // topic cannot be missing from the header.
+    for t in interfaces::topics::TopicId::ALL {
+        let _ = writeln!(c, "    bad |= strcmp({}, \"{}\") != 0;", c_topic_macro(t.name()), t.name());
+        let _ = writeln!(c, "    bad |= strcmp({}, \"{}\") != 0;", c_type_name_macro(t.type_name()), t.type_name());
     }
     for (name, value) in [
         ("PGAP_MAX_BEAMS", MAX_BEAMS as u32),
@@ -223,6 +210,24 @@ fn c_header_matches_the_rust_layout() {
     let status = std::process::Command::new(&exe).status().unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     assert!(status.success(), "a name or constant of the C header differs from Rust");
+}
+
+/// The header's macro of a topic name: `pgap/sim/clock` is `PGAP_TOPIC_SIM_CLOCK`.
+fn c_topic_macro(name: &str) -> String {
+    format!("PGAP_TOPIC_{}", name.trim_start_matches("pgap/").replace('/', "_").to_uppercase())
+}
+
+/// The header's macro of a type name: `pgap::LaserScan.v1` is `PGAP_LASER_SCAN_TYPE_NAME`.
+fn c_type_name_macro(type_name: &str) -> String {
+    let base = type_name.trim_start_matches("pgap::").split('.').next().unwrap_or_default();
+    let mut snake = String::new();
+    for (i, ch) in base.chars().enumerate() {
+        if ch.is_uppercase() && i > 0 {
+            snake.push('_');
+        }
+        snake.push(ch.to_ascii_uppercase());
+    }
+    format!("PGAP_{snake}_TYPE_NAME")
 }
 
 fn round_trip<T: Message + PartialEq>(msg: T) {
@@ -276,6 +281,8 @@ fn every_message_survives_a_postcard_round_trip() {
         distance_to_goal: 12.5,
         candidate: Candidate::DirectGoal.code(),
         candidate_flags: candidate_flags::RELAXED,
+        cycle_pool_allocs: 3,
+        cycle_loans: 3,
         ..Default::default()
     });
     round_trip(SimClock { stamp_ns: 10_000_000, tick: 1, step_ns: 10_000_000 });
