@@ -30,7 +30,8 @@ pub enum ConfigError {
         /// The limit [bytes].
         max: u64,
     },
-    /// The TOML is malformed or has unknown or mistyped fields (the message names them).
+    /// The TOML of [`parse_toml`] is malformed or has unknown or mistyped fields (the message
+    /// names them).
     #[error("configuration file '{path}': {message}")]
     Parse {
         /// The file.
@@ -38,14 +39,21 @@ pub enum ConfigError {
         /// The parser's message, with line, column and field.
         message: String,
     },
-    /// A value is out of range or inconsistent with another (the message names the field).
-    #[error("configuration file '{path}': {message}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// Which field, what it is, what it must be.
-        message: String,
-    },
+    /// Every problem found in the layers: syntax errors, unknown keys, mistyped values,
+    /// malformed overrides, values out of range; one per line.
+    #[error("{}", problems_text(.0))]
+    Problems(Vec<Problem>),
+}
+
+fn problems_text(problems: &[Problem]) -> String {
+    let mut text = match problems.len() {
+        1 => "invalid configuration:".to_owned(),
+        n => format!("invalid configuration, {n} problems:"),
+    };
+    for p in problems {
+        text.push_str(&format!("\n  {p}"));
+    }
+    text
 }
 
 /// Parses TOML text into `T` (unknown fields are errors if `T` denies them).
@@ -135,33 +143,411 @@ pub fn read_text_limited(path: &Path, max: u64) -> Result<String, LimitedReadErr
     })
 }
 
+/// Which clock a daemon's cycle runs on: the `[clock] mode` key of every daemon's
+/// configuration (`--set clock.mode=lockstep` to follow the simulator).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// The wall clock (deployment).
+    #[default]
+    Wall,
+    /// The simulator's lockstep clock, `pgap/sim/clock` (tests, benchmarks).
+    Lockstep,
+}
+
+/// Where a configuration value came from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Origin {
+    /// A configuration file, at a line and column (1-based).
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Line [1-based].
+        line: usize,
+        /// Column [1-based, characters].
+        column: usize,
+    },
+    /// A `--set KEY=VALUE` argument, as given.
+    Set(String),
+    /// No layer set it: the built-in default (or a preset's).
+    Default,
+}
+
+impl std::fmt::Display for Origin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Origin::File { path, line, column } => write!(f, "{}:{line}:{column}", path.display()),
+            Origin::Set(arg) => write!(f, "--set {arg}"),
+            Origin::Default => f.write_str("default value"),
+        }
+    }
+}
+
+/// One thing wrong with a configuration: where, which field, what.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Problem {
+    /// The file position or `--set` argument of the value at fault.
+    pub origin: Origin,
+    /// Dotted path of the field, e.g. `navigation.max_sensor_age`; empty for a syntax error.
+    pub field: String,
+    /// What is wrong (and what the value must be).
+    pub message: String,
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // Range checks already start with the field's name.
+        if self.field.is_empty() || self.message.starts_with(&self.field) {
+            write!(f, "{}: {}", self.origin, self.message)
+        } else {
+            write!(f, "{}: {}: {}", self.origin, self.field, self.message)
+        }
+    }
+}
+
+/// At most this many problems are reported (a file of garbage need not list thousands).
+pub const MAX_PROBLEMS: usize = 100;
+
 /// Builds a configuration in layers: `defaults`, then the file (if any), then `KEY=VALUE`
 /// overrides such as `planner.sigma=0.4` or `clock.mode="lockstep"` (a value that is not valid
-/// TOML is taken as a string). Tables merge key by key; the result is deserialised once, so
-/// unknown or mistyped keys in any layer are errors naming the key.
+/// TOML is taken as a string). Tables merge key by key. Every unknown key, mistyped value and
+/// malformed override is reported ([`ConfigError::Problems`]), each with its file position or
+/// `--set` argument.
 pub fn layered<T: Serialize + DeserializeOwned>(
     defaults: &T,
     file: Option<&Path>,
     overrides: &[String],
 ) -> Result<T, ConfigError> {
-    let origin = file.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("<defaults>"));
-    let parse_err = |message: String| ConfigError::Parse { path: origin.clone(), message };
-    let mut table = toml::Table::try_from(defaults).map_err(|e| parse_err(e.to_string()))?;
-    if let Some(path) = file {
-        let from_file: toml::Table = load_toml(path)?;
-        merge(&mut table, from_file);
+    load(defaults, file, overrides, |_| Ok(()))
+}
+
+/// [`layered`], then `validate`. Every problem is reported, not only the first: `validate`
+/// returns the first failed check as a message starting with the field's dotted path (as every
+/// daemon's validators do); that field is then set back to its default and the configuration
+/// checked again, until it passes, a field repeats or [`MAX_PROBLEMS`] are found.
+pub fn load<T: Serialize + DeserializeOwned>(
+    defaults: &T,
+    file: Option<&Path>,
+    overrides: &[String],
+    validate: impl Fn(&T) -> Result<(), String>,
+) -> Result<T, ConfigError> {
+    let layers = Layers::build(defaults, file, overrides)?;
+    let mut problems = layers.problems.clone();
+    if layers.file_unreadable {
+        // Syntax errors: the file's values are unknown.
+        return Err(ConfigError::Problems(problems));
     }
-    for o in overrides {
-        let (key, value) = o.split_once('=').ok_or_else(|| parse_err(format!("override '{o}' is not KEY=VALUE")))?;
-        let key = key.trim();
-        let value = value.trim();
+    let (mut table, mut cfg) = match T::deserialize(layers.merged.clone()) {
+        Ok(cfg) => (layers.merged.clone(), cfg),
+        Err(merged_error) => {
+            // Each value on its own over the defaults: every bad one is found and named, and
+            // the good ones still reach the range checks below.
+            let mut repaired = layers.defaults.clone();
+            for (path, value, origin) in &layers.leaves {
+                let mut alone = layers.defaults.clone();
+                let verdict = set_path(&mut alone, path, value.clone())
+                    .and_then(|()| T::deserialize(alone).map(drop).map_err(|e| clean(&e)));
+                match verdict {
+                    Ok(()) => {
+                        let _ = set_path(&mut repaired, path, value.clone());
+                    }
+                    Err(message) => problems.push(Problem { origin: origin.clone(), field: path.clone(), message }),
+                }
+            }
+            match T::deserialize(repaired.clone()) {
+                Ok(cfg) => (repaired, cfg),
+                Err(e) => {
+                    if problems.is_empty() {
+                        let origin = layers.file_origin.clone().unwrap_or(Origin::Default);
+                        problems.push(Problem { origin, field: String::new(), message: clean(&merged_error) });
+                    } else if !problems.iter().any(|p| p.message == clean(&e)) {
+                        problems.push(Problem { origin: Origin::Default, field: String::new(), message: clean(&e) });
+                    }
+                    return Err(ConfigError::Problems(problems));
+                }
+            }
+        }
+    };
+    let mut reset = Vec::new();
+    while problems.len() < MAX_PROBLEMS {
+        let Err(message) = validate(&cfg) else { break };
+        let field = leading_field(&message);
+        let known =
+            !field.is_empty() && (get_path(&table, &field).is_some() || get_path(&layers.defaults, &field).is_some());
+        let field = if known { field } else { String::new() };
+        problems.push(Problem { origin: layers.origin_of(&field), field: field.clone(), message });
+        if field.is_empty() || reset.contains(&field) {
+            break;
+        }
+        match get_path(&layers.defaults, &field) {
+            Some(v) => {
+                let _ = set_path(&mut table, &field, v.clone());
+            }
+            None => remove_path(&mut table, &field),
+        }
+        reset.push(field);
+        match T::deserialize(table.clone()) {
+            Ok(c) => cfg = c,
+            Err(_) => break,
+        }
+    }
+    if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Problems(problems)) }
+}
+
+/// The layers of one configuration, merged, with where each value came from.
+struct Layers {
+    defaults: toml::Table,
+    merged: toml::Table,
+    /// Every value the file and the overrides set, in order: dotted path, value, origin.
+    leaves: Vec<(String, toml::Value, Origin)>,
+    /// Dotted path to the origin of the file's key (tables too).
+    file_keys: Vec<(String, Origin)>,
+    /// The file itself, for problems no key explains.
+    file_origin: Option<Origin>,
+    /// Syntax errors and malformed overrides.
+    problems: Vec<Problem>,
+    /// The file has syntax errors.
+    file_unreadable: bool,
+}
+
+impl Layers {
+    fn build<T: Serialize>(defaults: &T, file: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
+        let defaults = toml::Table::try_from(defaults).map_err(|e| {
+            ConfigError::Problems(vec![Problem { origin: Origin::Default, field: String::new(), message: clean(&e) }])
+        })?;
+        let mut layers = Self {
+            merged: defaults.clone(),
+            defaults,
+            leaves: Vec::new(),
+            file_keys: Vec::new(),
+            file_origin: None,
+            problems: Vec::new(),
+            file_unreadable: false,
+        };
+        if let Some(path) = file {
+            layers.add_file(path)?;
+        }
+        for o in overrides {
+            layers.add_override(o);
+        }
+        Ok(layers)
+    }
+
+    fn add_file(&mut self, path: &Path) -> Result<(), ConfigError> {
+        let text = match read_text_limited(path, MAX_CONFIG_BYTES) {
+            Ok(t) => t,
+            Err(LimitedReadError::TooLarge { max }) => {
+                return Err(ConfigError::TooLarge { path: path.to_owned(), max });
+            }
+            Err(LimitedReadError::Io(source)) => return Err(ConfigError::Read { path: path.to_owned(), source }),
+        };
+        let at = |offset: usize| {
+            let (line, column) = line_column(&text, offset);
+            Origin::File { path: path.to_owned(), line, column }
+        };
+        self.file_origin = Some(at(0));
+        let (spanned, errors) = toml::de::DeTable::parse_recoverable(&text);
+        if !errors.is_empty() {
+            for e in errors.iter().take(MAX_PROBLEMS) {
+                let origin = at(e.span().map_or(0, |s| s.start));
+                self.problems.push(Problem {
+                    origin,
+                    field: String::new(),
+                    message: e.message().trim_end().to_owned(),
+                });
+            }
+            self.file_unreadable = true;
+            return Ok(());
+        }
+        let mut offsets = Vec::new();
+        key_offsets(spanned.get_ref(), "", &mut offsets);
+        self.file_keys = offsets.into_iter().map(|(k, o)| (k, at(o))).collect();
+        let from_file: toml::Table = match toml::from_str(&text) {
+            Ok(t) => t,
+            Err(e) => {
+                let origin = at(e.span().map_or(0, |s| s.start));
+                self.problems.push(Problem {
+                    origin,
+                    field: String::new(),
+                    message: e.message().trim_end().to_owned(),
+                });
+                self.file_unreadable = true;
+                return Ok(());
+            }
+        };
+        let mut leaves = Vec::new();
+        collect_leaves(&from_file, Some(&self.defaults), "", &mut leaves);
+        let mut leaves: Vec<_> = leaves
+            .into_iter()
+            .map(|(key, value)| {
+                let origin = self.file_key_origin(&key).unwrap_or_else(|| at(0));
+                (key, value, origin)
+            })
+            .collect();
+        // In the file's order, as a reader goes through it.
+        leaves.sort_by_key(|(_, _, o)| match o {
+            Origin::File { line, column, .. } => (*line, *column),
+            _ => (0, 0),
+        });
+        self.leaves.extend(leaves);
+        merge(&mut self.merged, from_file);
+        Ok(())
+    }
+
+    fn add_override(&mut self, o: &str) {
+        let origin = Origin::Set(o.to_owned());
+        let Some((key, value)) = o.split_once('=') else {
+            self.problems.push(Problem { origin, field: String::new(), message: "not KEY=VALUE".into() });
+            return;
+        };
+        let (key, value) = (key.trim(), value.trim());
         let value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
             Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value.to_owned())),
             Err(_) => toml::Value::String(value.to_owned()),
         };
-        set_path(&mut table, key, value).map_err(|m| parse_err(format!("override '{o}': {m}")))?;
+        match set_path(&mut self.merged, key, value.clone()) {
+            Ok(()) => self.leaves.push((key.to_owned(), value, origin)),
+            Err(message) => self.problems.push(Problem { origin, field: key.to_owned(), message }),
+        }
     }
-    T::deserialize(table).map_err(|e| parse_err(e.to_string().trim_end().to_owned()))
+
+    /// The file's key at `path`, or its nearest ancestor, or its first descendant.
+    fn file_key_origin(&self, path: &str) -> Option<Origin> {
+        let find = |p: &str| self.file_keys.iter().find(|(k, _)| k == p).map(|(_, o)| o.clone());
+        let mut cur = path;
+        loop {
+            if let Some(o) = find(cur) {
+                return Some(o);
+            }
+            match cur.rsplit_once('.') {
+                Some((parent, _)) => cur = parent,
+                None => break,
+            }
+        }
+        let below = format!("{path}.");
+        self.file_keys.iter().find(|(k, _)| k.starts_with(&below)).map(|(_, o)| o.clone())
+    }
+
+    /// Where the value of `field` came from: the last override that set it (or a part of it),
+    /// else the file, else the defaults.
+    fn origin_of(&self, field: &str) -> Origin {
+        if field.is_empty() {
+            return self.file_origin.clone().unwrap_or(Origin::Default);
+        }
+        let related =
+            |k: &str| k == field || k.starts_with(&format!("{field}.")) || field.starts_with(&format!("{k}."));
+        if let Some((_, _, o)) = self.leaves.iter().rev().find(|(k, _, o)| matches!(o, Origin::Set(_)) && related(k)) {
+            return o.clone();
+        }
+        self.file_key_origin(field).unwrap_or(Origin::Default)
+    }
+}
+
+/// 1-based line and column (in characters) of byte `offset` of `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let mut end = offset.min(text.len());
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let before = &text[..end];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Dotted path and byte offset of every key of a parsed file.
+fn key_offsets(table: &toml::de::DeTable<'_>, prefix: &str, out: &mut Vec<(String, usize)>) {
+    for (k, v) in table {
+        let path = if prefix.is_empty() { k.get_ref().to_string() } else { format!("{prefix}.{}", k.get_ref()) };
+        out.push((path.clone(), k.span().start));
+        if let toml::de::DeValue::Table(inner) = v.get_ref() {
+            key_offsets(inner, &path, out);
+        }
+    }
+}
+
+/// The values of `user`, each as deep as the defaults have tables (a table the defaults do not
+/// have, such as a misspelt section, is one value).
+fn collect_leaves(
+    user: &toml::Table,
+    defaults: Option<&toml::Table>,
+    prefix: &str,
+    out: &mut Vec<(String, toml::Value)>,
+) {
+    for (k, v) in user {
+        let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        match (v, defaults.and_then(|d| d.get(k))) {
+            (toml::Value::Table(t), Some(toml::Value::Table(d))) => collect_leaves(t, Some(d), &path, out),
+            _ => out.push((path, v.clone())),
+        }
+    }
+}
+
+/// The dotted field path a validator's message starts with (`rate_hz = 0 is out of range`), or
+/// an empty string.
+fn leading_field(message: &str) -> String {
+    let end = message.find(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '.')).unwrap_or(message.len());
+    let f = &message[..end];
+    if f.is_empty() || f.starts_with('.') || f.ends_with('.') { String::new() } else { f.to_owned() }
+}
+
+/// A deserialisation message on one line: without toml's "in `field`" line (the problem names
+/// the field) and the trailing newline.
+fn clean(e: &impl std::fmt::Display) -> String {
+    let text = e.to_string();
+    text.lines().filter(|l| !l.starts_with("in `")).collect::<Vec<_>>().join(" ").trim_end().to_owned()
+}
+
+fn get_path<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    let (head, rest) = match key.split_once('.') {
+        Some((h, r)) => (h, Some(r)),
+        None => (key, None),
+    };
+    let v = table.get(head)?;
+    match rest {
+        None => Some(v),
+        Some(r) => get_path(v.as_table()?, r),
+    }
+}
+
+fn remove_path(table: &mut toml::Table, key: &str) {
+    match key.split_once('.') {
+        None => {
+            table.remove(key);
+        }
+        Some((h, r)) => {
+            if let Some(toml::Value::Table(t)) = table.get_mut(h) {
+                remove_path(t, r);
+            }
+        }
+    }
+}
+
+/// The annotated default file `template` with the values of `values` (say, a preset's) in
+/// place of its own: every uncommented `key = value` line whose key `values` holds gets that
+/// value, comments and layout stay. Keys the template only mentions in comments stay comments.
+pub fn annotate(template: &str, values: &toml::Table) -> String {
+    let mut section = String::new();
+    let mut out = String::with_capacity(template.len());
+    for line in template.lines() {
+        let trimmed = line.trim();
+        if let Some(name) = trimmed.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            section = name.trim().to_owned();
+        } else if !trimmed.starts_with('#')
+            && let Some((key, value)) = line.split_once('=')
+            // A single-line value only: multi-line arrays stay as written.
+            && toml::from_str::<toml::Table>(&format!("v = {}", value.trim())).is_ok()
+        {
+            let path = if section.is_empty() { key.trim().to_owned() } else { format!("{section}.{}", key.trim()) };
+            if let Some(v) = get_path(values, &path).filter(|v| !v.is_table()) {
+                out.push_str(&format!("{} = {v}\n", key.trim_end()));
+                continue;
+            }
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    out
 }
 
 fn merge(base: &mut toml::Table, over: toml::Table) {
@@ -250,6 +636,82 @@ mod tests {
         let e = layered(&defaults, None, &["inner.bins=\"many\"".into()]).unwrap_err().to_string();
         assert!(e.contains("bins") || e.contains("integer"), "{e}");
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    fn check_demo(c: &Nested) -> Result<(), String> {
+        if c.rate_hz <= 0.0 {
+            return Err(format!("rate_hz = {} is out of range: must be > 0", c.rate_hz));
+        }
+        if c.inner.sigma > 1.0 {
+            return Err(format!("inner.sigma = {} is out of range: must be <= 1", c.inner.sigma));
+        }
+        Ok(())
+    }
+
+    fn demo_defaults() -> Nested {
+        Nested { rate_hz: 20.0, name: "a".into(), inner: Inner { sigma: 0.3, bins: 512 } }
+    }
+
+    #[test]
+    fn every_problem_of_a_file_is_reported_with_its_line_column_and_field() {
+        let dir = scratch("three");
+        let file = dir.join("c.toml");
+        // An unknown key, a type error and two values out of range.
+        std::fs::write(&file, "rate_hz = -1.0\nspeed = 2\n\n[inner]\nbins = \"many\"\n  sigma = 4.0\n").unwrap();
+        let e = load(&demo_defaults(), Some(&file), &[], check_demo).unwrap_err();
+        let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
+        let at = |line, column| Origin::File { path: file.clone(), line, column };
+        let found: Vec<(Origin, &str)> = p.iter().map(|p| (p.origin.clone(), p.field.as_str())).collect();
+        assert_eq!(
+            found,
+            [(at(2, 1), "speed"), (at(5, 1), "inner.bins"), (at(1, 1), "rate_hz"), (at(6, 3), "inner.sigma")],
+            "{e}"
+        );
+        let text = e.to_string();
+        assert_eq!(text.lines().count(), 5, "{text}");
+        assert!(text.contains(&format!("{}:6:3: inner.sigma = 4 is out of range", file.display())), "{text}");
+        assert!(text.contains(&format!("{}:2:1: speed: unknown field `speed`", file.display())), "{text}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_bad_override_is_named_by_its_argument() {
+        let e =
+            load(&demo_defaults(), None, &["pg.sigma=0.4".into(), "inner.sigma=7".into(), "bare".into()], check_demo)
+                .unwrap_err();
+        let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
+        assert_eq!(p.len(), 3, "{e}");
+        assert_eq!(p[0].origin, Origin::Set("bare".into()));
+        assert_eq!((p[1].origin.clone(), p[1].field.as_str()), (Origin::Set("pg.sigma=0.4".into()), "pg.sigma"));
+        assert!(p[1].message.contains("unknown field `pg`"), "{e}");
+        assert_eq!(p[2].origin, Origin::Set("inner.sigma=7".into()));
+        assert!(e.to_string().contains("--set inner.sigma=7: inner.sigma = 7 is out of range"), "{e}");
+        assert!(!e.to_string().contains("<defaults>"), "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_give_the_position() {
+        let dir = scratch("syntax");
+        let file = dir.join("c.toml");
+        std::fs::write(&file, "rate_hz = 1.0\n[inner\nbins = 3\n").unwrap();
+        let e = layered(&demo_defaults(), Some(&file), &[]).unwrap_err();
+        let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
+        assert!(matches!(&p[0].origin, Origin::File { line: 2, .. }), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn annotate_puts_other_values_into_the_commented_template() {
+        let template =
+            "# rate\nrate_hz = 20.0\nname = \"a\" \n\n[inner]\n# sigma\nsigma = 0.3\n# bins = 1\nbins = 512\n";
+        let values =
+            toml::Table::try_from(Nested { rate_hz: 5.0, name: "b".into(), inner: Inner { sigma: 0.9, bins: 8 } })
+                .unwrap();
+        let text = annotate(template, &values);
+        assert_eq!(
+            text,
+            "# rate\nrate_hz = 5.0\nname = \"b\"\n\n[inner]\n# sigma\nsigma = 0.9\n# bins = 1\nbins = 8\n"
+        );
     }
 
     fn scratch(tag: &str) -> PathBuf {

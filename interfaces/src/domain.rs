@@ -315,13 +315,15 @@ mod tests {
 
 /// Command-line selection of the domain, shared by the binaries: `--domain` and `--ipc-root`
 /// (or `PGAP_DOMAIN`, `PGAP_IPC_ROOT`) override the configuration file.
+/// The options are global, so they may follow a subcommand.
 #[derive(Debug, Clone, Default, clap::Args)]
+#[command(next_help_heading = "IPC domain")]
 pub struct DomainArgs {
     /// Domain to join (processes only see others of the same domain) [env: PGAP_DOMAIN]
-    #[arg(long, value_name = "NAME")]
+    #[arg(long, global = true, value_name = "NAME")]
     pub domain: Option<String>,
     /// iceoryx2 root directory of the domain [env: PGAP_IPC_ROOT]
-    #[arg(long, value_name = "DIR")]
+    #[arg(long, global = true, value_name = "DIR")]
     pub ipc_root: Option<PathBuf>,
 }
 

@@ -7,16 +7,21 @@
 //! - [`domain`], [`ipc`]: domains, nodes, publishers, subscribers, events, shutdown.
 //! - [`clock`]: fixed-rate cycles on the wall clock or the simulator's lockstep clock.
 //! - [`rt`]: the counting allocator with its reserved pool, and real-time process set-up.
-//! - [`config`]: TOML loading in layers (defaults, file, overrides), errors naming the field.
+//! - [`config`]: TOML loading in layers (defaults, file, overrides), every error with its file
+//!   position or `--set` argument and the field.
+//! - [`cli`]: the command-line options every daemon shares.
+//! - [`exit`]: the exit codes of every binary.
 //! - [`map`]: ROS map_server maps (YAML + PNG/PGM), for the simulator and the global planner.
 //! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod domain;
 pub mod error;
+pub mod exit;
 pub mod ipc;
 pub mod log;
 pub mod logging;
