@@ -46,14 +46,16 @@ pub enum ConfigError {
 }
 
 fn problems_text(problems: &[Problem]) -> String {
-    let mut text = match problems.len() {
-        1 => "invalid configuration:".to_owned(),
-        n => format!("invalid configuration, {n} problems:"),
-    };
-    for p in problems {
-        text.push_str(&format!("\n  {p}"));
+    match problems {
+        [one] => format!("invalid configuration: {one}"),
+        many => {
+            let mut text = format!("invalid configuration, {} problems:", many.len());
+            for p in many {
+                text.push_str(&format!("\n  {p}"));
+            }
+            text
+        }
     }
-    text
 }
 
 /// Parses TOML text into `T` (unknown fields are errors if `T` denies them).
@@ -153,6 +155,16 @@ pub enum ClockMode {
     Wall,
     /// The simulator's lockstep clock, `pgap/sim/clock` (tests, benchmarks).
     Lockstep,
+}
+
+impl ClockMode {
+    /// The name as written in the configuration.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ClockMode::Wall => "wall",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
 }
 
 /// Where a configuration value came from.
