@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 use interfaces::IpcConfig;
+use interfaces::config::ClockMode;
 use interfaces::rt::RealtimeConfig;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -32,6 +33,8 @@ pub struct ShimConfig {
     /// Control rate [Hz]: wheel commands and drive state are produced this often. 1..=1000,
     /// default 100.
     pub rate_hz: f64,
+    /// Which clock the control cycle runs on.
+    pub clock: ClockConfig,
     /// Geometry of the base.
     pub kinematics: KinematicsConfig,
     /// Velocity, acceleration, jerk and wheel-speed limits.
@@ -52,6 +55,7 @@ impl Default for ShimConfig {
     fn default() -> Self {
         Self {
             rate_hz: 100.0,
+            clock: ClockConfig::default(),
             kinematics: KinematicsConfig::default(),
             limits: LimitsConfig::default(),
             watchdog: WatchdogConfig::default(),
@@ -60,6 +64,22 @@ impl Default for ShimConfig {
             ipc: IpcConfig::default(),
             realtime: RealtimeConfig::default(),
         }
+    }
+}
+
+/// `[clock]`: which clock the control cycle runs on.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClockConfig {
+    /// "wall" (deployment) or "lockstep" (the simulator's clock, pgap/sim/clock, as lockstep
+    /// participant driver-shim). Default "wall".
+    pub mode: ClockMode,
+}
+
+impl ClockConfig {
+    /// The mode's name.
+    pub fn mode_name(&self) -> &'static str {
+        self.mode.name()
     }
 }
 
@@ -248,6 +268,12 @@ fn positive_opt(field: &'static str, value: Option<f64>) -> Result<(), ConfigErr
 }
 
 impl ShimConfig {
+    /// Loads the defaults, then `file`, then `overrides` (`KEY=VALUE`), and validates; the error
+    /// lists every problem with its file position or override.
+    pub fn load(file: Option<&std::path::Path>, overrides: &[String]) -> Result<Self, interfaces::config::ConfigError> {
+        interfaces::config::load(&Self::default(), file, overrides, |c| c.validate().map_err(|e| e.to_string()))
+    }
+
     /// Checks every range and cross-field rule; the error names the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if !(self.rate_hz.is_finite() && (1.0..=1000.0).contains(&self.rate_hz)) {
@@ -383,6 +409,10 @@ pub const DEFAULT_CONFIG_TOML: &str = r#"# driver-shim configuration. Every key 
 
 # Control rate [Hz], 1..=1000: wheel commands and pgap/drive_state are produced this often.
 rate_hz = 100.0
+
+[clock]
+# "wall" (deployment) or "lockstep" (the simulator's clock; --set clock.mode=lockstep).
+mode = "wall"
 
 [kinematics]
 # Wheel radius [m], > 0.

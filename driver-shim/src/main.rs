@@ -5,7 +5,6 @@
 mod backend;
 mod telemetry;
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
@@ -15,11 +14,12 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use driver_shim::config::{BackendKind, DEFAULT_CONFIG_TOML, ShimConfig};
 use driver_shim::{CoreConfig, DriveCore};
+use interfaces::cli::DaemonArgs;
 use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
-use interfaces::domain::DomainArgs;
+use interfaces::config::ClockMode;
 use interfaces::ipc::PublisherWatch;
 use interfaces::rt::{self, AllocWindow, RtAllocator};
-use interfaces::{Ipc, ShutdownFlag, topics};
+use interfaces::{Domain, Ipc, ShutdownFlag, topics};
 
 use crate::backend::odrive_serial::OdriveSerial;
 use crate::backend::sim::SimBackend;
@@ -52,76 +52,62 @@ const PUBLISHER_CHECK_NS: u64 = 200_000_000;
         without a fresh command for watchdog.cmd_timeout the base brakes to a stop; an engaging \
         message on pgap/estop stops the wheels at once and latches until a release (engage = 0).\n\n\
         Back ends: \"sim\" publishes pgap/wheel_cmd for the simulator, \"odrive\" drives an ODrive \
-        over a serial port (driver-shim/README.md).\n\n\
+        over a serial port (driver-shim/README.md). With the simulator's lockstep clock: --set \
+        clock.mode=lockstep. Start a configuration from `driver-shim --print-default-config > \
+        shim.toml`.\n\n\
+        Exit codes: 0 done, 1 runtime failure, 2 usage error, 3 configuration error (README.md, \
+        \"Exit codes\").\n\n\
         Examples:\n  \
-        driver-shim --print-default-config > shim.toml\n  \
-        driver-shim --config shim.toml --check-config\n  \
-        driver-shim --config shim.toml\n  \
-        driver-shim --set backend.kind=odrive --set backend.odrive.device=/dev/ttyACM0\n  \
-        driver-shim --lockstep --domain sim1          (with the simulator)"
+        driver-shim --print-default-config\n  \
+        driver-shim --check-config --config deploy/config/driver-shim.toml\n  \
+        driver-shim --config deploy/config/driver-shim.toml --set backend.kind=sim\n  \
+        driver-shim --set clock.mode=lockstep --set limits.max_linear_velocity=0.3"
 )]
 struct Cli {
-    /// Configuration file (TOML); every key is optional (see --print-default-config)
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Override one configuration key, e.g. --set limits.max_linear_velocity=0.3 (repeatable)
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Run on the simulator's lockstep clock (pgap/sim/clock) instead of the wall clock
-    #[arg(long)]
-    lockstep: bool,
-    /// Print the default configuration, every key with unit and default, and exit
-    #[arg(long)]
-    print_default_config: bool,
-    /// Load and validate the configuration, print the effective values and exit
-    #[arg(long)]
-    check_config: bool,
     #[command(flatten)]
-    domain: DomainArgs,
-}
-
-fn load_config(cli: &Cli) -> Result<ShimConfig> {
-    let config = interfaces::config::layered(&ShimConfig::default(), cli.config.as_deref(), &cli.set)?;
-    config.validate().with_context(|| match &cli.config {
-        Some(p) => format!("invalid configuration '{}'", p.display()),
-        None => "invalid configuration".to_owned(),
-    })?;
-    Ok(config)
+    args: DaemonArgs,
 }
 
 fn main() -> ExitCode {
     match real_main() {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            // One line with the whole cause chain, whatever RUST_BACKTRACE says.
-            eprintln!("driver-shim: error: {e:#}");
-            ExitCode::FAILURE
-        }
+        Err(e) => interfaces::exit::report("driver-shim", &e),
     }
 }
 
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
-    if cli.print_default_config {
+    let args = &cli.args;
+    if args.print_default_config {
         print!("{DEFAULT_CONFIG_TOML}");
         return Ok(());
     }
     interfaces::logging::init();
-    let config = load_config(&cli)?;
-    if cli.check_config {
-        // The domain as start-up resolves it (flags, environment, file): name, root, lengths.
-        let domain = cli.domain.resolve(&config.ipc)?;
-        print!("{}", toml::to_string(&config).context("printing the configuration")?);
-        eprintln!("configuration OK (domain '{}', IPC root '{}')", domain.name(), domain.root().display());
+    let config = ShimConfig::load(args.config.as_deref(), &args.set)?;
+    // The domain as start-up resolves it (flags, environment, file): name, root, lengths.
+    let domain = args.domain.resolve(&config.ipc)?;
+    if args.check_config {
+        println!(
+            "configuration OK: {} Hz on the {} clock, back end {}, limits {} m/s and {} rad/s, command timeout {} s, \
+             e-stop {}; domain '{}' at '{}'",
+            config.rate_hz,
+            config.clock.mode_name(),
+            config.backend.kind.name(),
+            config.limits.max_linear_velocity,
+            config.limits.max_angular_velocity,
+            config.watchdog.cmd_timeout,
+            if config.estop.start_latched { "latched at start" } else { "released at start" },
+            domain.name(),
+            domain.root().display()
+        );
         return Ok(());
     }
-    run(&cli, &config)
+    run(&domain, &config)
 }
 
-fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
+fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     let shutdown = ShutdownFlag::install()?;
-    let domain = cli.domain.resolve(&config.ipc)?;
-    let ipc = Ipc::open(&domain, "driver-shim")?;
+    let ipc = Ipc::open(domain, "driver-shim")?;
     // Subscribe to the e-stop first: its history hands a restarted shim a latched stop.
     let estop = ipc.subscriber(&topics::ESTOP)?;
     let commands = ipc.subscriber(&topics::CMD_VEL)?;
@@ -162,7 +148,7 @@ fn run(cli: &Cli, config: &ShimConfig) -> Result<()> {
         }
     };
     let period = Duration::from_nanos(config.period_ns());
-    let mut timer = if cli.lockstep {
+    let mut timer = if config.clock.mode == ClockMode::Lockstep {
         if config.backend.kind != BackendKind::Sim {
             tracing::warn!("lockstep with a real motor back end: the motors follow simulated time");
         }

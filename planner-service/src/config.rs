@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use interfaces::IpcConfig;
-use interfaces::config::{ConfigError, layered};
+use interfaces::config::ConfigError;
 use interfaces::rt::RealtimeConfig;
 use serde::{Deserialize, Serialize};
 
@@ -13,15 +13,7 @@ use crate::flight::FlightRecorderConfig;
 use crate::global::GlobalConfig;
 use crate::pg::{PgConfig, Preset};
 
-/// Which clock the cycle runs on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ClockMode {
-    /// The wall clock (deployment).
-    Wall,
-    /// The simulator's lockstep clock (tests, benchmarks).
-    Lockstep,
-}
+pub use interfaces::config::ClockMode;
 
 /// Which local planner turns local goals into commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -119,7 +111,7 @@ impl NavConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClockConfig {
-    /// "wall" (deployment) or "lockstep" (simulation). Default "wall"; `--lockstep` overrides.
+    /// "wall" (deployment) or "lockstep" (the simulator's clock). Default "wall".
     pub mode: ClockMode,
 }
 
@@ -181,12 +173,10 @@ impl ServiceConfig {
         }
     }
 
-    /// Loads `preset` defaults, then `file`, then `overrides` (`KEY=VALUE`), and validates.
+    /// Loads `preset` defaults, then `file`, then `overrides` (`KEY=VALUE`), and validates;
+    /// the error lists every problem with its file position or override.
     pub fn load(preset: Preset, file: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
-        let cfg: Self = layered(&Self::preset(preset), file, overrides)?;
-        let origin = file.map(Path::to_path_buf).unwrap_or_else(|| "<defaults>".into());
-        cfg.validate().map_err(|message| ConfigError::Invalid { path: origin, message })?;
-        Ok(cfg)
+        interfaces::config::load(&Self::preset(preset), file, overrides, Self::validate)
     }
 
     /// Checks every field; the message names it.

@@ -5,7 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use interfaces::domain::DomainArgs;
+use interfaces::cli::DaemonArgs;
+use interfaces::exit::{self, ConfigProblem};
 use interfaces::map::OccupancyMap;
 use interfaces::rt::RtAllocator;
 use planner_service::config::ServiceConfig;
@@ -32,32 +33,23 @@ const DEFAULT_CONFIG: &str = include_str!("../config/planner-service.toml");
         publishes pgap/cmd_vel, pgap/planner_status and pgap/trajectory over iceoryx2 shared \
         memory.\n\n\
         Configuration comes in layers: the preset's defaults, then --config FILE, then each \
-        --set KEY=VALUE. Start with `planner-service --print-default-config > planner.toml`.\n\n\
-        Examples:\n  planner-service --config /etc/pgap/planner-service.toml\n  \
-        planner-service --check-config --config planner.toml\n  \
-        planner-service --set global.known_map=\"/srv/maps/floor1.yaml\" --set rate_hz=10"
+        --set KEY=VALUE. Start from `planner-service --print-default-config > planner.toml`. \
+        With the simulator's lockstep clock: --set clock.mode=lockstep.\n\n\
+        Exit codes: 0 done, 1 runtime failure, 2 usage error, 3 configuration error; replay: 20 \
+        diverged, 21 start not reproducible (README.md, \"Exit codes\").\n\n\
+        Examples:\n  \
+        planner-service --config deploy/config/planner-service.toml\n  \
+        planner-service --check-config --config deploy/config/planner-service.toml\n  \
+        planner-service --print-default-config --preset holonomic\n  \
+        planner-service --set global.known_map=worlds/sector_known.yaml --set rate_hz=10"
 )]
 struct Cli {
-    /// Configuration file (TOML); keys it leaves out keep the preset's defaults.
-    #[arg(long, short, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Override one parameter after the file, e.g. --set planner.trajectory.sigma=0.4 (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
-    /// Defaults to start from: the differential-drive robot or the ideal holonomic one.
-    #[arg(long, value_enum, default_value = "nonholonomic")]
-    preset: Preset,
-    /// Run on the simulator's lockstep clock (same as --set clock.mode="lockstep").
-    #[arg(long)]
-    lockstep: bool,
-    /// Print the default configuration with every parameter's unit and range, and exit.
-    #[arg(long)]
-    print_default_config: bool,
-    /// Load and validate the configuration and the known map, print a summary, and exit.
-    #[arg(long)]
-    check_config: bool,
     #[command(flatten)]
-    domain: DomainArgs,
+    args: DaemonArgs,
+    /// Defaults to start from (also of --print-default-config): the differential-drive robot or
+    /// the ideal holonomic one
+    #[arg(long, global = true, value_enum, default_value = "nonholonomic")]
+    preset: Preset,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -65,8 +57,9 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Feed a recorded log (.pgaplog) through the planner in-process and compare its commands
-    /// with the recorded ones; exits 0 if every command is reproduced, 1 at the first difference,
-    /// 2 if the log starts mid-run (a flight-recorder window) and its start cannot be reproduced.
+    /// with the recorded ones; exits 0 if every command is reproduced, 20 at the first
+    /// difference, 21 if the log starts mid-run (a flight-recorder window) and its start cannot
+    /// be reproduced, 1 if the log cannot be read.
     ///
     /// The configuration is rebuilt from the planner arguments stored in the log's header; the
     /// options given here (--config, --set, --preset) apply on top of them.
@@ -79,41 +72,38 @@ enum Command {
 fn main() -> ExitCode {
     interfaces::logging::init();
     match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("planner-service: error: {e:#}");
-            ExitCode::FAILURE
-        }
+        Ok(code) => ExitCode::from(code),
+        Err(e) => interfaces::exit::report("planner-service", &e),
     }
 }
 
-fn run() -> Result<()> {
+fn run() -> Result<u8> {
     let cli = Cli::parse();
     if let Some(Command::Replay { log }) = &cli.command {
         return replay(&cli, log);
     }
-    if cli.print_default_config {
-        print!("{DEFAULT_CONFIG}");
-        return Ok(());
+    if cli.args.print_default_config {
+        let values = toml::Table::try_from(ServiceConfig::preset(cli.preset)).context("the preset's defaults")?;
+        print!("{}", interfaces::config::annotate(DEFAULT_CONFIG, &values));
+        return Ok(exit::SUCCESS);
     }
-    let mut sets = cli.sets.clone();
-    if cli.lockstep {
-        sets.push("clock.mode=\"lockstep\"".into());
-    }
-    let cfg = ServiceConfig::load(cli.preset, cli.config.as_deref(), &sets)?;
+    let cfg = ServiceConfig::load(cli.preset, cli.args.config.as_deref(), &cli.args.set)?;
     let known = match &cfg.global.known_map {
-        Some(path) => Some(OccupancyMap::load(path)?),
+        Some(path) => Some(OccupancyMap::load(path).map_err(|e| ConfigProblem(format!("global.known_map: {e:#}")))?),
         None => None,
     };
     // Without a map the planning window is centred on the odom origin, where odometry starts.
-    let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0)).context("building the global planner")?;
+    let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0))
+        .map_err(|e| ConfigProblem(format!("building the global planner: {e:#}")))?;
     // Before the check's exit: a domain that start-up would refuse fails the check too.
-    let domain = cli.domain.resolve(&cfg.ipc)?;
-    if cli.check_config {
+    let domain = cli.args.domain.resolve(&cfg.ipc)?;
+    if cli.args.check_config {
         let (w, h) = global.size();
         println!(
-            "configuration OK: {} Hz, {} bins, {} m deep, kinematics {:?}; global grid {w} x {h} cells of {} m{}",
+            "configuration OK: {} Hz on the {} clock, {} bins, {} m deep, kinematics {:?}; global grid {w} x {h} \
+             cells of {} m{}; domain '{}' at '{}'",
             cfg.rate_hz,
+            cfg.clock.mode.name(),
             cfg.planner.egocircle.bins,
             cfg.planner.egocircle.max_depth,
             cfg.planner.robot.kinematics,
@@ -121,15 +111,18 @@ fn run() -> Result<()> {
             match &cfg.global.known_map {
                 Some(p) => format!(" from {}", p.display()),
                 None => " (no known map)".into(),
-            }
+            },
+            domain.name(),
+            domain.root().display()
         );
-        return Ok(());
+        return Ok(exit::SUCCESS);
     }
-    daemon::run(cfg, global, domain)
+    daemon::run(cfg, global, domain)?;
+    Ok(exit::SUCCESS)
 }
 
 /// `planner-service replay LOG`.
-fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
+fn replay(cli: &Cli, path: &std::path::Path) -> Result<u8> {
     let reader =
         interfaces::log::LogReader::open(path).with_context(|| format!("cannot open log '{}'", path.display()))?;
     let header = reader.header().clone();
@@ -144,14 +137,16 @@ fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
             Err(e) => return Err(e).with_context(|| format!("reading '{}'", path.display())),
         }
     }
-    // The recorded run's own arguments, then this command line's on top.
-    let recorded =
-        Cli::try_parse_from(std::iter::once("planner-service".to_owned()).chain(header.planner_args.iter().cloned()))
-            .with_context(|| format!("the log's planner arguments {:?} do not parse", header.planner_args))?;
+    // The recorded run's own arguments, then this command line's on top. Logs written before
+    // the lockstep switch became `--set clock.mode=lockstep` carry `--lockstep`; replay runs
+    // in-process, where the clock does not matter.
+    let recorded_args = header.planner_args.iter().filter(|a| *a != "--lockstep").cloned();
+    let recorded = Cli::try_parse_from(std::iter::once("planner-service".to_owned()).chain(recorded_args))
+        .with_context(|| format!("the log's planner arguments {:?} do not parse", header.planner_args))?;
     let preset = if cli.preset != Preset::Nonholonomic { cli.preset } else { recorded.preset };
-    let file = cli.config.clone().or(recorded.config.clone());
-    let mut sets = recorded.sets.clone();
-    sets.extend(cli.sets.iter().cloned());
+    let file = cli.args.config.clone().or(recorded.args.config.clone());
+    let mut sets = recorded.args.set.clone();
+    sets.extend(cli.args.set.iter().cloned());
     let cfg = ServiceConfig::load(preset, file.as_deref(), &sets)?;
     let known = match &cfg.global.known_map {
         Some(p) => Some(OccupancyMap::load(p)?),
@@ -201,10 +196,7 @@ fn replay(cli: &Cli, path: &std::path::Path) -> Result<()> {
             }
         }
     }
-    if verdict.exit_code() != 0 {
-        std::process::exit(i32::from(verdict.exit_code()));
-    }
-    Ok(())
+    Ok(verdict.exit_code())
 }
 
 #[cfg(test)]
@@ -233,5 +225,22 @@ mod tests {
         a.sort();
         b.sort();
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn the_printed_default_configuration_is_the_presets() {
+        for preset in [Preset::Nonholonomic, Preset::Holonomic] {
+            let values = toml::Table::try_from(ServiceConfig::preset(preset)).unwrap();
+            let printed = interfaces::config::annotate(DEFAULT_CONFIG, &values);
+            let parsed: ServiceConfig = toml::from_str(&printed).expect("the printed defaults parse");
+            assert_eq!(parsed, ServiceConfig::preset(preset), "{preset:?}");
+        }
+        assert_ne!(ServiceConfig::preset(Preset::Holonomic), ServiceConfig::preset(Preset::Nonholonomic));
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
     }
 }

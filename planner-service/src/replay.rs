@@ -84,13 +84,16 @@ pub enum Verdict {
 }
 
 impl Verdict {
-    /// Exit code of `planner-service replay`: 0 reproduced, 1 a divergence (or an error), 2 the
-    /// log starts mid-run and its beginning cannot be reproduced.
+    /// Exit code of `planner-service replay` ([`interfaces::exit`]): reproduced, diverged, the
+    /// log starts mid-run and its beginning cannot be reproduced, or nothing to compare (a
+    /// failure).
     pub fn exit_code(&self) -> u8 {
+        use interfaces::exit;
         match self {
-            Verdict::Reproduced => 0,
-            Verdict::Diverged(_) | Verdict::Empty => 1,
-            Verdict::PrefixUnreproducible { .. } => 2,
+            Verdict::Reproduced => exit::SUCCESS,
+            Verdict::Diverged(_) => exit::REPLAY_DIVERGED,
+            Verdict::Empty => exit::FAILURE,
+            Verdict::PrefixUnreproducible { .. } => exit::REPLAY_UNREPRODUCIBLE,
         }
     }
 }
@@ -299,7 +302,7 @@ mod tests {
         cmd.unwrap().v_x += 0.25;
         let report = replay(&frames, &cfg, global(&cfg));
         assert!(matches!(report.verdict(), Verdict::Diverged(d) if d.cycle == 59), "{:?}", report.verdict());
-        assert_eq!(report.verdict().exit_code(), 1);
+        assert_eq!(report.verdict().exit_code(), interfaces::exit::REPLAY_DIVERGED);
     }
 
     #[test]
@@ -328,7 +331,7 @@ mod tests {
         // empty. That is not a divergence of the planner.
         let v = report.verdict();
         assert!(matches!(v, Verdict::PrefixUnreproducible { first_planner_cycle: 41, .. }), "{v:?}");
-        assert_eq!(v.exit_code(), 2);
+        assert_eq!(v.exit_code(), interfaces::exit::REPLAY_UNREPRODUCIBLE);
     }
 
     #[test]
@@ -353,7 +356,7 @@ mod tests {
             matches!(v, Verdict::PrefixUnreproducible { first_planner_cycle: 300, first, agrees_from: Some(2) } if first.cycle == 0),
             "{v:?}"
         );
-        assert_eq!(v.exit_code(), 2);
+        assert_eq!(v.exit_code(), interfaces::exit::REPLAY_UNREPRODUCIBLE);
         // Still different at the end: no cycle from which it agrees.
         let last = frames.len() - 1;
         frames[last] =

@@ -4,6 +4,7 @@
 //! ranges and consistency, and its error names the field.
 
 use interfaces::IpcConfig;
+use interfaces::config::ClockMode;
 use interfaces::msg::MAX_BEAMS;
 use interfaces::rt::RealtimeConfig;
 use serde::{Deserialize, Serialize};
@@ -34,9 +35,9 @@ fifo_priority = 0
 # cpu = 1
 
 [clock]
-# Lockstep (simulated time, waits for every participant each step) instead of real time [bool].
-# `sim-feeder run` always runs in lockstep; `serve --lockstep` sets this.
-lockstep = false
+# "wall" (real time) or "lockstep" (simulated time; waits for every participant each step).
+# `sim-feeder run` always runs in lockstep; for `serve`: --set clock.mode=lockstep.
+mode = "wall"
 # Simulated time per step [ms], 1..=100. Sensors are published on this grid.
 step_ms = 10
 # Lockstep: wall time a participant may take to acknowledge a step [s].
@@ -134,9 +135,9 @@ pub struct SimConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClockConfig {
-    /// Run in lockstep (simulated time, waits for every participant each step) instead of real
-    /// time. `sim-feeder run` always runs in lockstep. Default false.
-    pub lockstep: bool,
+    /// "wall" (real time) or "lockstep" (simulated time, waits for every participant each
+    /// step). `sim-feeder run` always runs in lockstep. Default "wall".
+    pub mode: ClockMode,
     /// Simulated time per step [ms], 1..=100. Sensors are published on this grid. Default 10.
     pub step_ms: u64,
     /// Lockstep: wall time a participant may take to acknowledge one step before it is reported
@@ -148,7 +149,7 @@ pub struct ClockConfig {
 
 impl Default for ClockConfig {
     fn default() -> Self {
-        Self { lockstep: false, step_ms: 10, ack_timeout_s: 10.0, start_timeout_s: 60.0 }
+        Self { mode: ClockMode::Wall, step_ms: 10, ack_timeout_s: 10.0, start_timeout_s: 60.0 }
     }
 }
 
@@ -222,7 +223,7 @@ impl NoisePreset {
         }
     }
 
-    /// The preset as configuration overrides (`KEY=VALUE`), applied before `--sim-set`.
+    /// The preset as configuration overrides (`KEY=VALUE`), applied before `--set`.
     ///
     /// `realistic`: wheel slip makes odometry read 1.5 % more travel than driven, with white
     /// noise of 0.02 m/s and 0.03 rad/s per 10 ms step on the measured speeds (a random walk of

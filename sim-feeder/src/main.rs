@@ -19,9 +19,6 @@ fn main() -> ExitCode {
     let args = cli::Cli::parse();
     match cli::main(args) {
         Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            eprintln!("sim-feeder: error: {e:#}");
-            ExitCode::from(1)
-        }
+        Err(e) => interfaces::exit::report("sim-feeder", &e),
     }
 }

@@ -25,14 +25,15 @@ pub enum Outcome {
 }
 
 impl Outcome {
-    /// Process exit code: 0 success, 1 error, 2 collision, 3 abort, 4 timeout.
+    /// Process exit code of `sim-feeder run` ([`interfaces::exit`]).
     pub const fn exit_code(self) -> u8 {
+        use interfaces::exit;
         match self {
-            Outcome::Success => 0,
-            Outcome::Error => 1,
-            Outcome::Collision => 2,
-            Outcome::Abort => 3,
-            Outcome::Timeout => 4,
+            Outcome::Success => exit::SUCCESS,
+            Outcome::Error => exit::FAILURE,
+            Outcome::Collision => exit::RUN_COLLISION,
+            Outcome::Abort => exit::RUN_ABORT,
+            Outcome::Timeout => exit::RUN_TIMEOUT,
         }
     }
 
@@ -376,7 +377,7 @@ mod tests {
         let codes: Vec<u8> = [Outcome::Success, Outcome::Error, Outcome::Collision, Outcome::Abort, Outcome::Timeout]
             .map(Outcome::exit_code)
             .into();
-        assert_eq!(codes, [0, 1, 2, 3, 4]);
+        assert_eq!(codes, [0, 1, 10, 11, 12]);
         assert_eq!(judge(true, 0.1, 0.5, true, 700.0, 600.0), Some(Outcome::Collision));
         assert_eq!(judge(false, 0.5, 0.5, true, 700.0, 600.0), Some(Outcome::Success));
         assert_eq!(judge(false, 0.6, 0.5, true, 700.0, 600.0), Some(Outcome::Abort));

@@ -27,10 +27,13 @@ use serde::Deserialize;
         `pub` waits for a subscriber and fails (exit code 1) if none appears; an e-stop is \
         confirmed by driver-shim's pgap/drive_state and a goal by the planner's \
         pgap/planner_status, or the command fails.\n\n\
+        Exit codes: 0 done, 1 failure (not delivered, not confirmed), 2 usage error, 3 an unusable \
+        domain, 130 interrupted (README.md, section Exit codes).\n\n\
         Examples:\n  pgap-topic list\n  pgap-topic echo planner_status --count 5\n  \
-        pgap-topic pub estop '{\"stamp_ns\":0,\"engage\":1,\"source\":7}'\n  \
+        pgap-topic pub estop '{\"stamp_ns\":0,\"engage\":1,\"source\":7}'   # stop\n  \
         pgap-topic pub estop '{\"stamp_ns\":0,\"engage\":0,\"source\":7}'   # release\n  \
-        pgap-topic pub goal \\\n    '{\"stamp_ns\":0,\"goal_id\":1,\"x\":3.0,\"y\":1.0,\"yaw\":0.0,\
+        pgap-topic pub goal \\\n  \
+        '{\"stamp_ns\":0,\"goal_id\":1,\"x\":3.0,\"y\":1.0,\"yaw\":0.0,\
         \"tolerance\":0.5,\"command\":0,\"_reserved\":0}'\n  \
         pgap-topic clean   # remove what a stopped domain left in /dev/shm and its root"
 )]
@@ -167,10 +170,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+        Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
             eprintln!("pgap-topic: error: {e:#}");
-            if e.downcast_ref::<Interrupted>().is_some() { ExitCode::from(130) } else { ExitCode::FAILURE }
+            ExitCode::from(interfaces::exit::INTERRUPTED)
         }
+        Err(e) => interfaces::exit::report("pgap-topic", &e),
     }
 }
 

@@ -58,12 +58,12 @@ impl PlannerKind {
         }
     }
 
-    /// planner-service arguments selecting this planner. Potential Gap is the default and gets
-    /// none, so a bench run is the same command as a plain `sim-feeder run`.
-    pub fn planner_args(self) -> Vec<String> {
+    /// planner-service `KEY=VALUE` overrides selecting this planner. Potential Gap is the
+    /// default and gets none, so a bench run is the same command as a plain `sim-feeder run`.
+    pub fn planner_sets(self) -> Vec<String> {
         match self {
             PlannerKind::PotentialGap => Vec::new(),
-            PlannerKind::Dwa => vec!["--set".to_owned(), format!("local_planner=\"{}\"", self.name())],
+            PlannerKind::Dwa => vec![format!("local_planner=\"{}\"", self.name())],
         }
     }
 }
@@ -72,7 +72,7 @@ impl PlannerKind {
 pub const DEFAULT_VARIANT: &str = "default";
 
 /// A planner configuration under test: a name and planner-service `--set KEY=VALUE` overrides
-/// (the same mechanism as `--planner-arg=--set --planner-arg=KEY=VALUE`).
+/// (the same mechanism as `sim-feeder run --planner-set KEY=VALUE`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Variant {
     /// Name in results and run directories.
@@ -611,8 +611,8 @@ pub(crate) mod tests {
 
     #[test]
     fn dwa_is_selected_through_a_planner_setting() {
-        assert!(PlannerKind::PotentialGap.planner_args().is_empty());
-        assert_eq!(PlannerKind::Dwa.planner_args(), ["--set", "local_planner=\"dwa\""]);
+        assert!(PlannerKind::PotentialGap.planner_sets().is_empty());
+        assert_eq!(PlannerKind::Dwa.planner_sets(), ["local_planner=\"dwa\""]);
     }
 
     #[test]

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use interfaces::ShutdownFlag;
+use interfaces::exit::ConfigProblem;
 use sim_feeder::bench::plot::report_plots;
 use sim_feeder::bench::render::{ReportInput, report_md, runs_csv, summary_json};
 use sim_feeder::bench::summary::{BenchInfo, Summary};
@@ -22,8 +23,9 @@ use sim_feeder::bench::{self, Job, RunRow, Selection};
 use sim_feeder::report::Outcome;
 use sim_feeder::scenario;
 
+use super::BenchArgs;
 use super::children::{reap_by, request_stop};
-use super::{BenchArgs, ConfigArgs};
+use interfaces::cli::DaemonArgs;
 
 /// Grace between SIGTERM and SIGKILL for a run being interrupted.
 const STOP_GRACE: Duration = Duration::from_secs(5);
@@ -32,16 +34,19 @@ const STOP_GRACE: Duration = Duration::from_secs(5);
 struct RunSpec<'a> {
     exe: &'a Path,
     args: &'a BenchArgs,
-    config: &'a ConfigArgs,
+    config: &'a DaemonArgs,
     out: &'a Path,
 }
 
 /// Runs the bench; returns the exit code (0 when every run ended, 1 when interrupted or when a
 /// run could not be executed; the outcomes themselves are results, not errors).
-pub fn bench(args: &BenchArgs, config: &ConfigArgs) -> Result<u8> {
-    let scenarios = scenario::load_scenarios(&args.scenarios)?;
-    let sel = selection(args)?;
-    let jobs = bench::plan(&scenarios, &sel)?;
+pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
+    // The scenario file and the selection configure the bench: their errors are configuration
+    // errors (exit code 3).
+    let jobs = scenario::load_scenarios(&args.scenarios)
+        .map_err(anyhow::Error::from)
+        .and_then(|scenarios| Ok(bench::plan(&scenarios, &selection(args)?)?))
+        .map_err(|e| ConfigProblem(format!("{e:#}")))?;
     if config.check_config {
         println!("bench selection is valid: {} runs", jobs.len());
         return Ok(0);
@@ -164,7 +169,7 @@ fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) ->
         a.extend(["--config".to_owned(), c.display().to_string()]);
     }
     for s in &spec.config.set {
-        a.extend(["--sim-set".to_owned(), s.clone()]);
+        a.extend(["--set".to_owned(), s.clone()]);
     }
     a.extend([
         "run".to_owned(),
@@ -190,14 +195,14 @@ fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) ->
     if let Some(b) = &spec.args.children.bin_dir {
         a.extend(["--bin-dir".to_owned(), b.display().to_string()]);
     }
-    // The planner's selection, the user's arguments for every run, then the variant's overrides,
-    // which thus win where they name the same key.
-    let planner_args = job.planner.planner_args().into_iter().chain(spec.args.children.planner_arg.iter().cloned());
-    for p in planner_args.chain(job.variant.planner_args()) {
-        a.push(format!("--planner-arg={p}"));
+    // The planner's selection, the user's overrides for every run, then the variant's, which
+    // thus win where they name the same key.
+    let planner_sets = job.planner.planner_sets().into_iter().chain(spec.args.children.planner_set.iter().cloned());
+    for p in planner_sets.chain(job.variant.sets.iter().cloned()) {
+        a.extend(["--planner-set".to_owned(), p]);
     }
-    for p in &spec.args.children.shim_arg {
-        a.push(format!("--shim-arg={p}"));
+    for p in &spec.args.children.shim_set {
+        a.extend(["--shim-set".to_owned(), p.clone()]);
     }
     a
 }

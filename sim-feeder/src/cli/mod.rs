@@ -2,10 +2,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use anyhow::Result;
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
+use interfaces::cli::DaemonArgs;
 use interfaces::clock::Participant;
-use interfaces::domain::DomainArgs;
+use interfaces::exit;
 use sim_feeder::SimConfig;
 use sim_feeder::config::{DEFAULT_CONFIG_TOML, RobotModel};
 
@@ -27,45 +28,40 @@ on it (deterministic, many times faster than real time).
 Three subcommands:
   run    one benchmark scenario end to end: starts planner-service (and driver-shim for the \
 diff-drive robot) in a fresh isolated domain, publishes the goal, and reports exactly one outcome \
-(exit code 0 success, 1 error, 2 collision, 3 abort, 4 timeout).
+(exit code 0 success, 10 collision, 11 abort, 12 timeout; 1 an error during the run).
   bench  many runs in parallel (families x seeds x fields of view x robots x planners), each as `run` does it, aggregated into DIR/runs.csv, DIR/summary.json and DIR/report.md with plots.
   serve  the simulator alone, as a daemon, for deployment-like runs and fault tests.
+
+Configuration: --config FILE and --set KEY=VALUE layer the simulator's own settings (see \
+--print-default-config); `run` and `bench` pass --planner-set KEY=VALUE to planner-service and \
+--shim-set KEY=VALUE to driver-shim as their --set. Lockstep is the key clock.mode (`run` always \
+uses it; `serve --set clock.mode=lockstep`).
+
+Exit codes: 0 done, 1 runtime failure, 2 usage error (also bare `sim-feeder`, which prints this \
+help), 3 configuration error; `run`: 10 collision, 11 abort, 12 timeout (README.md, section Exit codes).
 
 Examples:
   sim-feeder run --scenarios worlds/scenarios.csv --family sector --seed 0
   sim-feeder run --scenarios worlds/scenarios.csv --family dense --seed 3 --fov 60 --robot unicycle
-  sim-feeder bench --scenarios worlds/scenarios.csv --seeds 0-9 --fov 60,360 --planner potential-gap,dwa
-  sim-feeder bench --scenarios worlds/scenarios.csv --paper --out runs/paper
-  sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0 --lockstep --participants planner
-  sim-feeder --print-default-config > sim.toml";
+  sim-feeder run --scenarios worlds/scenarios.csv --family sector --seed 0 \\
+      --planner-set planner.trajectory.sigma=0.4
+  sim-feeder bench --scenarios worlds/scenarios.csv --family sector --seeds 0 --fov 60,360 \\
+      --planner potential-gap,dwa
+  sim-feeder bench --scenarios worlds/scenarios.csv --paper --family sector --seeds 0 --fov 360
+  sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0
+  sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0 --set clock.mode=lockstep \\
+      --participants planner
+  sim-feeder --print-default-config";
 
 /// The command line.
 #[derive(Debug, Parser)]
-#[command(name = "sim-feeder", version, about = ABOUT, long_about = LONG_ABOUT)]
+#[command(name = "sim-feeder", version, about = ABOUT, long_about = LONG_ABOUT, arg_required_else_help = true)]
 pub struct Cli {
+    /// The simulator's configuration and domain (the domain: `serve`, `run --attach`).
     #[command(flatten)]
-    config: ConfigArgs,
+    config: DaemonArgs,
     #[command(subcommand)]
     command: Option<Command>,
-}
-
-/// Configuration options shared by the subcommands.
-#[derive(Debug, Args)]
-#[command(next_help_heading = "Configuration")]
-struct ConfigArgs {
-    /// TOML configuration file, layered over the defaults (see --print-default-config)
-    #[arg(long, global = true, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Override one configuration value of the simulator, e.g. --sim-set lidar.noise_std=0.01
-    /// (repeatable; applied after --config)
-    #[arg(long = "sim-set", visible_alias = "set", global = true, value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Print every configuration parameter with its unit and default, and exit
-    #[arg(long, global = true)]
-    print_default_config: bool,
-    /// Check the configuration (and for `run` the scenario and its maps), and exit
-    #[arg(long, global = true)]
-    check_config: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -96,19 +92,21 @@ impl Planner {
     }
 }
 
-/// The daemons a run starts: where they are and what extra arguments they get.
+/// The daemons a run starts: where they are and which configuration overrides they get.
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Child processes")]
 struct ChildArgs {
     /// Directory holding planner-service and driver-shim [default: the directory of sim-feeder]
     #[arg(long, value_name = "DIR")]
     bin_dir: Option<PathBuf>,
-    /// Extra argument for planner-service (repeatable), e.g. --planner-arg=--set --planner-arg=pg.sigma=0.4
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
-    planner_arg: Vec<String>,
-    /// Extra argument for driver-shim (repeatable)
-    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
-    shim_arg: Vec<String>,
+    /// Override one planner-service configuration key, passed as its --set KEY=VALUE after the
+    /// run's own, e.g. --planner-set planner.trajectory.sigma=0.4 (repeatable)
+    #[arg(long, value_name = "KEY=VALUE")]
+    planner_set: Vec<String>,
+    /// Override one driver-shim configuration key, passed as its --set KEY=VALUE after the run's
+    /// own, e.g. --shim-set limits.max_linear_velocity=0.3 (repeatable)
+    #[arg(long, value_name = "KEY=VALUE")]
+    shim_set: Vec<String>,
 }
 
 /// `sim-feeder bench`.
@@ -146,7 +144,7 @@ struct BenchArgs {
     variant: Vec<String>,
     /// Simulated sensor and odometry imperfections: "realistic" is 1.5 % wheel slip with odometry
     /// noise, 1 cm range noise and 0.5 % dropped beams (sim-feeder/README.md); applied before
-    /// --sim-set
+    /// --set
     #[arg(long, value_enum, default_value = "none")]
     noise: Noise,
     /// Runs in parallel, each with its own three processes and domain [default: one per core]
@@ -222,7 +220,7 @@ struct RobotArgs {
 }
 
 impl RobotArgs {
-    /// The options as configuration overrides, applied after --sim-set.
+    /// The options as configuration overrides, applied after --set.
     fn overrides(&self) -> Vec<String> {
         let mut o = Vec::new();
         if let Some(r) = self.robot {
@@ -262,7 +260,8 @@ struct RunArgs {
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
     /// Attach to daemons already running in the domain given by --domain/--ipc-root (or
-    /// PGAP_DOMAIN/PGAP_IPC_ROOT) instead of starting them; nothing is spawned or cleaned up
+    /// PGAP_DOMAIN/PGAP_IPC_ROOT, or [ipc] of --config) instead of starting them; nothing is
+    /// spawned or cleaned up
     #[arg(long)]
     attach: bool,
     /// With --attach: the lockstep participants to wait for, comma separated (planner,
@@ -271,8 +270,6 @@ struct RunArgs {
     participants: Vec<Participant>,
     #[command(flatten)]
     robot: RobotArgs,
-    #[command(flatten, next_help_heading = "IPC domain (with --attach)")]
-    domain: DomainArgs,
     #[command(flatten)]
     children: ChildArgs,
 }
@@ -286,10 +283,8 @@ struct ServeArgs {
     /// Start pose in the map frame: x [m], y [m], yaw [rad]
     #[arg(long, value_name = "X,Y,YAW", default_value = "0,0,0", allow_hyphen_values = true)]
     start: String,
-    /// Lockstep mode: simulated time, waiting for --participants every step [config: clock.lockstep]
-    #[arg(long)]
-    lockstep: bool,
-    /// Lockstep participants, comma separated (planner, driver-shim, tool)
+    /// With --set clock.mode=lockstep: the lockstep participants to wait for every step, comma
+    /// separated (planner, driver-shim, tool)
     /// [default: planner, plus driver-shim for diff-drive]
     #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = parse_participant)]
     participants: Vec<Participant>,
@@ -301,8 +296,6 @@ struct ServeArgs {
     duration: Option<f64>,
     #[command(flatten)]
     robot: RobotArgs,
-    #[command(flatten, next_help_heading = "IPC domain")]
-    domain: DomainArgs,
 }
 
 fn parse_participant(s: &str) -> Result<Participant, String> {
@@ -320,27 +313,34 @@ fn default_participants(model: RobotModel) -> Vec<Participant> {
     }
 }
 
-/// Loads the layered configuration with `extra` overrides last, and validates it.
-fn load_config(args: &ConfigArgs, extra: &[String]) -> Result<SimConfig> {
+/// Loads the layered configuration with `extra` overrides last, and validates it; the error
+/// lists every problem.
+fn load_config(args: &DaemonArgs, extra: &[String]) -> Result<SimConfig> {
     let mut overrides = args.set.clone();
     overrides.extend_from_slice(extra);
-    let cfg: SimConfig = interfaces::config::layered(&SimConfig::default(), args.config.as_deref(), &overrides)?;
-    let origin =
-        args.config.as_ref().map_or_else(|| "<defaults and overrides>".to_owned(), |p| p.display().to_string());
-    cfg.validate().with_context(|| format!("configuration {origin}"))?;
-    Ok(cfg)
+    Ok(interfaces::config::load(&SimConfig::default(), args.config.as_deref(), &overrides, |c: &SimConfig| {
+        c.validate().map_err(|e| match e {
+            // The bare message starts with the field's path.
+            sim_feeder::SimError::Config(m) => m,
+            e => e.to_string(),
+        })
+    })?)
 }
+
+/// The lockstep switch as the configuration override every participant gets.
+pub(crate) const LOCKSTEP: &str = "clock.mode=\"lockstep\"";
 
 /// Runs the command line; returns the process exit code.
 pub fn main(cli: Cli) -> Result<u8> {
     if cli.config.print_default_config {
         print!("{DEFAULT_CONFIG_TOML}");
-        return Ok(0);
+        return Ok(exit::SUCCESS);
     }
     let Some(command) = cli.command else {
-        bail!(
-            "no subcommand given: use `sim-feeder run ...`, `sim-feeder bench ...` or `sim-feeder serve ...` (see --help)"
-        );
+        // Options but no subcommand (bare `sim-feeder` prints the help): a usage error.
+        Cli::command()
+            .error(clap::error::ErrorKind::MissingSubcommand, "a subcommand is required: run, bench or serve")
+            .exit();
     };
     match command {
         Command::Run(args) => {
@@ -348,25 +348,29 @@ pub fn main(cli: Cli) -> Result<u8> {
             if let Some(t) = args.timeout {
                 extra.push(format!("run.timeout_s={t:?}"));
             }
-            extra.push("clock.lockstep=true".into());
+            extra.push(LOCKSTEP.into());
             let cfg = load_config(&cli.config, &extra)?;
-            run::run(&args, cfg, cli.config.check_config)
+            run::run(&args, &cli.config, cfg)
         }
         Command::Bench(args) => {
+            if cli.config.domain.domain.is_some() || cli.config.domain.ipc_root.is_some() {
+                Cli::command()
+                    .error(
+                        clap::error::ErrorKind::ArgumentConflict,
+                        "bench runs every scenario in a private domain of its own: --domain and --ipc-root do not apply",
+                    )
+                    .exit();
+            }
             // The runs load and validate the configuration themselves; this catches a mistake
             // once, before anything starts. The noise preset comes first, as in the runs.
             let preset: Vec<String> = args.noise.preset().overrides().iter().map(|s| (*s).to_owned()).collect();
-            let config = ConfigArgs { set: [preset, cli.config.set.clone()].concat(), ..cli.config };
-            load_config(&config, &["clock.lockstep=true".to_owned()])?;
+            let config = DaemonArgs { set: [preset, cli.config.set.clone()].concat(), ..cli.config };
+            load_config(&config, &[LOCKSTEP.to_owned()])?;
             bench::bench(&args, &config)
         }
         Command::Serve(args) => {
-            let mut extra = args.robot.overrides();
-            if args.lockstep {
-                extra.push("clock.lockstep=true".into());
-            }
-            let cfg = load_config(&cli.config, &extra)?;
-            serve::serve(&args, cfg, cli.config.check_config)
+            let cfg = load_config(&cli.config, &args.robot.overrides())?;
+            serve::serve(&args, &cli.config, cfg)
         }
     }
 }
@@ -374,7 +378,6 @@ pub fn main(cli: Cli) -> Result<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::CommandFactory;
 
     #[test]
     fn the_command_line_is_consistent() {
@@ -396,7 +399,7 @@ mod tests {
             "60",
             "--robot",
             "holonomic",
-            "--sim-set",
+            "--set",
             "lidar.noise_std=0.01",
         ])
         .unwrap();

@@ -30,7 +30,9 @@ use sim_feeder::{Sim, SimConfig, World};
 use super::children::Children;
 use super::ports::{Prepared, Received, RobotPorts};
 use super::record::{Rec, Recorder};
-use super::{RunArgs, default_participants};
+use super::{LOCKSTEP, RunArgs, default_participants};
+use interfaces::cli::DaemonArgs;
+use interfaces::exit::{self, ConfigProblem};
 
 /// Goal id of a run in its private domain (echoed in the planner's status).
 const GOAL_ID: u64 = 1;
@@ -45,22 +47,28 @@ const TRAJECTORY_SAMPLE_NS: u64 = 1_000_000_000;
 /// How long the children get to stop after SIGTERM.
 const STOP_GRACE: Duration = Duration::from_secs(5);
 
-pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
-    let scenarios = scenario::load_scenarios(&args.scenarios)?;
-    let sc = scenario::find(&scenarios, &args.family, args.seed, &args.scenarios)?.clone();
-    let world = World::load(&sc.map)?;
-    let known_map = std::fs::canonicalize(&sc.known_map)
-        .with_context(|| format!("known map '{}' of scenario {} {}", sc.known_map.display(), sc.family, sc.seed))?;
-    // The planner loads it too; checking here gives the error before anything starts.
-    OccupancyMap::load(&known_map)?;
-    let mut sim = Sim::new(world, &cfg, sc.start, args.seed, SIM_START_NS)?;
+pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
+    let check_only = daemon.check_config;
+    // The scenario and its maps are part of the run's configuration: their errors are
+    // configuration errors (exit code 3), reported before anything starts.
+    let (sc, known_map, mut sim) = prepare(args, &cfg).map_err(|e| ConfigProblem(format!("{e:#}")))?;
     if check_only && args.attach {
         // The daemons' domain this run would join.
-        args.domain.resolve(&cfg.ipc)?;
+        daemon.domain.resolve(&cfg.ipc)?;
     }
     if check_only {
-        println!("configuration and scenario {} {} are valid", sc.family, sc.seed);
-        return Ok(0);
+        println!(
+            "configuration OK: scenario {} {} of '{}' ({} robot, {} degree lidar of {} beams, step {} ms, timeout {} s)",
+            sc.family,
+            sc.seed,
+            args.scenarios.display(),
+            cfg.base.model.name(),
+            cfg.lidar.fov_deg,
+            cfg.lidar.beam_count(),
+            cfg.clock.step_ms,
+            cfg.run.timeout_s
+        );
+        return Ok(exit::SUCCESS);
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.family, sc.seed)));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create the output directory '{}'", out.display()))?;
@@ -70,7 +78,7 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     }
 
     let (domain, private) =
-        if args.attach { (args.domain.resolve(&cfg.ipc)?, false) } else { (private_domain()?, true) };
+        if args.attach { (daemon.domain.resolve(&cfg.ipc)?, false) } else { (private_domain()?, true) };
     let participants =
         if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
     tracing::info!(
@@ -88,8 +96,8 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     if let Some(path) = &args.record {
         let mut header = LogHeader::new("sim-feeder run", domain.name());
         if private {
-            // As planner-service got them, without the lockstep switch (replay runs in-process).
-            header.planner_args = planner_args[1..].to_vec();
+            // As planner-service got them (replay runs in-process, whatever the clock mode).
+            header.planner_args = planner_args.clone();
         }
         header.note = format!(
             "scenario {} {} of {}; robot {}; fov {} deg; goal ({}, {}) id {goal_id}{}",
@@ -135,6 +143,19 @@ pub fn run(args: &RunArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
     Ok(result.outcome.exit_code())
 }
 
+/// The scenario, its known map (absolute) and the simulation at its start.
+fn prepare(args: &RunArgs, cfg: &SimConfig) -> Result<(Scenario, PathBuf, Sim)> {
+    let scenarios = scenario::load_scenarios(&args.scenarios)?;
+    let sc = scenario::find(&scenarios, &args.family, args.seed, &args.scenarios)?.clone();
+    let world = World::load(&sc.map)?;
+    let known_map = std::fs::canonicalize(&sc.known_map)
+        .with_context(|| format!("known map '{}' of scenario {} {}", sc.known_map.display(), sc.family, sc.seed))?;
+    // The planner loads it too; checking here gives the error before anything starts.
+    OccupancyMap::load(&known_map)?;
+    let sim = Sim::new(world, cfg, sc.start, args.seed, SIM_START_NS)?;
+    Ok((sc, known_map, sim))
+}
+
 /// A fresh domain for one run: a unique short name, its root under the temporary directory
 /// (unix socket paths are limited to about 100 bytes).
 fn private_domain() -> Result<Domain> {
@@ -149,21 +170,22 @@ fn toml_string(s: &str) -> String {
     toml::Value::String(s.to_owned()).to_string()
 }
 
-/// planner-service's arguments: lockstep, the preset of the robot model, the known map, its
-/// flight recorder writing into the run's directory (not the user's state directory), then the
-/// --planner-arg extras.
+/// planner-service's arguments: the preset of the robot model, lockstep, the known map, its
+/// flight recorder writing into the run's directory (not the user's state directory), then each
+/// --planner-set as its --set.
 fn planner_args(args: &RunArgs, cfg: &SimConfig, known_map: &Path, out: &Path) -> Vec<String> {
     let preset = if cfg.base.model == RobotModel::Holonomic { "holonomic" } else { "nonholonomic" };
     let mut planner = vec![
-        "--lockstep".to_owned(),
         "--preset".to_owned(),
         preset.to_owned(),
+        "--set".to_owned(),
+        LOCKSTEP.to_owned(),
         "--set".to_owned(),
         format!("global.known_map={}", toml_string(&known_map.to_string_lossy())),
         "--set".to_owned(),
         format!("flight_recorder.directory={}", toml_string(&out.join("incidents").to_string_lossy())),
     ];
-    planner.extend(args.children.planner_arg.iter().cloned());
+    planner.extend(args.children.planner_set.iter().flat_map(|s| ["--set".to_owned(), s.clone()]));
     planner
 }
 
@@ -185,7 +207,8 @@ fn spawn_children(
     };
     if cfg.base.model == RobotModel::DiffDrive {
         let mut shim = vec![
-            "--lockstep".to_owned(),
+            "--set".to_owned(),
+            LOCKSTEP.to_owned(),
             "--set".to_owned(),
             "backend.kind=\"sim\"".to_owned(),
             "--set".to_owned(),
@@ -193,7 +216,7 @@ fn spawn_children(
             "--set".to_owned(),
             format!("kinematics.track_width={:?}", cfg.base.track_width),
         ];
-        shim.extend(args.children.shim_arg.iter().cloned());
+        shim.extend(args.children.shim_set.iter().flat_map(|s| ["--set".to_owned(), s.clone()]));
         children.spawn("driver-shim", &bin_dir, &shim, domain, out.join("driver-shim.log"))?;
     }
     children.spawn("planner-service", &bin_dir, planner, domain, out.join("planner-service.log"))

@@ -3,7 +3,10 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use interfaces::cli::DaemonArgs;
 use interfaces::clock::{CycleTimer, LockstepMaster, ParticipantSet, wall_now_ns};
+use interfaces::config::ClockMode;
+use interfaces::exit::{self, ConfigProblem};
 use interfaces::msg::Pose2D;
 use interfaces::{Ipc, ShutdownFlag};
 use sim_feeder::sim::SIM_START_NS;
@@ -24,19 +27,32 @@ fn parse_pose(s: &str) -> Result<Pose2D> {
     }
 }
 
-pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
-    let start = parse_pose(&args.start)?;
-    let world = World::load(&args.map)?;
-    let start_ns = if cfg.clock.lockstep { SIM_START_NS } else { wall_now_ns() };
-    let mut sim = Sim::new(world, &cfg, start, args.seed, start_ns)?;
+pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
+    let lockstep = cfg.clock.mode == ClockMode::Lockstep;
+    let start_ns = if lockstep { SIM_START_NS } else { wall_now_ns() };
+    // The start pose and the map are configuration: their errors are configuration errors.
+    let mut sim = parse_pose(&args.start)
+        .and_then(|start| Ok(Sim::new(World::load(&args.map)?, &cfg, start, args.seed, start_ns)?))
+        .map_err(|e| ConfigProblem(format!("{e:#}")))?;
     if let Some(c) = sim.collision() {
         tracing::warn!(x = c.x, y = c.y, "the start pose touches an obstacle: the base will not move");
     }
     // Before the check's exit: a domain that start-up would refuse fails the check too.
-    let domain = args.domain.resolve(&cfg.ipc)?;
-    if check_only {
-        println!("configuration and map '{}' are valid", args.map.display());
-        return Ok(0);
+    let domain = daemon.domain.resolve(&cfg.ipc)?;
+    if daemon.check_config {
+        println!(
+            "configuration OK: map '{}', {} robot, {} degree lidar of {} beams, {} clock with steps of {} ms; domain '{}' \
+             at '{}'",
+            args.map.display(),
+            cfg.base.model.name(),
+            cfg.lidar.fov_deg,
+            cfg.lidar.beam_count(),
+            cfg.clock.mode.name(),
+            cfg.clock.step_ms,
+            domain.name(),
+            domain.root().display()
+        );
+        return Ok(exit::SUCCESS);
     }
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)
@@ -59,12 +75,12 @@ pub fn serve(args: &ServeArgs, cfg: SimConfig, check_only: bool) -> Result<u8> {
         domain = domain.name(),
         map = %args.map.display(),
         robot = cfg.base.model.name(),
-        lockstep = cfg.clock.lockstep,
+        clock = cfg.clock.mode.name(),
         beams = sim.lidar().beam_count(),
         "simulator serving"
     );
 
-    if cfg.clock.lockstep {
+    if lockstep {
         let participants =
             if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
         let mut master =

@@ -10,14 +10,14 @@
 //! reconnections) is logged every `health.interval`.
 
 use std::os::fd::{AsFd, OwnedFd};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Parser;
+use interfaces::cli::DaemonArgs;
 use interfaces::clock::wall_now_ns;
-use interfaces::domain::DomainArgs;
 use interfaces::msg::LaserScan;
 use interfaces::{Ipc, Publisher, ShutdownFlag, topics};
 use nix::errno::Errno;
@@ -43,40 +43,30 @@ use rplidar_driver::stream::{ScanMode, StreamParser};
         mount pose of its configuration, stamped with the time of the revolution's first \
         measurement. Corrupted bytes are skipped with a resynchronisation; a stalled stream or an \
         unplugged device ends the session and the driver reopens the port until the device is back.\n\n\
+        Configuration: --config FILE, then each --set KEY=VALUE; start a file from \
+        `pgap-rplidar --print-default-config > rplidar.toml`.\n\n\
+        Exit codes: 0 done, 1 runtime failure, 2 usage error, 3 configuration error (README.md, \
+        section Exit codes).\n\n\
         Examples:\n  \
-        pgap-rplidar --print-default-config > rplidar.toml\n  \
-        pgap-rplidar --config rplidar.toml --check-config\n  \
-        pgap-rplidar --config rplidar.toml --set device.path=\"/dev/ttyUSB0\""
+        pgap-rplidar --print-default-config\n  \
+        pgap-rplidar --check-config --config deploy/config/rplidar.toml\n  \
+        pgap-rplidar --config deploy/config/rplidar.toml --set device.path=/dev/ttyUSB0"
 )]
 struct Cli {
-    /// Configuration file (TOML); every key is optional (see --print-default-config)
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Override one configuration key, e.g. --set device.mode="express" (repeatable)
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Print the default configuration, every key with unit and default, and exit
-    #[arg(long)]
-    print_default_config: bool,
-    /// Load and validate the configuration, print the effective values and exit
-    #[arg(long)]
-    check_config: bool,
     #[command(flatten)]
-    domain: DomainArgs,
+    args: DaemonArgs,
 }
 
 fn load_config(cli: &Cli) -> Result<DriverConfig> {
-    let config = interfaces::config::layered(&DriverConfig::default(), cli.config.as_deref(), &cli.set)?;
-    config.validate().with_context(|| match &cli.config {
-        Some(p) => format!("invalid configuration in '{}'", p.display()),
-        None => "invalid configuration".to_owned(),
-    })?;
-    Ok(config)
+    let args = &cli.args;
+    Ok(interfaces::config::load(&DriverConfig::default(), args.config.as_deref(), &args.set, |c: &DriverConfig| {
+        c.validate().map_err(|e| e.to_string())
+    })?)
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if cli.print_default_config {
+    if cli.args.print_default_config {
         print!("{DEFAULT_CONFIG_TOML}");
         return ExitCode::SUCCESS;
     }
@@ -85,18 +75,29 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");
-            ExitCode::FAILURE
+            ExitCode::from(interfaces::exit::code_for(e.as_ref()))
         }
     }
 }
 
 fn run(cli: &Cli) -> Result<()> {
     let config = load_config(cli)?;
-    if cli.check_config {
-        print!("{}", toml::to_string_pretty(&config)?);
+    let domain = cli.args.domain.resolve(&config.ipc)?;
+    if cli.args.check_config {
+        println!(
+            "configuration OK: {} at {} baud, {:?} scan of {} beams, mount ({}, {}, {} rad); domain '{}' at '{}'",
+            config.device.path.display(),
+            config.device.baud,
+            config.device.mode,
+            config.scan.beams,
+            config.mount.x,
+            config.mount.y,
+            config.mount.yaw,
+            domain.name(),
+            domain.root().display()
+        );
         return Ok(());
     }
-    let domain = cli.domain.resolve(&config.ipc)?;
     let shutdown = ShutdownFlag::install()?;
     let ipc = Ipc::open(&domain, "pgap-rplidar")?;
     let scans = ipc.publisher(&topics::SCAN)?;
