@@ -39,7 +39,8 @@ fn a_bad_value_or_a_missing_map_is_one_clear_error_line() {
         (&["serve", "--map", "no-such-map.yaml", "--start", "0,0,0", "--check-config"][..], "no-such-map.yaml"),
     ] {
         let out = sim(args);
-        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        // Configuration errors (the map is named by the configuration): interfaces::exit::CONFIG.
+        assert_eq!(out.status.code(), Some(3), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.starts_with("sim-feeder: error: ") && err.contains(expected), "{args:?}: {err}");
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");

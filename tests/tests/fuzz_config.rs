@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use driver_shim::ShimConfig;
 use fuzz_support::{CaseCounter, cases, config};
-use interfaces::config::{ConfigError, MAX_CONFIG_BYTES, layered};
+use interfaces::config::{ConfigError, MAX_CONFIG_BYTES, Origin, layered};
 use pgap_tests::sim::Scratch;
 use planner_service::config::ServiceConfig;
 use planner_service::global::GlobalPlanner;
@@ -165,10 +165,29 @@ fn in_use(mut t: toml::Table, inactive: &[&str]) -> toml::Value {
     toml::Value::Table(t)
 }
 
-fn check_error(e: &ConfigError, file: Option<&Path>) -> Result<(), TestCaseError> {
-    let msg = e.to_string();
-    let origin = file.map_or("<defaults>".to_string(), |p| p.display().to_string());
-    prop_assert!(msg.contains(&origin), "the error does not name {}: {}", origin, msg);
+/// A refusal names where each problem is: the file (with a line and column), one of the `--set`
+/// arguments given, or the defaults; and says what is wrong.
+fn check_error(e: &ConfigError, file: Option<&Path>, sets: &[String]) -> Result<(), TestCaseError> {
+    match e {
+        ConfigError::Problems(problems) => {
+            prop_assert!(!problems.is_empty());
+            for p in problems {
+                match &p.origin {
+                    Origin::File { path, line, column } => {
+                        prop_assert!(Some(path.as_path()) == file && *line >= 1 && *column >= 1, "{:?}", p)
+                    }
+                    Origin::Set(arg) => prop_assert!(sets.contains(arg), "{:?} is not one of {:?}", p, sets),
+                    Origin::Default => {}
+                }
+                prop_assert!(!p.message.is_empty(), "{:?}", p);
+            }
+        }
+        other => {
+            let msg = other.to_string();
+            let origin = file.map_or(String::new(), |p| p.display().to_string());
+            prop_assert!(msg.contains(&origin), "the error does not name {}: {}", origin, msg);
+        }
+    }
     Ok(())
 }
 
@@ -197,7 +216,7 @@ fn random_planner_configurations_are_validated_or_refused_with_the_field_named()
                 non_finite(&toml::Value::Table(toml::Table::try_from(&cfg).unwrap()), "", &mut bad);
                 prop_assert!(bad.is_empty(), "accepted non-finite values {:?} from {:?} {:?}", bad, file.map(|f| String::from_utf8_lossy(&f).into_owned()), sets);
             }
-            Err(e) => check_error(&e, path.as_deref())?,
+            Err(e) => check_error(&e, path.as_deref(), &sets)?,
         }
     });
     PLANNER.report();
@@ -227,7 +246,7 @@ fn random_shim_configurations_are_validated_or_refused_with_the_field_named() {
                     prop_assert!(!cfg.validate().unwrap_err().to_string().is_empty());
                 }
             }
-            Err(e) => check_error(&e, path.as_deref())?,
+            Err(e) => check_error(&e, path.as_deref(), &sets)?,
         }
     });
     SHIM.report();
@@ -255,7 +274,7 @@ fn random_simulator_configurations_are_validated_or_refused_with_the_field_named
                     prop_assert!((1..=interfaces::msg::MAX_BEAMS as u32).contains(&cfg.lidar.beam_count()));
                 }
             }
-            Err(e) => check_error(&e, path.as_deref())?,
+            Err(e) => check_error(&e, path.as_deref(), &sets)?,
         }
     });
     SIM.report();

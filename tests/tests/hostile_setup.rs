@@ -82,10 +82,12 @@ fn checks(extra: &[&str], env: &[(&str, &str)]) -> Vec<(String, Output)> {
         .collect()
 }
 
-/// The command failed with exit code 1 and an error line containing `expected`, without a panic.
+/// The command failed with the configuration-error exit code and an error line containing
+/// `expected`, without a panic.
 fn refused(what: &str, out: &Output, expected: &str) {
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{what}: must fail with exit code 1\n{err}");
+    let code = i32::from(interfaces::exit::CONFIG);
+    assert_eq!(out.status.code(), Some(code), "{what}: must fail with exit code {code}\n{err}");
     assert!(err.contains(expected), "{what}: the error must say {expected:?}\n{err}");
     assert!(!err.contains("panicked"), "{what}: panicked\n{err}");
 }
@@ -181,7 +183,7 @@ fn a_root_too_long_for_iceoryx2_is_a_clear_error_at_start_not_a_panic() {
         let mut shim = daemon("driver-shim");
         shim.args(["--ipc-root", &root]);
         if lockstep {
-            shim.arg("--lockstep");
+            shim.args(["--set", "clock.mode=lockstep"]);
         }
         let out = finish(shim);
         refused(&format!("driver-shim with a {len}-byte root"), &out, "at most 56 fit");

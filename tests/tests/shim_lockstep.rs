@@ -25,7 +25,7 @@ fn on_lockstep_time_commands_act_one_step_after_their_stamp_and_the_watchdog_is_
         Duration::from_secs(20),
     )
     .unwrap();
-    td.spawn(td.command("driver-shim").arg("--lockstep"));
+    td.spawn(td.command("driver-shim").args(["--set", "clock.mode=lockstep"]));
     assert_eq!(master.start(T0, Duration::from_secs(30), &stop).unwrap(), ParticipantSet::EMPTY);
 
     // Ticks 1..=50 carry a command "computed at t" (published before the tick, as a planner that

@@ -81,7 +81,7 @@ fn a_bad_selection_is_refused_before_any_run_starts() {
         (&["--fov", "20"][..], "field of view 20"),
     ] {
         let o = td.command("sim-feeder").arg("bench").arg("--scenarios").arg(&scenarios).args(args).output().unwrap();
-        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert_eq!(o.status.code(), Some(i32::from(interfaces::exit::CONFIG)), "{args:?}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(expected), "{args:?}: {err}");
     }
@@ -111,8 +111,8 @@ fn variants_run_the_same_scenario_side_by_side_and_report_intervals_and_candidat
     // Each variant's run has its own directory and its overrides; both get the noise preset.
     let variant_dir = out.join("runs/nodirect_potential-gap_diff-drive_fov360_sector_0");
     let command = std::fs::read_to_string(variant_dir.join("command.txt")).unwrap();
-    assert!(command.contains("--planner-arg=--set --planner-arg=planner.gaps.direct_goal=false"), "{command}");
-    assert!(command.contains("--sim-set lidar.dropout=0.005"), "{command}");
+    assert!(command.contains("--planner-set planner.gaps.direct_goal=false"), "{command}");
+    assert!(command.contains("--set lidar.dropout=0.005"), "{command}");
     let baseline =
         std::fs::read_to_string(out.join("runs/potential-gap_diff-drive_fov360_sector_0/command.txt")).unwrap();
     assert!(!baseline.contains("direct_goal") && baseline.contains("lidar.noise_std=0.01"), "{baseline}");
@@ -185,7 +185,7 @@ fn the_paper_matrix_on_30_scenarios_per_family_is_a_valid_selection() {
             .arg(&scenarios)
             .output()
             .unwrap();
-        assert_eq!(o.status.code(), Some(1), "{bad}");
+        assert_eq!(o.status.code(), Some(i32::from(interfaces::exit::CONFIG)), "{bad}");
         assert!(String::from_utf8_lossy(&o.stderr).contains(&format!("variant '{bad}'")), "{bad}");
     }
 }

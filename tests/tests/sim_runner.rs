@@ -7,6 +7,7 @@ use std::path::Path;
 use std::process::{Output, Stdio};
 use std::time::Duration;
 
+use interfaces::exit;
 use pgap_tests::TestDomain;
 use pgap_tests::sim::{Scratch, Script, attached_run, write_world};
 
@@ -44,7 +45,7 @@ fn a_run_that_reaches_the_goal_succeeds_and_writes_its_result_and_picture() {
 fn two_lockstep_runs_through_the_ipc_layer_drive_identical_paths() {
     let dir = Scratch::new("det");
     let csv = write_world(&dir.0);
-    let noisy = ["--sim-set", "odometry.linear_noise_std=0.02", "--sim-set", "odometry.angular_noise_std=0.05"];
+    let noisy = ["--set", "odometry.linear_noise_std=0.02", "--set", "odometry.angular_noise_std=0.05"];
     let mut results = Vec::new();
     for k in 0..2 {
         let td = TestDomain::new("srdet");
@@ -60,13 +61,13 @@ fn two_lockstep_runs_through_the_ipc_layer_drive_identical_paths() {
 }
 
 #[test]
-fn driving_into_a_wall_is_a_collision_with_its_place_and_exit_code_2() {
+fn driving_into_a_wall_is_a_collision_with_its_place_and_exit_code_10() {
     let td = TestDomain::new("srcol");
     let dir = Scratch::new("col");
     let csv = write_world(&dir.0);
     let out = dir.0.join("out");
     let (o, r) = attached_run(&td, &csv, 1, &out, Script::Ram, &[]);
-    assert_eq!(o.status.code(), Some(2), "{}", stdout(&o));
+    assert_eq!(o.status.code(), Some(i32::from(exit::RUN_COLLISION)), "{}", stdout(&o));
     assert!(stdout(&o).starts_with("outcome=collision"), "{}", stdout(&o));
     // The 0.2 m bumper meets the wall face at x = 4.0.
     let x = r["collision"]["x"].as_f64().unwrap();
@@ -76,12 +77,12 @@ fn driving_into_a_wall_is_a_collision_with_its_place_and_exit_code_2() {
 }
 
 #[test]
-fn an_aborted_goal_ends_the_run_with_exit_code_3() {
+fn an_aborted_goal_ends_the_run_with_exit_code_11() {
     let td = TestDomain::new("srab");
     let dir = Scratch::new("ab");
     let csv = write_world(&dir.0);
     let (o, r) = attached_run(&td, &csv, 0, &dir.0.join("out"), Script::Abort, &[]);
-    assert_eq!(o.status.code(), Some(3), "{}", stdout(&o));
+    assert_eq!(o.status.code(), Some(i32::from(exit::RUN_ABORT)), "{}", stdout(&o));
     assert_eq!(r["outcome"], "abort");
     assert_eq!(r["planner_state"], "aborted");
     let t = r["sim_time_s"].as_f64().unwrap();
@@ -89,12 +90,12 @@ fn an_aborted_goal_ends_the_run_with_exit_code_3() {
 }
 
 #[test]
-fn a_run_past_its_timeout_ends_with_exit_code_4() {
+fn a_run_past_its_timeout_ends_with_exit_code_12() {
     let td = TestDomain::new("srto");
     let dir = Scratch::new("to");
     let csv = write_world(&dir.0);
     let (o, r) = attached_run(&td, &csv, 0, &dir.0.join("out"), Script::Idle, &["--timeout", "2"]);
-    assert_eq!(o.status.code(), Some(4), "{}", stdout(&o));
+    assert_eq!(o.status.code(), Some(i32::from(exit::RUN_TIMEOUT)), "{}", stdout(&o));
     assert_eq!(r["outcome"], "timeout");
     assert!((r["sim_time_s"].as_f64().unwrap() - 2.0).abs() < 1e-9);
     assert_eq!(r["path_length_m"].as_f64(), Some(0.0));
@@ -152,7 +153,7 @@ fn the_children_get_the_documented_arguments_and_a_dying_child_ends_the_run_clea
         .arg(&out)
         .arg("--bin-dir")
         .arg(&bin)
-        .args(["--planner-arg", "--set", "--planner-arg", "pg.sigma=0.4", "--shim-arg=--verbose"])
+        .args(["--planner-set", "planner.trajectory.sigma=0.4", "--shim-set", "limits.max_linear_velocity=0.3"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
@@ -166,15 +167,16 @@ fn the_children_get_the_documented_arguments_and_a_dying_child_ends_the_run_clea
     assert_eq!(
         args("planner-service"),
         format!(
-            "--lockstep\n--preset\nnonholonomic\n--set\nglobal.known_map=\"{}\"\n--set\n\
-             flight_recorder.directory=\"{}\"\n--set\npg.sigma=0.4\n",
+            "--preset\nnonholonomic\n--set\nclock.mode=\"lockstep\"\n--set\nglobal.known_map=\"{}\"\n--set\n\
+             flight_recorder.directory=\"{}\"\n--set\nplanner.trajectory.sigma=0.4\n",
             known.display(),
             out.join("incidents").display()
         )
     );
     assert_eq!(
         args("driver-shim"),
-        "--lockstep\n--set\nbackend.kind=\"sim\"\n--set\nkinematics.wheel_radius=0.035\n--set\nkinematics.track_width=0.23\n--verbose\n"
+        "--set\nclock.mode=\"lockstep\"\n--set\nbackend.kind=\"sim\"\n--set\nkinematics.wheel_radius=0.035\n--set\n\
+         kinematics.track_width=0.23\n--set\nlimits.max_linear_velocity=0.3\n"
     );
     // Both children ran in the run's private domain, which is gone now, and both were reaped.
     let env = std::fs::read_to_string(bin.join("planner-service.env")).unwrap();
@@ -223,7 +225,7 @@ fn ctrl_c_stops_the_children_and_removes_the_domain() {
         serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
     assert_eq!(r["outcome"], "error");
     assert!(r["error"].as_str().unwrap().contains("interrupted"), "{r}");
-    assert_eq!(std::fs::read_to_string(bin.join("planner-service.args")).unwrap().lines().nth(2), Some("holonomic"));
+    assert_eq!(std::fs::read_to_string(bin.join("planner-service.args")).unwrap().lines().nth(1), Some("holonomic"));
     assert!(leftovers(&name, &root).is_empty(), "{:?}", leftovers(&name, &root));
     assert!(!pid_alive(&bin, "planner-service"), "planner-service was not stopped");
 }
@@ -237,14 +239,19 @@ fn bad_input_is_a_clear_error_before_anything_starts() {
         let o = td.command("sim-feeder").arg("run").arg("--scenarios").arg(&csv).args(args).output().unwrap();
         (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
     };
+    let config_error = Some(i32::from(exit::CONFIG));
     let (code, err) = run(&["--family", "room", "--seed", "9"]);
-    assert_eq!(code, Some(1));
+    assert_eq!(code, config_error);
     assert!(err.contains("no scenario") && err.contains("scenarios.csv"), "{err}");
     let (code, err) = run(&["--family", "room", "--seed", "0", "--fov", "20"]);
-    assert_eq!(code, Some(1));
+    assert_eq!(code, config_error);
     assert!(err.contains("lidar.fov_deg"), "{err}");
-    let (code, err) = run(&["--family", "room", "--seed", "0", "--sim-set", "base.substep=3"]);
-    assert_eq!(code, Some(1));
+    let (code, err) = run(&["--family", "room", "--seed", "0", "--set", "base.substep=3"]);
+    assert_eq!(code, config_error);
+    assert!(err.contains("--set base.substep=3"), "{err}");
+    // A usage error is not a configuration error.
+    let (code, err) = run(&["--family", "room", "--seed", "abc"]);
+    assert_eq!(code, Some(i32::from(exit::USAGE)), "{err}");
     assert!(err.contains("substep"), "{err}");
     std::fs::write(
         dir.0.join("room.yaml"),
@@ -252,7 +259,7 @@ fn bad_input_is_a_clear_error_before_anything_starts() {
     )
     .unwrap();
     let (code, err) = run(&["--family", "room", "--seed", "0"]);
-    assert_eq!(code, Some(1));
+    assert_eq!(code, config_error);
     assert!(err.contains("room.yaml") && err.contains("resolution"), "{err}");
     let o = td.command("sim-feeder").arg("--print-default-config").output().unwrap();
     assert!(String::from_utf8_lossy(&o.stdout).contains("wheel_radius = 0.035"));

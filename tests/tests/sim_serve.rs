@@ -24,7 +24,17 @@ fn in_lockstep_the_daemon_publishes_on_the_tick_grid_and_follows_commands_one_st
     let mut timer = CycleTimer::lockstep(&ipc, Participant::Tool, Duration::from_millis(10)).unwrap();
     let mut serve = td.command("sim-feeder");
     serve
-        .args(["serve", "--start", "1.0,3.2,0", "--robot", "unicycle", "--lockstep", "--participants", "tool"])
+        .args([
+            "serve",
+            "--start",
+            "1.0,3.2,0",
+            "--robot",
+            "unicycle",
+            "--set",
+            "clock.mode=lockstep",
+            "--participants",
+            "tool",
+        ])
         .args(["--duration", "3"])
         .arg("--map")
         .arg(&map)

@@ -15,7 +15,8 @@ fn the_runner_drives_the_real_driver_shim_in_lockstep() {
     // Exactly the arguments the runner gives the shim it starts itself.
     let mut shim = td.command("driver-shim");
     shim.args([
-        "--lockstep",
+        "--set",
+        "clock.mode=\"lockstep\"",
         "--set",
         "backend.kind=\"sim\"",
         "--set",

@@ -20,7 +20,7 @@ fn the_example_configuration_passes_check_config_and_a_bad_value_is_named() {
         driver().args(["--check-config", "--config"]).arg(repo().join("deploy/config/rplidar.toml")).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let effective = String::from_utf8_lossy(&out.stdout);
-    assert!(effective.contains("beams = 360"), "{effective}");
+    assert!(effective.contains("configuration OK") && effective.contains("360 beams"), "{effective}");
     let out = driver().args(["--check-config", "--set", "scan.range_max=0.1"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("scan.range_max"));
