@@ -89,12 +89,15 @@ fn run() -> Result<u8> {
     }
     let cfg = ServiceConfig::load(cli.preset, cli.args.config.as_deref(), &cli.args.set)?;
     let known = match &cfg.global.known_map {
-        Some(path) => Some(OccupancyMap::load(path).map_err(|e| ConfigProblem(format!("global.known_map: {e:#}")))?),
+        Some(path) => Some(
+            OccupancyMap::load(path)
+                .map_err(|e| ConfigProblem(format!("global.known_map: {:#}", anyhow::Error::new(e))))?,
+        ),
         None => None,
     };
     // Without a map the planning window is centred on the odom origin, where odometry starts.
     let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0))
-        .map_err(|e| ConfigProblem(format!("building the global planner: {e:#}")))?;
+        .map_err(|e| ConfigProblem(format!("building the global planner: {:#}", anyhow::Error::new(e))))?;
     // Before the check's exit: a domain that start-up would refuse fails the check too.
     let domain = cli.args.domain.resolve(&cfg.ipc)?;
     if cli.args.check_config {
