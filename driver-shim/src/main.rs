@@ -85,7 +85,7 @@ fn real_main() -> Result<()> {
     interfaces::logging::init();
     let config = ShimConfig::load(args.config.as_deref(), &args.set)?;
     // The domain as start-up resolves it (flags, environment, file): name, root, lengths.
-    let domain = args.domain.resolve(&config.ipc)?;
+    let domain = args.resolve_domain(&config.ipc)?;
     if args.check_config {
         println!(
             "configuration OK: {} Hz on the {} clock, back end {}, limits {} m/s and {} rad/s, command timeout {} s, \

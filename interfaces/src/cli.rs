@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use crate::domain::DomainArgs;
+use crate::domain::{Domain, DomainArgs, IpcConfig};
+use crate::exit::ConfigProblem;
 
 /// Configuration and domain options of a daemon (planner-service, driver-shim, sim-feeder,
 /// pgap-rplidar). Configuration comes in layers: the built-in defaults, then `--config FILE`,
@@ -27,4 +28,19 @@ pub struct DaemonArgs {
     /// `--domain`, `--ipc-root`.
     #[command(flatten)]
     pub domain: DomainArgs,
+}
+
+impl DaemonArgs {
+    /// The domain as start-up resolves it ([`DomainArgs::resolve`]: flags, environment, `[ipc]`
+    /// of the configuration). A name or root that cannot be used is a configuration error.
+    pub fn resolve_domain(&self, config: &IpcConfig) -> Result<Domain, ConfigProblem> {
+        self.domain.resolve_domain(config)
+    }
+}
+
+impl DomainArgs {
+    /// [`DomainArgs::resolve`], its error a configuration error (exit code 3).
+    pub fn resolve_domain(&self, config: &IpcConfig) -> Result<Domain, ConfigProblem> {
+        self.resolve(config).map_err(|e| ConfigProblem(e.to_string()))
+    }
 }

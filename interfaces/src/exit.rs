@@ -18,7 +18,6 @@
 //! equal.
 
 use crate::config::ConfigError;
-use crate::error::IpcError;
 
 /// Done, or the checked thing is fine.
 pub const SUCCESS: u8 = 0;
@@ -62,12 +61,12 @@ pub const ALL: [(u8, &str); 10] = [
 pub struct ConfigProblem(pub String);
 
 /// The exit code for an error that ended a binary: [`CONFIG`] if any error in its chain is a
-/// configuration error ([`ConfigError`], [`ConfigProblem`], or a domain that cannot be used),
-/// else [`FAILURE`].
+/// configuration error ([`ConfigError`], [`ConfigProblem`]: see
+/// [`crate::cli::DaemonArgs::resolve_domain`] for the domain), else [`FAILURE`].
 pub fn code_for(error: &(dyn std::error::Error + 'static)) -> u8 {
     let mut cur = Some(error);
     while let Some(e) = cur {
-        if e.is::<ConfigError>() || e.is::<ConfigProblem>() || matches!(e.downcast_ref(), Some(IpcError::Domain(_))) {
+        if e.is::<ConfigError>() || e.is::<ConfigProblem>() {
             return CONFIG;
         }
         cur = e.source();
@@ -98,8 +97,9 @@ mod tests {
     fn configuration_errors_are_found_behind_context() {
         let e = anyhow::Error::new(ConfigProblem("x".into())).context("loading");
         assert_eq!(code_for(e.as_ref()), CONFIG);
-        let e = anyhow::Error::new(IpcError::Domain("bad".into())).context("domain");
-        assert_eq!(code_for(e.as_ref()), CONFIG);
+        // The IPC layer's errors at run time are failures, also those about the domain.
+        let e = anyhow::Error::new(crate::IpcError::Domain("in use".into())).context("clean");
+        assert_eq!(code_for(e.as_ref()), FAILURE);
         let e = anyhow::anyhow!("the port failed").context("running");
         assert_eq!(code_for(e.as_ref()), FAILURE);
     }

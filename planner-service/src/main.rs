@@ -99,7 +99,7 @@ fn run() -> Result<u8> {
     let global = GlobalPlanner::new(&cfg.global, known.as_ref(), (0.0, 0.0))
         .map_err(|e| ConfigProblem(format!("building the global planner: {:#}", anyhow::Error::new(e))))?;
     // Before the check's exit: a domain that start-up would refuse fails the check too.
-    let domain = cli.args.domain.resolve(&cfg.ipc)?;
+    let domain = cli.args.resolve_domain(&cfg.ipc)?;
     if cli.args.check_config {
         let (w, h) = global.size();
         println!(

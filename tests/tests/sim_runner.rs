@@ -248,11 +248,10 @@ fn bad_input_is_a_clear_error_before_anything_starts() {
     assert!(err.contains("lidar.fov_deg"), "{err}");
     let (code, err) = run(&["--family", "room", "--seed", "0", "--set", "base.substep=3"]);
     assert_eq!(code, config_error);
-    assert!(err.contains("--set base.substep=3"), "{err}");
+    assert!(err.contains("--set base.substep=3") && err.contains("substep"), "{err}");
     // A usage error is not a configuration error.
     let (code, err) = run(&["--family", "room", "--seed", "abc"]);
     assert_eq!(code, Some(i32::from(exit::USAGE)), "{err}");
-    assert!(err.contains("substep"), "{err}");
     std::fs::write(
         dir.0.join("room.yaml"),
         "image: room.pgm\nresolution: -1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\nfree_thresh: 0.2\n",

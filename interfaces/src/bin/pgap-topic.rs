@@ -179,7 +179,8 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let domain = cli.domain.resolve(&IpcConfig::default())?;
+    // An unusable name or root is a configuration error (exit code 3).
+    let domain = cli.domain.resolve_domain(&IpcConfig::default())?;
     match cli.command {
         Command::List => {
             println!("{:<22} {:<28} {:>7}  QoS", "topic", "type", "bytes");

@@ -54,7 +54,7 @@ pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
     let (sc, known_map, mut sim) = prepare(args, &cfg).map_err(|e| ConfigProblem(format!("{e:#}")))?;
     if check_only && args.attach {
         // The daemons' domain this run would join.
-        daemon.domain.resolve(&cfg.ipc)?;
+        daemon.resolve_domain(&cfg.ipc)?;
     }
     if check_only {
         println!(
@@ -78,7 +78,7 @@ pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
     }
 
     let (domain, private) =
-        if args.attach { (daemon.domain.resolve(&cfg.ipc)?, false) } else { (private_domain()?, true) };
+        if args.attach { (daemon.resolve_domain(&cfg.ipc)?, false) } else { (private_domain()?, true) };
     let participants =
         if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
     tracing::info!(

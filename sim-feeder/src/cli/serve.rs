@@ -38,7 +38,7 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
         tracing::warn!(x = c.x, y = c.y, "the start pose touches an obstacle: the base will not move");
     }
     // Before the check's exit: a domain that start-up would refuse fails the check too.
-    let domain = daemon.domain.resolve(&cfg.ipc)?;
+    let domain = daemon.resolve_domain(&cfg.ipc)?;
     if daemon.check_config {
         println!(
             "configuration OK: map '{}', {} robot, {} degree lidar of {} beams, {} clock with steps of {} ms; domain '{}' \

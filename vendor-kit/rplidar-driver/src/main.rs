@@ -82,7 +82,7 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> Result<()> {
     let config = load_config(cli)?;
-    let domain = cli.args.domain.resolve(&config.ipc)?;
+    let domain = cli.args.resolve_domain(&config.ipc)?;
     if cli.args.check_config {
         println!(
             "configuration OK: {} at {} baud, {:?} scan of {} beams, mount ({}, {}, {} rad); domain '{}' at '{}'",
