@@ -61,7 +61,9 @@ fn the_three_real_processes_run_a_scenario_deterministically() {
             .unwrap_or_else(|e| panic!("no result.json ({e}): {}", String::from_utf8_lossy(&o.stderr)));
         let r: serde_json::Value = serde_json::from_str(&text).unwrap();
         // Whatever the planner achieves, the run ends with a proper outcome, not an error.
-        assert!(matches!(o.status.code(), Some(0 | 2 | 3 | 4)), "{r}");
+        use interfaces::exit::{RUN_ABORT, RUN_COLLISION, RUN_TIMEOUT, SUCCESS};
+        let outcomes = [SUCCESS, RUN_COLLISION, RUN_ABORT, RUN_TIMEOUT].map(i32::from);
+        assert!(o.status.code().is_some_and(|c| outcomes.contains(&c)), "{r}");
         assert!(!r["planner_state"].is_null(), "the planner answered the goal: {r}");
         assert!(r["path_length_m"].as_f64().unwrap() > 1.0, "the robot moved: {r}");
         results.push(r);
