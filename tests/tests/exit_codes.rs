@@ -2,7 +2,8 @@
 //! configuration error and a runtime failure never share a code, and the run outcomes and
 //! replay verdicts have their own. The run outcomes of scripted runs are in sim_runner.rs.
 
-use std::process::Output;
+use std::process::{Output, Stdio};
+use std::time::Duration;
 
 use interfaces::exit;
 use pgap_tests::sim::Scratch;
@@ -65,7 +66,27 @@ fn usage_errors_exit_2_and_configuration_errors_exit_3_everywhere() {
 
 #[test]
 fn runtime_failures_exit_1() {
-    let td = TestDomain::new("exfail");
+    let mut td = TestDomain::new("exfail");
+    // A second driver-shim in one domain would command the same wheels: it refuses to start.
+    td.spawn(td.command("driver-shim").stdout(Stdio::null()));
+    let ipc = interfaces::Ipc::open(td.domain(), "exit-code-probe").unwrap();
+    let state = ipc.subscriber(&interfaces::topics::DRIVE_STATE).unwrap();
+    pgap_tests::eventually(Duration::from_secs(20), || (state.drain(|_| {}).unwrap() > 0).then_some(()))
+        .expect("the first driver-shim runs");
+    let mut second = td.command("driver-shim").stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let status = pgap_tests::eventually(Duration::from_secs(20), || second.try_wait().unwrap());
+    if status.is_none() {
+        let _ = second.kill();
+    }
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut second.stderr.take().unwrap(), &mut text).unwrap();
+    assert_eq!(status.and_then(|s| s.code()), Some(i32::from(exit::FAILURE)), "{text}");
+    assert!(text.contains("refusing to start"), "{text}");
+    // pgap-topic: a goal nobody receives (no planner runs).
+    let goal = r#"{"stamp_ns":0,"goal_id":1,"x":1.0,"y":0.0,"yaw":0.0,"tolerance":0.5,"command":0,"_reserved":0}"#;
+    let o = td.command("pgap-topic").args(["pub", "goal", goal, "--wait-subscriber", "0.2"]).output().unwrap();
+    assert_eq!(code(&o), Some(i32::from(exit::FAILURE)), "{}", err(&o));
+    assert!(err(&o).contains("no subscriber of pgap/goal"), "{}", err(&o));
     let o = td.command("planner-service").args(["replay", "/nonexistent/run.pgaplog"]).output().unwrap();
     assert_eq!(code(&o), Some(i32::from(exit::FAILURE)), "{}", err(&o));
     assert!(err(&o).contains("cannot open log"), "{}", err(&o));
