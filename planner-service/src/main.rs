@@ -48,7 +48,7 @@ struct Cli {
     args: DaemonArgs,
     /// Defaults to start from (also of --print-default-config): the differential-drive robot or
     /// the ideal holonomic one
-    #[arg(long, global = true, value_enum, default_value = "nonholonomic")]
+    #[arg(long, global = true, value_enum, default_value = "nonholonomic", help_heading = "Configuration")]
     preset: Preset,
     #[command(subcommand)]
     command: Option<Command>,
