@@ -231,7 +231,7 @@ fn in_lockstep_a_paused_simulator_or_participant_does_not_starve_the_others_watc
     std::fs::create_dir_all(&planner_dir).unwrap();
     let (sim_double, planner_double) = (NotifyDouble::bind(&sim_dir), NotifyDouble::bind(&planner_dir));
     let mut sim = td.command("sim-feeder");
-    sim.args(["serve", "--lockstep", "--participants", "planner", "--start", "1.0,3.2,0", "--robot", "unicycle"])
+    sim.args(["serve", "--set", "clock.mode=lockstep", "--participants", "planner", "--start", "1.0,3.2,0", "--robot", "unicycle"])
         .arg("--map")
         .arg(dir.0.join("room.yaml"))
         .stdout(Stdio::null())
@@ -240,7 +240,7 @@ fn in_lockstep_a_paused_simulator_or_participant_does_not_starve_the_others_watc
     td.spawn(&mut sim);
     sim_double.wait_for("READY=1", START);
     let mut planner = td.command("planner-service");
-    planner.arg("--lockstep").stdout(Stdio::null()).stderr(Stdio::null());
+    planner.args(["--set", "clock.mode=lockstep"]).stdout(Stdio::null()).stderr(Stdio::null());
     planner_double.configure(&mut planner);
     td.spawn(&mut planner);
     planner_double.wait_for("READY=1", START);
