@@ -8,6 +8,7 @@
 //! - [`clock`]: fixed-rate cycles on the wall clock or the simulator's lockstep clock.
 //! - [`rt`]: the counting allocator with its reserved pool, and real-time process set-up.
 //! - [`config`]: TOML loading in layers (defaults, file, overrides), errors naming the field.
+//! - [`geometry`]: planar geometry shared by the planner and the simulator.
 //! - [`map`]: ROS map_server maps (YAML + PNG/PGM), for the simulator and the global planner.
 //! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
@@ -17,6 +18,7 @@ pub mod clock;
 pub mod config;
 pub mod domain;
 pub mod error;
+pub mod geometry;
 pub mod ipc;
 pub mod log;
 pub mod logging;
