@@ -11,8 +11,9 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group};
+use planner_service::fixed::FixedVec;
+use planner_service::geometry::V2;
 use planner_service::pg::field::{GapField, integrate};
-use planner_service::pg::geom::{FixedVec, V2};
 use planner_service::pg::score::score;
 use planner_service::pg::{PgConfig, PlanInput, Planner};
 use world_scans::{BENCH_WORLDS, Situation, situations};

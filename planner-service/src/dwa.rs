@@ -11,11 +11,12 @@
 use interfaces::msg::LaserScan;
 use serde::{Deserialize, Serialize};
 
+use crate::fixed::FixedVec;
+use crate::geometry::{Pose, V2, bearing, rotate, wrap};
+use crate::perception::{Egocircle, ScanStats};
 use crate::pg::config::{Kinematics, PgConfig};
-use crate::pg::control::{Command, guard_command};
-use crate::pg::egocircle::{Egocircle, ScanStats};
-use crate::pg::geom::{FixedVec, Pose, V2, bearing, rotate, wrap};
 use crate::pg::{Decision, PlanInput, PlanOutput};
+use crate::safety::{Command, guard_command};
 
 /// `[dwa]`: the DWA baseline's parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

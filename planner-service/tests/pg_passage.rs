@@ -23,12 +23,13 @@
 use core::f64::consts::{PI, TAU};
 
 use interfaces::msg::LaserScan;
+use planner_service::fixed::FixedVec;
+use planner_service::geometry::{Pose, V2};
+use planner_service::perception::Egocircle;
 use planner_service::pg::config::PgConfig;
-use planner_service::pg::egocircle::Egocircle;
 use planner_service::pg::field::{GapField, integrate};
 use planner_service::pg::gap::Gap;
-use planner_service::pg::geom::{FixedVec, Pose, V2};
-use planner_service::pg::manip::PlanGap;
+use planner_service::pg::manipulation::PlanGap;
 use planner_service::pg::planner::build_gaps;
 use proptest::prelude::*;
 

@@ -4,8 +4,8 @@
 use core::f64::consts::{FRAC_PI_2, PI};
 
 use interfaces::msg::LaserScan;
+use planner_service::geometry::{Pose, V2, bearing, dir, wrap};
 use planner_service::pg::config::{Kinematics, PgConfig};
-use planner_service::pg::geom::{Pose, V2, bearing, dir, wrap};
 use planner_service::pg::{Decision, PlanInput, Planner};
 use proptest::prelude::*;
 
@@ -231,7 +231,7 @@ fn drive(world: &World, cfg: PgConfig, start: Pose, goal: V2, fov: f64, beams: u
             Kinematics::Holonomic => (c.v_x, c.v_y),
             Kinematics::Nonholonomic => (c.v_x, 0.0),
         };
-        let v = planner_service::pg::geom::rotate(V2::new(vx, vy), pose.yaw);
+        let v = planner_service::geometry::rotate(V2::new(vx, vy), pose.yaw);
         pose = Pose::new(pose.x + v.x * dt, pose.y + v.y * dt, wrap(pose.yaw + c.omega * dt));
         min_clear = min_clear.min(world.clearance(pose.pos()));
         if (pose.pos() - goal).norm() < 0.3 {

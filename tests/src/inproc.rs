@@ -114,7 +114,7 @@ pub fn run_with_snapshots(
             if trace.is_some_and(|(a, b)| sim.elapsed_s() >= a && sim.elapsed_s() <= b) {
                 let t = sim.truth();
                 let lg = nav.local_goal().unwrap_or_default();
-                let (near, near_p) = nav.planner().egocircle().nearest(planner_service::pg::V2::zeros(), 2.0);
+                let (near, near_p) = nav.planner().egocircle().nearest(planner_service::geometry::V2::zeros(), 2.0);
                 let near_bearing = near_p.map_or(f64::NAN, |p| p.y.atan2(p.x));
                 let truth_clear = sim.world().clearance(sim.footprint(), &t, 2.0);
                 eprintln!(
@@ -307,7 +307,7 @@ pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose
         r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.03" stroke-dasharray="0.1 0.08"/>"##,
         pts.join(" ")
     );
-    let w = |p: planner_service::pg::V2| pose.apply(p);
+    let w = |p: planner_service::geometry::V2| pose.apply(p);
     if let Some(pg) = nav.planner().potential_gap() {
         let ego = pg.egocircle();
         for k in 0..ego.bins() as isize {

@@ -20,8 +20,9 @@ use interfaces::msg::*;
 use interfaces::validate::{self, StampError, StampPolicy};
 use pgap_tests::fault::SplitMix;
 use planner_service::config::ServiceConfig;
+use planner_service::geometry::{Pose, V2};
 use planner_service::nav::{GlobalResult, MAX_PATH_POINTS, Navigator, run_global};
-use planner_service::pg::{PgConfig, PlanInput, Planner, Pose, V2};
+use planner_service::pg::{PgConfig, PlanInput, Planner};
 use proptest::prelude::*;
 
 /// A value of type `T` from random bits (every message type is plain numbers: any bit pattern is
@@ -407,7 +408,7 @@ fn the_planner_core_gives_a_finite_command_within_limits_for_any_well_formed_sca
                 scan: Some(&s),
                 pose,
                 local_goal: V2::new(finite(gx), finite(gy)),
-                velocity: planner_service::pg::Command { v_x: finite(vx), v_y: 0.0, omega: 0.0 },
+                velocity: planner_service::safety::Command { v_x: finite(vx), v_y: 0.0, omega: 0.0 },
             };
             let out = *p.plan(&input);
             let c = out.command;

@@ -1,355 +1,20 @@
-//! Navigation around the local planner: goals, input checks, stale sensors, global paths and
-//! local goals, progress and abort. Pure: time comes in as an argument, and global planning is
-//! an exchange of [`GlobalRequest`] and [`GlobalResult`] that the caller carries out (on another
-//! thread in the daemon, in-line in replay and tests).
+//! The navigator: goals, input checks, stale sensors, global paths and local goals, progress and
+//! abort, around the local planner.
 
 use interfaces::msg::{
     Candidate, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
 };
-use interfaces::validate::{self, GoalError, OdometryError, ScanError, StampError, StampPolicy};
+use interfaces::validate::{self, StampPolicy};
 
-use crate::config::{LocalPlannerKind, ServiceConfig};
-use crate::dwa::DwaPlanner;
+use super::events::{GoalRejection, NavEvent, OdometryRejection, ScanRejection};
+use super::global_link::{GlobalOutcome, GlobalRequest, GlobalResult};
+use super::local_planner::LocalPlanner;
+use crate::config::ServiceConfig;
+use crate::fixed::FixedVec;
+use crate::geometry::{Pose, V2, dir};
 use crate::global::{self, PlanError};
-use crate::pg::egocircle::{Egocircle, ScanStats};
-use crate::pg::geom::{FixedVec, Pose, V2, dir};
-use crate::pg::{Command, Decision, PlanInput, PlanOutput, Planner};
-
-/// The local planner behind the navigator: Potential Gap, or the DWA baseline.
-#[derive(Debug)]
-pub enum LocalPlanner {
-    /// Potential Gap.
-    PotentialGap(Box<Planner>),
-    /// The dynamic window approach.
-    Dwa(Box<DwaPlanner>),
-}
-
-impl LocalPlanner {
-    /// The planner `cfg` selects.
-    pub fn new(cfg: &ServiceConfig) -> Self {
-        match cfg.local_planner {
-            LocalPlannerKind::PotentialGap => Self::PotentialGap(Box::new(Planner::new(cfg.planner.clone()))),
-            LocalPlannerKind::Dwa => {
-                Self::Dwa(Box::new(DwaPlanner::new(cfg.planner.clone(), cfg.dwa.clone(), 1.0 / cfg.rate_hz)))
-            }
-        }
-    }
-
-    /// Runs one planning cycle.
-    pub fn plan(&mut self, input: &PlanInput<'_>) -> PlanOutput {
-        match self {
-            Self::PotentialGap(p) => *p.plan(input),
-            Self::Dwa(p) => *p.plan(input),
-        }
-    }
-
-    /// Updates perception without planning.
-    pub fn observe(&mut self, scan: Option<&LaserScan>, pose: Pose) -> ScanStats {
-        match self {
-            Self::PotentialGap(p) => p.observe(scan, pose),
-            Self::Dwa(p) => p.observe(scan, pose),
-        }
-    }
-
-    /// The egocircle.
-    pub fn egocircle(&self) -> &Egocircle {
-        match self {
-            Self::PotentialGap(p) => p.egocircle(),
-            Self::Dwa(p) => p.egocircle(),
-        }
-    }
-
-    /// The executing trajectory, odom frame.
-    pub fn executing(&self) -> &[Pose] {
-        match self {
-            Self::PotentialGap(p) => p.executing(),
-            Self::Dwa(p) => p.executing(),
-        }
-    }
-
-    /// Forgets the executing trajectory.
-    pub fn reset_trajectory(&mut self) {
-        match self {
-            Self::PotentialGap(p) => p.reset_trajectory(),
-            Self::Dwa(p) => p.reset_trajectory(),
-        }
-    }
-
-    /// Forgets everything, perception included.
-    pub fn reset(&mut self) {
-        match self {
-            Self::PotentialGap(p) => p.reset(),
-            Self::Dwa(p) => p.reset(),
-        }
-    }
-
-    /// Which candidate a cycle of this planner with output `plan` executed.
-    pub fn candidate(&self, plan: &PlanOutput) -> Candidate {
-        match (plan.decision, self) {
-            (Decision::NoFeasibleGap, _) => Candidate::NoneFeasible,
-            (Decision::Kept, _) => Candidate::Kept,
-            (Decision::Switched { .. }, Self::Dwa(_)) => Candidate::Sampled,
-            (Decision::Switched { .. }, Self::PotentialGap(_)) if plan.direct_goal => Candidate::DirectGoal,
-            (Decision::Switched { .. }, Self::PotentialGap(_)) => Candidate::Gap,
-        }
-    }
-
-    /// The Potential Gap planner, if that is the one in use (diagnostics).
-    pub fn potential_gap(&self) -> Option<&Planner> {
-        match self {
-            Self::PotentialGap(p) => Some(p),
-            Self::Dwa(_) => None,
-        }
-    }
-}
-
-/// A buffer of fixed length whose clone keeps that length (so a triple buffer of it never
-/// allocates when written): `len` items of `data` are valid.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Bounded<T: Copy + Default> {
-    data: Vec<T>,
-    len: usize,
-}
-
-impl<T: Copy + Default> Bounded<T> {
-    /// An empty buffer for up to `capacity` items.
-    pub fn new(capacity: usize) -> Self {
-        Self { data: vec![T::default(); capacity], len: 0 }
-    }
-
-    /// The valid items.
-    pub fn as_slice(&self) -> &[T] {
-        &self.data[..self.len]
-    }
-
-    /// Removes every item.
-    pub fn clear(&mut self) {
-        self.len = 0;
-    }
-
-    /// Appends `item`; false if full.
-    pub fn push(&mut self, item: T) -> bool {
-        if self.len < self.data.len() {
-            self.data[self.len] = item;
-            self.len += 1;
-            true
-        } else {
-            false
-        }
-    }
-
-    /// Replaces the contents with `items` (truncated to the capacity); false if truncated.
-    pub fn copy_from(&mut self, items: &[T]) -> bool {
-        let n = items.len().min(self.data.len());
-        self.data[..n].copy_from_slice(&items[..n]);
-        self.len = n;
-        n == items.len()
-    }
-}
-
-/// Points of a scan for the global planner: (point in the odom frame [m], is a return).
-pub type ScanPoint = ((f64, f64), bool);
-
-/// What the navigator asks the global planner to do.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GlobalRequest {
-    /// Increases with every request; 0 is "none".
-    pub seq: u64,
-    /// The goal it serves.
-    pub goal_id: u64,
-    /// Robot position, odom frame [m].
-    pub start: (f64, f64),
-    /// Goal position, odom frame [m].
-    pub goal: (f64, f64),
-    /// Origin of the rays in `points` [m].
-    pub sensor_origin: (f64, f64),
-    /// The egocircle's view: returns to mark, free rays to clear.
-    pub points: Bounded<ScanPoint>,
-}
-
-impl GlobalRequest {
-    /// An empty request with room for `points` scan points.
-    pub fn new(points: usize) -> Self {
-        Self {
-            seq: 0,
-            goal_id: 0,
-            start: (0.0, 0.0),
-            goal: (0.0, 0.0),
-            sensor_origin: (0.0, 0.0),
-            points: Bounded::new(points),
-        }
-    }
-
-    /// Copies `other` into `self` without allocating (`clone_from` of a derived `Clone` would).
-    pub fn assign_from(&mut self, other: &Self) {
-        self.seq = other.seq;
-        self.goal_id = other.goal_id;
-        self.start = other.start;
-        self.goal = other.goal;
-        self.sensor_origin = other.sensor_origin;
-        self.points.copy_from(other.points.as_slice());
-    }
-}
-
-/// Outcome of a global plan.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum GlobalOutcome {
-    /// A path was found.
-    Planned,
-    /// No path, with the planner's reason.
-    Failed(PlanError),
-}
-
-/// The global planner's answer to a [`GlobalRequest`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct GlobalResult {
-    /// The request answered (0: none yet).
-    pub request_seq: u64,
-    /// The goal it serves.
-    pub goal_id: u64,
-    /// What happened.
-    pub outcome: GlobalOutcome,
-    /// The path, start to goal, odom frame [m].
-    pub path: Bounded<(f64, f64)>,
-}
-
-impl GlobalResult {
-    /// An empty result with room for `points` path points.
-    pub fn new(points: usize) -> Self {
-        Self {
-            request_seq: 0,
-            goal_id: 0,
-            outcome: GlobalOutcome::Failed(PlanError::NoPath),
-            path: Bounded::new(points),
-        }
-    }
-}
-
-/// Runs a request on `planner` and writes the answer into `out` (allocation-free).
-pub fn run_global(planner: &mut global::GlobalPlanner, req: &GlobalRequest, out: &mut GlobalResult) {
-    planner.update_obstacles(req.sensor_origin, req.points.as_slice().iter().copied());
-    out.request_seq = req.seq;
-    out.goal_id = req.goal_id;
-    match planner.plan(req.start, req.goal) {
-        Ok(path) => {
-            out.path.copy_from(path);
-            out.outcome = GlobalOutcome::Planned;
-        }
-        Err(e) => {
-            out.path.clear();
-            out.outcome = GlobalOutcome::Failed(e);
-        }
-    }
-}
-
-/// Something worth a log line, recorded in the cycle and logged outside it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum NavEvent {
-    /// A new goal is being pursued.
-    GoalAccepted {
-        /// Goal id.
-        id: u64,
-        /// [m]
-        x: f64,
-        /// [m]
-        y: f64,
-    },
-    /// A goal message was refused.
-    GoalRejected(GoalRejection),
-    /// The goal was reached.
-    GoalReached {
-        /// Goal id.
-        id: u64,
-    },
-    /// The goal was given up or cancelled.
-    GoalEnded {
-        /// Goal id.
-        id: u64,
-        /// Why.
-        reason: StatusReason,
-    },
-    /// A scan was refused.
-    ScanRejected(ScanRejection),
-    /// An odometry message was refused.
-    OdometryRejected(OdometryRejection),
-    /// Odometry jumped and stayed there: accepted as a reset, perception cleared.
-    OdometryReset,
-    /// The state changed.
-    State {
-        /// New state.
-        state: PlannerState,
-        /// Why.
-        reason: StatusReason,
-    },
-    /// The global planner failed.
-    GlobalFailed(PlanError),
-}
-
-/// Why a goal was refused.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum GoalRejection {
-    /// Malformed.
-    Invalid(GoalError),
-    /// Stamped too far in the past or future.
-    Stamp(StampError),
-    /// A cancel naming a goal that is neither active nor recent.
-    UnknownCancel {
-        /// The id the cancel named.
-        id: u64,
-        /// The active goal (0: none).
-        active: u64,
-    },
-}
-
-impl core::fmt::Display for GoalRejection {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Invalid(e) => write!(f, "{e}"),
-            Self::Stamp(e) => write!(f, "{e}"),
-            Self::UnknownCancel { id, active: 0 } => write!(f, "cancel of goal {id}, but no goal is active"),
-            Self::UnknownCancel { id, active } => write!(f, "cancel of goal {id}, but the active goal is {active}"),
-        }
-    }
-}
-
-/// Why a scan was refused.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ScanRejection {
-    /// Malformed or implausible header.
-    Invalid(ScanError),
-    /// Stale, from the future, or not newer than the last.
-    Stamp(StampError),
-}
-
-impl core::fmt::Display for ScanRejection {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Invalid(e) => write!(f, "{e}"),
-            Self::Stamp(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-/// Why an odometry message was refused.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum OdometryRejection {
-    /// Not finite.
-    Invalid(OdometryError),
-    /// Stale, from the future, or not newer than the last.
-    Stamp(StampError),
-    /// Moved farther than `navigation.max_odom_jump` since the last message.
-    Jump,
-}
-
-impl core::fmt::Display for OdometryRejection {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Invalid(e) => write!(f, "{e}"),
-            Self::Stamp(e) => write!(f, "{e}"),
-            Self::Jump => write!(f, "the pose jumped farther than navigation.max_odom_jump"),
-        }
-    }
-}
+use crate::pg::{Decision, PlanInput, PlanOutput};
+use crate::safety::Command;
 
 #[derive(Debug, Clone, Copy)]
 struct ActiveGoal {
@@ -420,9 +85,9 @@ pub struct Navigator {
     odom: Option<(u64, Pose)>,
     jump_candidate: Option<Pose>,
     scan_stamp: Option<u64>,
-    path: Bounded<(f64, f64)>,
+    path: FixedVec<(f64, f64)>,
     /// Path length from the start of `path` to each of its points [m].
-    path_length: Bounded<f64>,
+    path_length: FixedVec<f64>,
     have_path: bool,
     /// A new path arrived since the last cycle.
     path_changed: bool,
@@ -468,8 +133,8 @@ impl Navigator {
             odom: None,
             jump_candidate: None,
             scan_stamp: None,
-            path: Bounded::new(MAX_PATH_POINTS),
-            path_length: Bounded::new(MAX_PATH_POINTS),
+            path: FixedVec::with_capacity(MAX_PATH_POINTS),
+            path_length: FixedVec::with_capacity(MAX_PATH_POINTS),
             have_path: false,
             path_changed: false,
             global_failures: 0,
@@ -719,7 +384,7 @@ impl Navigator {
         }
         match result.outcome {
             GlobalOutcome::Planned => {
-                self.path.copy_from(result.path.as_slice());
+                let _ = self.path.copy_from(result.path.as_slice());
                 self.path_length.clear();
                 let mut total = 0.0;
                 let mut prev: Option<(f64, f64)> = None;
@@ -727,7 +392,7 @@ impl Navigator {
                     if let Some(q) = prev {
                         total += (p.0 - q.0).hypot(p.1 - q.1);
                     }
-                    self.path_length.push(total);
+                    let _ = self.path_length.push(total);
                     prev = Some(p);
                 }
                 self.have_path = true;
@@ -956,7 +621,7 @@ impl Navigator {
                 None => (dir(ego.angle(k)) * ego.max_depth(), false),
             };
             let w = pose.apply(local);
-            r.points.push(((w.x, w.y), hit));
+            let _ = r.points.push(((w.x, w.y), hit));
         }
         self.awaiting = r.seq;
         self.last_request_ns = now_ns;
@@ -968,8 +633,9 @@ impl Navigator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ServiceConfig;
+    use crate::config::LocalPlannerKind;
     use interfaces::msg::{Pose2D, Twist2D};
+    use interfaces::validate::OdometryError;
 
     const S: u64 = 1_000_000_000;
 

@@ -14,8 +14,9 @@
 //! guarantee; see the property test below).
 
 use super::config::TrajectoryConfig;
-use super::geom::{FixedVec, Pose, V2, angle_between, bearing, dir, perp_ccw, perp_cw, unit};
-use super::manip::PlanGap;
+use super::manipulation::PlanGap;
+use crate::fixed::FixedVec;
+use crate::geometry::{Pose, V2, angle_between, bearing, dir, perp_ccw, perp_cw, unit};
 
 /// The vector field of one gap.
 #[derive(Debug, Clone, Copy)]
@@ -172,8 +173,8 @@ pub fn set_headings(poses: &mut [Pose]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::wrap;
     use crate::pg::gap::Gap;
-    use crate::pg::geom::wrap;
     use core::f64::consts::PI;
     use proptest::prelude::*;
 

@@ -6,8 +6,8 @@
 
 use core::f64::consts::PI;
 
-use super::egocircle::Egocircle;
-use super::geom::FixedVec;
+use crate::fixed::FixedVec;
+use crate::perception::Egocircle;
 
 /// A gap between two egocircle bins.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -203,7 +203,7 @@ pub fn simplify(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pg::geom::Pose;
+    use crate::geometry::Pose;
     use interfaces::msg::LaserScan;
 
     const R_INS: f64 = 0.2;
@@ -266,7 +266,7 @@ mod tests {
             .iter()
             .filter(|g| {
                 let m = bearing_of(&e, g.l) + g.angle(512) / 2.0;
-                crate::pg::geom::wrap(m).abs() < 0.3
+                crate::geometry::wrap(m).abs() < 0.3
             })
             .collect();
         assert_eq!(ahead.len(), 1, "{gaps:?}");
@@ -288,7 +288,7 @@ mod tests {
         let gaps = gaps_of(&e);
         assert_eq!(gaps.len(), 2, "{gaps:?}");
         let mut centres: Vec<f64> =
-            gaps.iter().map(|g| crate::pg::geom::wrap(bearing_of(&e, g.l) + g.angle(512) / 2.0)).collect();
+            gaps.iter().map(|g| crate::geometry::wrap(bearing_of(&e, g.l) + g.angle(512) / 2.0)).collect();
         centres.sort_by(f64::total_cmp);
         // One gap straddles +-pi (behind), one is ahead; both swept and symmetric.
         assert!(centres[0].abs() > 3.0 || centres[1].abs() > 3.0, "{centres:?}");
@@ -305,7 +305,7 @@ mod tests {
             assert_eq!(gaps.len(), 1, "bins {bins}: {gaps:?}");
             let g = gaps[0];
             assert!(g.r < g.l, "bins {bins}: the gap crosses the seam: {g:?}");
-            let mid = crate::pg::geom::wrap(bearing_of(&e, g.l) + g.angle(bins) / 2.0);
+            let mid = crate::geometry::wrap(bearing_of(&e, g.l) + g.angle(bins) / 2.0);
             assert!(mid.abs() > PI - 0.1, "bins {bins}: centred behind: {mid}");
         }
     }

@@ -4,9 +4,9 @@
 use core::f64::consts::PI;
 
 use super::config::PgConfig;
-use super::egocircle::Egocircle;
 use super::gap::{Gap, is_radial};
-use super::geom::{V2, bearing, dir, perp_cw, rotate, unit, wrap};
+use crate::geometry::{V2, bearing, dir, perp_cw, rotate, unit, wrap};
+use crate::perception::Egocircle;
 
 /// A gap ready for trajectory synthesis, in the robot frame at planning time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -218,8 +218,8 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::Pose;
     use crate::pg::config::PgConfig;
-    use crate::pg::geom::Pose;
     use interfaces::msg::LaserScan;
 
     fn ego_from(f: impl Fn(f64) -> f32) -> Egocircle {

@@ -5,13 +5,15 @@
 use interfaces::msg::LaserScan;
 
 use super::config::PgConfig;
-use super::control::{Command, nearest_pose, track};
-use super::egocircle::{Egocircle, ScanStats};
+use super::control::{nearest_pose, track};
 use super::field::{GapField, integrate};
 use super::gap::{self, Gap};
-use super::geom::{FixedVec, Pose, V2};
-use super::manip::{self, PlanGap};
+use super::manipulation::{self, PlanGap};
 use super::score::{Score, score_with};
+use crate::fixed::FixedVec;
+use crate::geometry::{Pose, V2};
+use crate::perception::{Egocircle, ScanStats};
+use crate::safety::Command;
 
 /// Inputs of one cycle.
 #[derive(Debug, Clone, Copy)]
@@ -374,19 +376,19 @@ pub fn build_gaps(
         gap::simplify(ego, raw, r_ins, merge_bins, cfg.gaps.merge_distance, tau_alpha, simplified);
     } else {
         simplified.clear();
-        let _ = simplified.push(manip::open_space_gap(ego, goal, cfg));
+        let _ = simplified.push(manipulation::open_space_gap(ego, goal, cfg));
     }
     out.clear();
     for g in simplified.iter() {
         if out.is_full() {
             break;
         }
-        if let Some(pg) = manip::build(ego, g, goal, cfg) {
+        if let Some(pg) = manipulation::build(ego, g, goal, cfg) {
             let _ = out.push(pg);
         }
     }
     if cfg.gaps.direct_goal && !out.iter().any(|g| g.direct) {
-        if let Some(pg) = manip::direct_goal(ego, goal) {
+        if let Some(pg) = manipulation::direct_goal(ego, goal) {
             if out.push(pg).is_err() {
                 // Full: the direct way matters more than the last gap.
                 let last = out.len() - 1;
@@ -396,4 +398,31 @@ pub fn build_gaps(
         }
     }
     false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::test_scans::full_scan;
+
+    #[test]
+    fn a_cloned_planner_plans_like_the_original() {
+        // Cloned before its first cycle, when every buffer is empty: a clone that kept only the
+        // length as capacity would refuse every gap and trajectory pose.
+        let mut original = Planner::new(PgConfig::default());
+        let mut copy = original.clone();
+        // A wall 2 m away except for an opening ahead.
+        let scan = full_scan(720, 10.0, |a| if a.abs() < 0.4 { f32::INFINITY } else { 2.0 });
+        let input = PlanInput {
+            scan: Some(&scan),
+            pose: Pose::default(),
+            local_goal: V2::new(5.0, 0.0),
+            velocity: Command::STOP,
+        };
+        let expected = *original.plan(&input);
+        let got = *copy.plan(&input);
+        assert!(expected.feasible > 0 && !original.executing().is_empty(), "{expected:?}");
+        assert_eq!(got, expected);
+        assert_eq!(copy.executing(), original.executing());
+    }
 }

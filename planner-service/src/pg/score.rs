@@ -7,8 +7,8 @@
 //! r_infl to an obstacle or its footprint fails the perception-space check; higher is better.
 
 use super::config::PgConfig;
-use super::egocircle::Egocircle;
-use super::geom::{Pose, V2};
+use crate::geometry::{Pose, V2};
+use crate::perception::Egocircle;
 
 /// Score of one trajectory.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -90,7 +90,6 @@ pub const ESCAPE_LENGTH: f64 = 0.5;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pg::geom::Pose;
 
     fn straight(from: V2, to: V2, n: usize) -> Vec<Pose> {
         (0..=n)

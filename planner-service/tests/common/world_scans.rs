@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use interfaces::msg::{LaserScan, Pose2D};
-use planner_service::pg::geom::{Pose, V2};
+use planner_service::geometry::{Pose, V2};
 use sim_feeder::config::LidarConfig;
 use sim_feeder::lidar::Lidar;
 use sim_feeder::world::{Footprint, World};

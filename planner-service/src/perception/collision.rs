@@ -1,0 +1,235 @@
+//! The perception-space collision check: the nearest obstacle point to a position, and whether
+//! the footprint at a pose lies inside the space the egocircle knows to be free. Scoring, the
+//! arc guard and the DWA baseline all judge poses with it.
+
+use interfaces::geometry::fast_atan2;
+
+use super::egocircle::{Egocircle, NEAR_RANGE};
+use crate::geometry::{Pose, V2};
+use crate::pg::config::Footprint;
+
+impl Egocircle {
+    /// Calls `f` with every bin whose point may lie within `radius` of `q` or whose ray may cross
+    /// the disc of `radius` around `q` beyond its known free space (`rho` = |q|): the bins within
+    /// the disc's angular span, and among those only the ones not farther than its far side.
+    #[inline]
+    fn for_bins_near(&self, q: V2, rho: f64, radius: f64, mut f: impl FnMut(usize)) {
+        // A bin whose known-free range (at most its obstacle's range) lies beyond the disc can
+        // neither hold a point in the disc nor be crossed by it beyond what is known.
+        let mut visit = |k: usize| {
+            if self.limit[k] - rho <= radius {
+                f(k);
+            }
+        };
+        if rho <= radius + 1e-9 {
+            // The disc contains the robot: every bearing, but only points up to rho + radius.
+            if rho + radius <= NEAR_RANGE {
+                for &k in &self.near {
+                    visit(k as usize);
+                }
+            } else {
+                for k in 0..self.n {
+                    visit(k);
+                }
+            }
+            return;
+        }
+        let x = radius / rho;
+        // asin(x) by its series where that is enough (the extra bin below covers the error).
+        let half = if x < 0.7 { x * (1.0 + x * x * (1.0 / 6.0 + 0.1 * x * x)) } else { x.asin() };
+        // Rounded up, plus one bin: stored points lie up to half a bin off their bin's centre.
+        let w = (half / self.bin_width) as isize + 2;
+        if 2 * w + 1 >= self.n as isize {
+            for k in 0..self.n {
+                visit(k);
+            }
+            return;
+        }
+        let c = self.index_of(fast_atan2(q.y, q.x)) as isize;
+        for s in -w..=w {
+            visit(self.wrap_index(c + s));
+        }
+    }
+
+    /// Distance from `q` (robot frame) to the nearest obstacle point, and that point, looking no
+    /// farther than `cap` [m]: `(cap, None)` when nothing is closer.
+    pub fn nearest(&self, q: V2, cap: f64) -> (f64, Option<V2>) {
+        let mut best2 = cap * cap;
+        let mut best = None;
+        self.for_bins_near(q, q.norm(), cap, |k| {
+            if self.px[k].is_nan() {
+                return;
+            }
+            let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+            let d2 = dx * dx + dy * dy;
+            if d2 < best2 {
+                best2 = d2;
+                best = Some(k);
+            }
+        });
+        match best {
+            Some(k) => (best2.sqrt(), Some(V2::new(self.px[k], self.py[k]))),
+            None => (cap, None),
+        }
+    }
+
+    /// Perception-space collision check of the footprint at `pose` (robot frame), grown by
+    /// `margin`: the pose collides if an obstacle point lies inside the footprint, or if along
+    /// any bearing the footprint's far side lies beyond the measured range (the robot would be
+    /// behind, i.e. inside or past, the obstacle surface the egocircle sees). Empty bins impose
+    /// nothing: no obstacle is known there.
+    pub fn footprint_collides(&self, pose: &Pose, footprint: &Footprint, margin: f64) -> bool {
+        self.check_pose(pose, footprint, margin, 0.0).1
+    }
+
+    /// One pass for a trajectory pose: the distance from its position to the nearest obstacle
+    /// point (capped at `cap`), and the perception-space collision check of the footprint.
+    pub fn check_pose(&self, pose: &Pose, footprint: &Footprint, margin: f64, cap: f64) -> (f64, bool) {
+        let q = pose.pos();
+        let rho = q.norm();
+        let mut best2 = cap * cap;
+        let mut hit = false;
+        match *footprint {
+            Footprint::Circle { radius } => {
+                let r = radius + margin;
+                let r2 = r * r;
+                self.for_bins_near(q, rho, cap.max(r), |k| {
+                    if !self.px[k].is_nan() {
+                        let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+                        let d2 = dx * dx + dy * dy;
+                        best2 = best2.min(d2);
+                        if d2 < r2 {
+                            hit = true;
+                        }
+                    }
+                    if hit {
+                        return;
+                    }
+                    // Far intersection of the bin's bearing ray with the disc, against the
+                    // bin's known free space.
+                    let (c, s) = (self.cos[k], self.sin[k]);
+                    let along = c * q.x + s * q.y;
+                    let across = c * q.y - s * q.x;
+                    let disc = r2 - across * across;
+                    if disc >= 0.0 {
+                        let t_far = along + disc.sqrt();
+                        if t_far > 0.0 && t_far > self.limit[k] {
+                            hit = true;
+                        }
+                    }
+                });
+            }
+            Footprint::Rectangle { front, rear, half_width } => {
+                let (f, b, h) = (front + margin, rear + margin, half_width + margin);
+                let reach = f.max(b).hypot(h);
+                let (sy, cy) = pose.yaw.sin_cos();
+                // The robot's origin in the footprint's frame.
+                let o = V2::new(-(cy * q.x + sy * q.y), sy * q.x - cy * q.y);
+                self.for_bins_near(q, rho, cap.max(reach), |k| {
+                    if !self.px[k].is_nan() {
+                        let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
+                        best2 = best2.min(dx * dx + dy * dy);
+                        // Obstacle point in the footprint's frame.
+                        let (lx, ly) = (cy * dx + sy * dy, -sy * dx + cy * dy);
+                        if lx < f && lx > -b && ly.abs() < h {
+                            hit = true;
+                        }
+                    }
+                    if hit {
+                        return;
+                    }
+                    // Far intersection of the bin's bearing ray (from the robot) with the box.
+                    let (c, s) = (self.cos[k], self.sin[k]);
+                    let d = V2::new(cy * c + sy * s, -sy * c + cy * s);
+                    if let Some(t_far) = ray_box_far(o, d, f, b, h) {
+                        if t_far > self.limit[k] {
+                            hit = true;
+                        }
+                    }
+                });
+            }
+        }
+        (best2.sqrt().min(cap), hit)
+    }
+}
+
+/// Far parameter t > 0 where the ray `o + t d` leaves the box [-b, f] x [-h, h], if it meets it.
+fn ray_box_far(o: V2, d: V2, f: f64, b: f64, h: f64) -> Option<f64> {
+    let mut t0 = f64::NEG_INFINITY;
+    let mut t1 = f64::INFINITY;
+    for (oc, dc, lo, hi) in [(o.x, d.x, -b, f), (o.y, d.y, -h, h)] {
+        if dc.abs() < 1e-12 {
+            if oc < lo || oc > hi {
+                return None;
+            }
+        } else {
+            let (a, c) = ((lo - oc) / dc, (hi - oc) / dc);
+            t0 = t0.max(a.min(c));
+            t1 = t1.min(a.max(c));
+        }
+    }
+    (t0 <= t1 && t1 > 0.0).then_some(t1)
+}
+
+#[cfg(test)]
+mod tests {
+    use core::f64::consts::PI;
+
+    use super::*;
+    use crate::perception::test_scans::full_scan;
+    use proptest::prelude::*;
+
+    #[test]
+    fn nearest_point_and_disc_collision() {
+        let mut e = Egocircle::new(512, 3.0);
+        e.update(
+            &Pose::default(),
+            Some(&full_scan(3840, 5.0, |a| if a.abs() < 0.2 { 1.0 } else { f32::INFINITY })),
+            0.0,
+        );
+        let (d, p) = e.nearest(V2::new(0.5, 0.0), 1.0);
+        assert!((d - 0.5).abs() < 1e-3 && p.is_some());
+        let (d, p) = e.nearest(V2::new(-1.0, 0.0), 0.5);
+        assert_eq!((d, p), (0.5, None));
+        let disc = Footprint::Circle { radius: 0.2 };
+        assert!(!e.footprint_collides(&Pose::new(0.7, 0.0, 0.0), &disc, 0.0));
+        assert!(e.footprint_collides(&Pose::new(0.85, 0.0, 0.0), &disc, 0.0));
+        // Behind the wall, with no point inside the disc, the far-side test still rejects it.
+        assert!(e.footprint_collides(&Pose::new(1.5, 0.0, 0.0), &disc, 0.0));
+    }
+
+    #[test]
+    fn rectangle_footprint_collisions_follow_its_heading() {
+        let mut e = Egocircle::new(512, 3.0);
+        // A wall 0.5 m to the left, along the robot.
+        e.update(
+            &Pose::default(),
+            Some(&full_scan(3840, 5.0, |a| {
+                let s = a.sin();
+                if s > 0.05 { (0.5 / s) as f32 } else { f32::INFINITY }
+            })),
+            0.0,
+        );
+        let rect = Footprint::Rectangle { front: 0.6, rear: 0.1, half_width: 0.2 };
+        assert!(!e.footprint_collides(&Pose::new(0.0, 0.0, 0.0), &rect, 0.0));
+        assert!(e.footprint_collides(&Pose::new(0.0, 0.0, PI / 2.0), &rect, 0.0), "turned towards the wall");
+    }
+
+    proptest! {
+        /// The disc check agrees with geometry: a pose collides iff some obstacle point is
+        /// within the radius, or the disc reaches past a measured range along its bearing.
+        #[test]
+        fn a_disc_clear_of_every_point_and_in_front_of_the_surface_is_free(
+            wall in 0.6f64..2.5, x in -2.0f64..2.0, y in -2.0f64..2.0,
+        ) {
+            let mut e = Egocircle::new(512, 3.0);
+            e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| wall as f32)), 0.0);
+            let disc = Footprint::Circle { radius: 0.2 };
+            let far = V2::new(x, y).norm() + 0.2;
+            let collides = e.footprint_collides(&Pose::new(x, y, 0.0), &disc, 0.0);
+            // Inside the ring with margin for the bins' polygonal approximation: free.
+            if far < wall - 0.01 { prop_assert!(!collides); }
+            if far > wall + 0.01 { prop_assert!(collides); }
+        }
+    }
+}

@@ -1,0 +1,355 @@
+//! Ingesting a scan into the egocircle: carrying what it holds along with the odometry, binning
+//! the beams (with the sensor's mount offset), and covering the bins between coarse beams.
+
+use interfaces::geometry::fast_atan2;
+use interfaces::msg::{LaserScan, MAX_BEAMS};
+use interfaces::validate;
+
+use super::egocircle::{Egocircle, FREE_DEPTH_FACTOR};
+use crate::geometry::Pose;
+
+/// What one update did with the scan.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ScanStats {
+    /// Beams that returned a usable range.
+    pub valid_beams: u32,
+    /// Beams read as "no return": NaN, +-inf, negative, below range_min or above range_max.
+    pub invalid_beams: u32,
+}
+
+impl Egocircle {
+    /// Moves the kept points by `delta` (the robot's new pose in its previous frame), then writes
+    /// the bins covered by `scan` with its readings. `inflation` [m] is the footprint radius of
+    /// the inflated copy.
+    pub fn update(&mut self, delta: &Pose, scan: Option<&LaserScan>, inflation: f64) -> ScanStats {
+        // Carry the kept points, and the boundaries of the known free space, into the new robot
+        // frame.
+        let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
+        let inv = delta.inverse();
+        let (s, c) = inv.yaw.sin_cos();
+        let mv = |x: f64, y: f64| {
+            if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) }
+        };
+        self.next_px.fill(f64::NAN);
+        self.next_py.fill(f64::NAN);
+        self.next_r.fill(f64::INFINITY);
+        self.next_fx.fill(f64::NAN);
+        self.next_fy.fill(f64::NAN);
+        self.next_fr.fill(f64::INFINITY);
+        let free_depth = FREE_DEPTH_FACTOR * self.max_depth;
+        for k in 0..self.n {
+            if !self.px[k].is_nan() {
+                let (qx, qy) = mv(self.px[k], self.py[k]);
+                let r = (qx * qx + qy * qy).sqrt();
+                if r < self.max_depth {
+                    let j = self.index_of(fast_atan2(qy, qx));
+                    if r < self.next_r[j] {
+                        self.next_px[j] = qx;
+                        self.next_py[j] = qy;
+                        self.next_r[j] = r;
+                    }
+                }
+            }
+            if !self.fx[k].is_nan() {
+                let (qx, qy) = mv(self.fx[k], self.fy[k]);
+                let r = (qx * qx + qy * qy).sqrt();
+                if r < free_depth {
+                    // The nearest boundary landing in a bin is the conservative one.
+                    let j = self.index_of(fast_atan2(qy, qx));
+                    if r < self.next_fr[j] {
+                        self.next_fx[j] = qx;
+                        self.next_fy[j] = qy;
+                        self.next_fr[j] = r;
+                    }
+                }
+            }
+        }
+        let mut stats = ScanStats::default();
+        if let Some(scan) = scan {
+            stats = self.ingest_scan(scan);
+            for k in 0..self.n {
+                if self.observed[k] {
+                    self.next_px[k] = self.scan_px[k];
+                    self.next_py[k] = self.scan_py[k];
+                    self.next_fx[k] = self.scan_fx[k];
+                    self.next_fy[k] = self.scan_fy[k];
+                }
+            }
+        }
+        core::mem::swap(&mut self.px, &mut self.next_px);
+        core::mem::swap(&mut self.py, &mut self.next_py);
+        core::mem::swap(&mut self.fx, &mut self.next_fx);
+        core::mem::swap(&mut self.fy, &mut self.next_fy);
+        self.refresh_ranges(inflation);
+        stats
+    }
+
+    /// Rebuilds the beam table if the scan's geometry differs from the cached one.
+    fn prepare_beams(&mut self, scan: &LaserScan) {
+        let key = (scan.angle_min.to_bits(), scan.angle_increment.to_bits(), scan.beam_count, scan.mount_yaw.to_bits());
+        if self.beams.key == key {
+            return;
+        }
+        self.beams.key = key;
+        self.beams.cos.clear();
+        self.beams.sin.clear();
+        self.beams.bin.clear();
+        for i in 0..(scan.beam_count as usize).min(MAX_BEAMS) {
+            let a = scan.mount_yaw as f64 + scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+            let (s, c) = a.sin_cos();
+            // At most MAX_BEAMS beams, the tables' capacity: no push is refused.
+            let _ = self.beams.cos.push(c);
+            let _ = self.beams.sin.push(s);
+            let bin = self.index_of(a) as u32;
+            let _ = self.beams.bin.push(bin);
+        }
+    }
+
+    fn mark_scan_point(&mut self, k: usize, x: f64, y: f64, range: f64) {
+        if range < self.scan_r[k] {
+            self.scan_px[k] = x;
+            self.scan_py[k] = y;
+            self.scan_r[k] = range;
+        }
+    }
+
+    fn mark_free_boundary(&mut self, k: usize, x: f64, y: f64, range: f64) {
+        if range < self.scan_fr[k] {
+            self.scan_fx[k] = x;
+            self.scan_fy[k] = y;
+            self.scan_fr[k] = range;
+        }
+    }
+
+    /// Bins the scan into `scan_px/py` and marks the bins it covers in `observed`.
+    fn ingest_scan(&mut self, scan: &LaserScan) -> ScanStats {
+        self.scan_px.fill(f64::NAN);
+        self.scan_py.fill(f64::NAN);
+        self.scan_r.fill(f64::INFINITY);
+        self.scan_fx.fill(f64::NAN);
+        self.scan_fy.fill(f64::NAN);
+        self.scan_fr.fill(f64::INFINITY);
+        self.observed.fill(false);
+        let mut stats = ScanStats::default();
+        if validate::check_scan(scan).is_err() {
+            return stats;
+        }
+        self.prepare_beams(scan);
+        let (mx, my) = (scan.mount_x as f64, scan.mount_y as f64);
+        // A sensor at the base origin sees each beam in a fixed bin at its range.
+        let centred = mx == 0.0 && my == 0.0;
+        // Beyond this, a ray from the sensor is outside the egocircle whatever the mount offset.
+        let reach = self.max_depth + mx.hypot(my);
+        // How far a beam without a return shows free space: the sensor's range, within memory.
+        let free_reach = (scan.range_max as f64).min(FREE_DEPTH_FACTOR * self.max_depth);
+        let mut prev: Option<(usize, f64)> = None;
+        for (i, &r) in scan.valid_ranges().iter().enumerate() {
+            let (dc, ds) = (self.beams.cos[i], self.beams.sin[i]);
+            let valid = validate::beam_is_valid(scan, r);
+            if valid {
+                stats.valid_beams += 1;
+            } else {
+                stats.invalid_beams += 1;
+            }
+            // Only "nothing within range" (+inf or beyond range_max, REP-117) shows free space,
+            // and only "too close" (-inf) shows an obstacle, at the sensor's minimum range. NaN,
+            // negative and other too-close readings say nothing: the bin keeps what it held
+            // (an unobserved beam), and no interpolation runs across it.
+            let clear = !valid && (r == f32::INFINITY || (r.is_finite() && r > scan.range_max));
+            let too_close = r == f32::NEG_INFINITY;
+            if !(valid || clear || too_close) {
+                prev = None;
+                continue;
+            }
+            let t = if valid {
+                r as f64
+            } else if too_close {
+                (scan.range_min as f64).max(0.0)
+            } else {
+                reach
+            };
+            let point = valid || too_close;
+            let (k, range, ex, ey) = if centred {
+                (self.beams.bin[i] as usize, t, dc * t, ds * t)
+            } else {
+                let (ex, ey) = (mx + dc * t, my + ds * t);
+                (self.index_of(fast_atan2(ey, ex)), (ex * ex + ey * ey).sqrt(), ex, ey)
+            };
+            if point && range < self.max_depth {
+                self.mark_scan_point(k, ex, ey, range);
+            }
+            if point {
+                self.mark_free_boundary(k, ex, ey, range);
+            } else {
+                let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
+                self.mark_free_boundary(k, fx, fy, (fx * fx + fy * fy).sqrt());
+            }
+            self.observed[k] = true;
+            // Bins between two consecutive beams (a lidar coarser than the egocircle) are
+            // covered too; they take the nearer of the two readings along their own bearing,
+            // which never invents free space.
+            let this_range = if point { range } else { f64::INFINITY };
+            if let Some((pk, pr)) = prev {
+                let gap = if k >= pk { k - pk } else { k + self.n - pk };
+                if gap > 1 && gap < self.n / 4 {
+                    let near = pr.min(this_range);
+                    for s in 1..gap {
+                        let j = self.wrap_index(pk as isize + s as isize);
+                        self.observed[j] = true;
+                        if near < self.max_depth {
+                            let (x, y) = (self.cos[j] * near, self.sin[j] * near);
+                            self.mark_scan_point(j, x, y, near);
+                        }
+                        // Free space between two beams: as far as the nearer free boundary.
+                        let free = self.scan_fr[pk].min(self.scan_fr[k]);
+                        if free.is_finite() {
+                            let (x, y) = (self.cos[j] * free, self.sin[j] * free);
+                            self.mark_free_boundary(j, x, y, free);
+                        }
+                    }
+                }
+            }
+            prev = Some((k, this_range));
+        }
+        stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use core::f64::consts::PI;
+
+    use super::*;
+    use crate::perception::test_scans::full_scan;
+    use proptest::prelude::*;
+
+    #[test]
+    fn a_full_scan_fills_bins_with_the_nearest_return() {
+        let mut e = Egocircle::new(512, 3.0);
+        let scan = full_scan(3840, 5.0, |_| 2.0);
+        let stats = e.update(&Pose::default(), Some(&scan), 0.2);
+        assert_eq!(stats.valid_beams, 3840);
+        for i in 0..512 {
+            assert!((e.range(i) - 2.0).abs() < 1e-4, "bin {i}: {}", e.range(i));
+        }
+        assert!((e.min_range() - 2.0).abs() < 1e-4);
+        assert!((e.inflated_range(0) - 1.8).abs() < 1e-4);
+    }
+
+    #[test]
+    fn bad_ranges_are_no_return_and_counted() {
+        let mut e = Egocircle::new(64, 3.0);
+        let mut scan = full_scan(64, 5.0, |_| 1.0);
+        scan.ranges[3] = f32::NAN;
+        scan.ranges[4] = f32::INFINITY;
+        scan.ranges[5] = -2.0;
+        scan.ranges[6] = f32::NEG_INFINITY;
+        let stats = e.update(&Pose::default(), Some(&scan), 0.0);
+        assert_eq!(stats.invalid_beams, 4);
+        assert_eq!(stats.valid_beams, 60);
+        assert!(e.ranges().iter().all(|r| r.is_finite()));
+        assert_eq!(e.range(4), 3.0, "a no-return bin reads free");
+    }
+
+    #[test]
+    fn a_scan_of_invalid_beams_says_nothing_and_too_close_is_an_obstacle() {
+        // A post 1 m ahead, seen once.
+        let mut e = Egocircle::new(512, 3.0);
+        let post = |a: f64| if a.abs() < 0.05 { 1.0 } else { f32::INFINITY };
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, post)), 0.0);
+        let ahead = e.index_of(0.0) as isize;
+        assert!((e.range(ahead) - 1.0).abs() < 1e-3);
+        // Scans in which every beam is invalid (negative, NaN, below range_min) neither erase it
+        // nor add knowledge of free space.
+        for bad in [-1.0f32, f32::NAN, 0.01] {
+            let st = e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| bad)), 0.0);
+            assert_eq!(st.invalid_beams, 3840);
+            assert!((e.range(ahead) - 1.0).abs() < 1e-3, "the post is kept after {bad}");
+        }
+        let mut fresh = Egocircle::new(512, 3.0);
+        for bad in [-1.0f32, f32::NAN, 0.01] {
+            fresh.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| bad)), 0.0);
+            for k in 0..512 {
+                assert!(fresh.is_unknown(k), "bin {k} unknown after a scan of {bad}");
+                assert!(fresh.is_empty_bin(k));
+            }
+        }
+        // "Too close" (-inf, REP-117) is an obstacle at the sensor's minimum range.
+        fresh.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| f32::NEG_INFINITY)), 0.0);
+        for k in 0..512 {
+            assert!((fresh.range(k) - 0.05).abs() < 1e-6, "bin {k}: {}", fresh.range(k));
+        }
+    }
+
+    #[test]
+    fn a_malformed_scan_header_changes_nothing_but_motion() {
+        let mut e = Egocircle::new(64, 3.0);
+        e.update(&Pose::default(), Some(&full_scan(64, 5.0, |_| 1.0)), 0.0);
+        let mut bad = full_scan(64, 5.0, |_| 0.5);
+        bad.angle_increment = -0.1;
+        e.update(&Pose::default(), Some(&bad), 0.0);
+        assert!((e.range(10) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn points_outside_the_field_of_view_are_carried_by_odometry() {
+        let mut e = Egocircle::new(512, 3.0);
+        // A post 1 m ahead, seen by a 360-degree scan.
+        let post = |a: f64| if a.abs() < 0.05 { 1.0 } else { f32::INFINITY };
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, post)), 0.0);
+        assert!((e.range(e.index_of(0.0) as isize) - 1.0).abs() < 1e-3);
+        // The robot turns 90 degrees left and sees nothing with a 60-degree lidar ahead.
+        let mut narrow = full_scan(640, 5.0, |_| f32::INFINITY);
+        narrow.angle_min = -(30f32.to_radians());
+        narrow.angle_increment = 60f32.to_radians() / 639.0;
+        e.update(&Pose::new(0.0, 0.0, PI / 2.0), Some(&narrow), 0.0);
+        // The post is now on the robot's right, outside the field of view, still 1 m away.
+        let k = e.index_of(-PI / 2.0) as isize;
+        let near = (-3..=3).map(|s| e.range(k + s)).fold(f64::INFINITY, f64::min);
+        assert!((near - 1.0).abs() < 1e-3, "post carried to the right: {near}");
+        // Ahead is in the field of view and free.
+        assert_eq!(e.range(e.index_of(0.0) as isize), 3.0);
+        // Driving 2.5 m away puts the post beyond max depth: it is dropped.
+        e.update(&Pose::new(0.0, 2.5, 0.0), None, 0.0);
+        assert_eq!(e.min_range(), 3.0);
+    }
+
+    #[test]
+    fn the_sensor_mount_offset_is_applied() {
+        let mut e = Egocircle::new(360, 3.0);
+        let mut scan = full_scan(360, 5.0, |a| if a.abs() < 0.01 { 1.0 } else { f32::INFINITY });
+        scan.mount_x = 0.5;
+        e.update(&Pose::default(), Some(&scan), 0.0);
+        assert!((e.range(e.index_of(0.0) as isize) - 1.5).abs() < 1e-4);
+    }
+
+    proptest! {
+        /// Any finite or non-finite scan of any size gives finite egocircle values.
+        #[test]
+        fn any_scan_gives_finite_bins(
+            beams in 1usize..600,
+            fov in 0.2f32..core::f32::consts::TAU,
+            ranges in proptest::collection::vec(prop_oneof![
+                Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), -5.0f32..20.0
+            ], 600),
+            bins in 16usize..700,
+        ) {
+            let mut e = Egocircle::new(bins, 3.0);
+            let mut s = LaserScan {
+                angle_min: -fov / 2.0,
+                angle_increment: fov / beams as f32,
+                range_min: 0.05,
+                range_max: 10.0,
+                beam_count: beams as u32,
+                ..LaserScan::EMPTY
+            };
+            s.ranges[..beams].copy_from_slice(&ranges[..beams]);
+            let st = e.update(&Pose::new(0.1, 0.0, 0.05), Some(&s), 0.2);
+            prop_assert_eq!(st.valid_beams + st.invalid_beams, beams as u32);
+            for k in 0..bins as isize {
+                prop_assert!(e.range(k).is_finite() && e.range(k) > 0.0 && e.range(k) <= 3.0);
+                prop_assert!(e.inflated_range(k).is_finite());
+            }
+        }
+    }
+}

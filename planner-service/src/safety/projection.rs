@@ -1,0 +1,84 @@
+//! The projection operator (paper section II-D) and the conversion of its planar velocity for a
+//! nonholonomic base.
+
+use super::Command;
+use crate::geometry::{V2, unit};
+use crate::perception::Egocircle;
+use crate::pg::config::{Kinematics, PgConfig};
+
+/// The projection operator: removes the part of the planar velocity `u` that approaches the
+/// nearest obstacle, in proportion to psi(d) = (r_min/d - r_min/r_nom) / (1 - r_min/r_nom);
+/// at d = r_min the approaching component is cancelled, beyond r_nom nothing changes, and
+/// motion away from the obstacle is never touched.
+pub fn project(u: V2, ego: &Egocircle, cfg: &PgConfig) -> V2 {
+    let Some((psi, n)) = barrier(ego, cfg) else { return u };
+    let along = u.dot(&n);
+    if psi >= 0.0 && along <= 0.0 { u - n * (psi * along) } else { u }
+}
+
+/// psi(d) of the nearest obstacle and the unit vector away from it, if one lies within r_nom
+/// and the projection is enabled.
+fn barrier(ego: &Egocircle, cfg: &PgConfig) -> Option<(f64, V2)> {
+    let p = &cfg.projection;
+    if !p.enabled {
+        return None;
+    }
+    let (d, obstacle) = ego.nearest(V2::zeros(), p.r_nom);
+    let obstacle = obstacle?;
+    let d = d.max(1e-3);
+    let psi = (p.r_min / d - p.r_min / p.r_nom) / (1.0 - p.r_min / p.r_nom);
+    Some((psi, unit(-obstacle)))
+}
+
+/// The projection operator on the planar velocity `u`, then the holonomic output or the
+/// nonholonomic conversion v = u1, omega = omega + lambda_y u2 (the correction may slow the
+/// robot down, never speed it up; no reversing).
+pub(crate) fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgConfig) -> Command {
+    let projected = project(u, ego, cfg);
+    match cfg.robot.kinematics {
+        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega },
+        Kinematics::Nonholonomic => {
+            let mut v = projected.x.min(u.x).max(0.0);
+            // The base realises (v, 0), not u: the part of u that the projection removed may
+            // have been lateral, leaving a forward speed that still approaches the obstacle.
+            // The projection of the realised velocity w = (v, 0) keeps the forward part of
+            // w - psi (w.n) n, i.e. v (1 - psi n_x^2): a head-on approach ends at r_min, an
+            // oblique one slows in proportion.
+            if cfg.projection.realized {
+                if let Some((psi, n)) = barrier(ego, cfg) {
+                    if psi > 0.0 && n.x < 0.0 {
+                        v = (v * (1.0 - psi * n.x * n.x)).max(0.0);
+                    }
+                }
+            }
+            Command { v_x: v, v_y: 0.0, omega: omega + cfg.control.lambda_y * projected.y }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn projection_reduces_motion_towards_an_obstacle_inside_r_nom_only() {
+        let cfg = PgConfig::default();
+        let mut e = Egocircle::known_open(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 0.6, 0.2);
+        let towards = V2::new(0.4, 0.0);
+        let p = project(towards, &e, &cfg);
+        assert!(p.x < towards.x && p.x > 0.0, "reduced, not reversed at d > r_min: {p:?}");
+        let away = V2::new(-0.4, 0.1);
+        assert_eq!(project(away, &e, &cfg), away, "moving away is untouched");
+        let sideways = V2::new(0.0, 0.4);
+        assert!((project(sideways, &e, &cfg) - sideways).norm() < 1e-12);
+        // At r_min the approaching component is cancelled exactly.
+        let mut e = Egocircle::known_open(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 0.36, 0.2);
+        assert!(project(towards, &e, &cfg).x.abs() < 1e-3);
+        // Beyond r_nom nothing changes.
+        let mut e = Egocircle::known_open(512, 3.0);
+        e.set_bin(e.index_of(0.0) as isize, 1.2, 0.2);
+        assert_eq!(project(towards, &e, &cfg), towards);
+    }
+}
