@@ -1,0 +1,254 @@
+//! The lidar scan caster: an angular sweep over the obstacle cells in range, bit-identical to
+//! casting each beam with the traversal.
+
+use interfaces::geometry::fast_atan2;
+
+use super::World;
+use super::footprint::point_box_distance;
+use super::traversal::{floor_i64, step_of};
+
+/// log2 of the tile size of the sweep caster's cell lists [cells].
+pub(super) const EDGE_TILE_SHIFT: u32 = 4;
+
+/// An occupied cell with at least one 4-neighbour that is not occupied (or lies outside the map):
+/// only such a cell can be the first occupied cell a ray enters, since the traversal enters every
+/// cell from a 4-neighbour it crossed before.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct EdgeCell {
+    ix: i32,
+    iy: i32,
+    /// Which neighbours are not occupied: `OPEN_LEFT` (ix - 1), `OPEN_RIGHT`, `OPEN_DOWN`
+    /// (iy - 1), `OPEN_UP`.
+    open: u8,
+}
+
+const OPEN_LEFT: u8 = 1;
+const OPEN_RIGHT: u8 = 2;
+const OPEN_DOWN: u8 = 4;
+const OPEN_UP: u8 = 8;
+
+/// Per-beam scratch of [`World::cast_scan`], kept by the caller so that a scan allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct ScanScratch {
+    inv_dx: Vec<f64>,
+    inv_dy: Vec<f64>,
+    best: Vec<f64>,
+}
+
+impl ScanScratch {
+    /// Scratch for scans of up to `beams` beams without allocating.
+    pub fn with_capacity(beams: usize) -> Self {
+        Self { inv_dx: Vec::with_capacity(beams), inv_dy: Vec::with_capacity(beams), best: Vec::with_capacity(beams) }
+    }
+}
+
+impl World {
+    /// [`World::cast_fan`] for a lidar scan: `dirs[i]` is the unit direction at angle
+    /// `angle0 + i * increment` (to well within 1e-6 rad; only used to find the beams that may
+    /// reach a cell, the distances come from `dirs`). Results are bit-identical to
+    /// [`World::cast_plain`] ray by ray.
+    ///
+    /// An angular sweep instead of one traversal per ray: every occupied cell with a free side
+    /// towards the origin and within range is projected onto the beams whose angle falls in its
+    /// angular extent, and each of those beams takes the time at which the traversal would enter
+    /// the cell (the same expressions of the same crossing times), minimum over the cells. The
+    /// cell-by-cell traversal visits cell (cx, cy) exactly when it crosses into column cx before
+    /// it crosses out of row cy and into row cy no later than out of column cx (its tie rule:
+    /// on equal crossing times it steps in y first), and it enters the cell at the later of the
+    /// two crossings into it; it stops at the first occupied cell it visits, which is the one it
+    /// enters first. So the minimum entry time over the visited occupied cells is its result.
+    /// The cost grows with the obstacle boundary in range, not with the free space the rays cross.
+    #[allow(clippy::too_many_arguments)]
+    pub fn cast_scan(
+        &self,
+        ox: f64,
+        oy: f64,
+        angle0: f64,
+        increment: f64,
+        dirs: &[(f64, f64)],
+        max_range: f64,
+        scratch: &mut ScanScratch,
+        out: &mut [f64],
+    ) {
+        let n = dirs.len().min(out.len());
+        let out = &mut out[..n];
+        if !self.has_obstacles {
+            out.fill(f64::INFINITY);
+            return;
+        }
+        let inv_res = 1.0 / self.res;
+        let (u0, v0) = ((ox - self.origin_x) * inv_res, (oy - self.origin_y) * inv_res);
+        let t_max = max_range * inv_res;
+        let (ix0, iy0) = (floor_i64(u0), floor_i64(v0));
+        let sane = u0.abs() < 1.0e9 && v0.abs() < 1.0e9 && (0.0..1.0e9).contains(&t_max);
+        if !(sane && increment > 0.0 && increment.is_finite() && angle0.is_finite()) || self.is_occupied(ix0, iy0) {
+            // Degenerate input, or a sensor inside an obstacle (every ray reads 0): the
+            // traversal handles these.
+            self.cast_fan(ox, oy, &dirs[..n], max_range, out);
+            return;
+        }
+        let ScanScratch { inv_dx, inv_dy, best } = scratch;
+        inv_dx.clear();
+        inv_dy.clear();
+        best.clear();
+        for &(dx, dy) in &dirs[..n] {
+            // As the traversal: a non-finite or zero direction hits nothing (both inverses 0
+            // make every cell but the origin's unreachable below).
+            let ok = dx.is_finite() && dy.is_finite() && !(dx == 0.0 && dy == 0.0);
+            inv_dx.push(if ok { step_of(dx).1 } else { 0.0 });
+            inv_dy.push(if ok { step_of(dy).1 } else { 0.0 });
+        }
+        best.resize(n, f64::INFINITY);
+        let (inv_dx, inv_dy, best) = (&inv_dx[..n], &inv_dy[..n], &mut best[..n]);
+        let inv_inc = 1.0 / increment;
+        let a0 = angle0.rem_euclid(std::f64::consts::TAU);
+        // A cell entered at t <= t_max has a point within t_max of the origin (the margin covers
+        // the rounding of the crossing times).
+        let reach = t_max + 1e-6;
+        let tile = 1i64 << EDGE_TILE_SHIFT;
+        let clamp_tile = |c: f64, count: i64| (floor_i64(c) >> EDGE_TILE_SHIFT).clamp(0, count - 1);
+        let (tx0, tx1) = (clamp_tile(u0 - reach, self.edge_tiles_w), clamp_tile(u0 + reach, self.edge_tiles_w));
+        let (ty0, ty1) = (clamp_tile(v0 - reach, self.edge_tiles_h), clamp_tile(v0 + reach, self.edge_tiles_h));
+        for ty in ty0..=ty1 {
+            for tx in tx0..=tx1 {
+                let (bx, by) = ((tx * tile) as f64, (ty * tile) as f64);
+                if point_box_distance(u0, v0, bx, by, bx + tile as f64, by + tile as f64) > reach {
+                    continue;
+                }
+                let t = (ty * self.edge_tiles_w + tx) as usize;
+                for e in &self.edges[self.edge_start[t] as usize..self.edge_start[t + 1] as usize] {
+                    let (cx, cy) = (e.ix as i64, e.iy as i64);
+                    let (mx, my) = (cx.cmp(&ix0), cy.cmp(&iy0));
+                    // The traversal enters a cell from the neighbour on the origin's side.
+                    let from_x = match mx {
+                        std::cmp::Ordering::Greater => e.open & OPEN_LEFT,
+                        std::cmp::Ordering::Less => e.open & OPEN_RIGHT,
+                        std::cmp::Ordering::Equal => 0,
+                    };
+                    let from_y = match my {
+                        std::cmp::Ordering::Greater => e.open & OPEN_DOWN,
+                        std::cmp::Ordering::Less => e.open & OPEN_UP,
+                        std::cmp::Ordering::Equal => 0,
+                    };
+                    if from_x | from_y == 0 {
+                        continue;
+                    }
+                    let (fx, fy) = (cx as f64, cy as f64);
+                    if point_box_distance(u0, v0, fx, fy, fx + 1.0, fy + 1.0) > reach {
+                        continue;
+                    }
+                    // Face offsets as the traversal computes them: its crossing time of the
+                    // face at column index k is (k as f64 - u0) * inv_dx.
+                    let (xa, xb) = (fx - u0, (cx + 1) as f64 - u0);
+                    let (ya, yb) = (fy - v0, (cy + 1) as f64 - v0);
+                    let sweep = |lo: usize, hi: usize, best: &mut [f64]| {
+                        for i in lo..hi {
+                            let Some((nx, ex)) = crossings(mx, xa, xb, inv_dx[i]) else {
+                                continue;
+                            };
+                            let Some((ny, ey)) = crossings(my, ya, yb, inv_dy[i]) else {
+                                continue;
+                            };
+                            if nx < ey && ny <= ex {
+                                let t_enter = nx.max(ny);
+                                if t_enter < best[i] {
+                                    best[i] = t_enter;
+                                }
+                            }
+                        }
+                    };
+                    let (px, py) = (fx + 0.5 - u0, fy + 0.5 - v0);
+                    let d2 = px * px + py * py;
+                    if d2 <= 4.0 {
+                        // Next to the origin the angular extent is wide: try every beam.
+                        sweep(0, n, best);
+                        continue;
+                    }
+                    // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
+                    // <= r / sqrt(d^2 - r^2) of the centre's direction.
+                    let half = CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
+                    let mut rel = fast_atan2(py, px) - a0;
+                    while rel < 0.0 {
+                        rel += std::f64::consts::TAU;
+                    }
+                    // The extent may wrap around: try it a turn lower and higher too.
+                    for turn in [-std::f64::consts::TAU, 0.0, std::f64::consts::TAU] {
+                        let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
+                        let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
+                        if lo < hi {
+                            sweep(lo as usize, hi as usize, best);
+                        }
+                    }
+                }
+            }
+        }
+        for (o, &t) in out.iter_mut().zip(best.iter()) {
+            *o = if t <= t_max { t * self.res } else { f64::INFINITY };
+        }
+    }
+}
+
+/// Radius [cells] of a disc about a cell's centre that holds the cell (more than sqrt(1/2)).
+const CELL_RADIUS: f64 = 0.707_2;
+/// Angular slack [rad] of the sweep caster's beam selection: far more than the error of
+/// [`fast_atan2`] and of the beam directions' angles.
+pub(super) const SWEEP_ANGLE_MARGIN: f64 = 1e-4;
+
+/// For the sweep caster: the traversal's crossing times into and out of a cell along one axis,
+/// given the cell's side of the origin (`rel`, cell index against origin index), the offsets of
+/// the cell's lower and upper faces from the origin, and the inverse direction component; `None`
+/// when the ray never reaches that column (row). In the origin's column the ray never crosses
+/// in (-inf), and a ray along the other axis never crosses out (+inf).
+#[inline(always)]
+fn crossings(rel: std::cmp::Ordering, lower: f64, upper: f64, inv: f64) -> Option<(f64, f64)> {
+    match rel {
+        std::cmp::Ordering::Greater => (inv > 0.0).then_some((lower * inv, upper * inv)),
+        std::cmp::Ordering::Less => (inv < 0.0).then_some((upper * inv, lower * inv)),
+        std::cmp::Ordering::Equal => Some((
+            f64::NEG_INFINITY,
+            if inv > 0.0 {
+                upper * inv
+            } else if inv < 0.0 {
+                lower * inv
+            } else {
+                f64::INFINITY
+            },
+        )),
+    }
+}
+
+/// The sweep caster's cells by tile: tiles across, tiles up, each tile's start in the list (and
+/// the end), and the list.
+pub(super) fn edge_cells(occ: &[u8], width: i64, height: i64) -> (i64, i64, Vec<u32>, Vec<EdgeCell>) {
+    let tile = 1i64 << EDGE_TILE_SHIFT;
+    let (tw, th) = ((width + tile - 1) >> EDGE_TILE_SHIFT, (height + tile - 1) >> EDGE_TILE_SHIFT);
+    let at = |x: i64, y: i64| x >= 0 && y >= 0 && x < width && y < height && occ[(y * width + x) as usize] != 0;
+    let mut start = Vec::with_capacity((tw * th + 1) as usize);
+    let mut edges = Vec::new();
+    for ty in 0..th {
+        for tx in 0..tw {
+            start.push(edges.len() as u32);
+            for iy in ty * tile..((ty + 1) * tile).min(height) {
+                for ix in tx * tile..((tx + 1) * tile).min(width) {
+                    if !at(ix, iy) {
+                        continue;
+                    }
+                    let open = [
+                        (ix - 1, iy, OPEN_LEFT),
+                        (ix + 1, iy, OPEN_RIGHT),
+                        (ix, iy - 1, OPEN_DOWN),
+                        (ix, iy + 1, OPEN_UP),
+                    ]
+                    .iter()
+                    .filter(|&&(x, y, _)| !at(x, y))
+                    .fold(0, |acc, &(_, _, bit)| acc | bit);
+                    if open != 0 {
+                        edges.push(EdgeCell { ix: ix as i32, iy: iy as i32, open });
+                    }
+                }
+            }
+        }
+    }
+    start.push(edges.len() as u32);
+    (tw, th, start, edges)
+}
