@@ -55,11 +55,6 @@ pub fn run_with_snapshots(
     let mut snaps: Vec<f64> = at_s.to_vec();
     snaps.sort_by(f64::total_cmp);
     let mut snaps = snaps.into_iter().peekable();
-    // PGAP_TRACE=a,b prints every planning cycle between a and b simulated seconds.
-    let trace: Option<(f64, f64)> = std::env::var("PGAP_TRACE").ok().and_then(|v| {
-        let (a, b) = v.split_once(',')?;
-        Some((a.parse().ok()?, b.parse().ok()?))
-    });
     let world = World::load(&sc.map)?;
     let known = OccupancyMap::load(&sc.known_map)?;
     let mut sim = Sim::new(world, sim_cfg, sc.start, seed, START_NS)?;
@@ -111,30 +106,6 @@ pub fn run_with_snapshots(
             have_scan = scan_pending && nav.check_scan(&scan, now).is_ok();
             scan_pending = false;
             let out = nav.cycle(now, have_scan.then_some(&*scan));
-            if trace.is_some_and(|(a, b)| sim.elapsed_s() >= a && sim.elapsed_s() <= b) {
-                let t = sim.truth();
-                let lg = nav.local_goal().unwrap_or_default();
-                let (near, near_p) = nav.planner().egocircle().nearest(planner_service::geometry::V2::zeros(), 2.0);
-                let near_bearing = near_p.map_or(f64::NAN, |p| p.y.atan2(p.x));
-                let truth_clear = sim.world().clearance(sim.footprint(), &t, 2.0);
-                eprintln!(
-                    "t={:.2} truth=({:.2},{:.2},{:.2}) ego_d={near:.3}@{near_bearing:.2} true_clear={truth_clear:.3} cmd=({:.3},{:.3}) {:?} gaps={} feas={} best={:.1} exec={:.1} lg=({:.2},{:.2}) state={}",
-                    sim.elapsed_s(),
-                    t.x,
-                    t.y,
-                    t.yaw,
-                    out.command.v_x,
-                    out.command.omega,
-                    out.plan.decision,
-                    out.plan.gaps,
-                    out.plan.feasible,
-                    out.plan.best_score,
-                    out.plan.executing_score,
-                    lg.x,
-                    lg.y,
-                    out.state.name()
-                );
-            }
             if let Some(req) = nav.take_request() {
                 run_global(&mut global, req, &mut result);
                 pending_result = true;
@@ -147,30 +118,6 @@ pub fn run_with_snapshots(
                 if sim.elapsed_s() >= t {
                     snaps.next();
                     snap(sim.elapsed_s(), snapshot_svg(sim.world(), &nav, sim.truth(), &last_path));
-                    if std::env::var_os("PGAP_EXPLAIN").is_some() {
-                        if let Some(pg) = nav.planner().potential_gap() {
-                            let cfg = pg.config();
-                            for (i, sc) in pg.scores().iter().enumerate() {
-                                if let Some(at) = sc.collision_at {
-                                    let t = pg.trajectory(i);
-                                    let show: Vec<String> = t
-                                        .iter()
-                                        .take(at + 1)
-                                        .map(|p| {
-                                            let (d, hit) = pg.egocircle().check_pose(
-                                                p,
-                                                &cfg.robot.footprint,
-                                                cfg.scoring.collision_margin,
-                                                1.0,
-                                            );
-                                            format!("({:.2},{:.2}) d={d:.3}{}", p.x, p.y, if hit { " HIT" } else { "" })
-                                        })
-                                        .collect();
-                                    eprintln!("gap {i} infeasible at pose {at}: {}", show.join(" | "));
-                                }
-                            }
-                        }
-                    }
                 }
             }
             seq += 1;
