@@ -7,12 +7,14 @@
 //! the inflation radius, so paths keep clear of walls where there is room.
 //!
 //! Every buffer is allocated in [`GlobalPlanner::new`]; [`update_obstacles`] and [`plan`] never
-//! allocate, so the daemon's planning thread runs them with zero heap allocations. Memory is
+//! allocate, so the daemon's global thread (not the planning thread, which only exchanges
+//! requests and results with it) runs them with zero heap allocations. Memory is
 //! [`BYTES_PER_CELL`] per grid cell (the office map of the benchmark, 920 x 655 cells at 0.1 m,
 //! takes about 28 MB).
 //!
-//! The daemon replans every [`GlobalConfig::replan_period`] and whenever the local planner finds
-//! no feasible gap, and feeds the local planner the goal [`local_goal`] picks from the path.
+//! The navigator asks for a plan for a new goal, every [`GlobalConfig::replan_period`], and
+//! sooner (at most every quarter period) while the local planner finds no feasible gap; it feeds
+//! the local planner the goal [`local_goal`] picks from the path.
 //!
 //! [`update_obstacles`]: GlobalPlanner::update_obstacles
 //! [`plan`]: GlobalPlanner::plan

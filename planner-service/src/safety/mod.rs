@@ -31,9 +31,9 @@ impl Command {
 }
 
 /// The safety layer for a command chosen by another local planner (the DWA baseline): the
-/// projection operator on its planar velocity, converted for a nonholonomic base as in
-/// [`crate::pg::control::track`] (slow down, never speed up; the lateral correction becomes a turn), the output
-/// limits, then [`arc_guard`]. Potential Gap's own commands get the same steps inside
+/// projection operator on its planar velocity, converted for a nonholonomic base as Potential
+/// Gap's controller does (slow down, never speed up; the lateral correction becomes a turn), the
+/// output limits, then [`arc_guard`]. Potential Gap's own commands get the same steps inside
 /// [`crate::pg::control::track`].
 pub fn guard_command(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
     let max_omega = cfg.limits.max_omega;
