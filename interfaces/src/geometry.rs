@@ -2,6 +2,10 @@
 
 use core::f64::consts::{FRAC_PI_2, PI};
 
+use serde::{Deserialize, Serialize};
+
+use crate::msg::Pose2D;
+
 /// atan2 to within 1e-5 rad, several times faster than the libm one (a minimax polynomial on
 /// one octant): for binning bearings, selecting beams with a margin and weighting the
 /// circulation, where that error is far below a bin, a margin or a meaningful weight change.
@@ -26,6 +30,103 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
         a = PI - a;
     }
     if y < 0.0 { -a } else { a }
+}
+
+/// Shape of the robot about its base origin (x forward, y left): what the planner keeps clear in
+/// perception space and what the simulator's bumper touches.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "shape", deny_unknown_fields)]
+pub enum Footprint {
+    /// A disc centred on the base origin.
+    Circle {
+        /// Radius [m].
+        radius: f64,
+    },
+    /// A rectangle around the base origin, aligned with the base.
+    Rectangle {
+        /// Extent ahead of the origin [m].
+        front: f64,
+        /// Extent behind the origin [m].
+        rear: f64,
+        /// Half width [m].
+        half_width: f64,
+    },
+}
+
+impl Footprint {
+    /// Radius of the smallest disc around the origin that contains the footprint [m].
+    pub fn circumscribed_radius(&self) -> f64 {
+        match *self {
+            Footprint::Circle { radius } => radius,
+            Footprint::Rectangle { front, rear, half_width } => front.max(rear).hypot(half_width),
+        }
+    }
+
+    /// Radius of the largest disc around the origin inside the footprint [m].
+    pub fn inscribed_radius(&self) -> f64 {
+        match *self {
+            Footprint::Circle { radius } => radius,
+            Footprint::Rectangle { front, rear, half_width } => front.min(rear).min(half_width),
+        }
+    }
+
+    /// Distance [m] between the footprint at `pose` and the axis-aligned box
+    /// `[x0, x1] x [y0, y1]`; exactly 0 when they touch or overlap.
+    pub fn distance_to_box(&self, pose: &Pose2D, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+        match *self {
+            Footprint::Circle { radius } => {
+                let d = point_box_distance(pose.x, pose.y, x0, y0, x1, y1);
+                if d <= radius { 0.0 } else { d - radius }
+            }
+            Footprint::Rectangle { front, rear, half_width } => {
+                // The rectangle's centre lies (front - rear) / 2 ahead of the origin; for a
+                // centred one the offset is exactly 0 and the centre is the pose itself.
+                let ahead = 0.5 * (front - rear);
+                let (s, c) = pose.yaw.sin_cos();
+                let centre = Pose2D { x: pose.x + c * ahead, y: pose.y + s * ahead, yaw: pose.yaw };
+                rect_box_distance(&centre, 0.5 * (front + rear), half_width, x0, y0, x1, y1)
+            }
+        }
+    }
+}
+
+/// Distance from a point to an axis-aligned box (0 inside or on it).
+#[inline]
+pub fn point_box_distance(px: f64, py: f64, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+    let dx = (x0 - px).max(px - x1).max(0.0);
+    let dy = (y0 - py).max(py - y1).max(0.0);
+    dx.hypot(dy)
+}
+
+/// Distance between an oriented rectangle (half extents `a`, `b` about `centre`) and an
+/// axis-aligned box; 0 when they touch or overlap.
+fn rect_box_distance(centre: &Pose2D, a: f64, b: f64, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+    let (s, c) = centre.yaw.sin_cos();
+    let (bx, by) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let (hx, hy) = (0.5 * (x1 - x0), 0.5 * (y1 - y0));
+    let (dx, dy) = (bx - centre.x, by - centre.y);
+    // Separating axis test over the four edge normals; closed intervals, so touching overlaps.
+    let sep_x = dx.abs() > hx + a * c.abs() + b * s.abs();
+    let sep_y = dy.abs() > hy + a * s.abs() + b * c.abs();
+    let sep_u = (dx * c + dy * s).abs() > a + hx * c.abs() + hy * s.abs();
+    let sep_v = (-dx * s + dy * c).abs() > b + hx * s.abs() + hy * c.abs();
+    if !(sep_x || sep_y || sep_u || sep_v) {
+        return 0.0;
+    }
+    // Disjoint convex polygons: the distance is reached at a vertex of one of them.
+    let mut best = f64::INFINITY;
+    for (ca, cb) in [(a, b), (-a, b), (-a, -b), (a, -b)] {
+        let (px, py) = (centre.x + c * ca - s * cb, centre.y + s * ca + c * cb);
+        best = best.min(point_box_distance(px, py, x0, y0, x1, y1));
+    }
+    for (px, py) in [(x0, y0), (x1, y0), (x1, y1), (x0, y1)] {
+        let (qx, qy) = (px - centre.x, py - centre.y);
+        let (lx, ly) = (c * qx + s * qy, -s * qx + c * qy);
+        let ex = (lx.abs() - a).max(0.0);
+        let ey = (ly.abs() - b).max(0.0);
+        best = best.min(ex.hypot(ey));
+    }
+    best
 }
 
 #[cfg(test)]
@@ -53,5 +154,35 @@ mod tests {
             prop_assume!(x != 0.0 || y != 0.0);
             prop_assert!((fast_atan2(y, x) - y.atan2(x)).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn footprint_radii_and_a_rectangle_ahead_of_its_origin() {
+        let rect = Footprint::Rectangle { front: 0.6, rear: 0.2, half_width: 0.3 };
+        assert_eq!(rect.circumscribed_radius(), 0.6f64.hypot(0.3));
+        assert_eq!(rect.inscribed_radius(), 0.2);
+        let at_origin = Pose2D::default();
+        // A box 0.1 m ahead of the front edge, and one 0.1 m behind the rear edge.
+        assert!((rect.distance_to_box(&at_origin, 0.7, -0.1, 0.8, 0.1) - 0.1).abs() < 1e-12);
+        assert!((rect.distance_to_box(&at_origin, -0.4, -0.1, -0.3, 0.1) - 0.1).abs() < 1e-12);
+        // Turned by 90 degrees the front points along +y.
+        let turned = Pose2D { x: 0.0, y: 0.0, yaw: FRAC_PI_2 };
+        assert!((rect.distance_to_box(&turned, -0.1, 0.7, 0.1, 0.8) - 0.1).abs() < 1e-12);
+        assert_eq!(rect.distance_to_box(&turned, -0.1, 0.5, 0.1, 0.8), 0.0);
+        let disc = Footprint::Circle { radius: 0.25 };
+        assert_eq!(disc.distance_to_box(&at_origin, 0.25, -1.0, 1.0, 1.0), 0.0);
+        assert!((disc.distance_to_box(&at_origin, 0.5, -1.0, 1.0, 1.0) - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn footprints_read_from_configuration_by_shape() {
+        #[derive(Deserialize)]
+        struct Robot {
+            footprint: Footprint,
+        }
+        let r: Robot =
+            toml::from_str("footprint = { shape = \"rectangle\", front = 0.5, rear = 0.1, half_width = 0.2 }").unwrap();
+        assert_eq!(r.footprint, Footprint::Rectangle { front: 0.5, rear: 0.1, half_width: 0.2 });
+        assert!(toml::from_str::<Robot>("footprint = { shape = \"circle\", radius = 0.2, width = 1.0 }").is_err());
     }
 }

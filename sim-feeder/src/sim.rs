@@ -6,6 +6,7 @@
 //! earlier than `t` (interfaces::clock), and every random draw comes from seeded streams whose use
 //! does not depend on timing. Two runs fed the same commands produce identical trajectories.
 
+use interfaces::geometry::Footprint;
 use interfaces::msg::{LaserScan, Odometry, Pose2D, Twist2D, VelocityCommand, WheelCommand};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -16,7 +17,7 @@ use crate::base::{Base, Target, integrate, wrap_angle};
 use crate::config::{FootprintShape, OdometryConfig, RobotModel, SimConfig};
 use crate::error::SimError;
 use crate::lidar::Lidar;
-use crate::world::{Footprint, World};
+use crate::world::World;
 
 /// Simulated time of the first tick [ns]: 1 s, so that a stamp of 0 always means "unset".
 pub const SIM_START_NS: u64 = 1_000_000_000;
@@ -198,9 +199,11 @@ impl Sim {
         }
         let footprint = match cfg.footprint.shape {
             FootprintShape::Circle => Footprint::Circle { radius: cfg.footprint.radius },
-            FootprintShape::Rectangle => {
-                Footprint::Rectangle { length: cfg.footprint.length, width: cfg.footprint.width }
-            }
+            FootprintShape::Rectangle => Footprint::Rectangle {
+                front: 0.5 * cfg.footprint.length,
+                rear: 0.5 * cfg.footprint.length,
+                half_width: 0.5 * cfg.footprint.width,
+            },
         };
         let o = &cfg.odometry;
         let odom_noise = if o.linear_noise_std > 0.0 || o.angular_noise_std > 0.0 {

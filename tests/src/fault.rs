@@ -16,12 +16,12 @@ use std::process::{ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use interfaces::clock::wall_now_ns;
+use interfaces::geometry::Footprint;
 use interfaces::msg::{
     DriveState, NavGoal, Odometry, PlannerState, PlannerStatus, Pose2D, VelocityCommand, drive_flags,
 };
 use interfaces::{Ipc, Publisher, Subscriber, topics};
 use sim_feeder::World;
-use sim_feeder::world::Footprint;
 
 use crate::TestDomain;
 use crate::shim::strip_ansi;

@@ -172,7 +172,7 @@ pub fn run_with_snapshots(
                 start: [sc.start.x, sc.start.y, sc.start.yaw],
                 goal: Point { x: sc.goal.0, y: sc.goal.1 },
                 goal_tolerance: sim_cfg.run.goal_tolerance,
-                robot_radius: sim.footprint().bounding_radius(),
+                robot_radius: sim.footprint().circumscribed_radius(),
                 collision,
                 trajectories: &[],
                 title: &title,

@@ -4,11 +4,12 @@
 
 use std::path::{Path, PathBuf};
 
+use interfaces::geometry::Footprint;
 use interfaces::msg::{LaserScan, Pose2D};
 use planner_service::geometry::{Pose, V2};
 use sim_feeder::config::LidarConfig;
 use sim_feeder::lidar::Lidar;
-use sim_feeder::world::{Footprint, World};
+use sim_feeder::world::World;
 
 /// One planning situation: a scan, the robot's pose, and a local goal ahead.
 pub struct Situation {

@@ -603,7 +603,7 @@ fn write_outputs(
         start: result.start,
         goal: result.goal,
         goal_tolerance: cfg.run.goal_tolerance,
-        robot_radius: sim.footprint().bounding_radius(),
+        robot_radius: sim.footprint().circumscribed_radius(),
         collision: result.collision.map(|c| Point { x: c.x, y: c.y }),
         trajectories: traj,
         title: &title,

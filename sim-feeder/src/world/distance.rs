@@ -1,10 +1,10 @@
 //! The Euclidean distance transform of the grid, and the clearance and collision queries of the
 //! footprint that it bounds from below.
 
+use interfaces::geometry::{Footprint, point_box_distance};
 use interfaces::msg::Pose2D;
 
 use super::World;
-use super::footprint::{Footprint, point_box_distance};
 
 impl World {
     /// Lower bound [m] of the distance from point (x, y) to any occupied cell (infinite when the
@@ -40,7 +40,7 @@ impl World {
     /// contact. Exact when below `cap`; returns `cap` when the clearance is at least `cap` (pass
     /// `f64::INFINITY` for the exact value at any distance).
     pub fn clearance(&self, fp: &Footprint, pose: &Pose2D, cap: f64) -> f64 {
-        let radius = fp.bounding_radius();
+        let radius = fp.circumscribed_radius();
         if self.obstacle_distance_lower_bound(pose.x, pose.y) - radius >= cap {
             return cap;
         }
@@ -56,7 +56,7 @@ impl World {
 
     /// True when the footprint at `pose` touches or overlaps an occupied cell.
     pub fn collides(&self, fp: &Footprint, pose: &Pose2D) -> bool {
-        let radius = fp.bounding_radius();
+        let radius = fp.circumscribed_radius();
         if self.obstacle_distance_lower_bound(pose.x, pose.y) > radius {
             return false;
         }

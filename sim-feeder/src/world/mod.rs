@@ -12,12 +12,12 @@
 //! Clearance queries are bounded from below by a Euclidean distance transform and refined
 //! exactly over the few cells that can matter.
 //!
-//! One file per job: this one loads the grid; [`footprint`](Footprint) holds the bumper's
-//! geometry, `traversal` the ray-by-ray caster, `sweep` the lidar scan caster and `distance` the
-//! distance transform with the clearance queries built on it.
+//! One file per job: this one loads the grid; `traversal` holds the ray-by-ray caster, `sweep`
+//! the lidar scan caster and `distance` the distance transform with the clearance queries built
+//! on it. The bumper's shape and its distance to a cell are
+//! [`interfaces::geometry::Footprint`], the planner's footprint type.
 
 mod distance;
-mod footprint;
 mod sweep;
 mod traversal;
 
@@ -28,7 +28,6 @@ use std::path::Path;
 
 use interfaces::map::{OCCUPIED, OccupancyMap};
 
-pub use footprint::Footprint;
 pub use sweep::ScanScratch;
 
 use crate::error::SimError;

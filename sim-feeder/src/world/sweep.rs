@@ -1,10 +1,9 @@
 //! The lidar scan caster: an angular sweep over the obstacle cells in range, bit-identical to
 //! casting each beam with the traversal.
 
-use interfaces::geometry::fast_atan2;
+use interfaces::geometry::{fast_atan2, point_box_distance};
 
 use super::World;
-use super::footprint::point_box_distance;
 use super::traversal::{floor_i64, step_of};
 
 /// log2 of the tile size of the sweep caster's cell lists [cells].

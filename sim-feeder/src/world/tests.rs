@@ -4,7 +4,7 @@
 use super::sweep::SWEEP_ANGLE_MARGIN;
 use super::traversal::floor_i64;
 use super::*;
-use interfaces::geometry::fast_atan2;
+use interfaces::geometry::{Footprint, fast_atan2};
 use interfaces::map::FREE;
 use interfaces::msg::Pose2D;
 use proptest::prelude::*;
@@ -325,7 +325,7 @@ fn the_bumper_touches_at_exactly_the_contact_distance() {
     assert!(!w.collides(&circle, &at(0.75 - 1e-12)));
     assert_eq!(w.clearance(&circle, &at(0.75), f64::INFINITY), 0.0);
     assert_eq!(w.clearance(&circle, &at(0.5), f64::INFINITY), 0.25);
-    let rect = Footprint::Rectangle { length: 0.5, width: 0.25 };
+    let rect = Footprint::Rectangle { front: 0.25, rear: 0.25, half_width: 0.125 };
     let at0 = |x: f64| Pose2D { x, y: 1.0, yaw: 0.0 };
     assert!(w.collides(&rect, &at0(0.75)));
     assert!(!w.collides(&rect, &at0(0.75 - 1e-12)));
@@ -454,7 +454,7 @@ proptest! {
         rect in any::<bool>(), r in 0.05f64..0.4, cap in 0.05f64..3.0,
     ) {
         let w = random_world(&cells, 20, 0.1);
-        let fp = if rect { Footprint::Rectangle { length: 2.0 * r, width: r } } else { Footprint::Circle { radius: r } };
+        let fp = if rect { Footprint::Rectangle { front: r, rear: r, half_width: 0.5 * r } } else { Footprint::Circle { radius: r } };
         let pose = Pose2D { x, y, yaw };
         let truth = brute_force_clearance(&w, &fp, &pose);
         let exact = w.clearance(&fp, &pose, f64::INFINITY);
@@ -462,6 +462,6 @@ proptest! {
         let capped = w.clearance(&fp, &pose, cap);
         prop_assert!((capped - truth.min(cap)).abs() < 1e-9, "{} vs {}", capped, truth.min(cap));
         prop_assert_eq!(w.collides(&fp, &pose), truth == 0.0);
-        prop_assert!(w.obstacle_distance_lower_bound(x, y) - fp.bounding_radius() <= truth + 1e-9);
+        prop_assert!(w.obstacle_distance_lower_bound(x, y) - fp.circumscribed_radius() <= truth + 1e-9);
     }
 }
