@@ -3,7 +3,7 @@
 //! an exchange of [`GlobalRequest`] and [`GlobalResult`] that the caller carries out (on another
 //! thread in the daemon, in-line in replay and tests).
 //!
-//! One file per job: [`local_planner`](LocalPlanner) (the enum over both planners),
+//! One file per job: `local_planner` ([`LocalPlanner`], the enum over both planners),
 //! `global_link` (request, result, [`run_global`]), `events` ([`NavEvent`] and the rejections) and
 //! `navigator` ([`Navigator`]).
 

@@ -14,8 +14,8 @@
 //! odometry like the obstacles. A bearing never observed (behind a narrow field of view) is not
 //! free, only unknown, and the perception-space collision check keeps the footprint out of it.
 //!
-//! This file holds the storage and its queries; a scan comes in through [`super::ingest`], and
-//! the footprint check is in [`super::collision`].
+//! This file holds the storage and its queries; a scan comes in through `ingest.rs`
+//! ([`Egocircle::update`]), and the footprint check is in `collision.rs`.
 
 use core::f64::consts::{PI, TAU};
 

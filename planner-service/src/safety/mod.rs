@@ -1,7 +1,8 @@
 //! The safety layer both local planners' commands pass through: the projection operator and the
-//! nonholonomic conversion ([`projection`]), then the arc guard ([`arc_guard`]). Potential Gap's
-//! controller applies them inside its tracking; [`guard_command`] applies them to a command
-//! chosen by another planner (the DWA baseline), so both are held to the same rules.
+//! nonholonomic conversion ([`project`], in `projection.rs`), then the arc guard
+//! ([`arc_guard()`]). Potential Gap's controller applies them inside its tracking;
+//! [`guard_command`] applies them to a command chosen by another planner (the DWA baseline), so
+//! both are held to the same rules.
 
 mod arc_guard;
 mod projection;
@@ -33,7 +34,7 @@ impl Command {
 /// The safety layer for a command chosen by another local planner (the DWA baseline): the
 /// projection operator on its planar velocity, converted for a nonholonomic base as Potential
 /// Gap's controller does (slow down, never speed up; the lateral correction becomes a turn), the
-/// output limits, then [`arc_guard`]. Potential Gap's own commands get the same steps inside
+/// output limits, then [`arc_guard()`]. Potential Gap's own commands get the same steps inside
 /// [`crate::pg::control::track`].
 pub fn guard_command(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
     let max_omega = cfg.limits.max_omega;
