@@ -1,7 +1,7 @@
 //! Every parameter of the Potential Gap planner, with unit, default and valid range.
 //!
 //! Defaults are the reference implementation's effective values
-//! (docs: potential-gap-reference.md) for the nonholonomic robot; [`PgConfig::holonomic`] is the
+//! (docs: DEPARTURES.md lists changes) for the nonholonomic robot; [`PgConfig::holonomic`] is the
 //! paper's idealised holonomic setting. The daemon nests this under `[planner]`.
 
 use core::f64::consts::PI;
