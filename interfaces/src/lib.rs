@@ -12,6 +12,7 @@
 //!   position or `--set` argument and the field.
 //! - [`cli`]: the command-line options every daemon shares.
 //! - [`exit`]: the exit codes of every binary.
+//! - [`geometry`]: planar geometry shared by the planner and the simulator.
 //! - [`map`]: ROS map_server maps (YAML + PNG/PGM), for the simulator and the global planner.
 //! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
@@ -24,6 +25,7 @@ pub mod config;
 pub mod domain;
 pub mod error;
 pub mod exit;
+pub mod geometry;
 pub mod ipc;
 pub mod log;
 pub mod logging;

@@ -1,0 +1,365 @@
+//! The egocircle: the robot-centred polar model of nearby obstacles (perception space).
+//!
+//! N bins around the base origin; bin i is centred at angle -pi + i 2pi/N (counter-clockwise).
+//! Each bin keeps the nearest point seen in its direction (exact coordinates, so that carrying it
+//! along with the odometry loses nothing), or nothing: an empty bin reads `max_depth`.
+//!
+//! With a limited field of view, points seen earlier are moved by the odometry delta every update
+//! and kept while within `max_depth`; bins inside the current field of view take the new
+//! readings, including "no return" (free) and "too close" (an obstacle at the sensor); a beam
+//! that says nothing (NaN, negative, below range_min) leaves its bin as it was.
+//!
+//! Besides the obstacles the egocircle tracks how far each bearing is *known* to be free: up to
+//! the nearest return, or up to the sensor's range where it saw nothing, carried along with the
+//! odometry like the obstacles. A bearing never observed (behind a narrow field of view) is not
+//! free, only unknown, and the perception-space collision check keeps the footprint out of it.
+//!
+//! This file holds the storage and its queries; a scan comes in through `ingest.rs`
+//! ([`Egocircle::update`]), and the footprint check is in `collision.rs`.
+
+use core::f64::consts::{PI, TAU};
+
+use interfaces::msg::MAX_BEAMS;
+
+use crate::fixed::FixedVec;
+use crate::geometry::{V2, bearing};
+
+/// The egocircle and its scratch buffers (all allocated at construction).
+#[derive(Debug, Clone)]
+pub struct Egocircle {
+    pub(super) n: usize,
+    pub(super) max_depth: f64,
+    pub(super) bin_width: f64,
+    /// Direction of each bin's centre.
+    pub(super) cos: Vec<f64>,
+    pub(super) sin: Vec<f64>,
+    /// Nearest point per bin, robot frame; NaN when empty.
+    pub(super) px: Vec<f64>,
+    pub(super) py: Vec<f64>,
+    /// Range per bin (max_depth when empty).
+    pub(super) range: Vec<f64>,
+    /// Range per bin reduced by the footprint (local-goal visibility only).
+    pub(super) inflated: Vec<f64>,
+    pub(super) min_range: f64,
+    // Scratch for one update: the next points with their ranges, the scan's points per bin.
+    pub(super) next_px: Vec<f64>,
+    pub(super) next_py: Vec<f64>,
+    pub(super) next_r: Vec<f64>,
+    pub(super) scan_px: Vec<f64>,
+    pub(super) scan_py: Vec<f64>,
+    pub(super) scan_r: Vec<f64>,
+    pub(super) observed: Vec<bool>,
+    pub(super) beams: BeamTable,
+    /// Boundary of the space known to be free along each bin (robot frame): the nearest return,
+    /// or where the sensor's range ended; NaN where the bin was never observed.
+    pub(super) fx: Vec<f64>,
+    pub(super) fy: Vec<f64>,
+    pub(super) next_fx: Vec<f64>,
+    pub(super) next_fy: Vec<f64>,
+    pub(super) next_fr: Vec<f64>,
+    pub(super) scan_fx: Vec<f64>,
+    pub(super) scan_fy: Vec<f64>,
+    pub(super) scan_fr: Vec<f64>,
+    /// Range up to which each bin is known free (an obstacle, the end of the free space, or
+    /// the robot's own radius for a bin never observed) [m].
+    pub(super) limit: Vec<f64>,
+    /// Radius of the robot's own body: space it occupies is free even if never observed [m].
+    pub(super) self_radius: f64,
+    /// Bins whose `limit` is within [`NEAR_RANGE`], for queries close to the robot.
+    pub(super) near: FixedVec<u32>,
+}
+
+/// Queries whose disc lies within this range of the robot visit only the bins listed as near.
+pub(super) const NEAR_RANGE: f64 = 1.5;
+
+/// Free space is remembered up to this multiple of the egocircle depth.
+pub(super) const FREE_DEPTH_FACTOR: f64 = 2.0;
+
+/// Directions and bins of a scan's beams, rebuilt only when the scan geometry changes (never
+/// for a given lidar), so that ingesting a scan needs no trigonometry.
+#[derive(Debug, Clone)]
+pub(super) struct BeamTable {
+    pub(super) key: (u32, u32, u32, u32),
+    pub(super) cos: FixedVec<f64>,
+    pub(super) sin: FixedVec<f64>,
+    pub(super) bin: FixedVec<u32>,
+}
+
+impl Egocircle {
+    /// An empty egocircle of `bins` bins and depth `max_depth` [m].
+    pub fn new(bins: usize, max_depth: f64) -> Self {
+        let nan = vec![f64::NAN; bins];
+        let bin_width = TAU / bins as f64;
+        let angle = |i: usize| -PI + i as f64 * bin_width;
+        Self {
+            n: bins,
+            max_depth,
+            bin_width,
+            cos: (0..bins).map(|i| angle(i).cos()).collect(),
+            sin: (0..bins).map(|i| angle(i).sin()).collect(),
+            px: nan.clone(),
+            py: nan.clone(),
+            range: vec![max_depth; bins],
+            inflated: vec![max_depth; bins],
+            min_range: max_depth,
+            next_px: nan.clone(),
+            next_py: nan.clone(),
+            next_r: vec![f64::INFINITY; bins],
+            scan_px: nan.clone(),
+            scan_py: nan,
+            scan_r: vec![f64::INFINITY; bins],
+            observed: vec![false; bins],
+            beams: BeamTable {
+                key: (u32::MAX, 0, 0, 0),
+                cos: FixedVec::with_capacity(MAX_BEAMS),
+                sin: FixedVec::with_capacity(MAX_BEAMS),
+                bin: FixedVec::with_capacity(MAX_BEAMS),
+            },
+            fx: vec![f64::NAN; bins],
+            fy: vec![f64::NAN; bins],
+            next_fx: vec![f64::NAN; bins],
+            next_fy: vec![f64::NAN; bins],
+            next_fr: vec![f64::INFINITY; bins],
+            scan_fx: vec![f64::NAN; bins],
+            scan_fy: vec![f64::NAN; bins],
+            scan_fr: vec![f64::INFINITY; bins],
+            limit: vec![0.0; bins],
+            self_radius: 0.0,
+            near: FixedVec::with_capacity(bins),
+        }
+    }
+
+    /// An egocircle that has seen free space to twice its depth in every direction and no
+    /// obstacle (tools and tests that place obstacles with [`Egocircle::set_bin`]).
+    pub fn known_open(bins: usize, max_depth: f64) -> Self {
+        let mut e = Self::new(bins, max_depth);
+        // Just inside the memory's reach, so that the free space survives updates.
+        e.set_known_free(0.99 * FREE_DEPTH_FACTOR * max_depth, 0.0);
+        e
+    }
+
+    /// Number of bins N.
+    #[inline]
+    pub fn bins(&self) -> usize {
+        self.n
+    }
+
+    /// Depth of an empty bin [m].
+    #[inline]
+    pub fn max_depth(&self) -> f64 {
+        self.max_depth
+    }
+
+    /// Angle between bins [rad].
+    #[inline]
+    pub fn bin_width(&self) -> f64 {
+        self.bin_width
+    }
+
+    /// Centre angle of bin `i` (any integer; wrapped).
+    #[inline]
+    pub fn angle(&self, i: isize) -> f64 {
+        -PI + self.wrap_index(i) as f64 * self.bin_width
+    }
+
+    /// Unit vector of bin `i`'s centre (any integer; wrapped).
+    #[inline]
+    pub fn direction(&self, i: isize) -> V2 {
+        let k = self.wrap_index(i);
+        V2::new(self.cos[k], self.sin[k])
+    }
+
+    /// Bin index of `angle` for any N; an angle of exactly +pi maps to bin 0, never to N.
+    #[inline]
+    pub fn index_of(&self, angle: f64) -> usize {
+        let v = (angle + PI) / self.bin_width + 0.5;
+        // Truncation is floor for the usual non-negative case, and much cheaper than round().
+        let k = if v >= 0.0 { v as isize } else { v.floor() as isize };
+        self.wrap_index(k)
+    }
+
+    /// `i` modulo N.
+    #[inline]
+    pub fn wrap_index(&self, i: isize) -> usize {
+        let n = self.n as isize;
+        // Almost every index is at most one turn off: avoid the division.
+        if (0..n).contains(&i) {
+            i as usize
+        } else if (-n..0).contains(&i) {
+            (i + n) as usize
+        } else if (n..2 * n).contains(&i) {
+            (i - n) as usize
+        } else {
+            i.rem_euclid(n) as usize
+        }
+    }
+
+    /// Range of bin `i` (wrapped) [m]; `max_depth` when empty.
+    #[inline]
+    pub fn range(&self, i: isize) -> f64 {
+        self.range[self.wrap_index(i)]
+    }
+
+    /// All ranges, bin order.
+    #[inline]
+    pub fn ranges(&self) -> &[f64] {
+        &self.range
+    }
+
+    /// True if bin `i` holds no obstacle.
+    #[inline]
+    pub fn is_empty_bin(&self, i: isize) -> bool {
+        self.px[self.wrap_index(i)].is_nan()
+    }
+
+    /// The obstacle point of bin `i`, if any.
+    #[inline]
+    pub fn point(&self, i: isize) -> Option<V2> {
+        let k = self.wrap_index(i);
+        (!self.px[k].is_nan()).then(|| V2::new(self.px[k], self.py[k]))
+    }
+
+    /// Sets how far around the robot space counts as free even where never observed [m]: the
+    /// robot's own body plus whatever margin the caller trusts.
+    pub fn set_self_radius(&mut self, radius: f64) {
+        self.self_radius = radius.max(0.0);
+        self.refresh_ranges(0.0);
+    }
+
+    /// Range up to which bin `i` is known free [m].
+    #[inline]
+    pub fn known_free(&self, i: isize) -> f64 {
+        self.limit[self.wrap_index(i)]
+    }
+
+    /// True if bin `i` was never observed (or not since the robot moved away from what it saw).
+    #[inline]
+    pub fn is_unknown(&self, i: isize) -> bool {
+        self.fx[self.wrap_index(i)].is_nan()
+    }
+
+    /// Smallest range of the whole egocircle (the radius of the free disc around the robot) [m].
+    #[inline]
+    pub fn min_range(&self) -> f64 {
+        self.min_range
+    }
+
+    /// Range of bin `i` reduced by the footprint's radius over the bins an obstacle subtends.
+    #[inline]
+    pub fn inflated_range(&self, i: isize) -> f64 {
+        self.inflated[self.wrap_index(i)]
+    }
+
+    /// True if `p` (robot frame) lies in the known free space of the inflated egocircle, i.e. a
+    /// disc of the inflation radius could reach it in a straight line from the robot.
+    pub fn is_visible(&self, p: V2) -> bool {
+        let r = p.norm();
+        r < self.inflated_range(self.index_of(bearing(p)) as isize)
+    }
+
+    /// Removes every point and all knowledge of free space (as after start-up).
+    pub fn clear(&mut self) {
+        self.px.fill(f64::NAN);
+        self.py.fill(f64::NAN);
+        self.fx.fill(f64::NAN);
+        self.fy.fill(f64::NAN);
+        self.refresh_ranges(0.0);
+    }
+
+    /// Recomputes the derived per-bin values (ranges, known-free limits, the near list and the
+    /// inflated copy) from the points and free boundaries.
+    pub(super) fn refresh_ranges(&mut self, inflation: f64) {
+        let mut min_range = self.max_depth;
+        self.near.clear();
+        for k in 0..self.n {
+            let (x, y) = (self.px[k], self.py[k]);
+            let r = if x.is_nan() { self.max_depth } else { (x * x + y * y).sqrt() };
+            self.range[k] = r;
+            min_range = min_range.min(r);
+            let free = if self.fx[k].is_nan() {
+                self.self_radius
+            } else {
+                (self.fx[k] * self.fx[k] + self.fy[k] * self.fy[k]).sqrt().max(self.self_radius)
+            };
+            let limit = if x.is_nan() { free } else { r.min(free) };
+            self.limit[k] = limit;
+            if limit <= NEAR_RANGE {
+                let _ = self.near.push(k as u32);
+            }
+        }
+        self.min_range = min_range;
+        // The inflated copy shrinks around obstacles and around the edge of the known space.
+        for k in 0..self.n {
+            self.inflated[k] = self.range[k].min(self.limit[k]);
+        }
+        if inflation <= 0.0 {
+            return;
+        }
+        for k in 0..self.n {
+            let r = self.limit[k];
+            if self.px[k].is_nan() && r >= self.max_depth {
+                continue;
+            }
+            let reduced = (r - inflation).max(0.0);
+            let half = if r <= inflation { PI } else { (inflation / r).asin() };
+            let w = (half / self.bin_width).ceil() as isize;
+            let w = w.min(self.n as isize / 2);
+            for s in -w..=w {
+                let j = self.wrap_index(k as isize + s);
+                if self.inflated[j] > reduced {
+                    self.inflated[j] = reduced;
+                }
+            }
+        }
+    }
+
+    /// Test helper and tools: sets bin `i` to the point at `range` on its centre bearing
+    /// (`range >= max_depth` empties it), then refreshes the derived ranges.
+    pub fn set_bin(&mut self, i: isize, range: f64, inflation: f64) {
+        let k = self.wrap_index(i);
+        if range < self.max_depth {
+            self.px[k] = self.cos[k] * range;
+            self.py[k] = self.sin[k] * range;
+            // The free space of the bin ends at its obstacle.
+            self.fx[k] = self.px[k];
+            self.fy[k] = self.py[k];
+        } else {
+            self.px[k] = f64::NAN;
+            self.py[k] = f64::NAN;
+        }
+        self.refresh_ranges(inflation);
+    }
+
+    /// Test helper and tools: marks every bin known free up to `range` (obstacles stay).
+    pub fn set_known_free(&mut self, range: f64, inflation: f64) {
+        for k in 0..self.n {
+            self.fx[k] = self.cos[k] * range;
+            self.fy[k] = self.sin[k] * range;
+            if !self.px[k].is_nan() {
+                self.fx[k] = self.px[k];
+                self.fy[k] = self.py[k];
+            }
+        }
+        self.refresh_ranges(inflation);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bin_indexing_wraps_for_any_n_and_pi_is_bin_zero() {
+        for n in [16usize, 17, 360, 512, 1000] {
+            let e = Egocircle::new(n, 3.0);
+            assert_eq!(e.index_of(PI), 0, "n = {n}");
+            assert_eq!(e.index_of(-PI), 0);
+            assert!(e.index_of(PI - 1e-12) < n);
+            for i in 0..n {
+                assert_eq!(e.index_of(e.angle(i as isize)), i);
+            }
+            assert_eq!(e.wrap_index(-1), n - 1);
+            assert_eq!(e.wrap_index(n as isize), 0);
+        }
+    }
+}
