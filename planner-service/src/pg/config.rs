@@ -143,6 +143,12 @@ pub struct GapConfig {
     /// Add a straight trajectory to the local goal when it is visible in free space outside
     /// every gap (a goal in front of a wall lies in no gap). Default true.
     pub direct_goal: bool,
+    /// The reference implementation's visible-goal rule: when the local goal is visible (within
+    /// two robot radii, inside the free disc of the egocircle, or nearer than every range within
+    /// 45 degrees of its bearing), every gap's local goal is the local goal itself and its
+    /// trajectory flows straight to it. Default false: measured on its own in FAILURE-ANALYSIS.md
+    /// (cause 5), not yet in the ablation that chooses the defaults.
+    pub visible_goal: bool,
 }
 
 impl Default for GapConfig {
@@ -158,6 +164,7 @@ impl Default for GapConfig {
             radial_extension: true,
             max_gaps: 64,
             direct_goal: true,
+            visible_goal: false,
         }
     }
 }

@@ -87,6 +87,24 @@ pub fn direct_goal(ego: &Egocircle, local_goal: V2) -> Option<PlanGap> {
     })
 }
 
+/// The reference implementation's test of a visible local goal (robot frame): within two robot
+/// radii, or inside the egocircle's free disc less the inflated radius, or nearer than every
+/// range within 45 degrees of its bearing (bins that hold no point read maximum depth). The
+/// reference clamps that window at the ends of its scan; here it wraps round the circle.
+pub fn goal_visible(ego: &Egocircle, local_goal: V2, cfg: &PgConfig) -> bool {
+    let d = local_goal.norm();
+    if !d.is_finite() {
+        return false;
+    }
+    let radius = cfg.robot.footprint.circumscribed_radius();
+    if d < 2.0 * radius || d < ego.min_range() - cfg.scoring.inflation_ratio * radius {
+        return true;
+    }
+    let k = ego.index_of(bearing(local_goal)) as isize;
+    let w = (ego.bins() / 8) as isize;
+    (-w..=w).all(|j| d < ego.range(k + j))
+}
+
 /// Turns a simplified gap into a [`PlanGap`], or `None` if the manipulations leave too little
 /// of it (fewer than 3 bins after radial conversion).
 pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Option<PlanGap> {
@@ -201,7 +219,8 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
         // The goal's bearing on the branch centred on the gap, so clamping picks the near side.
         let m = 0.5 * (ta + tb);
         let phi = m + wrap(bearing(local_goal) - m);
-        if phi >= ta && phi <= tb && ego.is_visible(local_goal) {
+        let inside = phi >= ta && phi <= tb && ego.is_visible(local_goal);
+        if inside || (g.visible_goal && goal_visible(ego, local_goal, cfg)) {
             (local_goal, true)
         } else {
             let c = phi.clamp(ta, tb);
@@ -253,6 +272,35 @@ mod tests {
         // Biased to keep the goal inside, but never past the original edge.
         assert!(pg.th1 <= 0.9 && pg.th2 >= 0.9 - 1e-9);
         assert!(pg.th2 <= e.angle(gap.r as isize) + 1e-9);
+    }
+
+    #[test]
+    fn with_the_reference_rule_a_visible_goal_in_front_of_a_wall_becomes_every_gaps_goal() {
+        // A wall 2.5 m ahead spanning +-1 rad, open beyond; the goal 1.2 m ahead lies in no gap.
+        let e = ego_from(|a| if a.abs() < 1.0 { (2.5 / a.cos()) as f32 } else { f32::INFINITY });
+        let mut cfg = PgConfig::default();
+        let gap =
+            Gap { l: e.index_of(1.0), r: e.index_of(-1.0), l_range: 2.5 / 1f64.cos(), r_range: 3.0, radial: false };
+        let goal = V2::new(1.2, 0.0);
+        assert!(goal_visible(&e, goal, &cfg));
+        cfg.gaps.visible_goal = false;
+        let pg = build(&e, &gap, goal, &cfg).unwrap();
+        assert!(!pg.direct, "the goal is outside the gap: clamped into it");
+        cfg.gaps.visible_goal = true;
+        let pg = build(&e, &gap, goal, &cfg).unwrap();
+        assert!(pg.direct);
+        assert_eq!(pg.goal, goal);
+        // An obstacle nearer than the goal within 45 degrees of its bearing hides it.
+        let e = ego_from(|a| {
+            if (a - 0.5).abs() < 0.05 {
+                0.8
+            } else if a.abs() < 1.0 {
+                (2.5 / a.cos()) as f32
+            } else {
+                f32::INFINITY
+            }
+        });
+        assert!(!goal_visible(&e, goal, &cfg));
     }
 
     #[test]
