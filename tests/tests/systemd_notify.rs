@@ -231,11 +231,21 @@ fn in_lockstep_a_paused_simulator_or_participant_does_not_starve_the_others_watc
     std::fs::create_dir_all(&planner_dir).unwrap();
     let (sim_double, planner_double) = (NotifyDouble::bind(&sim_dir), NotifyDouble::bind(&planner_dir));
     let mut sim = td.command("sim-feeder");
-    sim.args(["serve", "--set", "clock.mode=lockstep", "--participants", "planner", "--start", "1.0,3.2,0", "--robot", "unicycle"])
-        .arg("--map")
-        .arg(dir.0.join("room.yaml"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
+    sim.args([
+        "serve",
+        "--set",
+        "clock.mode=lockstep",
+        "--participants",
+        "planner",
+        "--start",
+        "1.0,3.2,0",
+        "--robot",
+        "unicycle",
+    ])
+    .arg("--map")
+    .arg(dir.0.join("room.yaml"))
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
     sim_double.configure(&mut sim);
     td.spawn(&mut sim);
     sim_double.wait_for("READY=1", START);
