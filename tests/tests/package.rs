@@ -119,8 +119,40 @@ fn add_host_targets(root: &Path) {
     }
 }
 
+/// The tools the package test needs beyond the toolchain: cargo-deb, dpkg-deb and systemd's.
+/// On a developer's machine without them the test says what is missing and skips, so that
+/// `cargo test --workspace` needs only the toolchain and the C compilers; `.ci/run` installs
+/// cargo-deb and sets `PGAP_REQUIRE_PACKAGE_TOOLS=1`, so in CI a missing tool fails the test.
+fn missing_tools() -> Vec<&'static str> {
+    let works = |cmd: &mut Command| cmd.output().is_ok_and(|o| o.status.success());
+    let mut missing = Vec::new();
+    if !works(Command::new(cargo()).args(["deb", "--version"])) {
+        missing.push("cargo-deb");
+    }
+    if !works(Command::new("dpkg-deb").arg("--version")) {
+        missing.push("dpkg-deb");
+    }
+    for tool in ["systemd-analyze", "systemd-sysusers", "systemd-tmpfiles"] {
+        if !works(Command::new(tool).arg("--version")) {
+            missing.push(tool);
+        }
+    }
+    missing
+}
+
 #[test]
 fn the_debian_package_installs_the_stack_and_its_units_verify() {
+    let missing = missing_tools();
+    if !missing.is_empty() {
+        let msg = format!(
+            "the package test needs {}: install cargo-deb with `{CARGO_DEB_INSTALL}` and Debian's \
+             dpkg and systemd packages",
+            missing.join(", ")
+        );
+        assert!(std::env::var_os("PGAP_REQUIRE_PACKAGE_TOOLS").is_none(), "{msg}");
+        eprintln!("SKIPPED: {msg}");
+        return;
+    }
     let scratch = Scratch(std::env::temp_dir().join(format!("pgap-package-{}", std::process::id())));
     let out_dir = scratch.0.join("out");
     std::fs::create_dir_all(&out_dir).unwrap();
