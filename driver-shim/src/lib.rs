@@ -9,7 +9,6 @@
 //! - [`control`]: the per-cycle core, (time, messages) -> wheel speeds + `DriveState`.
 //! - [`odrive`]: bytes of the ODrive ASCII protocol.
 //! - [`config`]: the configuration file, its defaults and validation.
-#![warn(missing_docs)]
 
 pub mod config;
 pub mod control;

@@ -17,7 +17,6 @@
 //! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
 //! - [`service`]: systemd notification (READY, STOPPING, the watchdog fed by the cycle).
-#![warn(missing_docs)]
 
 pub mod cli;
 pub mod clock;

@@ -15,7 +15,6 @@
 //!
 //! Nothing here touches IPC or a clock; file reading happens only in the explicit `load`
 //! functions. The `sim-feeder` binary wraps this library with `interfaces::ipc`.
-#![warn(missing_docs)]
 
 pub mod base;
 pub mod bench;

@@ -19,7 +19,6 @@
 //!   `PGAP_ERR_INTERNAL` (with the workspace's release profile, `panic = "abort"`, a panic would
 //!   abort the process instead: still never unwinding into C).
 #![allow(non_camel_case_types)]
-#![warn(missing_docs)]
 
 use std::cell::{Cell, RefCell};
 use std::ffi::{CStr, CString, c_char, c_int};

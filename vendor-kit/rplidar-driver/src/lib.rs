@@ -3,7 +3,6 @@
 //! the measurement stream with resynchronisation and timestamps ([`stream`]), revolutions to
 //! `LaserScan`s ([`revolution`]) and the configuration ([`config`]). The `pgap-rplidar` binary
 //! adds the serial port, reconnection, health reports and the IPC.
-#![warn(missing_docs)]
 
 pub mod config;
 pub mod error;
