@@ -145,6 +145,10 @@ pub struct Tick {
     pub skipped: u64,
 }
 
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one per daemon, built at start-up; kept inline so a tick follows no pointer"
+)]
 enum Source {
     Wall { next_mono_ns: u64 },
     Lockstep(LockstepPort),

@@ -333,10 +333,12 @@ fn restrict_node_counter(domain: &Domain) {
     for e in entries.flatten() {
         let name = e.file_name();
         let name = name.to_string_lossy();
-        if name.starts_with(&prefix) && name.contains("_node.") && name.ends_with(".global_mgmt") {
-            if let Err(error) = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600)) {
-                tracing::warn!(segment = %name, %error, "cannot make the node counter owner-only");
-            }
+        if name.starts_with(&prefix)
+            && name.contains("_node.")
+            && name.ends_with(".global_mgmt")
+            && let Err(error) = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600))
+        {
+            tracing::warn!(segment = %name, %error, "cannot make the node counter owner-only");
         }
     }
 }

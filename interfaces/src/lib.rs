@@ -30,6 +30,11 @@ pub mod log;
 pub mod logging;
 pub mod map;
 pub mod msg;
+#[allow(
+    clippy::derivable_impls,
+    clippy::collapsible_if,
+    reason = "being rewritten in parallel (issue 13); fix after the merge"
+)]
 pub mod rt;
 pub mod service;
 pub mod topics;

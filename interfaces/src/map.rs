@@ -148,10 +148,10 @@ impl OccupancyMap {
                 format!("is {}, must be within [0, occupied_thresh = {}]", meta.free_thresh, meta.occupied_thresh),
             ));
         }
-        if let Some(mode) = meta.mode.as_deref() {
-            if mode != "trinary" {
-                return Err(field("mode", format!("is '{mode}', only 'trinary' is supported")));
-            }
+        if let Some(mode) = meta.mode.as_deref()
+            && mode != "trinary"
+        {
+            return Err(field("mode", format!("is '{mode}', only 'trinary' is supported")));
         }
         let image_path = resolve_image(yaml_path, &meta.image).map_err(|m| field("image", m))?;
         let grey = decode_image(&image_path)?;

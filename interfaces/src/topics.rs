@@ -280,6 +280,6 @@ mod tests {
         assert_eq!(CMD_VEL.qos.history_size, 0);
         assert_eq!(WHEEL_CMD.qos.history_size, 0);
         assert_eq!(GOAL.qos.history_size, 0);
-        assert!(ESTOP.qos.history_size >= 1, "a restarted shim must see a latched e-stop");
+        const { assert!(ESTOP.qos.history_size >= 1, "a restarted shim must see a latched e-stop") };
     }
 }

@@ -327,9 +327,12 @@ mod tests {
         assert_eq!(check_scan(&good_scan()), Ok(()));
     }
 
+    /// A mutation of a good scan and the field its error must name.
+    type ScanCase = (fn(&mut LaserScan), &'static str);
+
     #[test]
     fn malformed_scan_headers_are_rejected_with_the_field_named() {
-        let cases: [(fn(&mut LaserScan), &str); 8] = [
+        let cases: [ScanCase; 8] = [
             (|s| s.beam_count = 0, "beam_count"),
             (|s| s.beam_count = MAX_BEAMS as u32 + 1, "beam_count"),
             (|s| s.angle_increment = 0.0, "angle_increment"),
@@ -350,7 +353,7 @@ mod tests {
     #[test]
     fn implausible_scan_headers_are_rejected_with_the_field_named() {
         assert_eq!(check_scan_bounds(&good_scan()), Ok(()));
-        let cases: [(fn(&mut LaserScan), &str); 9] = [
+        let cases: [ScanCase; 9] = [
             (|s| s.angle_min = 1e30, "angle_min"),
             (|s| s.angle_min = -7.0, "angle_min"),
             (|s| s.mount_yaw = 3e38, "mount_yaw"),

@@ -9,6 +9,7 @@
 //! Nothing in this library does I/O, IPC or reads a clock: benchmarks, property tests and replay
 //! call it in-process.
 
+#[allow(clippy::field_reassign_with_default, reason = "being rewritten in parallel (issue 13); fix after the merge")]
 pub mod config;
 pub mod cycle;
 pub mod dwa;

@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use interfaces::Domain;
 
 pub mod fault;
+#[allow(clippy::collapsible_if, reason = "being rewritten in parallel (issue 13); fix after the merge")]
 pub mod inproc;
 pub mod shim;
 pub mod sim;

@@ -80,6 +80,9 @@ fn counted(s: &mut Stack, what: &str, counter: fn(&Stack) -> u64, mut send: impl
     panic!("{what}: never counted as rejected (counter stays {before})");
 }
 
+/// A named mutation of a good message.
+type Case<M> = (&'static str, fn(&mut M));
+
 fn rejected_scans(s: &Stack) -> u64 {
     s.status().map_or(0, |st| st.rejected_scans)
 }
@@ -165,7 +168,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     assert_eq!(seen_invalid, 309, "NaN, inf, negative and out-of-limit ranges are counted as invalid beams");
 
     // --- pgap/odom ---------------------------------------------------------------------------
-    let bad_odom: [(&str, fn(&mut Odometry)); 12] = [
+    let bad_odom: [Case<Odometry>; 12] = [
         ("pose NaN", |o| o.pose.x = f64::NAN),
         ("yaw inf", |o| o.pose.yaw = f64::INFINITY),
         ("twist NaN", |o| o.twist.v_x = f64::NAN),
@@ -191,7 +194,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
 
     // --- pgap/goal: malformed goals are rejected and the current goal goes on ----------------
     let goal_id = s.goal.unwrap().0;
-    let bad_goals: [(&str, fn(&mut NavGoal)); 12] = [
+    let bad_goals: [Case<NavGoal>; 12] = [
         ("x NaN", |g| g.x = f64::NAN),
         ("y inf", |g| g.y = f64::INFINITY),
         ("tolerance negative", |g| g.tolerance = -1.0),
@@ -221,7 +224,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     // This publisher is a second live publisher of the commands: the shim stops the base (and
     // still checks and counts every command it receives) until it is gone.
     let cmd = inj.ipc.publisher(&topics::CMD_VEL).unwrap();
-    let bad_cmds: [(&str, fn(&mut VelocityCommand)); 9] = [
+    let bad_cmds: [Case<VelocityCommand>; 9] = [
         ("v_x NaN", |c| c.v_x = f64::NAN),
         ("omega inf", |c| c.omega = f64::INFINITY),
         ("v_y -inf", |c| c.v_y = f64::NEG_INFINITY),
@@ -393,8 +396,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     let shim_log = s.log_text(Role::Shim);
     let total: u64 = shim_log
         .lines()
-        .filter(|l| l.contains("rejected velocity commands"))
-        .last()
+        .rfind(|l| l.contains("rejected velocity commands"))
         .and_then(|l| l.split("total=").nth(1))
         .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
         .and_then(|n| n.parse().ok())

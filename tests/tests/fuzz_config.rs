@@ -404,7 +404,7 @@ fn hostile_configuration_files_are_refused_with_a_clear_error() {
         assert!(e.contains(key), "{sets:?}: {e}");
     }
     let cfg = ServiceConfig::load(Preset::Nonholonomic, None, &["global.window_size=9000".to_string()]).unwrap();
-    let e = GlobalPlanner::new(&cfg.global, None, (0.0, 0.0)).err().expect("a 9 km window is refused").to_string();
+    let e = GlobalPlanner::new(&cfg.global, None, (0.0, 0.0)).expect_err("a 9 km window is refused").to_string();
     assert!(e.contains("max_cells") || e.contains("cells"), "{e}");
     for sets in [vec!["rate_hz=1e9".to_string()], vec!["watchdog.cmd_timeout=1e9".to_string()]] {
         let c: ShimConfig = layered(&ShimConfig::default(), None, &sets).unwrap();

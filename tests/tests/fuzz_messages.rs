@@ -221,6 +221,7 @@ fn structured_scan_and_goal_headers_are_accepted_exactly_when_well_formed() {
 
 /// One input to the navigator.
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant, reason = "a test input; boxing the scan header would only obscure the strategies")]
 enum Input {
     /// A scan: header (random or well-formed), fill seed, stamp offset from now [ms].
     Scan { header: Option<LaserScan>, seed: u64, offset_ms: i64 },

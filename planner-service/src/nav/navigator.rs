@@ -259,23 +259,22 @@ impl Navigator {
             return Err(e);
         }
         let pose = Pose::new(odom.pose.x, odom.pose.y, odom.pose.yaw);
-        if let Some((_, prev)) = self.odom {
-            if (pose.pos() - prev.pos()).norm() > self.cfg.max_odom_jump {
-                // A single jump is rejected; a second message agreeing with the jumped pose means
-                // the odometry was reset: accept it, and forget what was seen in the old frame.
-                let agrees =
-                    self.jump_candidate.is_some_and(|c| (c.pos() - pose.pos()).norm() <= self.cfg.max_odom_jump);
-                if !agrees {
-                    self.jump_candidate = Some(pose);
-                    self.rejected_odometry += 1;
-                    self.event(NavEvent::OdometryRejected(OdometryRejection::Jump));
-                    return Err(OdometryRejection::Jump);
-                }
-                self.planner.reset();
-                self.have_path = false;
-                self.request_due = self.goal.is_some();
-                self.event(NavEvent::OdometryReset);
+        if let Some((_, prev)) = self.odom
+            && (pose.pos() - prev.pos()).norm() > self.cfg.max_odom_jump
+        {
+            // A single jump is rejected; a second message agreeing with the jumped pose means
+            // the odometry was reset: accept it, and forget what was seen in the old frame.
+            let agrees = self.jump_candidate.is_some_and(|c| (c.pos() - pose.pos()).norm() <= self.cfg.max_odom_jump);
+            if !agrees {
+                self.jump_candidate = Some(pose);
+                self.rejected_odometry += 1;
+                self.event(NavEvent::OdometryRejected(OdometryRejection::Jump));
+                return Err(OdometryRejection::Jump);
             }
+            self.planner.reset();
+            self.have_path = false;
+            self.request_due = self.goal.is_some();
+            self.event(NavEvent::OdometryReset);
         }
         self.jump_candidate = None;
         self.odom = Some((odom.stamp_ns, pose));

@@ -141,10 +141,10 @@ impl Egocircle {
                     // Far intersection of the bin's bearing ray (from the robot) with the box.
                     let (c, s) = (self.cos[k], self.sin[k]);
                     let d = V2::new(cy * c + sy * s, -sy * c + cy * s);
-                    if let Some(t_far) = ray_box_far(o, d, f, b, h) {
-                        if t_far > self.limit[k] {
-                            hit = true;
-                        }
+                    if let Some(t_far) = ray_box_far(o, d, f, b, h)
+                        && t_far > self.limit[k]
+                    {
+                        hit = true;
                     }
                 });
             }

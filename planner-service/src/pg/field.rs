@@ -227,7 +227,7 @@ mod tests {
         assert!(matches!(end, IntegrationEnd::ReachedGoal | IntegrationEnd::PassedGap), "{end:?}");
         for w in out.windows(2).take(out.len().saturating_sub(2)) {
             let d = (w[1].pos() - w[0].pos()).norm();
-            assert!(d >= 0.05 - 1e-9 && d < 0.1, "spacing {d}");
+            assert!((0.05 - 1e-9..0.1).contains(&d), "spacing {d}");
             assert!(wrap(w[0].yaw - bearing(w[1].pos() - w[0].pos())).abs() < 1e-9);
         }
         assert!(out.last().unwrap().pos().norm() > 2.0);

@@ -172,23 +172,23 @@ pub fn simplify(
                 }
                 continue;
             }
-        } else if !g.radial {
-            if let Some(top) = out.last_mut() {
-                // Like every merge, only across a bounded span, and with nothing in between
-                // closer than the radial gap's near side.
-                let span = (g.r + n - top.l) % n;
-                let mergeable = top.radial
-                    && top.left_type()
-                    && (top.r_range - g.l_range).abs() < merge_distance
-                    && span < merge_bins
-                    && min_range_between(ego, top.l, g.r) >= top.l_range;
-                if mergeable {
-                    top.r = g.r;
-                    top.r_range = g.r_range;
-                    // The merged gap is swept: it must not go on absorbing the next swept gap.
-                    top.radial = false;
-                    continue;
-                }
+        } else if !g.radial
+            && let Some(top) = out.last_mut()
+        {
+            // Like every merge, only across a bounded span, and with nothing in between
+            // closer than the radial gap's near side.
+            let span = (g.r + n - top.l) % n;
+            let mergeable = top.radial
+                && top.left_type()
+                && (top.r_range - g.l_range).abs() < merge_distance
+                && span < merge_bins
+                && min_range_between(ego, top.l, g.r) >= top.l_range;
+            if mergeable {
+                top.r = g.r;
+                top.r_range = g.r_range;
+                // The merged gap is swept: it must not go on absorbing the next swept gap.
+                top.radial = false;
+                continue;
             }
         }
         if out.push(g).is_err() {

@@ -64,6 +64,7 @@ pub fn open_space_gap(ego: &Egocircle, local_goal: V2, cfg: &PgConfig) -> Gap {
 /// Gaps are openings in the obstacles, so a goal in front of a wall (the last metres of a route)
 /// lies in none of them; the paper's rule "when the goal is directly visible, flow straight to
 /// it" then needs this candidate. `None` if the goal is not visible or beyond the egocircle.
+#[allow(clippy::neg_cmp_op_on_partial_ord, reason = "`!(a < b)` also refuses NaN, on purpose")]
 pub fn direct_goal(ego: &Egocircle, local_goal: V2) -> Option<PlanGap> {
     let r = local_goal.norm();
     if !(r < ego.max_depth()) || !ego.is_visible(local_goal) {
@@ -107,6 +108,7 @@ pub fn goal_visible(ego: &Egocircle, local_goal: V2, cfg: &PgConfig) -> bool {
 
 /// Turns a simplified gap into a [`PlanGap`], or `None` if the manipulations leave too little
 /// of it (fewer than 3 bins after radial conversion).
+#[allow(clippy::neg_cmp_op_on_partial_ord, reason = "`!(a < b)` also refuses NaN, on purpose")]
 pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Option<PlanGap> {
     let n = ego.bins();
     let g = &cfg.gaps;
@@ -187,13 +189,15 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
         let q_b = -e_b * s;
         let hit1 = ray_line(q_b, unit(dir(th_l) * s - q_b), p1, p2);
         let hit2 = ray_line(q_b, unit(dir(th_r) * s - q_b), p1, p2);
-        if let (Some((a, sa)), Some((b, sb))) = (hit1, hit2) {
-            if (-1e-9..=1.0 + 1e-9).contains(&sa) && (-1e-9..=1.0 + 1e-9).contains(&sb) && sa < sb {
-                origin = q_b;
-                p1 = a;
-                p2 = b;
-                extended = true;
-            }
+        if let (Some((a, sa)), Some((b, sb))) = (hit1, hit2)
+            && (-1e-9..=1.0 + 1e-9).contains(&sa)
+            && (-1e-9..=1.0 + 1e-9).contains(&sb)
+            && sa < sb
+        {
+            origin = q_b;
+            p1 = a;
+            p2 = b;
+            extended = true;
         }
     }
     let th1 = bearing(p1 - origin);

@@ -387,15 +387,16 @@ pub fn build_gaps(
             let _ = out.push(pg);
         }
     }
-    if cfg.gaps.direct_goal && !out.iter().any(|g| g.direct) {
-        if let Some(pg) = manipulation::direct_goal(ego, goal) {
-            if out.push(pg).is_err() {
-                // Full: the direct way matters more than the last gap.
-                let last = out.len() - 1;
-                out[last] = pg;
-            }
-            return true;
+    if cfg.gaps.direct_goal
+        && !out.iter().any(|g| g.direct)
+        && let Some(pg) = manipulation::direct_goal(ego, goal)
+    {
+        if out.push(pg).is_err() {
+            // Full: the direct way matters more than the last gap.
+            let last = out.len() - 1;
+            out[last] = pg;
         }
+        return true;
     }
     false
 }

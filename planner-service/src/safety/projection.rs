@@ -44,12 +44,12 @@ pub(crate) fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgCo
             // The projection of the realised velocity w = (v, 0) keeps the forward part of
             // w - psi (w.n) n, i.e. v (1 - psi n_x^2): a head-on approach ends at r_min, an
             // oblique one slows in proportion.
-            if cfg.projection.realized {
-                if let Some((psi, n)) = barrier(ego, cfg) {
-                    if psi > 0.0 && n.x < 0.0 {
-                        v = (v * (1.0 - psi * n.x * n.x)).max(0.0);
-                    }
-                }
+            if cfg.projection.realized
+                && let Some((psi, n)) = barrier(ego, cfg)
+                && psi > 0.0
+                && n.x < 0.0
+            {
+                v = (v * (1.0 - psi * n.x * n.x)).max(0.0);
             }
             Command { v_x: v, v_y: 0.0, omega: omega + cfg.control.lambda_y * projected.y }
         }

@@ -22,9 +22,12 @@ pub fn worlds_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../worlds")
 }
 
+/// A scenario line: world file, start (x, y) and goal (x, y) [m].
+pub type ScenarioLine<'a> = (&'a str, (f64, f64), (f64, f64));
+
 /// Up to `per_world` situations from each of `maps` (world file, start, goal), for a lidar of
 /// `fov_deg` degrees (the benchmark's beam density: 3840 beams per turn).
-pub fn situations(maps: &[(&str, (f64, f64), (f64, f64))], fov_deg: f64, per_world: usize) -> Vec<Situation> {
+pub fn situations(maps: &[ScenarioLine<'_>], fov_deg: f64, per_world: usize) -> Vec<Situation> {
     let lidar_cfg = LidarConfig { fov_deg, ..LidarConfig::default() };
     let mut lidar = Lidar::new(&lidar_cfg, 7).expect("lidar");
     let robot = Footprint::Circle { radius: 0.2 };
@@ -55,7 +58,7 @@ pub fn situations(maps: &[(&str, (f64, f64), (f64, f64))], fov_deg: f64, per_wor
 }
 
 /// The benchmark worlds with one scenario line each.
-pub const BENCH_WORLDS: &[(&str, (f64, f64), (f64, f64))] = &[
+pub const BENCH_WORLDS: &[ScenarioLine<'static>] = &[
     ("dense_0.yaml", (-9.0, 6.1996), (8.0, 4.6432)),
     ("dense_3.yaml", (-9.0, -4.7166), (8.0, 0.7961)),
     ("campus_1.yaml", (-13.0, 0.5), (13.0, -10.0)),

@@ -98,10 +98,10 @@ impl RobotPorts {
         if next.scan && self.scan.publish_with(|s| *s = *next.scan_msg).is_err() {
             self.publish_failures += 1;
         }
-        if let Some(o) = &next.odom {
-            if self.odom.publish(o).is_err() {
-                self.publish_failures += 1;
-            }
+        if let Some(o) = &next.odom
+            && self.odom.publish(o).is_err()
+        {
+            self.publish_failures += 1;
         }
     }
 }

@@ -52,10 +52,10 @@ impl Recorder {
 
     /// Flushes the log and reports on it.
     pub fn finish(mut self) -> RecordReport {
-        if let Some(log) = self.log.take() {
-            if let Err(e) = log.into_inner() {
-                self.fail(e.to_string());
-            }
+        if let Some(log) = self.log.take()
+            && let Err(e) = log.into_inner()
+        {
+            self.fail(e.to_string());
         }
         RecordReport { path: self.path.display().to_string(), frames: self.frames, error: self.error }
     }
