@@ -35,7 +35,7 @@ const HELD_CAPACITY: usize = 8;
 /// Everything the core needs, derived from a validated [`ShimConfig`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CoreConfig {
-    /// Control period [ns].
+    /// Control period \[ns\].
     pub period_ns: u64,
     /// Base geometry.
     pub drive: DiffDrive,
@@ -45,9 +45,9 @@ pub struct CoreConfig {
     pub angular: AxisLimits,
     /// Wheel speed limit [rad/s].
     pub max_wheel_speed: f64,
-    /// Command timeout [ns].
+    /// Command timeout \[ns\].
     pub cmd_timeout_ns: u64,
-    /// Allowed lead of a command stamp over the cycle time [ns].
+    /// Allowed lead of a command stamp over the cycle time \[ns\].
     pub max_future_ns: u64,
     /// Start with the e-stop latched.
     pub start_latched: bool,
@@ -78,25 +78,25 @@ pub enum Rejection {
     /// Older than the command timeout.
     #[error("velocity command is {age_ns} ns old, more than the {max_ns} ns timeout")]
     Stale {
-        /// Age at reception [ns].
+        /// Age at reception \[ns\].
         age_ns: u64,
-        /// The timeout [ns].
+        /// The timeout \[ns\].
         max_ns: u64,
     },
     /// Stamped too far in the future.
     #[error("velocity command is stamped {ahead_ns} ns in the future, more than the allowed {max_ns} ns")]
     Future {
-        /// Lead over the cycle time [ns].
+        /// Lead over the cycle time \[ns\].
         ahead_ns: u64,
-        /// Allowed lead [ns].
+        /// Allowed lead \[ns\].
         max_ns: u64,
     },
     /// Not newer than the last accepted command (duplicate, or a second publisher).
     #[error("velocity command stamped {stamp_ns} ns is not newer than the last accepted one ({last_ns} ns)")]
     OutOfOrder {
-        /// Its stamp [ns].
+        /// Its stamp \[ns\].
         stamp_ns: u64,
-        /// Stamp of the last accepted command [ns].
+        /// Stamp of the last accepted command \[ns\].
         last_ns: u64,
     },
 }

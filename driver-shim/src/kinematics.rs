@@ -47,9 +47,9 @@ impl BodyVelocity {
 /// dimensions must be finite and positive (see [`crate::config::ShimConfig::validate`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiffDrive {
-    /// Wheel radius [m].
+    /// Wheel radius \[m\].
     pub wheel_radius: f64,
-    /// Distance between the two wheels' contact points [m].
+    /// Distance between the two wheels' contact points \[m\].
     pub track_width: f64,
 }
 

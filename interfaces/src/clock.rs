@@ -139,7 +139,7 @@ fn sleep_until_monotonic(deadline_ns: u64) {
 /// One due cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tick {
-    /// Time of the cycle on the timer's clock [ns]: wall time or simulated time.
+    /// Time of the cycle on the timer's clock \[ns\]: wall time or simulated time.
     pub now_ns: u64,
     /// Cycles skipped because the previous one ran late (wall clock only).
     pub skipped: u64,
@@ -236,7 +236,7 @@ impl CycleTimer {
         self.heartbeat = Some(heartbeat);
     }
 
-    /// The cycle period [ns].
+    /// The cycle period \[ns\].
     pub fn period_ns(&self) -> u64 {
         self.period_ns
     }
@@ -412,7 +412,7 @@ impl LockstepMaster {
         }
     }
 
-    /// Simulated time per tick [ns].
+    /// Simulated time per tick \[ns\].
     pub fn step_ns(&self) -> u64 {
         self.step_ns
     }

@@ -69,7 +69,7 @@ pub const fn longest_socket_path(root_len: usize, prefix_len: usize) -> usize {
     root_len + "/".len() + prefix_len + ID_DIGITS + ".event".len()
 }
 
-/// Longest root [bytes] a domain named `name` can have (the socket path is the tighter bound).
+/// Longest root \[bytes\] a domain named `name` can have (the socket path is the tighter bound).
 pub fn max_root_len(name: &str) -> usize {
     let prefix = name.len() + 1;
     let by_socket = MAX_SOCKET_PATH_BYTES.saturating_sub(longest_socket_path(0, prefix));

@@ -155,7 +155,7 @@ pub enum IpcError {
         tick: u64,
         /// Participants that were missing, as names.
         missing: crate::clock::ParticipantSet,
-        /// How long the simulator waited [ms].
+        /// How long the simulator waited \[ms\].
         timeout_ms: u64,
     },
 }

@@ -39,22 +39,22 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
 pub enum Footprint {
     /// A disc centred on the base origin.
     Circle {
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
     /// A rectangle around the base origin, aligned with the base.
     Rectangle {
-        /// Extent ahead of the origin [m].
+        /// Extent ahead of the origin \[m\].
         front: f64,
-        /// Extent behind the origin [m].
+        /// Extent behind the origin \[m\].
         rear: f64,
-        /// Half width [m].
+        /// Half width \[m\].
         half_width: f64,
     },
 }
 
 impl Footprint {
-    /// Radius of the smallest disc around the origin that contains the footprint [m].
+    /// Radius of the smallest disc around the origin that contains the footprint \[m\].
     pub fn circumscribed_radius(&self) -> f64 {
         match *self {
             Footprint::Circle { radius } => radius,
@@ -62,7 +62,7 @@ impl Footprint {
         }
     }
 
-    /// Radius of the largest disc around the origin inside the footprint [m].
+    /// Radius of the largest disc around the origin inside the footprint \[m\].
     pub fn inscribed_radius(&self) -> f64 {
         match *self {
             Footprint::Circle { radius } => radius,
@@ -70,7 +70,7 @@ impl Footprint {
         }
     }
 
-    /// Distance [m] between the footprint at `pose` and the axis-aligned box
+    /// Distance \[m\] between the footprint at `pose` and the axis-aligned box
     /// `[x0, x1] x [y0, y1]`; exactly 0 when they touch or overlap.
     pub fn distance_to_box(&self, pose: &Pose2D, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
         match *self {

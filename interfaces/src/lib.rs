@@ -20,6 +20,10 @@
 
 pub mod cli;
 pub mod clock;
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 pub mod config;
 pub mod domain;
 pub mod error;
@@ -34,6 +38,10 @@ pub mod msg;
     clippy::derivable_impls,
     clippy::collapsible_if,
     reason = "being rewritten in parallel (issue 13); fix after the merge"
+)]
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
 )]
 pub mod rt;
 pub mod service;

@@ -35,7 +35,7 @@ pub const MAGIC: [u8; 8] = *b"PGAPLOG\0";
 ///
 /// Compatibility rules: a message type may only grow by fields appended at its end (a new `.vN`
 /// type name), the format version is raised with it, and the reader pads an older frame's body
-/// (see [`status_fields_missing`]); topic codes are never reused.
+/// (see `status_fields_missing`); topic codes are never reused.
 pub const FORMAT_VERSION: u16 = 3;
 
 /// `u32` fields appended to `PlannerStatus` since version 1 of the format.
@@ -49,9 +49,9 @@ const fn status_fields_missing(version: u16) -> usize {
         _ => 0,
     }
 }
-/// Largest frame accepted [bytes] (a 3840-beam scan takes about 15 KB).
+/// Largest frame accepted \[bytes\] (a 3840-beam scan takes about 15 KB).
 pub const MAX_FRAME_BYTES: u32 = 1 << 20;
-/// Largest header accepted [bytes].
+/// Largest header accepted \[bytes\].
 pub const MAX_HEADER_BYTES: u32 = 1 << 20;
 
 /// What a log says about itself.
@@ -130,7 +130,7 @@ crate::topics::topic_table!(define_log_message);
 /// One frame of a log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
-    /// When the recorder received it [ns].
+    /// When the recorder received it \[ns\].
     pub recv_ns: u64,
     /// The message.
     pub message: LogMessage,

@@ -21,9 +21,9 @@ use crate::config::LimitedReadError;
 
 /// Largest accepted map, in cells (e.g. 8000 x 8000 at 2 cm is a 160 m square).
 pub const MAX_MAP_CELLS: u64 = 64_000_000;
-/// Largest accepted YAML file [bytes].
+/// Largest accepted YAML file \[bytes\].
 pub const MAX_YAML_BYTES: u64 = 64 * 1024;
-/// Largest accepted image file [bytes]: a 16-bit PGM of [`MAX_MAP_CELLS`] with room to spare.
+/// Largest accepted image file \[bytes\]: a 16-bit PGM of [`MAX_MAP_CELLS`] with room to spare.
 pub const MAX_IMAGE_BYTES: u64 = 4 * MAX_MAP_CELLS;
 
 /// Cell value: free space.
@@ -182,22 +182,22 @@ impl OccupancyMap {
         })
     }
 
-    /// Width [cells].
+    /// Width \[cells\].
     pub fn width(&self) -> usize {
         self.width
     }
 
-    /// Height [cells].
+    /// Height \[cells\].
     pub fn height(&self) -> usize {
         self.height
     }
 
-    /// Cell size [m].
+    /// Cell size \[m\].
     pub fn resolution(&self) -> f64 {
         self.resolution
     }
 
-    /// World position of the lower-left corner of cell (0, 0) [m].
+    /// World position of the lower-left corner of cell (0, 0) \[m\].
     pub fn origin(&self) -> (f64, f64) {
         (self.origin_x, self.origin_y)
     }

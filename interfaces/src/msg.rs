@@ -101,11 +101,11 @@ pub const MAX_TRAJECTORY_POSES: usize = 128;
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Pose2D {
-    /// [m]
+    /// \[m\]
     pub x: f64,
-    /// [m]
+    /// \[m\]
     pub y: f64,
-    /// [rad], counter-clockwise from the frame's x axis.
+    /// \[rad\], counter-clockwise from the frame's x axis.
     pub yaw: f64,
 }
 
@@ -131,28 +131,28 @@ counted_message! { "pgap::LaserScan.v1" =>
     #[derive(Clone, Copy, PartialEq, ZeroCopySend)]
     #[repr(C)]
     pub struct LaserScan {
-        /// Acquisition time of the scan [ns].
+        /// Acquisition time of the scan \[ns\].
         pub stamp_ns: u64,
         /// Sequence number, incremented by one per scan by the publisher.
         pub seq: u64,
-        /// Sensor position on the base, x [m].
+        /// Sensor position on the base, x \[m\].
         pub mount_x: f32,
-        /// Sensor position on the base, y [m].
+        /// Sensor position on the base, y \[m\].
         pub mount_y: f32,
-        /// Sensor heading on the base [rad].
+        /// Sensor heading on the base \[rad\].
         pub mount_yaw: f32,
-        /// Angle of beam 0 in the sensor frame [rad].
+        /// Angle of beam 0 in the sensor frame \[rad\].
         pub angle_min: f32,
-        /// Angle between consecutive beams [rad], > 0 (beams are counter-clockwise).
+        /// Angle between consecutive beams \[rad\], > 0 (beams are counter-clockwise).
         pub angle_increment: f32,
-        /// Smallest valid range [m].
+        /// Smallest valid range \[m\].
         pub range_min: f32,
-        /// Largest valid range [m].
+        /// Largest valid range \[m\].
         pub range_max: f32,
         /// Number of valid entries at the start of `ranges` (1..=MAX_BEAMS).
         pub beam_count: u32,
         counted_by beam_count:
-        /// Ranges [m]; entries at and beyond `beam_count` are ignored.
+        /// Ranges \[m\]; entries at and beyond `beam_count` are ignored.
         pub ranges: [f32; MAX_BEAMS],
     }
 }
@@ -204,7 +204,7 @@ message! { "pgap::Odometry.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct Odometry {
-        /// Time of the estimate [ns].
+        /// Time of the estimate \[ns\].
         pub stamp_ns: u64,
         /// Sequence number.
         pub seq: u64,
@@ -220,7 +220,7 @@ message! { "pgap::VelocityCommand.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct VelocityCommand {
-        /// Time the command was computed [ns].
+        /// Time the command was computed \[ns\].
         pub stamp_ns: u64,
         /// Sequence number.
         pub seq: u64,
@@ -239,7 +239,7 @@ message! { "pgap::WheelCommand.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct WheelCommand {
-        /// Time the command was computed [ns].
+        /// Time the command was computed \[ns\].
         pub stamp_ns: u64,
         /// Sequence number.
         pub seq: u64,
@@ -284,17 +284,17 @@ message! { "pgap::NavGoal.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct NavGoal {
-        /// Time the goal was issued [ns].
+        /// Time the goal was issued \[ns\].
         pub stamp_ns: u64,
         /// Caller-chosen identifier (non-zero), echoed in [`PlannerStatus::goal_id`].
         pub goal_id: u64,
-        /// Goal position in the odom frame, x [m].
+        /// Goal position in the odom frame, x \[m\].
         pub x: f64,
-        /// Goal position in the odom frame, y [m].
+        /// Goal position in the odom frame, y \[m\].
         pub y: f64,
-        /// Goal heading [rad]; the Potential Gap planner ignores it (position goals).
+        /// Goal heading \[rad\]; the Potential Gap planner ignores it (position goals).
         pub yaw: f64,
-        /// Distance [m] within which the goal counts as reached; 0 means the planner's default.
+        /// Distance \[m\] within which the goal counts as reached; 0 means the planner's default.
         pub tolerance: f64,
         /// [`GoalCommand`] code: 0 navigate, 1 cancel.
         pub command: u32,
@@ -535,7 +535,7 @@ pub mod candidate_flags {
     /// No feasible trajectory, and the command is a turn in place to look around.
     pub const LOOK_AROUND: u32 = 1 << 1;
     /// The trajectory executed, new or kept, is one the direct-goal candidate gave: with
-    /// [`Candidate::Kept`] it tells what the robot is still following.
+    /// [`Candidate::Kept`](super::Candidate::Kept) it tells what the robot is still following.
     pub const DIRECT_GOAL_TRAJECTORY: u32 = 1 << 2;
 }
 
@@ -547,7 +547,7 @@ message! { "pgap::PlannerStatus.v3" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct PlannerStatus {
-        /// Cycle time [ns].
+        /// Cycle time \[ns\].
         pub stamp_ns: u64,
         /// Number of cycles run since start.
         pub cycle: u64,
@@ -557,9 +557,9 @@ message! { "pgap::PlannerStatus.v3" =>
         pub state: u32,
         /// [`StatusReason`] code.
         pub reason: u32,
-        /// Compute time of this cycle (receive, plan, publish) [ns].
+        /// Compute time of this cycle (receive, plan, publish) \[ns\].
         pub compute_ns: u64,
-        /// Worst compute time since start [ns].
+        /// Worst compute time since start \[ns\].
         pub worst_compute_ns: u64,
         /// Cycles whose compute time exceeded the cycle period, since start.
         pub deadline_overruns: u64,
@@ -583,7 +583,7 @@ message! { "pgap::PlannerStatus.v3" =>
         pub invalid_beams: u32,
         /// Global replans since the goal was set.
         pub replans: u32,
-        /// Straight-line distance to the goal [m] (NaN without goal).
+        /// Straight-line distance to the goal \[m\] (NaN without goal).
         pub distance_to_goal: f64,
         /// [`Candidate`] code: the candidate executed this cycle.
         pub candidate: u32,
@@ -623,11 +623,11 @@ message! { "pgap::SimClock.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct SimClock {
-        /// Simulated time [ns].
+        /// Simulated time \[ns\].
         pub stamp_ns: u64,
         /// Tick number, +1 per step.
         pub tick: u64,
-        /// Simulated time between ticks [ns].
+        /// Simulated time between ticks \[ns\].
         pub step_ns: u64,
     }
 }
@@ -636,11 +636,11 @@ message! { "pgap::SimClock.v1" =>
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct TrajectoryPose {
-    /// [m]
+    /// \[m\]
     pub x: f32,
-    /// [m]
+    /// \[m\]
     pub y: f32,
-    /// [rad]
+    /// \[rad\]
     pub yaw: f32,
 }
 
@@ -649,7 +649,7 @@ counted_message! { "pgap::Trajectory.v1" =>
     #[derive(Clone, Copy, PartialEq, ZeroCopySend)]
     #[repr(C)]
     pub struct Trajectory {
-        /// Cycle time [ns].
+        /// Cycle time \[ns\].
         pub stamp_ns: u64,
         /// Goal the trajectory serves.
         pub goal_id: u64,
@@ -716,7 +716,7 @@ message! { "pgap::DriveState.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct DriveState {
-        /// Control cycle time [ns].
+        /// Control cycle time \[ns\].
         pub stamp_ns: u64,
         /// Control cycles since start.
         pub cycle: u64,
@@ -736,7 +736,7 @@ message! { "pgap::DriveState.v1" =>
         pub rejected_commands: u64,
         /// Failed writes to the motor back end since start.
         pub backend_failures: u64,
-        /// Age of the command in use [ns] (u64::MAX when none was ever received).
+        /// Age of the command in use \[ns\] (u64::MAX when none was ever received).
         pub command_age_ns: u64,
     }
 }
@@ -747,7 +747,7 @@ message! { "pgap::EmergencyStop.v1" =>
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
     pub struct EmergencyStop {
-        /// Time of the request [ns].
+        /// Time of the request \[ns\].
         pub stamp_ns: u64,
         /// 1 engages the stop, 0 releases it; any other value engages (fail safe).
         pub engage: u32,
@@ -769,7 +769,7 @@ pub trait Message:
 {
     /// The versioned iceoryx2 type name.
     const TYPE_NAME: &'static str;
-    /// Timestamp of the message [ns].
+    /// Timestamp of the message \[ns\].
     fn stamp_ns(&self) -> u64;
 }
 

@@ -198,7 +198,7 @@ macro_rules! define_topics {
                 }
             }
 
-            /// Size of the message in shared memory [bytes].
+            /// Size of the message in shared memory \[bytes\].
             pub const fn message_size(self) -> usize {
                 match self {
                     $(TopicId::$variant => core::mem::size_of::<$msg>(),)*

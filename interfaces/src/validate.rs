@@ -53,9 +53,9 @@ pub enum ScanError {
     NarrowFieldOfView {
         /// `beam_count`.
         beams: u32,
-        /// `angle_increment` [rad].
+        /// `angle_increment` \[rad\].
         increment: f32,
-        /// `beam_count * angle_increment` [deg].
+        /// `beam_count * angle_increment` \[deg\].
         fov_deg: f32,
     },
     /// Not one beam carries information: every range is NaN or a finite value outside
@@ -65,12 +65,12 @@ pub enum ScanError {
     NoInformation(u32),
 }
 
-/// Largest offset of the sensor from the base origin, in x and in y [m]: a few metres, more than
+/// Largest offset of the sensor from the base origin, in x and in y \[m\]: a few metres, more than
 /// any ground robot this planner drives.
 pub const MAX_MOUNT_OFFSET: f32 = 5.0;
-/// Largest magnitude of `angle_min` and `mount_yaw` [rad]: one turn.
+/// Largest magnitude of `angle_min` and `mount_yaw` \[rad\]: one turn.
 pub const MAX_SCAN_ANGLE: f32 = TAU;
-/// Smallest field of view, `beam_count * angle_increment` [rad]: the documented 60 degrees.
+/// Smallest field of view, `beam_count * angle_increment` \[rad\]: the documented 60 degrees.
 pub const MIN_FIELD_OF_VIEW: f32 = PI / 3.0;
 /// Relative slack of the field-of-view bounds for the rounding of `f32` increments.
 const FOV_SLACK: f32 = 1e-4;
@@ -156,10 +156,10 @@ pub enum OdometryError {
     TwistRange(f64, f64, f64),
 }
 
-/// Largest odometry coordinate [m]: 1000 km from the odom origin. Beyond it the planner's
+/// Largest odometry coordinate \[m\]: 1000 km from the odom origin. Beyond it the planner's
 /// arithmetic (differences of positions) loses all precision or overflows.
 pub const MAX_ODOM_POSITION: f64 = 1e6;
-/// Largest odometry yaw magnitude [rad]: an unwrapped yaw may grow, but not without bound.
+/// Largest odometry yaw magnitude \[rad\]: an unwrapped yaw may grow, but not without bound.
 pub const MAX_ODOM_YAW: f64 = 1e6;
 /// Largest odometry speed component [m/s, rad/s].
 pub const MAX_ODOM_SPEED: f64 = 100.0;
@@ -250,25 +250,25 @@ pub enum StampError {
     /// Older than the allowed age.
     #[error("the message is {age_ns} ns old, more than the allowed {max_ns} ns")]
     Stale {
-        /// Age of the message [ns].
+        /// Age of the message \[ns\].
         age_ns: u64,
-        /// Allowed age [ns].
+        /// Allowed age \[ns\].
         max_ns: u64,
     },
     /// Stamped further in the future than clock skew explains.
     #[error("the message is stamped {ahead_ns} ns in the future, more than the allowed {max_ns} ns")]
     Future {
-        /// How far ahead of the receiver's clock [ns].
+        /// How far ahead of the receiver's clock \[ns\].
         ahead_ns: u64,
-        /// Allowed lead [ns].
+        /// Allowed lead \[ns\].
         max_ns: u64,
     },
     /// Not newer than the last accepted message of the same stream.
     #[error("the stamp {stamp_ns} ns is not after the last accepted {last_ns} ns")]
     OutOfOrder {
-        /// Stamp of the message [ns].
+        /// Stamp of the message \[ns\].
         stamp_ns: u64,
-        /// Stamp of the last accepted message [ns].
+        /// Stamp of the last accepted message \[ns\].
         last_ns: u64,
     },
 }
@@ -277,9 +277,9 @@ pub enum StampError {
 /// it must be newer than the last accepted one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StampPolicy {
-    /// Largest accepted age [ns].
+    /// Largest accepted age \[ns\].
     pub max_age_ns: u64,
-    /// Largest accepted lead over the receiver's clock [ns] (clock skew between processes).
+    /// Largest accepted lead over the receiver's clock \[ns\] (clock skew between processes).
     pub max_future_ns: u64,
 }
 

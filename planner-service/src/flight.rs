@@ -24,7 +24,7 @@ pub const GOALS_PER_CYCLE: usize = 4;
 pub struct FlightRecorderConfig {
     /// Keep the last `seconds` of inputs and outputs and write them on an incident. Default true.
     pub enabled: bool,
-    /// How much to keep [s]. Default 10, range (0, 120].
+    /// How much to keep \[s\]. Default 10, range (0, 120].
     pub seconds: f64,
     /// Where incident logs go. Default: `$STATE_DIRECTORY/incidents` under systemd (the unit's
     /// `StateDirectory=pgap`), else `$XDG_STATE_HOME/pgap/incidents`, else
@@ -76,7 +76,7 @@ impl FlightRecorderConfig {
 /// One planning cycle's inputs and outputs.
 #[derive(Debug, Clone)]
 pub struct CycleRecord {
-    /// Cycle time [ns].
+    /// Cycle time \[ns\].
     pub now_ns: u64,
     scans: [LaserScan; SCANS_PER_CYCLE],
     n_scans: usize,

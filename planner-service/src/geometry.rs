@@ -7,7 +7,7 @@ use interfaces::geometry::fast_atan2;
 
 pub use nalgebra::Vector2;
 
-/// A point or vector in the robot (or odom) frame [m].
+/// A point or vector in the robot (or odom) frame \[m\].
 pub type V2 = Vector2<f64>;
 
 /// Wraps an angle to [-pi, pi).
@@ -55,7 +55,7 @@ pub fn bearing(v: V2) -> f64 {
     v.y.atan2(v.x)
 }
 
-/// Unsigned angle between two non-zero vectors [rad], in [0, pi].
+/// Unsigned angle between two non-zero vectors \[rad\], in [0, pi].
 #[inline]
 pub fn angle_between(a: V2, b: V2) -> f64 {
     fast_atan2((a.x * b.y - a.y * b.x).abs(), a.dot(&b))
@@ -64,11 +64,11 @@ pub fn angle_between(a: V2, b: V2) -> f64 {
 /// A planar pose (position and heading).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pose {
-    /// Position [m].
+    /// Position \[m\].
     pub x: f64,
-    /// Position [m].
+    /// Position \[m\].
     pub y: f64,
-    /// Heading [rad].
+    /// Heading \[rad\].
     pub yaw: f64,
 }
 

@@ -9,7 +9,7 @@
 //! - [`report`]: outcomes, `result.json`, the SVG picture of a run.
 //! - [`stats`]: the planner's figures of a run (compute time, allocations) and the mergeable
 //!   compute-time histogram.
-//! - [`bench`]: many runs: selection, the paper's matrix, aggregation, and the bench's
+//! - [`bench`](mod@bench): many runs: selection, the paper's matrix, aggregation, and the bench's
 //!   `runs.csv`, `summary.json`, `report.md` and plots, rendered as strings.
 //! - [`config`]: the TOML configuration with its validation.
 //!
@@ -18,12 +18,20 @@
 
 pub mod base;
 pub mod bench;
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 pub mod config;
 pub mod error;
 pub mod lidar;
 pub mod report;
 pub mod scenario;
 pub mod sim;
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 pub mod stats;
 pub mod world;
 

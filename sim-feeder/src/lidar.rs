@@ -85,12 +85,12 @@ impl Lidar {
         self.beams.len()
     }
 
-    /// Angle of beam 0 in the sensor frame [rad].
+    /// Angle of beam 0 in the sensor frame \[rad\].
     pub fn angle_min(&self) -> f64 {
         self.angle_min
     }
 
-    /// Angle between consecutive beams [rad].
+    /// Angle between consecutive beams \[rad\].
     pub fn angle_increment(&self) -> f64 {
         self.increment
     }
@@ -105,7 +105,7 @@ impl Lidar {
         }
     }
 
-    /// Casts every beam from the base pose `base` and writes the ranges [m] to `ranges`
+    /// Casts every beam from the base pose `base` and writes the ranges \[m\] to `ranges`
     /// (which must hold at least [`Lidar::beam_count`] entries). Allocation-free.
     pub fn scan(&mut self, world: &World, base: &Pose2D, ranges: &mut [f32]) {
         let sensor = self.sensor_pose(base);

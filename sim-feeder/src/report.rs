@@ -76,12 +76,12 @@ pub fn judge(
     }
 }
 
-/// A point [m].
+/// A point \[m\].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Point {
-    /// [m]
+    /// \[m\]
     pub x: f64,
-    /// [m]
+    /// \[m\]
     pub y: f64,
 }
 
@@ -96,7 +96,7 @@ pub struct RunResult {
     pub family: String,
     /// Scenario seed.
     pub seed: u64,
-    /// Lidar field of view [deg].
+    /// Lidar field of view \[deg\].
     pub fov_deg: f64,
     /// Lidar beams.
     pub beams: u32,
@@ -110,25 +110,25 @@ pub struct RunResult {
     pub start: [f64; 3],
     /// Goal position.
     pub goal: Point,
-    /// Goal tolerance [m].
+    /// Goal tolerance \[m\].
     pub goal_tolerance_m: f64,
     /// Further scenario columns.
     pub scenario_extra: serde_json::Map<String, serde_json::Value>,
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub sim_time_s: f64,
-    /// Wall-clock duration of the simulation loop [s].
+    /// Wall-clock duration of the simulation loop \[s\].
     pub wall_time_s: f64,
     /// sim_time_s / wall_time_s.
     pub realtime_factor: f64,
-    /// Distance driven [m].
+    /// Distance driven \[m\].
     pub path_length_m: f64,
-    /// Smallest clearance between bumper and obstacles [m] (null in a world without obstacles).
+    /// Smallest clearance between bumper and obstacles \[m\] (null in a world without obstacles).
     pub min_clearance_m: Option<f64>,
     /// Where and when the bumper first touched.
     pub collision: Option<CollisionReport>,
     /// Final ground-truth pose [m, m, rad].
     pub final_pose: [f64; 3],
-    /// Final distance to the goal [m].
+    /// Final distance to the goal \[m\].
     pub final_distance_to_goal_m: f64,
     /// Last planner state seen for the goal (name), if any.
     pub planner_state: Option<String>,
@@ -165,13 +165,13 @@ pub struct RecordReport {
 /// A collision in `result.json`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CollisionReport {
-    /// Simulated time since the start [s].
+    /// Simulated time since the start \[s\].
     pub time_s: f64,
-    /// [m]
+    /// \[m\]
     pub x: f64,
-    /// [m]
+    /// \[m\]
     pub y: f64,
-    /// [rad]
+    /// \[rad\]
     pub yaw: f64,
 }
 
@@ -245,9 +245,9 @@ pub struct Picture<'a> {
     pub start: [f64; 3],
     /// Goal.
     pub goal: Point,
-    /// Goal tolerance [m].
+    /// Goal tolerance \[m\].
     pub goal_tolerance: f64,
-    /// Bumper radius drawn at the start and the collision [m].
+    /// Bumper radius drawn at the start and the collision \[m\].
     pub robot_radius: f64,
     /// Collision point, if any.
     pub collision: Option<Point>,

@@ -12,7 +12,7 @@ use crate::error::SimError;
 pub const REQUIRED_COLUMNS: [&str; 9] =
     ["family", "seed", "map", "known_map", "start_x", "start_y", "start_yaw", "goal_x", "goal_y"];
 
-/// Largest scenario file accepted [bytes].
+/// Largest scenario file accepted \[bytes\].
 pub const MAX_SCENARIO_BYTES: u64 = 16 << 20;
 
 /// One scenario.
@@ -28,7 +28,7 @@ pub struct Scenario {
     pub known_map: PathBuf,
     /// Start pose in the map frame.
     pub start: Pose2D,
-    /// Goal position in the map frame [m].
+    /// Goal position in the map frame \[m\].
     pub goal: (f64, f64),
     /// Further columns of the row, as (header, value), in file order.
     pub extra: Vec<(String, String)>,

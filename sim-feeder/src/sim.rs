@@ -19,7 +19,7 @@ use crate::error::SimError;
 use crate::lidar::Lidar;
 use crate::world::World;
 
-/// Simulated time of the first tick [ns]: 1 s, so that a stamp of 0 always means "unset".
+/// Simulated time of the first tick \[ns\]: 1 s, so that a stamp of 0 always means "unset".
 pub const SIM_START_NS: u64 = 1_000_000_000;
 
 /// Commands beyond these magnitudes are malformed rather than ambitious, and are rejected.
@@ -57,26 +57,26 @@ pub enum CommandRejection {
 /// A bumper contact.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Collision {
-    /// Simulated time of first contact [ns].
+    /// Simulated time of first contact \[ns\].
     pub time_ns: u64,
     /// Ground-truth pose of the base at first contact.
     pub x: f64,
-    /// [m]
+    /// \[m\]
     pub y: f64,
-    /// [rad]
+    /// \[rad\]
     pub yaw: f64,
 }
 
 /// One sample of the driven (ground-truth) path.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PathSample {
-    /// Simulated time since the start [s].
+    /// Simulated time since the start \[s\].
     pub t_s: f64,
-    /// [m]
+    /// \[m\]
     pub x: f64,
-    /// [m]
+    /// \[m\]
     pub y: f64,
-    /// [rad]
+    /// \[rad\]
     pub yaw: f64,
 }
 
@@ -102,9 +102,9 @@ pub struct CommandCounters {
 /// Figures of a run so far.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RunStats {
-    /// Distance driven by the ground truth [m].
+    /// Distance driven by the ground truth \[m\].
     pub path_length_m: f64,
-    /// Smallest clearance between footprint and obstacles so far [m] (0 after a collision;
+    /// Smallest clearance between footprint and obstacles so far \[m\] (0 after a collision;
     /// infinite in a world without obstacles).
     pub min_clearance_m: f64,
     /// The first bumper contact, if any.
@@ -273,22 +273,22 @@ impl Sim {
         self.base.model()
     }
 
-    /// Current simulated time [ns].
+    /// Current simulated time \[ns\].
     pub fn now_ns(&self) -> u64 {
         self.now_ns
     }
 
-    /// Time of the first tick [ns].
+    /// Time of the first tick \[ns\].
     pub fn start_ns(&self) -> u64 {
         self.start_ns
     }
 
-    /// Simulated time since the start [s].
+    /// Simulated time since the start \[s\].
     pub fn elapsed_s(&self) -> f64 {
         (self.now_ns - self.start_ns) as f64 * 1e-9
     }
 
-    /// Simulated time per step [ns].
+    /// Simulated time per step \[ns\].
     pub fn step_ns(&self) -> u64 {
         self.step_ns
     }

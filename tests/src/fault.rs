@@ -36,11 +36,11 @@ pub const START: Pose2D = Pose2D { x: -9.0, y: 6.1996, yaw: 0.0 };
 /// Goal of scenario sector 0.
 pub const GOAL: (f64, f64) = (9.0, 4.6432);
 
-/// Bumper radius of the simulator's default footprint [m].
+/// Bumper radius of the simulator's default footprint \[m\].
 pub const BUMPER_RADIUS: f64 = 0.2;
-/// The shim's default command timeout [s].
+/// The shim's default command timeout \[s\].
 pub const CMD_TIMEOUT_S: f64 = 0.5;
-/// Worst braking time of the shim's default limits: 0.5 m/s at 1.5 m/s^2, 2 rad/s at 3 rad/s^2 [s].
+/// Worst braking time of the shim's default limits: 0.5 m/s at 1.5 m/s^2, 2 rad/s at 3 rad/s^2 \[s\].
 pub const WORST_BRAKING_S: f64 = 2.0 / 3.0;
 
 /// Generous time for a daemon to start (debug build, loaded machine).
@@ -503,7 +503,7 @@ impl Stack {
             .collect()
     }
 
-    /// Smallest clearance of the bumper over every odometry pose received [m] (0 on contact).
+    /// Smallest clearance of the bumper over every odometry pose received \[m\] (0 on contact).
     pub fn min_clearance(&self) -> f64 {
         let world = World::load(&self.map).expect("the world loads");
         let fp = Footprint::Circle { radius: BUMPER_RADIUS };

@@ -15,6 +15,10 @@ use interfaces::Domain;
 
 pub mod fault;
 #[allow(clippy::collapsible_if, reason = "being rewritten in parallel (issue 13); fix after the merge")]
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 pub mod inproc;
 pub mod shim;
 pub mod sim;
@@ -69,7 +73,7 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A well-formed 360-beam, 360-degree scan with every beam at `range` [m] (a ring of
+/// A well-formed 360-beam, 360-degree scan with every beam at `range` \[m\] (a ring of
 /// obstacles), as a lidar driver would publish it.
 pub fn ring_scan(stamp_ns: u64, seq: u64, range: f32) -> interfaces::msg::LaserScan {
     let mut s = interfaces::msg::LaserScan {

@@ -46,10 +46,10 @@ struct Cli {
     command: Command,
 }
 
-/// Longest duration any option accepts [s]: long enough for any session, short enough that no
+/// Longest duration any option accepts \[s\]: long enough for any session, short enough that no
 /// deadline computed from it overflows.
 const MAX_SECONDS: f64 = 365.0 * 24.0 * 3600.0;
-/// Highest accepted `--rate` [Hz].
+/// Highest accepted `--rate` \[Hz\].
 const MAX_RATE_HZ: f64 = 1000.0;
 
 #[derive(Subcommand, Debug)]
@@ -78,7 +78,7 @@ enum Command {
         /// Publish this many times.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
         repeat: u64,
-        /// Rate of repeated publishing [Hz], above 0 and at most 1000.
+        /// Rate of repeated publishing \[Hz\], above 0 and at most 1000.
         #[arg(long, default_value_t = 10.0, value_parser = rate_hz)]
         rate: f64,
         /// Wait up to this many seconds for a subscriber before the first message; none is an

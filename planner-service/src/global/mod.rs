@@ -20,6 +20,10 @@
 //! [`plan`]: GlobalPlanner::plan
 
 mod astar;
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 mod config;
 mod grid;
 mod path;
@@ -34,7 +38,7 @@ pub use path::local_goal;
 use astar::Search;
 use grid::{CostGrid, LETHAL, empty_vec};
 
-/// Heap memory per planning cell [bytes]: layers (2), A* state (g 4, stamp 4, heap position 4,
+/// Heap memory per planning cell \[bytes\]: layers (2), A* state (g 4, stamp 4, heap position 4,
 /// parent 1, open-list entry 12) and the path buffers (cell 4, world point 16).
 pub const BYTES_PER_CELL: usize = 47;
 
@@ -50,9 +54,9 @@ pub enum GlobalError {
     /// Without a known map the grid is centred on the robot's start, which must be finite.
     #[error("grid centre ({x}, {y}) is not finite")]
     InvalidCenter {
-        /// [m]
+        /// \[m\]
         x: f64,
-        /// [m]
+        /// \[m\]
         y: f64,
     },
     /// The grid would exceed `global.max_cells`.
@@ -61,17 +65,17 @@ pub enum GlobalError {
          raise global.resolution or global.max_cells, or shrink the map or global.window_size"
     )]
     TooLarge {
-        /// [cells]
+        /// \[cells\]
         width: f64,
-        /// [cells]
+        /// \[cells\]
         height: f64,
-        /// The limit [cells].
+        /// The limit \[cells\].
         max_cells: u64,
     },
     /// A buffer could not be allocated.
     #[error("cannot allocate {bytes} bytes for the planning grid")]
     OutOfMemory {
-        /// Size of the failed allocation [bytes].
+        /// Size of the failed allocation \[bytes\].
         bytes: u64,
     },
 }
@@ -82,26 +86,26 @@ pub enum PlanError {
     /// The start is outside the planning grid (or not finite).
     #[error("start ({x}, {y}) is outside the planning grid or not finite")]
     StartOutsideGrid {
-        /// [m]
+        /// \[m\]
         x: f64,
-        /// [m]
+        /// \[m\]
         y: f64,
     },
     /// The goal is outside the planning grid (or not finite).
     #[error("goal ({x}, {y}) is outside the planning grid or not finite")]
     GoalOutsideGrid {
-        /// [m]
+        /// \[m\]
         x: f64,
-        /// [m]
+        /// \[m\]
         y: f64,
     },
     /// The goal lies within the robot radius of an obstacle, with no free cell within
     /// `global.goal_snap_radius`.
     #[error("goal ({x}, {y}) lies in an obstacle, with no free cell within global.goal_snap_radius")]
     GoalInObstacle {
-        /// [m]
+        /// \[m\]
         x: f64,
-        /// [m]
+        /// \[m\]
         y: f64,
     },
     /// Obstacles separate the start from the goal.
@@ -152,9 +156,9 @@ impl GlobalPlanner {
     }
 
     /// Marks the returns of a scan as obstacles and, if `global.obstacle_clear_by_raytrace`,
-    /// first clears earlier marks along every ray from `sensor_origin` (world frame [m]).
+    /// first clears earlier marks along every ray from `sensor_origin` (world frame \[m\]).
     ///
-    /// `points` yields (end point [m], is a return); an end point that is not a return (e.g. the
+    /// `points` yields (end point \[m\], is a return); an end point that is not a return (e.g. the
     /// range limit) only clears. Clearing runs over all rays before marking, so a ray grazing
     /// another ray's return in the same scan does not erase it. Known walls are never cleared.
     /// Non-finite points are skipped. The inflated cost is brought up to date at the next
@@ -188,7 +192,7 @@ impl GlobalPlanner {
         self.grid.clear_all_dynamic();
     }
 
-    /// Plans from `start` to `goal` (world frame [m]) and returns the path, start to goal: the
+    /// Plans from `start` to `goal` (world frame \[m\]) and returns the path, start to goal: the
     /// exact start, then points at most one diagonal cell apart, then the exact goal (or the centre
     /// of the free cell a goal in an obstacle was moved to). The exact ends replace the centres of
     /// their cells, so the first and last steps are at most 1.5 diagonal cells.
@@ -245,17 +249,17 @@ impl GlobalPlanner {
         self.search.expanded()
     }
 
-    /// Grid size [cells] (width, height).
+    /// Grid size \[cells\] (width, height).
     pub fn size(&self) -> (usize, usize) {
         (self.grid.width(), self.grid.height())
     }
 
-    /// Cell size [m].
+    /// Cell size \[m\].
     pub fn resolution(&self) -> f64 {
         self.grid.resolution()
     }
 
-    /// World position of the grid's lower-left corner [m].
+    /// World position of the grid's lower-left corner \[m\].
     pub fn origin(&self) -> (f64, f64) {
         self.grid.origin()
     }

@@ -13,9 +13,9 @@ pub enum NavEvent {
     GoalAccepted {
         /// Goal id.
         id: u64,
-        /// [m]
+        /// \[m\]
         x: f64,
-        /// [m]
+        /// \[m\]
         y: f64,
     },
     /// A goal message was refused.

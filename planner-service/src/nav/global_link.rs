@@ -5,7 +5,7 @@
 use crate::fixed::FixedVec;
 use crate::global::{self, PlanError};
 
-/// Points of a scan for the global planner: (point in the odom frame [m], is a return).
+/// Points of a scan for the global planner: (point in the odom frame \[m\], is a return).
 pub type ScanPoint = ((f64, f64), bool);
 
 /// What the navigator asks the global planner to do.
@@ -15,11 +15,11 @@ pub struct GlobalRequest {
     pub seq: u64,
     /// The goal it serves.
     pub goal_id: u64,
-    /// Robot position, odom frame [m].
+    /// Robot position, odom frame \[m\].
     pub start: (f64, f64),
-    /// Goal position, odom frame [m].
+    /// Goal position, odom frame \[m\].
     pub goal: (f64, f64),
-    /// Origin of the rays in `points` [m].
+    /// Origin of the rays in `points` \[m\].
     pub sensor_origin: (f64, f64),
     /// The egocircle's view: returns to mark, free rays to clear.
     pub points: FixedVec<ScanPoint>,
@@ -67,7 +67,7 @@ pub struct GlobalResult {
     pub goal_id: u64,
     /// What happened.
     pub outcome: GlobalOutcome,
-    /// The path, start to goal, odom frame [m].
+    /// The path, start to goal, odom frame \[m\].
     pub path: FixedVec<(f64, f64)>,
 }
 

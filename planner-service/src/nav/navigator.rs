@@ -38,7 +38,7 @@ pub struct NavOutput {
     pub reason: StatusReason,
     /// Goal the state refers to.
     pub goal_id: u64,
-    /// Distance to the goal [m] (NaN without one).
+    /// Distance to the goal \[m\] (NaN without one).
     pub distance_to_goal: f64,
     /// The local planner's figures (zero when it did not run).
     pub plan: PlanOutput,
@@ -107,7 +107,7 @@ pub struct Navigator {
     events: FixedVec<NavEvent>,
 }
 
-/// Capacity of the global path buffer [points].
+/// Capacity of the global path buffer \[points\].
 pub const MAX_PATH_POINTS: usize = 16_384;
 
 impl Navigator {

@@ -52,7 +52,7 @@ impl Egocircle {
     }
 
     /// Distance from `q` (robot frame) to the nearest obstacle point, and that point, looking no
-    /// farther than `cap` [m]: `(cap, None)` when nothing is closer.
+    /// farther than `cap` \[m\]: `(cap, None)` when nothing is closer.
     pub fn nearest(&self, q: V2, cap: f64) -> (f64, Option<V2>) {
         let mut best2 = cap * cap;
         let mut best = None;

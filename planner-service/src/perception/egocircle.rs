@@ -86,7 +86,7 @@ pub(super) struct BeamTable {
 }
 
 impl Egocircle {
-    /// An empty egocircle of `bins` bins and depth `max_depth` [m].
+    /// An empty egocircle of `bins` bins and depth `max_depth` \[m\].
     pub fn new(bins: usize, max_depth: f64) -> Self {
         let nan = vec![f64::NAN; bins];
         let bin_width = TAU / bins as f64;
@@ -144,13 +144,13 @@ impl Egocircle {
         self.n
     }
 
-    /// Depth of an empty bin [m].
+    /// Depth of an empty bin \[m\].
     #[inline]
     pub fn max_depth(&self) -> f64 {
         self.max_depth
     }
 
-    /// Angle between bins [rad].
+    /// Angle between bins \[rad\].
     #[inline]
     pub fn bin_width(&self) -> f64 {
         self.bin_width
@@ -194,7 +194,7 @@ impl Egocircle {
         }
     }
 
-    /// Range of bin `i` (wrapped) [m]; `max_depth` when empty.
+    /// Range of bin `i` (wrapped) \[m\]; `max_depth` when empty.
     #[inline]
     pub fn range(&self, i: isize) -> f64 {
         self.range[self.wrap_index(i)]
@@ -219,14 +219,14 @@ impl Egocircle {
         (!self.px[k].is_nan()).then(|| V2::new(self.px[k], self.py[k]))
     }
 
-    /// Sets how far around the robot space counts as free even where never observed [m]: the
+    /// Sets how far around the robot space counts as free even where never observed \[m\]: the
     /// robot's own body plus whatever margin the caller trusts.
     pub fn set_self_radius(&mut self, radius: f64) {
         self.self_radius = radius.max(0.0);
         self.refresh_ranges(0.0);
     }
 
-    /// Range up to which bin `i` is known free [m].
+    /// Range up to which bin `i` is known free \[m\].
     #[inline]
     pub fn known_free(&self, i: isize) -> f64 {
         self.limit[self.wrap_index(i)]
@@ -238,7 +238,7 @@ impl Egocircle {
         self.fx[self.wrap_index(i)].is_nan()
     }
 
-    /// Smallest range of the whole egocircle (the radius of the free disc around the robot) [m].
+    /// Smallest range of the whole egocircle (the radius of the free disc around the robot) \[m\].
     #[inline]
     pub fn min_range(&self) -> f64 {
         self.min_range

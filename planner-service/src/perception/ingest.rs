@@ -19,7 +19,7 @@ pub struct ScanStats {
 
 impl Egocircle {
     /// Moves the kept points by `delta` (the robot's new pose in its previous frame), then writes
-    /// the bins covered by `scan` with its readings. `inflation` [m] is the footprint radius of
+    /// the bins covered by `scan` with its readings. `inflation` \[m\] is the footprint radius of
     /// the inflated copy.
     pub fn update(&mut self, delta: &Pose, scan: Option<&LaserScan>, inflation: f64) -> ScanStats {
         // Carry the kept points, and the boundaries of the known free space, into the new robot

@@ -35,7 +35,7 @@ pub struct GapField {
 }
 
 impl GapField {
-    /// The field of `gap` with circulation band `sigma` [rad].
+    /// The field of `gap` with circulation band `sigma` \[rad\].
     pub fn new(gap: &PlanGap, sigma: f64) -> Self {
         Self {
             origin: gap.origin,

@@ -16,9 +16,9 @@ pub struct Gap {
     pub l: usize,
     /// Higher-index endpoint bin (counter-clockwise from `l`).
     pub r: usize,
-    /// Range at `l` [m].
+    /// Range at `l` \[m\].
     pub l_range: f64,
-    /// Range at `r` [m].
+    /// Range at `r` \[m\].
     pub r_range: f64,
     /// Radial (sideways to the robot) rather than swept (facing it).
     pub radial: bool,
@@ -32,7 +32,7 @@ impl Gap {
         if e == 0 { n } else { e }
     }
 
-    /// Angular extent [rad].
+    /// Angular extent \[rad\].
     #[inline]
     pub fn angle(&self, n: usize) -> f64 {
         self.extent(n) as f64 * 2.0 * PI / n as f64
@@ -44,7 +44,7 @@ impl Gap {
         self.l_range < self.r_range
     }
 
-    /// Distance between the endpoints (law of cosines) [m].
+    /// Distance between the endpoints (law of cosines) \[m\].
     pub fn chord(&self, n: usize) -> f64 {
         chord(self.l_range, self.r_range, self.angle(n))
     }

@@ -13,17 +13,17 @@ use crate::perception::Egocircle;
 pub struct PlanGap {
     /// The simplified gap it came from.
     pub source: Gap,
-    /// Clockwise endpoint of the gap curve [m].
+    /// Clockwise endpoint of the gap curve \[m\].
     pub p1: V2,
-    /// Counter-clockwise endpoint of the gap curve [m].
+    /// Counter-clockwise endpoint of the gap curve \[m\].
     pub p2: V2,
     /// Polar origin of the gap region: the robot, or the shifted origin of radial extension.
     pub origin: V2,
-    /// Bearing of `p1` from `origin` [rad].
+    /// Bearing of `p1` from `origin` \[rad\].
     pub th1: f64,
-    /// Bearing of `p2` from `origin`, unwrapped so that `th1 < th2 <= th1 + pi` [rad].
+    /// Bearing of `p2` from `origin`, unwrapped so that `th1 < th2 <= th1 + pi` \[rad\].
     pub th2: f64,
-    /// The gap's local goal [m].
+    /// The gap's local goal \[m\].
     pub goal: V2,
     /// The local goal is visible inside the gap: flow straight to it.
     pub direct: bool,

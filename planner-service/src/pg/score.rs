@@ -26,7 +26,7 @@ impl Score {
     pub const NONE: Score = Score { value: f64::NEG_INFINITY, feasible: false, collision_at: None };
 }
 
-/// Obstacle cost C(d) of a pose at distance `d` [m] from the nearest obstacle.
+/// Obstacle cost C(d) of a pose at distance `d` \[m\] from the nearest obstacle.
 #[inline]
 pub fn obstacle_cost(d: f64, cfg: &PgConfig) -> f64 {
     let s = &cfg.scoring;
@@ -84,7 +84,7 @@ pub fn score_with(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfi
     Score { value, feasible: true, collision_at: None }
 }
 
-/// A trajectory starting too close to an obstacle must be clear within this path length [m].
+/// A trajectory starting too close to an obstacle must be clear within this path length \[m\].
 pub const ESCAPE_LENGTH: f64 = 0.5;
 
 #[cfg(test)]

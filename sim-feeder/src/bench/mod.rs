@@ -22,7 +22,7 @@ pub mod plot;
 pub mod render;
 pub mod summary;
 
-/// Fields of view of the paper's experiments [deg].
+/// Fields of view of the paper's experiments \[deg\].
 pub const PAPER_FOVS: [f64; 7] = [60.0, 90.0, 120.0, 180.0, 240.0, 300.0, 360.0];
 /// Robot models of the paper's experiments, in its order.
 pub const PAPER_ROBOTS: [RobotModel; 3] = [RobotModel::Holonomic, RobotModel::Unicycle, RobotModel::DiffDrive];
@@ -198,7 +198,7 @@ pub fn parse_seeds(text: &str) -> Result<SeedSet, SimError> {
     Ok(SeedSet(ranges))
 }
 
-/// Parses one field of view [deg], 60..=360 (the simulator's range).
+/// Parses one field of view \[deg\], 60..=360 (the simulator's range).
 pub fn parse_fov(text: &str) -> Result<f64, SimError> {
     let v: f64 =
         text.trim().parse().map_err(|_| SimError::Selection(format!("field of view '{text}' is not a number")))?;
@@ -221,7 +221,7 @@ pub struct Selection {
     pub families: Vec<String>,
     /// Seeds to run; `None`: every seed of the file.
     pub seeds: Option<SeedSet>,
-    /// Fields of view [deg].
+    /// Fields of view \[deg\].
     pub fovs: Vec<f64>,
     /// Robot models.
     pub robots: Vec<RobotModel>,
@@ -238,7 +238,7 @@ pub struct Job {
     pub family: String,
     /// Scenario seed.
     pub seed: u64,
-    /// Lidar field of view [deg].
+    /// Lidar field of view \[deg\].
     pub fov_deg: f64,
     /// Robot model.
     pub robot: RobotModel,
@@ -393,17 +393,17 @@ pub struct ResultDigest {
     pub family: String,
     /// Scenario seed.
     pub seed: u64,
-    /// Field of view [deg].
+    /// Field of view \[deg\].
     pub fov_deg: f64,
     /// Robot model name.
     pub robot: String,
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub sim_time_s: f64,
-    /// Wall time of the simulation loop [s].
+    /// Wall time of the simulation loop \[s\].
     pub wall_time_s: f64,
-    /// Distance driven [m].
+    /// Distance driven \[m\].
     pub path_length_m: f64,
-    /// Smallest clearance [m].
+    /// Smallest clearance \[m\].
     pub min_clearance_m: Option<f64>,
     /// The planner's figures.
     #[serde(default)]
@@ -426,13 +426,13 @@ pub struct RunRow {
     pub outcome: Outcome,
     /// What went wrong, for `Error`.
     pub error: Option<String>,
-    /// Simulated duration [s] (absent without a result).
+    /// Simulated duration \[s\] (absent without a result).
     pub sim_time_s: Option<f64>,
-    /// Wall time of the simulation loop [s].
+    /// Wall time of the simulation loop \[s\].
     pub wall_time_s: Option<f64>,
-    /// Distance driven [m].
+    /// Distance driven \[m\].
     pub path_len_m: Option<f64>,
-    /// Smallest clearance [m].
+    /// Smallest clearance \[m\].
     pub min_clearance_m: Option<f64>,
     /// The planner's figures.
     pub planner: Option<PlannerFigures>,

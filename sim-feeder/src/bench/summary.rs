@@ -187,11 +187,11 @@ pub struct Counts {
     pub collision_rate: Option<f64>,
     /// 95 % Wilson interval of the collision rate.
     pub collision_ci95: Option<[f64; 2]>,
-    /// Sum of simulated time [s].
+    /// Sum of simulated time \[s\].
     pub sim_s: f64,
-    /// Mean simulated time of the successful runs [s].
+    /// Mean simulated time of the successful runs \[s\].
     pub time_to_goal_s_mean: Option<f64>,
-    /// Sum of the runs' simulation-loop wall time [s].
+    /// Sum of the runs' simulation-loop wall time \[s\].
     pub run_wall_s: f64,
     /// sim_s / run_wall_s.
     pub realtime_factor: Option<f64>,
@@ -199,13 +199,13 @@ pub struct Counts {
     pub planner_cycles: u64,
     /// Of those, after each run's warm-up: the sample of the compute-time figures.
     pub planner_cycles_measured: u64,
-    /// Median compute time per cycle [µs].
+    /// Median compute time per cycle \[µs\].
     pub planner_cycle_us_p50: Option<u32>,
-    /// 99th percentile [µs].
+    /// 99th percentile \[µs\].
     pub planner_cycle_us_p99: Option<u32>,
-    /// Largest [µs].
+    /// Largest \[µs\].
     pub planner_cycle_us_max: Option<u32>,
-    /// Mean [µs].
+    /// Mean \[µs\].
     pub planner_cycle_us_mean: Option<f64>,
     /// Largest heap allocations of one cycle after warm-up.
     pub planner_allocs_per_cycle_max: Option<u32>,
@@ -327,7 +327,7 @@ pub struct Summary {
     /// Over every run.
     #[serde(flatten)]
     pub overall: Counts,
-    /// Elapsed wall time of the bench [s].
+    /// Elapsed wall time of the bench \[s\].
     pub wall_s: f64,
     /// sim_s / wall_s.
     pub bench_realtime_factor: Option<f64>,
@@ -343,7 +343,7 @@ pub struct Summary {
     pub per_planner: Groups<Counts>,
     /// Per scenario family.
     pub per_family: Groups<Counts>,
-    /// Per field of view [deg].
+    /// Per field of view \[deg\].
     pub per_fov: Groups<Counts>,
     /// Per robot model.
     pub per_robot: Groups<Counts>,
@@ -364,7 +364,7 @@ pub struct Summary {
 /// Everything about a bench besides its rows.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BenchInfo {
-    /// Elapsed wall time [s].
+    /// Elapsed wall time \[s\].
     pub wall_s: f64,
     /// Runs selected.
     pub planned: u64,

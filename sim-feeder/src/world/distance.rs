@@ -7,7 +7,7 @@ use interfaces::msg::Pose2D;
 use super::World;
 
 impl World {
-    /// Lower bound [m] of the distance from point (x, y) to any occupied cell (infinite when the
+    /// Lower bound \[m\] of the distance from point (x, y) to any occupied cell (infinite when the
     /// map has none).
     pub fn obstacle_distance_lower_bound(&self, x: f64, y: f64) -> f64 {
         let (ix, iy) = self.map.cell_of(x, y);
@@ -36,7 +36,7 @@ impl World {
         d + (x - ccx).hypot(y - ccy)
     }
 
-    /// Clearance [m] of the footprint at `pose`: the distance to the nearest occupied cell, 0 in
+    /// Clearance \[m\] of the footprint at `pose`: the distance to the nearest occupied cell, 0 in
     /// contact. Exact when below `cap`; returns `cap` when the clearance is at least `cap` (pass
     /// `f64::INFINITY` for the exact value at any distance).
     pub fn clearance(&self, fp: &Footprint, pose: &Pose2D, cap: f64) -> f64 {

@@ -34,7 +34,7 @@ use crate::error::SimError;
 use distance::distance_transform;
 use sweep::{EdgeCell, edge_cells};
 
-/// log2 of the block size of the acceleration grid [cells].
+/// log2 of the block size of the acceleration grid \[cells\].
 pub const BLOCK_SHIFT: u32 = 3;
 
 /// An occupancy grid prepared for simulation.
@@ -120,12 +120,12 @@ impl World {
         &self.map
     }
 
-    /// Cell size [m].
+    /// Cell size \[m\].
     pub fn resolution(&self) -> f64 {
         self.res
     }
 
-    /// Lower-left and upper-right corners of the map [m].
+    /// Lower-left and upper-right corners of the map \[m\].
     pub fn bounds(&self) -> (f64, f64, f64, f64) {
         (
             self.origin_x,

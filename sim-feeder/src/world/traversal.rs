@@ -16,7 +16,7 @@ const MIN_BUNDLE_JUMP: f64 = 1.0;
 const JUMP_MARGIN: f64 = std::f64::consts::SQRT_2 + 1e-6;
 
 impl World {
-    /// Distance [m] along the ray from (`ox`, `oy`) in the unit direction (`dx`, `dy`) to the
+    /// Distance \[m\] along the ray from (`ox`, `oy`) in the unit direction (`dx`, `dy`) to the
     /// first occupied cell, if it lies within `max_range`; `f64::INFINITY` otherwise. A ray that
     /// starts in an occupied cell returns 0.
     pub fn cast(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_range: f64) -> f64 {

@@ -23,7 +23,7 @@ struct Cli {
     /// Seeds to run (comma-separated); all by default.
     #[arg(long, value_delimiter = ',')]
     seed: Vec<u64>,
-    /// Lidar field of view [deg].
+    /// Lidar field of view \[deg\].
     #[arg(long, default_value_t = 360.0)]
     fov: f64,
     /// Robot model: diff-drive, unicycle, holonomic.
@@ -35,7 +35,7 @@ struct Cli {
     /// Write an SVG per run into this directory.
     #[arg(long)]
     svg: Option<PathBuf>,
-    /// Close-up snapshots of the planner's view at these simulated times [s] (comma-separated),
+    /// Close-up snapshots of the planner's view at these simulated times \[s\] (comma-separated),
     /// written next to the run's SVG (needs --svg).
     #[arg(long, value_delimiter = ',')]
     snapshot: Vec<f64>,

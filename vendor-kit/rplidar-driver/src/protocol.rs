@@ -12,11 +12,11 @@ use crate::error::ProtocolError;
 pub const SYNC: u8 = 0xA5;
 /// Second byte of a response descriptor.
 pub const DESCRIPTOR_SYNC: u8 = 0x5A;
-/// Length of a response descriptor [bytes].
+/// Length of a response descriptor \[bytes\].
 pub const DESCRIPTOR_LEN: usize = 7;
-/// Length of a standard scan node [bytes].
+/// Length of a standard scan node \[bytes\].
 pub const NODE_LEN: usize = 5;
-/// Length of an express scan capsule [bytes].
+/// Length of an express scan capsule \[bytes\].
 pub const CAPSULE_LEN: usize = 84;
 /// Measurements per express capsule (16 cabins of two).
 pub const CAPSULE_SAMPLES: usize = 32;
@@ -105,7 +105,7 @@ pub enum SendMode {
 /// A response descriptor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Descriptor {
-    /// Length of one response [bytes].
+    /// Length of one response \[bytes\].
     pub len: u32,
     /// Single or streamed.
     pub mode: SendMode,
@@ -217,12 +217,12 @@ pub struct Measurement {
 }
 
 impl Measurement {
-    /// Angle clockwise [degrees].
+    /// Angle clockwise \[degrees\].
     pub fn angle_deg(&self) -> f64 {
         f64::from(self.angle_q6) / 64.0
     }
 
-    /// Distance [m] (0: no return).
+    /// Distance \[m\] (0: no return).
     pub fn distance_m(&self) -> f64 {
         f64::from(self.distance_q2) / 4000.0
     }
@@ -262,9 +262,9 @@ pub fn encode_node(m: &Measurement) -> [u8; NODE_LEN] {
 /// One express cabin: two distances and their angle compensations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Cabin {
-    /// Distance [mm] of the first measurement (14 bits, 0: no return).
+    /// Distance \[mm\] of the first measurement (14 bits, 0: no return).
     pub distance1_mm: u16,
-    /// Distance [mm] of the second measurement.
+    /// Distance \[mm\] of the second measurement.
     pub distance2_mm: u16,
     /// Angle compensation of the first measurement [q3 degrees] (6 bits).
     pub dtheta1_q3: u8,

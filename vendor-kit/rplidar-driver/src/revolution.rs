@@ -24,17 +24,17 @@ use crate::stream::Sample;
 pub struct ScanGeometry {
     /// Beams per scan (1..=MAX_BEAMS).
     pub beams: u32,
-    /// [m]
+    /// \[m\]
     pub range_min: f32,
-    /// [m]
+    /// \[m\]
     pub range_max: f32,
     /// Smallest quality that counts as a return.
     pub min_quality: u8,
     /// Mounted upside down: device angles are counter-clockwise on the robot.
     pub inverted: bool,
-    /// Angle of the device's zero in the sensor frame [rad] (added after the sense conversion).
+    /// Angle of the device's zero in the sensor frame \[rad\] (added after the sense conversion).
     pub angle_offset: f32,
-    /// Sensor pose on the base: x [m], y [m], yaw [rad].
+    /// Sensor pose on the base: x \[m\], y \[m\], yaw \[rad\].
     pub mount: (f32, f32, f32),
     /// Fewest measurements of a usable revolution.
     pub min_samples: u32,
@@ -65,9 +65,9 @@ fn fill_holes(r: &mut [f32]) {
 /// A finished revolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Revolution {
-    /// Time of the first measurement [ns] (the scan's stamp).
+    /// Time of the first measurement \[ns\] (the scan's stamp).
     pub first_ns: u64,
-    /// Time of the last measurement [ns].
+    /// Time of the last measurement \[ns\].
     pub last_ns: u64,
     /// Measurements in the revolution.
     pub samples: u32,

@@ -36,7 +36,7 @@ pub enum ScanMode {
 pub struct Sample {
     /// The measurement.
     pub m: Measurement,
-    /// Estimated measurement time [ns].
+    /// Estimated measurement time \[ns\].
     pub time_ns: u64,
 }
 
