@@ -139,12 +139,16 @@ fn sleep_until_monotonic(deadline_ns: u64) {
 /// One due cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tick {
-    /// Time of the cycle on the timer's clock [ns]: wall time or simulated time.
+    /// Time of the cycle on the timer's clock \[ns\]: wall time or simulated time.
     pub now_ns: u64,
     /// Cycles skipped because the previous one ran late (wall clock only).
     pub skipped: u64,
 }
 
+#[allow(
+    clippy::large_enum_variant,
+    reason = "one per daemon, built at start-up; kept inline so a tick follows no pointer"
+)]
 enum Source {
     Wall { next_mono_ns: u64 },
     Lockstep(LockstepPort),
@@ -232,7 +236,7 @@ impl CycleTimer {
         self.heartbeat = Some(heartbeat);
     }
 
-    /// The cycle period [ns].
+    /// The cycle period \[ns\].
     pub fn period_ns(&self) -> u64 {
         self.period_ns
     }
@@ -408,7 +412,7 @@ impl LockstepMaster {
         }
     }
 
-    /// Simulated time per tick [ns].
+    /// Simulated time per tick \[ns\].
     pub fn step_ns(&self) -> u64 {
         self.step_ns
     }

@@ -17,10 +17,13 @@
 //! - [`log`]: the record/replay log format.
 //! - [`logging`]: `tracing` set-up shared by the binaries.
 //! - [`service`]: systemd notification (READY, STOPPING, the watchdog fed by the cycle).
-#![warn(missing_docs)]
 
 pub mod cli;
 pub mod clock;
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 pub mod config;
 pub mod domain;
 pub mod error;
@@ -31,6 +34,15 @@ pub mod log;
 pub mod logging;
 pub mod map;
 pub mod msg;
+#[allow(
+    clippy::derivable_impls,
+    clippy::collapsible_if,
+    reason = "being rewritten in parallel (issue 13); fix after the merge"
+)]
+#[allow(
+    rustdoc::broken_intra_doc_links,
+    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
+)]
 pub mod rt;
 pub mod service;
 pub mod topics;

@@ -198,7 +198,7 @@ macro_rules! define_topics {
                 }
             }
 
-            /// Size of the message in shared memory [bytes].
+            /// Size of the message in shared memory \[bytes\].
             pub const fn message_size(self) -> usize {
                 match self {
                     $(TopicId::$variant => core::mem::size_of::<$msg>(),)*
@@ -280,6 +280,6 @@ mod tests {
         assert_eq!(CMD_VEL.qos.history_size, 0);
         assert_eq!(WHEEL_CMD.qos.history_size, 0);
         assert_eq!(GOAL.qos.history_size, 0);
-        assert!(ESTOP.qos.history_size >= 1, "a restarted shim must see a latched e-stop");
+        const { assert!(ESTOP.qos.history_size >= 1, "a restarted shim must see a latched e-stop") };
     }
 }

@@ -52,7 +52,7 @@ impl Egocircle {
     }
 
     /// Distance from `q` (robot frame) to the nearest obstacle point, and that point, looking no
-    /// farther than `cap` [m]: `(cap, None)` when nothing is closer.
+    /// farther than `cap` \[m\]: `(cap, None)` when nothing is closer.
     pub fn nearest(&self, q: V2, cap: f64) -> (f64, Option<V2>) {
         let mut best2 = cap * cap;
         let mut best = None;
@@ -141,10 +141,10 @@ impl Egocircle {
                     // Far intersection of the bin's bearing ray (from the robot) with the box.
                     let (c, s) = (self.cos[k], self.sin[k]);
                     let d = V2::new(cy * c + sy * s, -sy * c + cy * s);
-                    if let Some(t_far) = ray_box_far(o, d, f, b, h) {
-                        if t_far > self.limit[k] {
-                            hit = true;
-                        }
+                    if let Some(t_far) = ray_box_far(o, d, f, b, h)
+                        && t_far > self.limit[k]
+                    {
+                        hit = true;
                     }
                 });
             }

@@ -16,9 +16,9 @@ pub struct Gap {
     pub l: usize,
     /// Higher-index endpoint bin (counter-clockwise from `l`).
     pub r: usize,
-    /// Range at `l` [m].
+    /// Range at `l` \[m\].
     pub l_range: f64,
-    /// Range at `r` [m].
+    /// Range at `r` \[m\].
     pub r_range: f64,
     /// Radial (sideways to the robot) rather than swept (facing it).
     pub radial: bool,
@@ -32,7 +32,7 @@ impl Gap {
         if e == 0 { n } else { e }
     }
 
-    /// Angular extent [rad].
+    /// Angular extent \[rad\].
     #[inline]
     pub fn angle(&self, n: usize) -> f64 {
         self.extent(n) as f64 * 2.0 * PI / n as f64
@@ -44,7 +44,7 @@ impl Gap {
         self.l_range < self.r_range
     }
 
-    /// Distance between the endpoints (law of cosines) [m].
+    /// Distance between the endpoints (law of cosines) \[m\].
     pub fn chord(&self, n: usize) -> f64 {
         chord(self.l_range, self.r_range, self.angle(n))
     }
@@ -172,23 +172,23 @@ pub fn simplify(
                 }
                 continue;
             }
-        } else if !g.radial {
-            if let Some(top) = out.last_mut() {
-                // Like every merge, only across a bounded span, and with nothing in between
-                // closer than the radial gap's near side.
-                let span = (g.r + n - top.l) % n;
-                let mergeable = top.radial
-                    && top.left_type()
-                    && (top.r_range - g.l_range).abs() < merge_distance
-                    && span < merge_bins
-                    && min_range_between(ego, top.l, g.r) >= top.l_range;
-                if mergeable {
-                    top.r = g.r;
-                    top.r_range = g.r_range;
-                    // The merged gap is swept: it must not go on absorbing the next swept gap.
-                    top.radial = false;
-                    continue;
-                }
+        } else if !g.radial
+            && let Some(top) = out.last_mut()
+        {
+            // Like every merge, only across a bounded span, and with nothing in between
+            // closer than the radial gap's near side.
+            let span = (g.r + n - top.l) % n;
+            let mergeable = top.radial
+                && top.left_type()
+                && (top.r_range - g.l_range).abs() < merge_distance
+                && span < merge_bins
+                && min_range_between(ego, top.l, g.r) >= top.l_range;
+            if mergeable {
+                top.r = g.r;
+                top.r_range = g.r_range;
+                // The merged gap is swept: it must not go on absorbing the next swept gap.
+                top.radial = false;
+                continue;
             }
         }
         if out.push(g).is_err() {
