@@ -1,15 +1,208 @@
-//! The daemon's planning cycle around the navigator, without its IPC: taking in what the cycle
-//! received, and building the messages it publishes. The daemon calls these between its
-//! subscribers and publishers; the in-process allocation test runs them for many cycles, so
-//! that everything the real-time thread does outside iceoryx2 is checked to allocate nothing.
+//! The planning cycle, without its IPC: [`PlannerCycle::step`] takes in what the cycle received
+//! (goals, then scans, then odometry: the order in which the daemon drains its subscribers),
+//! exchanges with the global planner, runs the navigator, and the helpers below build the
+//! messages the cycle publishes. The daemon, `replay` and `pgap-inproc` all run this one cycle
+//! and differ only in where the inputs come from ([`CycleInputs`]) and how the global planner is
+//! reached ([`GlobalLink`]); replay's bit-exactness and pgap-inproc's "same ordering" rest on it.
+//! The in-process allocation test runs it for many cycles, so that everything the real-time
+//! thread does outside iceoryx2 is checked to allocate nothing.
 
 use interfaces::msg::{
     LaserScan, MAX_TRAJECTORY_POSES, NavGoal, Odometry, PlannerStatus, Trajectory, TrajectoryPose, VelocityCommand,
 };
 use interfaces::rt::AllocWindow;
+use interfaces::topics::{EVENT_QOS, SENSOR_QOS};
 
+use crate::config::ServiceConfig;
 use crate::flight::CycleRecord;
-use crate::nav::{NavOutput, Navigator};
+use crate::global::GlobalPlanner;
+use crate::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavOutput, Navigator, run_global};
+
+/// The inputs of one cycle, each kind handed over in arrival order. The daemon drains its
+/// subscribers here; replay and pgap-inproc hand over what they queued since the last cycle.
+pub trait CycleInputs {
+    /// Every goal received since the last cycle.
+    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal));
+    /// Every scan received since the last cycle.
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan));
+    /// Every odometry message received since the last cycle.
+    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry));
+}
+
+/// The planning thread's side of the global planner.
+pub trait GlobalLink {
+    /// An answer that arrived since the last cycle.
+    fn answer(&mut self) -> Option<&GlobalResult>;
+    /// Hands the navigator's request over.
+    fn request(&mut self, req: &GlobalRequest);
+}
+
+/// The global planner on its own thread, exchanged through lock-free triple buffers (the
+/// daemon). In lockstep the daemon waits for the answer before the cycle (`Navigator::awaiting`).
+pub struct ThreadGlobal {
+    /// Requests to the global thread.
+    pub requests: triple_buffer::Input<GlobalRequest>,
+    /// Its answers.
+    pub results: triple_buffer::Output<GlobalResult>,
+}
+
+impl GlobalLink for ThreadGlobal {
+    fn answer(&mut self) -> Option<&GlobalResult> {
+        if self.results.update() { Some(self.results.peek_output_buffer()) } else { None }
+    }
+
+    fn request(&mut self, req: &GlobalRequest) {
+        self.requests.input_buffer_mut().assign_from(req);
+        self.requests.publish();
+    }
+}
+
+/// The global planner run in-line at the request; the answer is taken at the next cycle, which
+/// is the daemon's lockstep rule (replay, pgap-inproc).
+pub struct InlineGlobal {
+    planner: GlobalPlanner,
+    result: GlobalResult,
+    pending: bool,
+}
+
+impl InlineGlobal {
+    /// Around `planner`.
+    pub fn new(planner: GlobalPlanner) -> Self {
+        Self { planner, result: GlobalResult::new(MAX_PATH_POINTS), pending: false }
+    }
+
+    /// The last answer computed.
+    pub fn last(&self) -> &GlobalResult {
+        &self.result
+    }
+}
+
+impl GlobalLink for InlineGlobal {
+    fn answer(&mut self) -> Option<&GlobalResult> {
+        std::mem::take(&mut self.pending).then_some(&self.result)
+    }
+
+    fn request(&mut self, req: &GlobalRequest) {
+        run_global(&mut self.planner, req, &mut self.result);
+        self.pending = true;
+    }
+}
+
+/// Inputs queued between cycles (replay, pgap-inproc), not for the real-time thread.
+#[derive(Debug, Default)]
+pub struct QueuedInputs {
+    goals: Vec<NavGoal>,
+    scans: Vec<LaserScan>,
+    odometry: Vec<Odometry>,
+    /// Per kind, the subscriber buffer to imitate: beyond it the oldest is lost (safe overflow).
+    limits: Option<(usize, usize)>,
+}
+
+impl QueuedInputs {
+    /// Keeps everything (a log holds what the planner received).
+    pub fn unbounded() -> Self {
+        Self::default()
+    }
+
+    /// Loses the oldest beyond the daemon's subscriber buffers (`interfaces::topics`), as the
+    /// daemon does when more arrives between two cycles than its subscribers hold.
+    pub fn like_subscribers() -> Self {
+        Self { limits: Some((EVENT_QOS.subscriber_buffer, SENSOR_QOS.subscriber_buffer)), ..Self::default() }
+    }
+
+    /// A goal arrived.
+    pub fn goal(&mut self, g: &NavGoal) {
+        self.goals.push(*g);
+        if let Some((events, _)) = self.limits {
+            trim(&mut self.goals, events);
+        }
+    }
+
+    /// A scan arrived.
+    pub fn scan(&mut self, s: &LaserScan) {
+        self.scans.push(*s);
+        if let Some((_, sensors)) = self.limits {
+            trim(&mut self.scans, sensors);
+        }
+    }
+
+    /// Odometry arrived.
+    pub fn odom(&mut self, o: &Odometry) {
+        self.odometry.push(*o);
+        if let Some((_, sensors)) = self.limits {
+            trim(&mut self.odometry, sensors);
+        }
+    }
+}
+
+fn trim<T>(v: &mut Vec<T>, keep: usize) {
+    if v.len() > keep {
+        v.drain(..v.len() - keep);
+    }
+}
+
+impl CycleInputs for QueuedInputs {
+    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal)) {
+        self.goals.drain(..).for_each(|g| take(&g));
+    }
+
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
+        self.scans.drain(..).for_each(|s| take(&s));
+    }
+
+    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
+        self.odometry.drain(..).for_each(|o| take(&o));
+    }
+}
+
+/// The navigator and what the cycle keeps between cycles (the newest accepted scan).
+pub struct PlannerCycle {
+    nav: Navigator,
+    scan: Box<LaserScan>,
+}
+
+impl PlannerCycle {
+    /// Sized from `cfg`, before the first cycle.
+    pub fn new(cfg: &ServiceConfig) -> Self {
+        Self { nav: Navigator::new(cfg), scan: Box::new(LaserScan::EMPTY) }
+    }
+
+    /// The navigator.
+    pub fn nav(&self) -> &Navigator {
+        &self.nav
+    }
+
+    /// The navigator, e.g. to drain its events.
+    pub fn nav_mut(&mut self) -> &mut Navigator {
+        &mut self.nav
+    }
+
+    /// One cycle at `now_ns`: the global answer that arrived, then the inputs (goals, scans,
+    /// odometry, each copied to `rec`, the flight recorder's record of the cycle), then the
+    /// navigator with the newest accepted scan of this cycle, then the global request it made.
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        inputs: &mut impl CycleInputs,
+        global: &mut impl GlobalLink,
+        mut rec: Option<&mut CycleRecord>,
+    ) -> NavOutput {
+        let nav = &mut self.nav;
+        if let Some(answer) = global.answer() {
+            nav.accept_global(answer);
+        }
+        inputs.goals(&mut |g| take_goal(nav, rec.as_deref_mut(), g, now_ns));
+        let mut have_scan = false;
+        let latest = &mut *self.scan;
+        inputs.scans(&mut |s| have_scan |= take_scan(nav, rec.as_deref_mut(), s, now_ns, latest));
+        inputs.odometry(&mut |o| take_odometry(nav, rec.as_deref_mut(), o, now_ns));
+        let out = nav.cycle(now_ns, have_scan.then_some(&*self.scan));
+        if let Some(req) = nav.take_request() {
+            global.request(req);
+        }
+        out
+    }
+}
 
 /// A goal the cycle received: to the flight recorder's record of the cycle, then the navigator.
 pub fn take_goal(nav: &mut Navigator, rec: Option<&mut CycleRecord>, goal: &NavGoal, now_ns: u64) {

@@ -22,10 +22,10 @@ use interfaces::msg::{LaserScan, PlannerState, PlannerStatus, StatusReason, Traj
 use interfaces::rt::{self, AllocWindow};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
 use planner_service::config::{ClockMode, ServiceConfig};
-use planner_service::cycle::{self as glue, AllocCounts, CycleFigures};
+use planner_service::cycle::{self as glue, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
 use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
-use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, Navigator, run_global};
+use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, run_global};
 use triple_buffer::triple_buffer;
 
 /// Cycles before allocations count as "after warm-up" (first-use initialisation in iceoryx2 and
@@ -97,6 +97,33 @@ struct Summary {
     state: Option<PlannerState>,
 }
 
+/// The cycle's inputs straight from the subscribers, in the order [`PlannerCycle::step`] takes
+/// them; a failed receive is remembered for the log.
+struct Drain<'a> {
+    ports: &'a Ports,
+    failed: Option<&'static str>,
+}
+
+impl CycleInputs for Drain<'_> {
+    fn goals(&mut self, take: &mut dyn FnMut(&interfaces::msg::NavGoal)) {
+        if self.ports.goal.drain(|g| take(g)).is_err() {
+            self.failed = Some("receive pgap/goal");
+        }
+    }
+
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
+        if self.ports.scan.drain(|s| take(s)).is_err() {
+            self.failed = Some("receive pgap/scan");
+        }
+    }
+
+    fn odometry(&mut self, take: &mut dyn FnMut(&interfaces::msg::Odometry)) {
+        if self.ports.odom.drain(|o| take(o)).is_err() {
+            self.failed = Some("receive pgap/odom");
+        }
+    }
+}
+
 /// Runs the daemon until SIGINT or SIGTERM.
 pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<()> {
     let shutdown = ShutdownFlag::install()?;
@@ -129,7 +156,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
         "planner-service started"
     );
     service.ready(&format!("planning at {} Hz in domain {}", cfg.rate_hz, domain.name()))?;
-    let nav = Navigator::new(&cfg);
+    let planner = PlannerCycle::new(&cfg);
     let (req_in, req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
     let (res_in, res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
     let mut queue: Box<Queue<Record, LOG_QUEUE>> = Box::new(Queue::new());
@@ -169,12 +196,10 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             cfg: &cfg,
             ports: &ports,
             timer,
-            nav,
-            req_in,
-            res_out,
+            planner,
+            global: ThreadGlobal { requests: req_in, results: res_out },
             log: producer,
             global_answered: &global_answered,
-            scan: Box::new(LaserScan::EMPTY),
             trajectory: Box::new(Trajectory::EMPTY),
             stats: Stats::default(),
             seq: 0,
@@ -226,12 +251,10 @@ struct Cycle<'a, 'q> {
     cfg: &'a ServiceConfig,
     ports: &'a Ports,
     timer: CycleTimer,
-    nav: Navigator,
-    req_in: triple_buffer::Input<GlobalRequest>,
-    res_out: triple_buffer::Output<GlobalResult>,
+    planner: PlannerCycle,
+    global: ThreadGlobal,
     log: heapless::spsc::Producer<'q, Record>,
     global_answered: &'a AtomicU64,
-    scan: Box<LaserScan>,
     trajectory: Box<Trajectory>,
     stats: Stats,
     seq: u64,
@@ -330,32 +353,13 @@ impl Cycle<'_, '_> {
         }
     }
 
-    /// Receive and plan.
+    /// Receive and plan: the one planning cycle over the subscribers.
     fn step(&mut self, now: u64) -> NavOutput {
-        if self.res_out.update() {
-            self.nav.accept_global(self.res_out.peek_output_buffer());
-        }
-        let nav = &mut self.nav;
         // The flight recorder keeps a copy of every input the cycle drains.
-        let mut rec = self.flight.active.as_mut().map(|f| f.begin(now));
-        let mut failed = None;
-        if self.ports.goal.drain(|g| glue::take_goal(nav, rec.as_deref_mut(), g, now)).is_err() {
-            failed = Some("receive pgap/goal");
-        }
-        let mut have_scan = false;
-        let scan = &mut *self.scan;
-        if self.ports.scan.drain(|s| have_scan |= glue::take_scan(nav, rec.as_deref_mut(), s, now, scan)).is_err() {
-            failed = Some("receive pgap/scan");
-        }
-        if self.ports.odom.drain(|o| glue::take_odometry(nav, rec.as_deref_mut(), o, now)).is_err() {
-            failed = Some("receive pgap/odom");
-        }
-        let out = self.nav.cycle(now, have_scan.then_some(&*self.scan));
-        if let Some(req) = self.nav.take_request() {
-            self.req_in.input_buffer_mut().assign_from(req);
-            self.req_in.publish();
-        }
-        if let Some(what) = failed {
+        let rec = self.flight.active.as_mut().map(|f| f.begin(now));
+        let mut inputs = Drain { ports: self.ports, failed: None };
+        let out = self.planner.step(now, &mut inputs, &mut self.global, rec);
+        if let Some(what) = inputs.failed {
             self.ipc_failed(what);
         }
         out
@@ -368,7 +372,7 @@ impl Cycle<'_, '_> {
         if self.ports.cmd.publish(&cmd).is_err() {
             self.ipc_failed("publish pgap/cmd_vel");
         }
-        glue::fill_trajectory(&mut self.trajectory, now, out, &self.nav);
+        glue::fill_trajectory(&mut self.trajectory, now, out, self.planner.nav());
         let t = &*self.trajectory;
         if self.ports.trajectory.publish_with(|m| *m = *t).is_err() {
             self.ipc_failed("publish pgap/trajectory");
@@ -384,7 +388,7 @@ impl Cycle<'_, '_> {
             allocs,
             heap_allocs_after_warmup: self.stats.heap_after_warmup,
         };
-        let s = glue::status_message(now, out, &self.nav, &figures);
+        let s = glue::status_message(now, out, self.planner.nav(), &figures);
         if let Some(f) = self.flight.active.as_mut() {
             if let Some(r) = f.records_mut_last() {
                 r.outputs(&self.flight.command, &s);
@@ -398,7 +402,7 @@ impl Cycle<'_, '_> {
     /// Outside the measured cycle: hand events to the log thread and periodic figures.
     fn after_cycle(&mut self, now: u64, out: &NavOutput) {
         let log = &mut self.log;
-        self.nav.drain_events(|e| {
+        self.planner.nav_mut().drain_events(|e| {
             let _ = log.enqueue(Record::Nav(e));
         });
         self.check_incident(out);
@@ -440,7 +444,7 @@ impl Cycle<'_, '_> {
             // Both rings are with the writer: this incident overlaps the last one's window.
             return;
         };
-        let goal = self.nav.active_goal();
+        let goal = self.planner.nav().active_goal();
         if let Err((ring, _, _)) = f.to_writer.enqueue((ring, reason, goal)) {
             f.active = Some(ring);
             return;
@@ -452,7 +456,7 @@ impl Cycle<'_, '_> {
     /// In lockstep, the answer to the global request of one cycle is used at the next, in every
     /// run: wait for it (the global thread had the simulated time in between to compute it).
     fn await_global_in_lockstep(&mut self) {
-        let awaiting = self.nav.awaiting();
+        let awaiting = self.planner.nav().awaiting();
         if self.timer.is_lockstep() && awaiting != 0 {
             let started = Instant::now();
             while self.global_answered.load(Ordering::Acquire) < awaiting {

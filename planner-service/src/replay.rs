@@ -4,9 +4,9 @@
 //! A lockstep log (`sim-feeder run --record`) holds, per tick, the sensor data the simulator
 //! published before the tick and the outputs received after it; every `PlannerStatus` marks one
 //! planning cycle at its stamp. The replay runs a cycle at each such stamp with the inputs
-//! recorded since the previous cycle, in their recorded order, exactly as the daemon drains its
-//! subscribers, and answers global requests in-line with the daemon's lockstep rule (the answer
-//! to cycle k is used from cycle k + 1). The command of each cycle is compared with the
+//! recorded since the previous cycle, in their recorded order, through the daemon's own cycle
+//! ([`crate::cycle::PlannerCycle`]), and answers global requests in-line with the daemon's
+//! lockstep rule (the answer to cycle k is used from cycle k + 1). The command of each cycle is compared with the
 //! recorded `pgap/cmd_vel` of the same stamp, bit for bit.
 //!
 //! A log that starts mid-run (a flight-recorder window, `pgap-topic record` joined late) lacks
@@ -21,11 +21,11 @@
 use std::collections::HashMap;
 
 use interfaces::log::{Frame, LogMessage};
-use interfaces::msg::{LaserScan, NavGoal, Odometry, VelocityCommand};
+use interfaces::msg::VelocityCommand;
 
 use crate::config::ServiceConfig;
+use crate::cycle::{InlineGlobal, PlannerCycle, QueuedInputs};
 use crate::global::GlobalPlanner;
-use crate::nav::{GlobalResult, MAX_PATH_POINTS, Navigator, run_global};
 
 /// A cycle whose command differs from the recorded one.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,13 +119,6 @@ impl ReplayReport {
     }
 }
 
-#[derive(Default)]
-struct Inputs {
-    goals: Vec<NavGoal>,
-    scans: Vec<LaserScan>,
-    odometry: Vec<Odometry>,
-}
-
 /// Replays `frames` (a whole log, in order) with `cfg` and the global planner `global`.
 pub fn replay(frames: &[Frame], cfg: &ServiceConfig, global: GlobalPlanner) -> ReplayReport {
     replay_observed(frames, cfg, global, |_, _| {})
@@ -135,7 +128,7 @@ pub fn replay(frames: &[Frame], cfg: &ServiceConfig, global: GlobalPlanner) -> R
 fn replay_observed(
     frames: &[Frame],
     cfg: &ServiceConfig,
-    mut global: GlobalPlanner,
+    global: GlobalPlanner,
     mut observe: impl FnMut(u64, (f64, f64, f64)),
 ) -> ReplayReport {
     let recorded: HashMap<u64, VelocityCommand> = frames
@@ -145,42 +138,19 @@ fn replay_observed(
             _ => None,
         })
         .collect();
-    let mut nav = Navigator::new(cfg);
-    let mut result = GlobalResult::new(MAX_PATH_POINTS);
-    let mut answer_pending = false;
-    let mut inputs = Inputs::default();
-    let mut scan = Box::new(LaserScan::EMPTY);
+    let mut cycle = PlannerCycle::new(cfg);
+    let mut global = InlineGlobal::new(global);
+    let mut inputs = QueuedInputs::unbounded();
     let mut report = ReplayReport::default();
     for f in frames {
         match &f.message {
-            LogMessage::Goal(g) => inputs.goals.push(*g),
-            LogMessage::Scan(s) => inputs.scans.push(**s),
-            LogMessage::Odom(o) => inputs.odometry.push(*o),
+            LogMessage::Goal(g) => inputs.goal(g),
+            LogMessage::Scan(s) => inputs.scan(s),
+            LogMessage::Odom(o) => inputs.odom(o),
             LogMessage::PlannerStatus(status) => {
                 let now = status.stamp_ns;
                 report.first_planner_cycle.get_or_insert(status.cycle);
-                if answer_pending {
-                    nav.accept_global(&result);
-                    answer_pending = false;
-                }
-                for g in inputs.goals.drain(..) {
-                    nav.on_goal(&g, now);
-                }
-                let mut have_scan = false;
-                for s in inputs.scans.drain(..) {
-                    if nav.check_scan(&s, now).is_ok() {
-                        *scan = s;
-                        have_scan = true;
-                    }
-                }
-                for o in inputs.odometry.drain(..) {
-                    let _ = nav.take_odometry(&o, now);
-                }
-                let out = nav.cycle(now, have_scan.then_some(&*scan));
-                if let Some(req) = nav.take_request() {
-                    run_global(&mut global, req, &mut result);
-                    answer_pending = true;
-                }
+                let out = cycle.step(now, &mut inputs, &mut global, None);
                 let replayed = (out.command.v_x, out.command.v_y, out.command.omega);
                 observe(now, replayed);
                 if let Some(rec) = recorded.get(&now) {
@@ -207,7 +177,7 @@ fn replay_observed(
 
 #[cfg(test)]
 mod tests {
-    use interfaces::msg::{GoalCommand, PlannerStatus, Pose2D};
+    use interfaces::msg::{GoalCommand, LaserScan, NavGoal, Odometry, PlannerStatus, Pose2D};
 
     use super::*;
 

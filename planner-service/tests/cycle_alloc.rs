@@ -1,7 +1,7 @@
 //! Everything the daemon's planning thread does besides IPC allocates nothing after warm-up:
-//! the navigator with the Potential Gap planner, the daemon's glue (`planner_service::cycle`:
-//! taking in goals, scans and odometry, building the command, trajectory and status), the flight
-//! recorder, the global request/answer exchange through the triple buffers and the event queue,
+//! the daemon's planning cycle (`planner_service::cycle::PlannerCycle`: taking in goals, scans
+//! and odometry, the navigator with the Potential Gap planner; building the command, trajectory
+//! and status), the flight recorder, the global request/answer exchange through the triple buffers and the event queue,
 //! closed-loop on a benchmark world for many cycles, goals, preemption and rejected input
 //! included.
 //!
@@ -17,10 +17,10 @@ use heapless::spsc::Queue;
 use interfaces::msg::{LaserScan, NavGoal, Odometry, Pose2D, Trajectory, Twist2D};
 use interfaces::rt::{AllocWindow, RtAllocator, thread_pool_allocs};
 use planner_service::config::ServiceConfig;
-use planner_service::cycle::{self, AllocCounts, CycleFigures};
+use planner_service::cycle::{self, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
 use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
-use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, Navigator, run_global};
+use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, run_global};
 use sim_feeder::config::LidarConfig;
 use sim_feeder::lidar::Lidar;
 use sim_feeder::world::World;
@@ -47,6 +47,27 @@ fn the_navigator_and_the_daemon_glue_allocate_nothing_after_warm_up() {
     assert!(statuses.iter().all(|s| s.cycle_heap_allocs == 0 && s.cycle_pool_allocs == 0 && s.cycle_loans == 0));
 }
 
+/// One cycle's inputs as the daemon's subscribers would hand them over.
+struct OneEach<'a> {
+    goal: Option<&'a NavGoal>,
+    scan: &'a LaserScan,
+    odom: &'a Odometry,
+}
+
+impl CycleInputs for OneEach<'_> {
+    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal)) {
+        self.goal.into_iter().for_each(take);
+    }
+
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
+        take(self.scan);
+    }
+
+    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
+        take(self.odom);
+    }
+}
+
 struct Report {
     heap_after_warmup: u64,
     worst_cycle: Option<(u64, u64)>,
@@ -66,14 +87,14 @@ fn run() -> Report {
     let dt = 1.0 / cfg.rate_hz;
 
     // What the daemon sets up before its first cycle.
-    let mut nav = Navigator::new(&cfg);
+    let mut planner = PlannerCycle::new(&cfg);
     let mut global = GlobalPlanner::new(&cfg.global, None, (0.0, 0.0)).unwrap();
-    let (mut req_in, mut req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
-    let (mut res_in, mut res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
+    let (req_in, mut req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
+    let (mut res_in, res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
+    let mut link = ThreadGlobal { requests: req_in, results: res_out };
     let mut events: Box<Queue<NavEvent, 512>> = Box::new(Queue::new());
     let (mut events_in, mut events_out) = events.split();
     let mut flight = FlightRecorder::new(100);
-    let mut latest = Box::new(LaserScan::EMPTY);
     let mut trajectory = Box::new(Trajectory::EMPTY);
     let mut statuses = Vec::with_capacity(CYCLES as usize);
 
@@ -105,22 +126,11 @@ fn run() -> Report {
 
         // --- the daemon's cycle, without its subscribers and publishers ---------------------
         let window = AllocWindow::start();
-        if res_out.update() {
-            nav.accept_global(res_out.peek_output_buffer());
-        }
-        let mut rec = Some(flight.begin(now));
-        if let Some(g) = &goal_msg {
-            cycle::take_goal(&mut nav, rec.as_deref_mut(), g, now);
-        }
-        let have_scan = cycle::take_scan(&mut nav, rec.as_deref_mut(), &scan_in, now, &mut latest);
-        cycle::take_odometry(&mut nav, rec, &odom, now);
-        let out = nav.cycle(now, have_scan.then_some(&*latest));
-        if let Some(req) = nav.take_request() {
-            req_in.input_buffer_mut().assign_from(req);
-            req_in.publish();
-        }
+        let rec = Some(flight.begin(now));
+        let mut inputs = OneEach { goal: goal_msg.as_ref(), scan: &scan_in, odom: &odom };
+        let out = planner.step(now, &mut inputs, &mut link, rec);
         let cmd = cycle::command_message(now, k, &out);
-        cycle::fill_trajectory(&mut trajectory, now, &out, &nav);
+        cycle::fill_trajectory(&mut trajectory, now, &out, planner.nav());
         let allocs = AllocCounts::since(&window).plus(std::mem::take(&mut carry));
         if k > WARMUP_CYCLES {
             heap_after_warmup += allocs.heap;
@@ -130,11 +140,11 @@ fn run() -> Report {
         }
         let status_window = AllocWindow::start();
         let figures = CycleFigures { cycle: k, compute_ns: 1, allocs, ..Default::default() };
-        let status = cycle::status_message(now, &out, &nav, &figures);
+        let status = cycle::status_message(now, &out, planner.nav(), &figures);
         if let Some(r) = flight.records_mut_last() {
             r.outputs(&cmd, &status);
         }
-        nav.drain_events(|e| {
+        planner.nav_mut().drain_events(|e| {
             let _ = events_in.enqueue(e);
         });
         // The global thread's work, here in-line (the daemon's global thread allocates nothing
