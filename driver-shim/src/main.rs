@@ -18,7 +18,7 @@ use interfaces::cli::DaemonArgs;
 use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
 use interfaces::config::ClockMode;
 use interfaces::ipc::PublisherWatch;
-use interfaces::rt::{self, AllocWindow, RtAllocator};
+use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats, RtAllocator};
 use interfaces::{Domain, Ipc, ShutdownFlag, topics};
 
 use crate::backend::odrive_serial::OdriveSerial;
@@ -28,10 +28,6 @@ use crate::telemetry::{Reporter, Telemetry};
 
 #[global_allocator]
 static ALLOC: RtAllocator = RtAllocator;
-
-/// Cycles before allocations count against the "none per cycle" rule (first loans, lazily
-/// initialised state).
-const WARMUP_CYCLES: u64 = 100;
 
 /// How long the shutdown waits for the zero command to reach the motors.
 const STOP_TIMEOUT: Duration = Duration::from_millis(500);
@@ -176,7 +172,7 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     rt::use_reserved_pool();
 
     let mut core = DriveCore::new(CoreConfig::from_config(config));
-    let mut stats = LoopStats::default();
+    let mut stats = LoopStats { cycle: CycleStats::new(rt::warmup::DRIVER_SHIM), ..LoopStats::default() };
     // One planner may command the base, and one shim the simulated wheels.
     let mut cmd_watch = PublisherWatch::new(1, PUBLISHER_CHECK_NS);
     let mut wheel_watch = PublisherWatch::new(1, PUBLISHER_CHECK_NS);
@@ -225,13 +221,14 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
 
         let cycle_ns = started.elapsed().as_nanos() as u64;
         let counters = core.counters();
-        stats.pool_allocs += window.pool_allocs();
-        if counters.cycles > WARMUP_CYCLES {
-            let heap = window.heap_allocs();
-            stats.heap_after_warmup += heap;
-            stats.worst_cycle_heap = stats.worst_cycle_heap.max(heap);
-            stats.worst_cycle_ns = stats.worst_cycle_ns.max(cycle_ns);
-        }
+        // Skipped periods are counted apart (`skipped_cycles`), and the shim has no deadline of
+        // its own to overrun: only the allocations and the worst time are taken from the stats.
+        stats.cycle.record(CycleSample {
+            duration_ns: cycle_ns,
+            heap: window.heap_allocs(),
+            pool: window.pool_allocs(),
+            ..Default::default()
+        });
         let t = &telemetry;
         t.cycles.store(counters.cycles, Relaxed);
         t.skipped_cycles.store(stats.skipped, Relaxed);
@@ -249,10 +246,10 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
         t.backend_error.store(BackendError::to_code(sent.err()), Relaxed);
         t.backend_last_error.store(stats.backend_last_error, Relaxed);
         t.ipc_errors.store(stats.ipc_errors, Relaxed);
-        t.heap_allocs_after_warmup.store(stats.heap_after_warmup, Relaxed);
-        t.worst_cycle_heap_allocs.store(stats.worst_cycle_heap, Relaxed);
-        t.pool_allocs.store(stats.pool_allocs, Relaxed);
-        t.worst_cycle_ns.store(stats.worst_cycle_ns, Relaxed);
+        t.heap_allocs_after_warmup.store(stats.cycle.heap_after_warmup, Relaxed);
+        t.worst_cycle_heap_allocs.store(stats.cycle.worst_cycle_heap, Relaxed);
+        t.pool_allocs.store(stats.cycle.pool_allocs, Relaxed);
+        t.worst_cycle_ns.store(stats.cycle.worst_after_warmup_ns, Relaxed);
 
         // Outside the cycle: a second live publisher of the commands (or of the wheel commands)
         // stops the base from the next cycle on. Counting live publishers lists nodes, so it runs
@@ -300,10 +297,10 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     let k = core.counters();
     tracing::info!(
         cycles = k.cycles,
-        heap_allocs_after_warmup = stats.heap_after_warmup,
-        worst_cycle_heap_allocs = stats.worst_cycle_heap,
-        pool_allocs = stats.pool_allocs,
-        worst_cycle_us = stats.worst_cycle_ns / 1000,
+        heap_allocs_after_warmup = stats.cycle.heap_after_warmup,
+        worst_cycle_heap_allocs = stats.cycle.worst_cycle_heap,
+        pool_allocs = stats.cycle.pool_allocs,
+        worst_cycle_us = stats.cycle.worst_after_warmup_ns / 1000,
         accepted = k.accepted,
         rejected = k.rejected(),
         backend_failures = stats.backend_failures,
@@ -322,8 +319,5 @@ struct LoopStats {
     ipc_errors: u64,
     backend_failures: u64,
     backend_last_error: u64,
-    heap_after_warmup: u64,
-    worst_cycle_heap: u64,
-    pool_allocs: u64,
-    worst_cycle_ns: u64,
+    cycle: CycleStats,
 }

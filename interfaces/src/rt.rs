@@ -235,6 +235,93 @@ impl AllocWindow {
     }
 }
 
+/// Warm-up of each daemon's real-time loop [cycles], in one place: first-use initialisation in
+/// iceoryx2, the allocator and the OS (page faults) happens in the first cycles, so their
+/// allocations and times are not held against the cycle. The planner's value is also the rule by
+/// which `sim-feeder` reads its statuses; the shim's control loop runs at a higher rate and its
+/// back ends open lazily, so it waits longer.
+pub mod warmup {
+    /// planner-service's planning cycle.
+    pub const PLANNER: u64 = 20;
+    /// driver-shim's control cycle.
+    pub const DRIVER_SHIM: u64 = 100;
+}
+
+/// A daemon's cycle figures: cycles run, worst cycle time, overruns, heap and pool allocations,
+/// with the warm-up rule applied once here. Plain counters, updated in the cycle without
+/// allocating.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CycleStats {
+    /// Cycles excluded from the after-warm-up figures (one of [`warmup`]).
+    pub warmup_cycles: u64,
+    /// Cycles run since start, the last one included.
+    pub cycles: u64,
+    /// Longest cycle since start [ns].
+    pub worst_ns: u64,
+    /// Longest cycle after warm-up [ns].
+    pub worst_after_warmup_ns: u64,
+    /// Cycles longer than the period, and periods skipped.
+    pub overruns: u64,
+    /// Heap allocations in all cycles after warm-up.
+    pub heap_after_warmup: u64,
+    /// Most heap allocations in one cycle after warm-up.
+    pub worst_cycle_heap: u64,
+    /// Reserved-pool allocations in all cycles.
+    pub pool_allocs: u64,
+}
+
+/// What one cycle did, for [`CycleStats::record`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CycleSample {
+    /// Its duration [ns].
+    pub duration_ns: u64,
+    /// Whether it took longer than its period.
+    pub overran: bool,
+    /// Periods the timer skipped before it.
+    pub skipped: u64,
+    /// Heap allocations.
+    pub heap: u64,
+    /// Reserved-pool allocations.
+    pub pool: u64,
+}
+
+impl CycleStats {
+    /// Nothing counted yet, with `warmup_cycles` of warm-up.
+    pub const fn new(warmup_cycles: u64) -> Self {
+        Self {
+            warmup_cycles,
+            cycles: 0,
+            worst_ns: 0,
+            worst_after_warmup_ns: 0,
+            overruns: 0,
+            heap_after_warmup: 0,
+            worst_cycle_heap: 0,
+            pool_allocs: 0,
+        }
+    }
+
+    /// Whether cycle number `cycle` (1 = the first) is past a warm-up of `warmup_cycles`: the
+    /// one rule, for a daemon's own counters and for a reader of its reported cycle numbers.
+    pub const fn is_after_warmup(cycle: u64, warmup_cycles: u64) -> bool {
+        cycle > warmup_cycles
+    }
+
+    /// Counts one more cycle; true if it is past the warm-up.
+    pub fn record(&mut self, c: CycleSample) -> bool {
+        self.cycles += 1;
+        self.worst_ns = self.worst_ns.max(c.duration_ns);
+        self.overruns += u64::from(c.overran) + c.skipped;
+        self.pool_allocs += c.pool;
+        let after = Self::is_after_warmup(self.cycles, self.warmup_cycles);
+        if after {
+            self.worst_after_warmup_ns = self.worst_after_warmup_ns.max(c.duration_ns);
+            self.heap_after_warmup += c.heap;
+            self.worst_cycle_heap = self.worst_cycle_heap.max(c.heap);
+        }
+        after
+    }
+}
+
 /// The `[realtime]` section of a daemon's configuration. Every step is optional and skipped
 /// with a warning when the process lacks the permission (see docs/DEPLOYMENT.md for granting
 /// `CAP_SYS_NICE` / `LimitRTPRIO` and `LimitMEMLOCK` without running as root).
@@ -347,5 +434,19 @@ mod tests {
         assert!(c.validate().unwrap_err().contains("realtime.fifo_priority"));
         let c = RealtimeConfig { cpu: Some(100_000), ..Default::default() };
         assert!(c.validate().unwrap_err().contains("realtime.cpu"));
+    }
+
+    #[test]
+    fn cycle_stats_hold_allocations_and_the_worst_time_after_warm_up_only() {
+        let mut st = CycleStats::new(2);
+        let sample = |duration_ns, heap| CycleSample { duration_ns, heap, pool: 1, ..Default::default() };
+        assert!(!st.record(sample(900, 5)));
+        assert!(!st.record(CycleSample { overran: true, skipped: 2, ..sample(100, 3) }));
+        assert!(st.record(sample(300, 1)));
+        assert!(st.record(sample(200, 4)));
+        assert_eq!((st.cycles, st.worst_ns, st.worst_after_warmup_ns, st.overruns), (4, 900, 300, 3));
+        assert_eq!((st.heap_after_warmup, st.worst_cycle_heap, st.pool_allocs), (5, 4, 4));
+        assert!(!CycleStats::is_after_warmup(warmup::PLANNER, warmup::PLANNER));
+        assert!(CycleStats::is_after_warmup(warmup::PLANNER + 1, warmup::PLANNER));
     }
 }

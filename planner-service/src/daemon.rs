@@ -19,7 +19,7 @@ use anyhow::Result;
 use heapless::spsc::Queue;
 use interfaces::clock::{CycleTimer, Participant};
 use interfaces::msg::{LaserScan, PlannerState, PlannerStatus, StatusReason, Trajectory, VelocityCommand};
-use interfaces::rt::{self, AllocWindow};
+use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
 use planner_service::config::{ClockMode, ServiceConfig};
 use planner_service::cycle::{self as glue, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
@@ -28,9 +28,6 @@ use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, run_global};
 use triple_buffer::triple_buffer;
 
-/// Cycles before allocations count as "after warm-up" (first-use initialisation in iceoryx2 and
-/// the OS happens in the first cycles).
-const WARMUP_CYCLES: u64 = 20;
 /// Capacity of the log queue [records].
 const LOG_QUEUE: usize = 512;
 
@@ -201,7 +198,15 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             log: producer,
             global_answered: &global_answered,
             trajectory: Box::new(Trajectory::EMPTY),
-            stats: Stats::default(),
+            stats: Stats {
+                cycle: CycleStats::new(rt::warmup::PLANNER),
+                reported_allocation: false,
+                reported_pool_allocation: false,
+                carry: AllocCounts::default(),
+                ipc_failures: 0,
+                last_summary_ns: 0,
+                last_state: None,
+            },
             seq: 0,
             flight: Flight {
                 active,
@@ -221,27 +226,23 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });
         threads_stop.store(true, Ordering::Relaxed);
         tracing::info!(
-            cycles = cycle.stats.cycles,
-            worst_us = cycle.stats.worst_ns / 1000,
-            overruns = cycle.stats.overruns,
-            heap_allocs_after_warmup = cycle.stats.heap_after_warmup,
+            cycles = cycle.stats.cycle.cycles,
+            worst_us = cycle.stats.cycle.worst_ns / 1000,
+            overruns = cycle.stats.cycle.overruns,
+            heap_allocs_after_warmup = cycle.stats.cycle.heap_after_warmup,
             "planner-service stopped"
         );
         result
     })
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Stats {
-    cycles: u64,
-    worst_ns: u64,
-    overruns: u64,
-    heap_after_warmup: u64,
+    cycle: CycleStats,
     reported_allocation: bool,
     reported_pool_allocation: bool,
     /// What the previous cycle's status publish did, counted in this cycle.
     carry: AllocCounts,
-    pool_allocs: u64,
     ipc_failures: u64,
     last_summary_ns: u64,
     last_state: Option<PlannerState>,
@@ -308,23 +309,22 @@ impl Cycle<'_, '_> {
             let out = self.step(now);
             self.publish(now, &out);
             let compute_ns = started.elapsed().as_nanos() as u64;
-            self.stats.cycles += 1;
-            self.stats.worst_ns = self.stats.worst_ns.max(compute_ns);
-            if compute_ns > period_ns {
-                self.stats.overruns += 1;
-            }
-            self.stats.overruns += tick.skipped;
             let allocs = AllocCounts::since(&window).plus(std::mem::take(&mut self.stats.carry));
-            self.stats.pool_allocs += allocs.pool;
-            if self.stats.cycles > WARMUP_CYCLES {
-                self.stats.heap_after_warmup += allocs.heap;
+            let sample = CycleSample {
+                duration_ns: compute_ns,
+                overran: compute_ns > period_ns,
+                skipped: tick.skipped,
+                heap: allocs.heap,
+                pool: allocs.pool,
+            };
+            if self.stats.cycle.record(sample) {
                 if allocs.heap > 0 && !self.stats.reported_allocation {
                     self.stats.reported_allocation = true;
-                    self.queue(Record::HeapAllocation { cycle: self.stats.cycles, allocs: allocs.heap });
+                    self.queue(Record::HeapAllocation { cycle: self.stats.cycle.cycles, allocs: allocs.heap });
                 }
                 if allocs.unexplained_pool() > 0 && !self.stats.reported_pool_allocation {
                     self.stats.reported_pool_allocation = true;
-                    let (cycle, pool, loans) = (self.stats.cycles, allocs.pool, allocs.loans);
+                    let (cycle, pool, loans) = (self.stats.cycle.cycles, allocs.pool, allocs.loans);
                     self.queue(Record::PoolAllocation { cycle, pool, loans });
                 }
             }
@@ -381,12 +381,12 @@ impl Cycle<'_, '_> {
 
     fn publish_status(&mut self, now: u64, out: &NavOutput, compute_ns: u64, allocs: AllocCounts) {
         let figures = CycleFigures {
-            cycle: self.stats.cycles,
+            cycle: self.stats.cycle.cycles,
             compute_ns,
-            worst_compute_ns: self.stats.worst_ns,
-            deadline_overruns: self.stats.overruns,
+            worst_compute_ns: self.stats.cycle.worst_ns,
+            deadline_overruns: self.stats.cycle.overruns,
             allocs,
-            heap_allocs_after_warmup: self.stats.heap_after_warmup,
+            heap_allocs_after_warmup: self.stats.cycle.heap_after_warmup,
         };
         let s = glue::status_message(now, out, self.planner.nav(), &figures);
         if let Some(f) = self.flight.active.as_mut() {
@@ -411,11 +411,11 @@ impl Cycle<'_, '_> {
             self.stats.last_state = Some(out.state);
             self.stats.last_summary_ns = now;
             let summary = Summary {
-                cycles: self.stats.cycles,
-                worst_ns: self.stats.worst_ns,
-                overruns: self.stats.overruns,
-                heap_after_warmup: self.stats.heap_after_warmup,
-                pool_allocs: self.stats.pool_allocs,
+                cycles: self.stats.cycle.cycles,
+                worst_ns: self.stats.cycle.worst_ns,
+                overruns: self.stats.cycle.overruns,
+                heap_after_warmup: self.stats.cycle.heap_after_warmup,
+                pool_allocs: self.stats.cycle.pool_allocs,
                 state: Some(out.state),
             };
             self.queue(Record::Summary(summary));

@@ -29,8 +29,8 @@ use triple_buffer::triple_buffer;
 #[global_allocator]
 static ALLOC: RtAllocator = RtAllocator;
 
-/// The daemon's warm-up (`WARMUP_CYCLES` in daemon.rs).
-const WARMUP_CYCLES: u64 = 20;
+/// The daemon's warm-up.
+const WARMUP_CYCLES: u64 = interfaces::rt::warmup::PLANNER;
 /// 40 s at the default rate.
 const CYCLES: u64 = 800;
 

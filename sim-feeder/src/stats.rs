@@ -4,12 +4,13 @@
 //! the Wilson score interval of a rate.
 
 use interfaces::msg::{Candidate, PlannerStatus, candidate_flags};
+use interfaces::rt::CycleStats;
 use serde::{Deserialize, Serialize};
 
-/// Cycles excluded from the compute-time and allocation figures: the planner's own warm-up
-/// (planner-service counts heap allocations only after its first 20 cycles), where first-touch
+/// Cycles excluded from the compute-time and allocation figures: the planner's own warm-up,
+/// read from the one definition its daemon uses (`interfaces::rt::warmup`), where first-touch
 /// page faults and one-off set-up make the times unrepresentative.
-pub const WARMUP_CYCLES: u64 = 20;
+pub const WARMUP_CYCLES: u64 = interfaces::rt::warmup::PLANNER;
 
 /// Values below this are counted exactly [µs].
 const LINEAR: u32 = 128;
@@ -367,7 +368,7 @@ impl PlannerTally {
         self.first_cycle.get_or_insert(s.cycle);
         self.last_cycle = Some(s.cycle);
         self.candidates.add(s);
-        if s.cycle > WARMUP_CYCLES {
+        if CycleStats::is_after_warmup(s.cycle, WARMUP_CYCLES) {
             let us = micros(s.compute_ns);
             self.samples_us.push(us);
             self.histogram.add(us);

@@ -1,6 +1,7 @@
 //! The whole stack in one process, without IPC: the simulator core, the navigator (with the
 //! global planner run in-line) and the driver shim's control core, stepped on the same tick grid
-//! and with the same message-ordering rules as the real lockstep run. A development tool for
+//! as the real lockstep run, the planner through the daemon's own cycle
+//! (`planner_service::cycle::PlannerCycle`) with the inputs its subscribers would hold. A development tool for
 //! diagnosing and comparing configurations quickly; the real benchmark runs the real processes.
 
 use std::path::Path;
@@ -11,7 +12,8 @@ use interfaces::map::OccupancyMap;
 use interfaces::msg::{GoalCommand, LaserScan, NavGoal, VelocityCommand, WheelCommand};
 use planner_service::config::ServiceConfig;
 use planner_service::global::GlobalPlanner;
-use planner_service::nav::{GlobalResult, MAX_PATH_POINTS, Navigator, run_global};
+use planner_service::cycle::{InlineGlobal, PlannerCycle, QueuedInputs};
+use planner_service::nav::Navigator;
 use sim_feeder::config::{RobotModel, SimConfig};
 use sim_feeder::report::{self, Outcome, Picture, Point};
 use sim_feeder::scenario::Scenario;
@@ -58,9 +60,11 @@ pub fn run_with_snapshots(
     let world = World::load(&sc.map)?;
     let known = OccupancyMap::load(&sc.known_map)?;
     let mut sim = Sim::new(world, sim_cfg, sc.start, seed, START_NS)?;
-    let mut global = GlobalPlanner::new(&planner.global, Some(&known), (0.0, 0.0))?;
-    let mut nav = Navigator::new(planner);
-    let mut result = GlobalResult::new(MAX_PATH_POINTS);
+    let mut global = InlineGlobal::new(GlobalPlanner::new(&planner.global, Some(&known), (0.0, 0.0))?);
+    let mut cycle = PlannerCycle::new(planner);
+    // What the planner's subscribers would hold at its next cycle.
+    let mut inputs = QueuedInputs::like_subscribers();
+    let mut answered = 0;
     let mut shim = DriveCore::new(CoreConfig::from_config(&ShimConfig::default()));
     let mut scan = Box::new(LaserScan::EMPTY);
     let period_ns = (1e9 / planner.rate_hz) as u64;
@@ -76,48 +80,40 @@ pub fn run_with_snapshots(
         command: GoalCommand::Navigate.code(),
         _reserved: 0,
     };
-    let mut have_scan;
-    let mut scan_pending = false;
     let mut aborted = false;
     let mut planner_state = String::new();
-    let mut pending_result = false;
     let mut last_path: Vec<(f64, f64)> = Vec::new();
     loop {
         let now = sim.now_ns();
         let due = sim.take_due();
-        // Like the daemon, the planner takes the newest scan received since its last cycle.
+        // The sensor data of this tick reaches the planner's inputs before its cycle at this
+        // tick, as in the real lockstep run; the cycle is the daemon's own.
         if due.scan {
             sim.fill_scan(&mut scan);
-            scan_pending = true;
+            inputs.scan(&scan);
         }
         if due.odom {
-            let o = sim.odometry();
-            let _ = nav.take_odometry(&o, now);
+            inputs.odom(&sim.odometry());
         }
         if now >= next_plan {
             next_plan += period_ns;
-            if pending_result {
-                nav.accept_global(&result);
-                pending_result = false;
-            }
             if seq == 0 {
-                nav.on_goal(&NavGoal { stamp_ns: now, ..goal }, now);
+                inputs.goal(&NavGoal { stamp_ns: now, ..goal });
             }
-            have_scan = scan_pending && nav.check_scan(&scan, now).is_ok();
-            scan_pending = false;
-            let out = nav.cycle(now, have_scan.then_some(&*scan));
-            if let Some(req) = nav.take_request() {
-                run_global(&mut global, req, &mut result);
-                pending_result = true;
+            let out = cycle.step(now, &mut inputs, &mut global, None);
+            let result = global.last();
+            if result.request_seq != answered {
+                answered = result.request_seq;
                 if !result.path.as_slice().is_empty() {
                     last_path.clear();
                     last_path.extend_from_slice(result.path.as_slice());
                 }
             }
+            let nav = cycle.nav();
             if let Some(&t) = snaps.peek() {
                 if sim.elapsed_s() >= t {
                     snaps.next();
-                    snap(sim.elapsed_s(), snapshot_svg(sim.world(), &nav, sim.truth(), &last_path));
+                    snap(sim.elapsed_s(), snapshot_svg(sim.world(), nav, sim.truth(), &last_path));
                 }
             }
             seq += 1;

@@ -18,9 +18,8 @@ pub mod inproc;
 pub mod shim;
 pub mod sim;
 
-/// Cycles planner-service counts as warm-up (its `WARMUP_CYCLES`): first-use initialisation in
-/// iceoryx2 and the OS allocates in them.
-pub const PLANNER_WARMUP_CYCLES: u64 = 20;
+/// Cycles planner-service counts as warm-up (`interfaces::rt::warmup::PLANNER`).
+pub const PLANNER_WARMUP_CYCLES: u64 = interfaces::rt::warmup::PLANNER;
 
 /// Checks what planner-service's statuses say of its real-time cycles after warm-up: no heap
 /// allocation, and exactly as many pool allocations as the cycle loaned samples (iceoryx2's one
