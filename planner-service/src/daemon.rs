@@ -19,18 +19,15 @@ use anyhow::Result;
 use heapless::spsc::Queue;
 use interfaces::clock::{CycleTimer, Participant};
 use interfaces::msg::{LaserScan, PlannerState, PlannerStatus, StatusReason, Trajectory, VelocityCommand};
-use interfaces::rt::{self, AllocWindow};
+use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
 use planner_service::config::{ClockMode, ServiceConfig};
-use planner_service::cycle::{self as glue, AllocCounts, CycleFigures};
+use planner_service::cycle::{self as glue, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
 use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
-use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, Navigator, run_global};
+use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, run_global};
 use triple_buffer::triple_buffer;
 
-/// Cycles before allocations count as "after warm-up" (first-use initialisation in iceoryx2 and
-/// the OS happens in the first cycles).
-const WARMUP_CYCLES: u64 = 20;
 /// Capacity of the log queue [records].
 const LOG_QUEUE: usize = 512;
 
@@ -97,6 +94,33 @@ struct Summary {
     state: Option<PlannerState>,
 }
 
+/// The cycle's inputs straight from the subscribers, in the order [`PlannerCycle::step`] takes
+/// them; a failed receive is remembered for the log.
+struct Drain<'a> {
+    ports: &'a Ports,
+    failed: Option<&'static str>,
+}
+
+impl CycleInputs for Drain<'_> {
+    fn goals(&mut self, take: &mut dyn FnMut(&interfaces::msg::NavGoal)) {
+        if self.ports.goal.drain(|g| take(g)).is_err() {
+            self.failed = Some("receive pgap/goal");
+        }
+    }
+
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
+        if self.ports.scan.drain(|s| take(s)).is_err() {
+            self.failed = Some("receive pgap/scan");
+        }
+    }
+
+    fn odometry(&mut self, take: &mut dyn FnMut(&interfaces::msg::Odometry)) {
+        if self.ports.odom.drain(|o| take(o)).is_err() {
+            self.failed = Some("receive pgap/odom");
+        }
+    }
+}
+
 /// Runs the daemon until SIGINT or SIGTERM.
 pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<()> {
     let shutdown = ShutdownFlag::install()?;
@@ -129,7 +153,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
         "planner-service started"
     );
     service.ready(&format!("planning at {} Hz in domain {}", cfg.rate_hz, domain.name()))?;
-    let nav = Navigator::new(&cfg);
+    let planner = PlannerCycle::new(&cfg);
     let (req_in, req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
     let (res_in, res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
     let mut queue: Box<Queue<Record, LOG_QUEUE>> = Box::new(Queue::new());
@@ -169,14 +193,20 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             cfg: &cfg,
             ports: &ports,
             timer,
-            nav,
-            req_in,
-            res_out,
+            planner,
+            global: ThreadGlobal { requests: req_in, results: res_out },
             log: producer,
             global_answered: &global_answered,
-            scan: Box::new(LaserScan::EMPTY),
             trajectory: Box::new(Trajectory::EMPTY),
-            stats: Stats::default(),
+            stats: Stats {
+                cycle: CycleStats::new(rt::warmup::PLANNER),
+                reported_allocation: false,
+                reported_pool_allocation: false,
+                carry: AllocCounts::default(),
+                ipc_failures: 0,
+                last_summary_ns: 0,
+                last_state: None,
+            },
             seq: 0,
             flight: Flight {
                 active,
@@ -196,27 +226,23 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });
         threads_stop.store(true, Ordering::Relaxed);
         tracing::info!(
-            cycles = cycle.stats.cycles,
-            worst_us = cycle.stats.worst_ns / 1000,
-            overruns = cycle.stats.overruns,
-            heap_allocs_after_warmup = cycle.stats.heap_after_warmup,
+            cycles = cycle.stats.cycle.cycles,
+            worst_us = cycle.stats.cycle.worst_ns / 1000,
+            overruns = cycle.stats.cycle.overruns,
+            heap_allocs_after_warmup = cycle.stats.cycle.heap_after_warmup,
             "planner-service stopped"
         );
         result
     })
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Stats {
-    cycles: u64,
-    worst_ns: u64,
-    overruns: u64,
-    heap_after_warmup: u64,
+    cycle: CycleStats,
     reported_allocation: bool,
     reported_pool_allocation: bool,
     /// What the previous cycle's status publish did, counted in this cycle.
     carry: AllocCounts,
-    pool_allocs: u64,
     ipc_failures: u64,
     last_summary_ns: u64,
     last_state: Option<PlannerState>,
@@ -226,12 +252,10 @@ struct Cycle<'a, 'q> {
     cfg: &'a ServiceConfig,
     ports: &'a Ports,
     timer: CycleTimer,
-    nav: Navigator,
-    req_in: triple_buffer::Input<GlobalRequest>,
-    res_out: triple_buffer::Output<GlobalResult>,
+    planner: PlannerCycle,
+    global: ThreadGlobal,
     log: heapless::spsc::Producer<'q, Record>,
     global_answered: &'a AtomicU64,
-    scan: Box<LaserScan>,
     trajectory: Box<Trajectory>,
     stats: Stats,
     seq: u64,
@@ -285,23 +309,22 @@ impl Cycle<'_, '_> {
             let out = self.step(now);
             self.publish(now, &out);
             let compute_ns = started.elapsed().as_nanos() as u64;
-            self.stats.cycles += 1;
-            self.stats.worst_ns = self.stats.worst_ns.max(compute_ns);
-            if compute_ns > period_ns {
-                self.stats.overruns += 1;
-            }
-            self.stats.overruns += tick.skipped;
             let allocs = AllocCounts::since(&window).plus(std::mem::take(&mut self.stats.carry));
-            self.stats.pool_allocs += allocs.pool;
-            if self.stats.cycles > WARMUP_CYCLES {
-                self.stats.heap_after_warmup += allocs.heap;
+            let sample = CycleSample {
+                duration_ns: compute_ns,
+                overran: compute_ns > period_ns,
+                skipped: tick.skipped,
+                heap: allocs.heap,
+                pool: allocs.pool,
+            };
+            if self.stats.cycle.record(sample) {
                 if allocs.heap > 0 && !self.stats.reported_allocation {
                     self.stats.reported_allocation = true;
-                    self.queue(Record::HeapAllocation { cycle: self.stats.cycles, allocs: allocs.heap });
+                    self.queue(Record::HeapAllocation { cycle: self.stats.cycle.cycles, allocs: allocs.heap });
                 }
                 if allocs.unexplained_pool() > 0 && !self.stats.reported_pool_allocation {
                     self.stats.reported_pool_allocation = true;
-                    let (cycle, pool, loans) = (self.stats.cycles, allocs.pool, allocs.loans);
+                    let (cycle, pool, loans) = (self.stats.cycle.cycles, allocs.pool, allocs.loans);
                     self.queue(Record::PoolAllocation { cycle, pool, loans });
                 }
             }
@@ -330,32 +353,13 @@ impl Cycle<'_, '_> {
         }
     }
 
-    /// Receive and plan.
+    /// Receive and plan: the one planning cycle over the subscribers.
     fn step(&mut self, now: u64) -> NavOutput {
-        if self.res_out.update() {
-            self.nav.accept_global(self.res_out.peek_output_buffer());
-        }
-        let nav = &mut self.nav;
         // The flight recorder keeps a copy of every input the cycle drains.
-        let mut rec = self.flight.active.as_mut().map(|f| f.begin(now));
-        let mut failed = None;
-        if self.ports.goal.drain(|g| glue::take_goal(nav, rec.as_deref_mut(), g, now)).is_err() {
-            failed = Some("receive pgap/goal");
-        }
-        let mut have_scan = false;
-        let scan = &mut *self.scan;
-        if self.ports.scan.drain(|s| have_scan |= glue::take_scan(nav, rec.as_deref_mut(), s, now, scan)).is_err() {
-            failed = Some("receive pgap/scan");
-        }
-        if self.ports.odom.drain(|o| glue::take_odometry(nav, rec.as_deref_mut(), o, now)).is_err() {
-            failed = Some("receive pgap/odom");
-        }
-        let out = self.nav.cycle(now, have_scan.then_some(&*self.scan));
-        if let Some(req) = self.nav.take_request() {
-            self.req_in.input_buffer_mut().assign_from(req);
-            self.req_in.publish();
-        }
-        if let Some(what) = failed {
+        let rec = self.flight.active.as_mut().map(|f| f.begin(now));
+        let mut inputs = Drain { ports: self.ports, failed: None };
+        let out = self.planner.step(now, &mut inputs, &mut self.global, rec);
+        if let Some(what) = inputs.failed {
             self.ipc_failed(what);
         }
         out
@@ -368,7 +372,7 @@ impl Cycle<'_, '_> {
         if self.ports.cmd.publish(&cmd).is_err() {
             self.ipc_failed("publish pgap/cmd_vel");
         }
-        glue::fill_trajectory(&mut self.trajectory, now, out, &self.nav);
+        glue::fill_trajectory(&mut self.trajectory, now, out, self.planner.nav());
         let t = &*self.trajectory;
         if self.ports.trajectory.publish_with(|m| *m = *t).is_err() {
             self.ipc_failed("publish pgap/trajectory");
@@ -377,14 +381,14 @@ impl Cycle<'_, '_> {
 
     fn publish_status(&mut self, now: u64, out: &NavOutput, compute_ns: u64, allocs: AllocCounts) {
         let figures = CycleFigures {
-            cycle: self.stats.cycles,
+            cycle: self.stats.cycle.cycles,
             compute_ns,
-            worst_compute_ns: self.stats.worst_ns,
-            deadline_overruns: self.stats.overruns,
+            worst_compute_ns: self.stats.cycle.worst_ns,
+            deadline_overruns: self.stats.cycle.overruns,
             allocs,
-            heap_allocs_after_warmup: self.stats.heap_after_warmup,
+            heap_allocs_after_warmup: self.stats.cycle.heap_after_warmup,
         };
-        let s = glue::status_message(now, out, &self.nav, &figures);
+        let s = glue::status_message(now, out, self.planner.nav(), &figures);
         if let Some(f) = self.flight.active.as_mut() {
             if let Some(r) = f.records_mut_last() {
                 r.outputs(&self.flight.command, &s);
@@ -398,7 +402,7 @@ impl Cycle<'_, '_> {
     /// Outside the measured cycle: hand events to the log thread and periodic figures.
     fn after_cycle(&mut self, now: u64, out: &NavOutput) {
         let log = &mut self.log;
-        self.nav.drain_events(|e| {
+        self.planner.nav_mut().drain_events(|e| {
             let _ = log.enqueue(Record::Nav(e));
         });
         self.check_incident(out);
@@ -407,11 +411,11 @@ impl Cycle<'_, '_> {
             self.stats.last_state = Some(out.state);
             self.stats.last_summary_ns = now;
             let summary = Summary {
-                cycles: self.stats.cycles,
-                worst_ns: self.stats.worst_ns,
-                overruns: self.stats.overruns,
-                heap_after_warmup: self.stats.heap_after_warmup,
-                pool_allocs: self.stats.pool_allocs,
+                cycles: self.stats.cycle.cycles,
+                worst_ns: self.stats.cycle.worst_ns,
+                overruns: self.stats.cycle.overruns,
+                heap_after_warmup: self.stats.cycle.heap_after_warmup,
+                pool_allocs: self.stats.cycle.pool_allocs,
                 state: Some(out.state),
             };
             self.queue(Record::Summary(summary));
@@ -440,7 +444,7 @@ impl Cycle<'_, '_> {
             // Both rings are with the writer: this incident overlaps the last one's window.
             return;
         };
-        let goal = self.nav.active_goal();
+        let goal = self.planner.nav().active_goal();
         if let Err((ring, _, _)) = f.to_writer.enqueue((ring, reason, goal)) {
             f.active = Some(ring);
             return;
@@ -452,7 +456,7 @@ impl Cycle<'_, '_> {
     /// In lockstep, the answer to the global request of one cycle is used at the next, in every
     /// run: wait for it (the global thread had the simulated time in between to compute it).
     fn await_global_in_lockstep(&mut self) {
-        let awaiting = self.nav.awaiting();
+        let awaiting = self.planner.nav().awaiting();
         if self.timer.is_lockstep() && awaiting != 0 {
             let started = Instant::now();
             while self.global_answered.load(Ordering::Acquire) < awaiting {
