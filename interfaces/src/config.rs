@@ -7,6 +7,8 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use thiserror::Error;
 
+use crate::params::RangeError;
+
 /// Configuration files larger than this are refused before parsing (a hostile or corrupt file
 /// must not exhaust memory).
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
@@ -243,6 +245,28 @@ pub fn load<T: Serialize + DeserializeOwned>(
     overrides: &[String],
     validate: impl Fn(&T) -> Result<(), String>,
 ) -> Result<T, ConfigError> {
+    load_inner(defaults, file, overrides, validate, None::<fn(&T, &mut Vec<RangeError>)>)
+}
+
+/// [`layered`], then `check`, which pushes every value out of range at once (the generated
+/// [`Section::check_ranges`](crate::params::Section::check_ranges) and any cross-field rules);
+/// each is reported with the file position or `--set` argument of its field.
+pub fn load_checked<T: Serialize + DeserializeOwned>(
+    defaults: &T,
+    file: Option<&Path>,
+    overrides: &[String],
+    check: impl Fn(&T, &mut Vec<RangeError>),
+) -> Result<T, ConfigError> {
+    load_inner(defaults, file, overrides, |_| Ok(()), Some(check))
+}
+
+fn load_inner<T: Serialize + DeserializeOwned>(
+    defaults: &T,
+    file: Option<&Path>,
+    overrides: &[String],
+    validate: impl Fn(&T) -> Result<(), String>,
+    checked: Option<impl Fn(&T, &mut Vec<RangeError>)>,
+) -> Result<T, ConfigError> {
     let layers = Layers::build(defaults, file, overrides)?;
     let mut problems = layers.problems.clone();
     if layers.file_unreadable {
@@ -280,6 +304,18 @@ pub fn load<T: Serialize + DeserializeOwned>(
             }
         }
     };
+    if let Some(check) = &checked {
+        let mut errors = Vec::new();
+        check(&cfg, &mut errors);
+        for e in errors.into_iter().take(MAX_PROBLEMS.saturating_sub(problems.len())) {
+            problems.push(Problem {
+                origin: layers.origin_of(&e.field),
+                field: e.field.clone(),
+                message: e.to_string(),
+            });
+        }
+        return if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Problems(problems)) };
+    }
     let mut reset = Vec::new();
     while problems.len() < MAX_PROBLEMS {
         let Err(message) = validate(&cfg) else { break };
@@ -683,6 +719,67 @@ mod tests {
         assert_eq!(text.lines().count(), 5, "{text}");
         assert!(text.contains(&format!("{}:6:3: inner.sigma = 4 is out of range", file.display())), "{text}");
         assert!(text.contains(&format!("{}:2:1: speed: unknown field `speed`", file.display())), "{text}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    crate::config_section! {
+        #[derive(Debug, PartialEq)]
+        struct CheckedInner {
+            /// Band.
+            sigma: f64 = 0.3, closed(0.0, 1.0);
+            /// Bins.
+            bins: u32 = 512, closed(16, 8192);
+        }
+    }
+
+    crate::config_section! {
+        #[derive(Debug, PartialEq)]
+        struct Checked {
+            /// Rate.
+            rate_hz: f64 = 20.0, left_open(0.0, 100.0);
+            /// Inner.
+            inner: CheckedInner = CheckedInner::default(), section;
+        }
+    }
+
+    #[test]
+    fn every_range_error_is_reported_at_once_with_its_origin() {
+        use crate::params::Section;
+        let dir = scratch("checked");
+        let file = dir.join("c.toml");
+        std::fs::write(&file, "rate_hz = -1.0\nspeed = 2\n\n[inner]\nbins = 8\n  sigma = 4.0\n").unwrap();
+        let check = |c: &Checked, out: &mut Vec<RangeError>| {
+            c.check_ranges("", out);
+            if c.inner.sigma * 100.0 > c.rate_hz {
+                out.push(RangeError::rule("inner.sigma", c.inner.sigma, "at most rate_hz / 100"));
+            }
+        };
+        let e = load_checked(&Checked::default(), Some(&file), &["inner.bins=9".into()], check).unwrap_err();
+        let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
+        let at = |line, column| Origin::File { path: file.clone(), line, column };
+        let found: Vec<(Origin, &str)> = p.iter().map(|p| (p.origin.clone(), p.field.as_str())).collect();
+        assert_eq!(
+            found,
+            [
+                (at(2, 1), "speed"),
+                (at(1, 1), "rate_hz"),
+                (at(6, 3), "inner.sigma"),
+                (Origin::Set("inner.bins=9".into()), "inner.bins"),
+                (at(6, 3), "inner.sigma"),
+            ],
+            "{e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains(&format!("{}:6:3: inner.sigma = 4 is out of range: must be within [0, 1]", file.display())),
+            "{text}"
+        );
+        assert!(
+            text.contains("--set inner.bins=9: inner.bins = 9 is out of range: must be within [16, 8192]"),
+            "{text}"
+        );
+        let ok = load_checked(&Checked::default(), None, &["inner.sigma=0.1".into()], check).unwrap();
+        assert_eq!(ok.inner.sigma, 0.1);
         let _ = std::fs::remove_dir_all(dir);
     }
 

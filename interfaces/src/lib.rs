@@ -31,6 +31,7 @@ pub mod log;
 pub mod logging;
 pub mod map;
 pub mod msg;
+pub mod params;
 pub mod rt;
 pub mod service;
 pub mod topics;
