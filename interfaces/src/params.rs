@@ -27,6 +27,23 @@ impl RangeError {
     }
 }
 
+impl RangeError {
+    /// The error of a hand-written validator that returns `"<field> = <value>: <rule>"` or
+    /// `"<field> = <value> is out of range: must be <rule>"` (sections not declared with
+    /// [`config_section!`](crate::config_section) yet); any other message becomes the rule.
+    pub fn from_message(message: &str) -> Self {
+        let Some((field, rest)) = message.split_once(" = ") else {
+            let (field, rule) = message.split_once(' ').unwrap_or((message, ""));
+            return Self { field: field.to_owned(), value: String::new(), rule: rule.to_owned() };
+        };
+        let (value, rule) = match rest.split_once(" is out of range: must be ") {
+            Some(parts) => parts,
+            None => rest.split_once(": ").map_or((rest, ""), |(v, r)| (v, r.trim_start_matches("must be "))),
+        };
+        Self { field: field.to_owned(), value: value.to_owned(), rule: rule.to_owned() }
+    }
+}
+
 /// A numeric interval; an open lower end is written `(lo`, a closed one `[lo`. The upper end is
 /// always closed: every range of the configuration is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -338,6 +355,14 @@ mod tests {
         let unset = annotated_toml(&Outer::default());
         assert!(unset.contains("# limit = (unset)\n"), "{unset}");
         assert_eq!(toml::from_str::<Outer>(&unset).unwrap(), Outer::default());
+    }
+
+    #[test]
+    fn hand_written_messages_keep_their_field_value_and_rule() {
+        let e = RangeError::from_message("realtime.fifo_priority = 100: must be 0..=99");
+        assert_eq!((e.field.as_str(), e.value.as_str(), e.rule.as_str()), ("realtime.fifo_priority", "100", "0..=99"));
+        let e = RangeError::from_message("flight_recorder.seconds = 0 is out of range: must be within (0, 120]");
+        assert_eq!(e.to_string(), "flight_recorder.seconds = 0 is out of range: must be within (0, 120]");
     }
 
     #[test]

@@ -8,8 +8,9 @@
 //! safety rules, so the two compare on the local planning alone. Allocation-free after
 //! construction.
 
+use interfaces::config_section;
 use interfaces::msg::LaserScan;
-use serde::{Deserialize, Serialize};
+use interfaces::params::{RangeError, Section};
 
 use crate::fixed::FixedVec;
 use crate::geometry::{Pose, V2, bearing, rotate, wrap};
@@ -18,98 +19,63 @@ use crate::pg::config::{Kinematics, PgConfig};
 use crate::pg::{Decision, PlanInput, PlanOutput};
 use crate::safety::{Command, guard_command};
 
-/// `[dwa]`: the DWA baseline's parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DwaConfig {
-    /// Forward velocity samples. Default 20, range 2..=100.
-    pub vx_samples: usize,
-    /// Lateral velocity samples (holonomic robots only). Default 5, range 1..=50.
-    pub vy_samples: usize,
-    /// Yaw rate samples. Default 20, range 2..=100.
-    pub omega_samples: usize,
-    /// Rollout duration [s]. Default 1.7, range (0, 10].
-    pub sim_time: f64,
-    /// Rollout step [s]. Default 0.1, range (0, 1].
-    pub sim_step: f64,
-    /// Forward acceleration limit of the dynamic window [m/s^2]. Default 1.0, range (0, 20].
-    pub acc_lim_x: f64,
-    /// Lateral acceleration limit [m/s^2]. Default 1.0, range (0, 20].
-    pub acc_lim_y: f64,
-    /// Yaw acceleration limit [rad/s^2]. Default 3.0, range (0, 50].
-    pub acc_lim_theta: f64,
-    /// Weight of the rollout end's distance to the local goal [1/m]. Default 24, range [0, 1000].
-    pub goal_distance_scale: f64,
-    /// Weight of the end heading's misalignment with the local goal [1/rad]. Default 8, range
-    /// [0, 1000].
-    pub goal_align_scale: f64,
-    /// Weight of the obstacle cost. Default 4, range [0, 1000].
-    pub obstacle_scale: f64,
-    /// Obstacles farther than this from a rollout pose cost nothing [m]. Default 0.6, range
-    /// (0, 5].
-    pub obstacle_range: f64,
-    /// Reward per unit of forward speed [s/m]. Default 2, range [0, 1000].
-    pub speed_scale: f64,
-}
-
-impl Default for DwaConfig {
-    fn default() -> Self {
-        Self {
-            vx_samples: 20,
-            vy_samples: 5,
-            omega_samples: 20,
-            sim_time: 1.7,
-            sim_step: 0.1,
-            acc_lim_x: 1.0,
-            acc_lim_y: 1.0,
-            acc_lim_theta: 3.0,
-            goal_distance_scale: 24.0,
-            goal_align_scale: 8.0,
-            obstacle_scale: 4.0,
-            obstacle_range: 0.6,
-            speed_scale: 2.0,
-        }
+config_section! {
+    /// `[dwa]`: the DWA baseline's parameters.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct DwaConfig {
+        /// Forward velocity samples.
+        pub vx_samples: usize = 20, closed(2, 100);
+        /// Lateral velocity samples (holonomic robots only).
+        pub vy_samples: usize = 5, closed(1, 50);
+        /// Yaw rate samples.
+        pub omega_samples: usize = 20, closed(2, 100);
+        /// Rollout duration [s].
+        pub sim_time: f64 = 1.7, left_open(0.0, 10.0);
+        /// Rollout step [s], at most sim_time.
+        pub sim_step: f64 = 0.1, left_open(0.0, 1.0);
+        /// Forward acceleration limit of the dynamic window [m/s^2].
+        pub acc_lim_x: f64 = 1.0, left_open(0.0, 20.0);
+        /// Lateral acceleration limit [m/s^2].
+        pub acc_lim_y: f64 = 1.0, left_open(0.0, 20.0);
+        /// Yaw acceleration limit [rad/s^2].
+        pub acc_lim_theta: f64 = 3.0, left_open(0.0, 50.0);
+        /// Weight of the rollout end's distance to the local goal [1/m].
+        pub goal_distance_scale: f64 = 24.0, closed(0.0, 1000.0);
+        /// Weight of the end heading's misalignment with the local goal [1/rad].
+        pub goal_align_scale: f64 = 8.0, closed(0.0, 1000.0);
+        /// Weight of the obstacle cost.
+        pub obstacle_scale: f64 = 4.0, closed(0.0, 1000.0);
+        /// Obstacles farther than this from a rollout pose cost nothing [m].
+        pub obstacle_range: f64 = 0.6, left_open(0.0, 5.0);
+        /// Reward per unit of forward speed [s/m].
+        pub speed_scale: f64 = 2.0, closed(0.0, 1000.0);
     }
 }
 
 impl DwaConfig {
-    /// Checks every range; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let count = |name: &str, v: usize, lo: usize, hi: usize| {
-            if (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("dwa.{name} = {v} is out of range: must be within {lo}..={hi}"))
-            }
-        };
-        let real = |name: &str, v: f64, lo: f64, hi: f64, open: bool| {
-            let ok = v.is_finite() && (if open { v > lo } else { v >= lo }) && v <= hi;
-            if ok {
-                Ok(())
-            } else {
-                Err(format!(
-                    "dwa.{name} = {v} is out of range: must be within {}{lo}, {hi}]",
-                    if open { "(" } else { "[" }
-                ))
-            }
-        };
-        count("vx_samples", self.vx_samples, 2, 100)?;
-        count("vy_samples", self.vy_samples, 1, 50)?;
-        count("omega_samples", self.omega_samples, 2, 100)?;
-        real("sim_time", self.sim_time, 0.0, 10.0, true)?;
-        real("sim_step", self.sim_step, 0.0, 1.0, true)?;
-        real("acc_lim_x", self.acc_lim_x, 0.0, 20.0, true)?;
-        real("acc_lim_y", self.acc_lim_y, 0.0, 20.0, true)?;
-        real("acc_lim_theta", self.acc_lim_theta, 0.0, 50.0, true)?;
-        real("goal_distance_scale", self.goal_distance_scale, 0.0, 1000.0, false)?;
-        real("goal_align_scale", self.goal_align_scale, 0.0, 1000.0, false)?;
-        real("obstacle_scale", self.obstacle_scale, 0.0, 1000.0, false)?;
-        real("obstacle_range", self.obstacle_range, 0.0, 5.0, true)?;
-        real("speed_scale", self.speed_scale, 0.0, 1000.0, false)?;
+    /// Pushes every value out of range and the broken `sim_step <= sim_time` rule, each named
+    /// `dwa.<field>`.
+    pub fn check(&self, out: &mut Vec<RangeError>) {
+        self.check_ranges("dwa", out);
+        self.check_rules(out);
+    }
+
+    /// The rules that relate fields, which a range per field cannot express.
+    pub fn check_rules(&self, out: &mut Vec<RangeError>) {
         if self.sim_step > self.sim_time {
-            return Err(format!("dwa.sim_step = {} exceeds dwa.sim_time = {}", self.sim_step, self.sim_time));
+            out.push(RangeError::rule(
+                "dwa.sim_step",
+                self.sim_step,
+                format!("at most dwa.sim_time = {}", self.sim_time),
+            ));
         }
-        Ok(())
+    }
+
+    /// [`check`](Self::check) as one result: the first problem, or `Ok`.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let mut out = Vec::new();
+        self.check(&mut out);
+        out.into_iter().next().map_or(Ok(()), Err)
     }
 }
 
@@ -318,7 +284,7 @@ mod tests {
     fn defaults_validate_and_bad_values_name_the_field() {
         DwaConfig::default().validate().unwrap();
         let c = DwaConfig { sim_step: 0.0, ..DwaConfig::default() };
-        assert!(c.validate().unwrap_err().contains("dwa.sim_step"));
+        assert_eq!(c.validate().unwrap_err().field, "dwa.sim_step");
     }
 
     #[test]

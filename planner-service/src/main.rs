@@ -48,10 +48,17 @@ struct Cli {
     args: DaemonArgs,
     /// Defaults to start from (also of --print-default-config): the differential-drive robot or
     /// the ideal holonomic one
-    #[arg(long, global = true, value_enum, default_value = "nonholonomic", help_heading = "Configuration")]
+    #[arg(long, global = true, default_value = "nonholonomic", value_parser = preset_parser(), help_heading = "Configuration")]
     preset: Preset,
     #[command(subcommand)]
     command: Option<Command>,
+}
+
+/// `--preset`: the planner library knows its presets by name, the command line lists them (the
+/// library itself does not depend on clap).
+fn preset_parser() -> impl clap::builder::TypedValueParser<Value = Preset> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Preset::ALL.map(Preset::name)).try_map(|s| s.parse::<Preset>())
 }
 
 #[derive(Subcommand, Debug)]
@@ -83,8 +90,7 @@ fn run() -> Result<u8> {
         return replay(&cli, log);
     }
     if cli.args.print_default_config {
-        let values = toml::Table::try_from(ServiceConfig::preset(cli.preset)).context("the preset's defaults")?;
-        print!("{}", interfaces::config::annotate(DEFAULT_CONFIG, &values));
+        print!("{}", ServiceConfig::preset(cli.preset).annotated());
         return Ok(exit::SUCCESS);
     }
     let cfg = ServiceConfig::load(cli.preset, cli.args.config.as_deref(), &cli.args.set)?;
@@ -233,8 +239,7 @@ mod tests {
     #[test]
     fn the_printed_default_configuration_is_the_presets() {
         for preset in [Preset::Nonholonomic, Preset::Holonomic] {
-            let values = toml::Table::try_from(ServiceConfig::preset(preset)).unwrap();
-            let printed = interfaces::config::annotate(DEFAULT_CONFIG, &values);
+            let printed = ServiceConfig::preset(preset).annotated();
             let parsed: ServiceConfig = toml::from_str(&printed).expect("the printed defaults parse");
             assert_eq!(parsed, ServiceConfig::preset(preset), "{preset:?}");
         }

@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use serde::{Deserialize, Serialize};
+use interfaces::config_section;
+use interfaces::params::{RangeError, Section};
 
 /// Largest inflation reach accepted, in planning cells: the inflation kernel has about
 /// (2 * reach + 1)^2 entries and is stamped around every wall cell.
@@ -13,111 +14,101 @@ pub const MAX_SNAP_CELLS: f64 = 64.0;
 /// [`BYTES_PER_CELL`](super::BYTES_PER_CELL) each.
 pub const MAX_CELLS_LIMIT: u64 = 256_000_000;
 
-/// Global planner parameters (`[global]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GlobalConfig {
-    /// Known static map (map_server YAML; cells of unknown occupancy are traversable). The daemon
-    /// loads it with `interfaces::map::OccupancyMap::load` and passes it to
-    /// [`GlobalPlanner::new`](super::GlobalPlanner::new). Default none: plan on an empty window
-    /// around the robot's start.
-    pub known_map: Option<PathBuf>,
-    /// Planning cell size [m]. The known map is resampled to it: a planning cell is occupied if any
-    /// map cell overlapping it is. Default 0.1.
-    pub resolution: f64,
-    /// Side of the square planning grid centred on the robot's start when there is no known map
-    /// [m]. Default 40.
-    pub window_size: f64,
-    /// Robot radius [m]: cells whose centre lies within it of an obstacle cell are lethal.
-    /// Default 0.2.
-    pub robot_radius: f64,
-    /// Distance from an obstacle cell at which the inflation cost reaches zero [m], at least
-    /// `robot_radius`. The cost decays linearly from `cost_scale` just outside the lethal zone to 0
-    /// here, so paths keep clear of walls where there is room but still pass narrow doorways.
-    /// Default 0.5.
-    pub inflation_radius: f64,
-    /// Weight of the inflation cost [1]: a step costs its length times (1 + inflation cost), the
-    /// inflation cost being at most `cost_scale`. Default 10.
-    pub cost_scale: f64,
-    /// Extra step cost factor in cells of unknown occupancy [1], added like the inflation cost.
-    /// Default 0 (the benchmark's known maps mark all open space unknown).
-    pub unknown_cost: f64,
-    /// A goal inside a lethal cell is moved to the nearest non-lethal cell within this distance
-    /// [m]; farther away the goal is refused. Default 0.5.
-    pub goal_snap_radius: f64,
-    /// Scan rays clear the obstacles that earlier scans marked along the free space before each
-    /// return; the known map's walls are never cleared. Default true.
-    pub obstacle_clear_by_raytrace: bool,
-    /// Period of the regular replanning [s]; the daemon also replans when the local planner finds
-    /// no feasible gap. Default 1.0.
-    pub replan_period: f64,
-    /// Largest planning grid accepted [cells]; a larger known map or window is refused at start-up.
-    /// Every cell takes [`BYTES_PER_CELL`](super::BYTES_PER_CELL) bytes. Default 4 000 000
-    /// (200 x 200 m at 0.1 m, about 190 MB).
-    pub max_cells: u64,
-}
-
-impl Default for GlobalConfig {
-    fn default() -> Self {
-        Self {
-            known_map: None,
-            resolution: 0.1,
-            window_size: 40.0,
-            robot_radius: 0.2,
-            inflation_radius: 0.5,
-            cost_scale: 10.0,
-            unknown_cost: 0.0,
-            goal_snap_radius: 0.5,
-            obstacle_clear_by_raytrace: true,
-            replan_period: 1.0,
-            max_cells: 4_000_000,
-        }
+config_section! {
+    /// Global planner parameters (`[global]`).
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct GlobalConfig {
+        /// Known static map (map_server YAML; cells of unknown occupancy are traversable). The
+        /// daemon loads it with `interfaces::map::OccupancyMap::load` and passes it to
+        /// [`GlobalPlanner::new`](super::GlobalPlanner::new). Default none: plan on an empty
+        /// window around the robot's start.
+        pub known_map: Option<PathBuf> = None, any;
+        /// Planning cell size [m]. The known map is resampled to it: a planning cell is occupied
+        /// if any map cell overlapping it is.
+        pub resolution: f64 = 0.1, left_open(0.0, 10.0);
+        /// Side of the square planning grid centred on the robot's start when there is no known
+        /// map [m]; at least 3 cells.
+        pub window_size: f64 = 40.0, closed(0.0, 10_000.0);
+        /// Robot radius [m]: cells whose centre lies within it of an obstacle cell are lethal.
+        pub robot_radius: f64 = 0.2, closed(0.0, 10.0);
+        /// Distance from an obstacle cell at which the inflation cost reaches zero [m], at least
+        /// `robot_radius` and at most 64 cells. The cost decays linearly from `cost_scale` just
+        /// outside the lethal zone to 0 here, so paths keep clear of walls where there is room
+        /// but still pass narrow doorways.
+        pub inflation_radius: f64 = 0.5, closed(0.0, 20.0);
+        /// Weight of the inflation cost [1]: a step costs its length times (1 + inflation cost),
+        /// the inflation cost being at most `cost_scale`.
+        pub cost_scale: f64 = 10.0, closed(0.0, 1000.0);
+        /// Extra step cost factor in cells of unknown occupancy [1], added like the inflation
+        /// cost. Default 0 (the benchmark's known maps mark all open space unknown).
+        pub unknown_cost: f64 = 0.0, closed(0.0, 1000.0);
+        /// A goal inside a lethal cell is moved to the nearest non-lethal cell within this
+        /// distance [m], at most 64 cells; farther away the goal is refused.
+        pub goal_snap_radius: f64 = 0.5, closed(0.0, MAX_SNAP_CELLS * 10.0);
+        /// Scan rays clear the obstacles that earlier scans marked along the free space before
+        /// each return; the known map's walls are never cleared.
+        pub obstacle_clear_by_raytrace: bool = true, any;
+        /// Period of the regular replanning [s]; the daemon also replans when the local planner
+        /// finds no feasible gap.
+        pub replan_period: f64 = 1.0, left_open(0.0, 3600.0);
+        /// Largest planning grid accepted [cells]; a larger known map or window is refused at
+        /// start-up. Every cell takes [`BYTES_PER_CELL`](super::BYTES_PER_CELL) bytes. Default
+        /// 4 000 000 (200 x 200 m at 0.1 m, about 190 MB).
+        pub max_cells: u64 = 4_000_000, closed(1, MAX_CELLS_LIMIT);
     }
 }
 
 impl GlobalConfig {
-    /// Checks ranges and consistency; the message names the field as `global.<field>`.
-    pub fn validate(&self) -> Result<(), String> {
-        fn range(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), String> {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("global.{name} = {v}: must be within [{lo}, {hi}] {unit}"))
-            }
-        }
+    /// Pushes every value out of range and every broken consistency rule, each named
+    /// `global.<field>`.
+    pub fn check(&self, out: &mut Vec<RangeError>) {
+        self.check_ranges("global", out);
+        self.check_rules(out);
+    }
+
+    /// The rules that relate fields, which a range per field cannot express.
+    pub fn check_rules(&self, out: &mut Vec<RangeError>) {
         if let Some(path) = &self.known_map
             && path.as_os_str().is_empty()
         {
-            return Err("global.known_map is empty: omit it to plan without a known map".into());
+            out.push(RangeError::rule("global.known_map", "\"\"", "a path: omit it to plan without a known map"));
         }
-        if !(self.resolution.is_finite() && self.resolution > 0.0 && self.resolution <= 10.0) {
-            return Err(format!("global.resolution = {}: must be within (0, 10] m", self.resolution));
-        }
-        range("window_size", self.window_size, 3.0 * self.resolution, 10_000.0, "m (at least 3 cells)")?;
-        range("robot_radius", self.robot_radius, 0.0, 10.0, "m")?;
-        range("inflation_radius", self.inflation_radius, self.robot_radius, 20.0, "m (at least global.robot_radius)")?;
-        if self.inflation_radius > MAX_INFLATION_CELLS * self.resolution {
-            return Err(format!(
-                "global.inflation_radius = {}: at most {MAX_INFLATION_CELLS} cells of global.resolution = {} m",
-                self.inflation_radius, self.resolution
+        let res = self.resolution;
+        if self.window_size < 3.0 * res {
+            out.push(RangeError::rule(
+                "global.window_size",
+                self.window_size,
+                format!("at least 3 cells of global.resolution = {res} m"),
             ));
         }
-        range("cost_scale", self.cost_scale, 0.0, 1000.0, "")?;
-        range("unknown_cost", self.unknown_cost, 0.0, 1000.0, "")?;
-        range(
-            "goal_snap_radius",
-            self.goal_snap_radius,
-            0.0,
-            MAX_SNAP_CELLS * self.resolution,
-            "m (at most 64 cells)",
-        )?;
-        if !(self.replan_period.is_finite() && self.replan_period > 0.0 && self.replan_period <= 3600.0) {
-            return Err(format!("global.replan_period = {}: must be within (0, 3600] s", self.replan_period));
+        if self.inflation_radius < self.robot_radius {
+            out.push(RangeError::rule(
+                "global.inflation_radius",
+                self.inflation_radius,
+                format!("at least global.robot_radius = {}", self.robot_radius),
+            ));
         }
-        if !(1..=MAX_CELLS_LIMIT).contains(&self.max_cells) {
-            return Err(format!("global.max_cells = {}: must be within [1, {MAX_CELLS_LIMIT}]", self.max_cells));
+        if self.inflation_radius > MAX_INFLATION_CELLS * res {
+            out.push(RangeError::rule(
+                "global.inflation_radius",
+                self.inflation_radius,
+                format!("at most {MAX_INFLATION_CELLS} cells of global.resolution = {res} m"),
+            ));
         }
-        Ok(())
+        if self.goal_snap_radius > MAX_SNAP_CELLS * res {
+            out.push(RangeError::rule(
+                "global.goal_snap_radius",
+                self.goal_snap_radius,
+                format!("at most {MAX_SNAP_CELLS} cells of global.resolution = {res} m"),
+            ));
+        }
+    }
+
+    /// [`check`](Self::check) as one result: the first problem, or `Ok`.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let mut out = Vec::new();
+        self.check(&mut out);
+        out.into_iter().next().map_or(Ok(()), Err)
     }
 }
 
@@ -164,7 +155,7 @@ mod tests {
             let mut c = GlobalConfig::default();
             break_it(&mut c);
             let e = c.validate().unwrap_err();
-            assert!(e.starts_with(field), "{field}: {e}");
+            assert_eq!(e.field, field, "{e}");
         }
     }
 }

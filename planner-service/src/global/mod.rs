@@ -125,7 +125,7 @@ impl GlobalPlanner {
     /// `cfg.window_size` square centred on `center` (ignored with a map), inflates it, and
     /// allocates every buffer the planner will use.
     pub fn new(cfg: &GlobalConfig, known: Option<&OccupancyMap>, center: (f64, f64)) -> Result<Self, GlobalError> {
-        cfg.validate().map_err(GlobalError::Config)?;
+        cfg.validate().map_err(|e| GlobalError::Config(e.to_string()))?;
         let grid = CostGrid::new(cfg, known, center)?;
         let cells = grid.len();
         let search = Search::new(cells)?;
