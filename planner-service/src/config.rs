@@ -186,4 +186,26 @@ mod tests {
             .to_string();
         assert!(e.contains("planner.projection.r_min"), "{e}");
     }
+
+    #[test]
+    fn every_range_error_is_reported_at_once() {
+        let sets = ["planner.egocircle.bins=8", "dwa.sim_step=2.0", "navigation.global_failures=0", "rate_hz=0"];
+        let sets: Vec<String> = sets.iter().map(|s| (*s).to_owned()).collect();
+        let Err(ConfigError::Problems(p)) = ServiceConfig::load(Preset::Nonholonomic, None, &sets) else {
+            panic!("accepted {sets:?}")
+        };
+        let mut fields: Vec<&str> = p.iter().map(|p| p.field.as_str()).collect();
+        fields.sort_unstable();
+        // dwa.sim_step breaks its range and the sim_step <= sim_time rule.
+        let want = ["dwa.sim_step", "dwa.sim_step", "navigation.global_failures", "planner.egocircle.bins", "rate_hz"];
+        assert_eq!(fields, want, "{p:?}");
+        assert!(p.iter().all(|p| matches!(&p.origin, interfaces::config::Origin::Set(a) if a.starts_with(&p.field))));
+    }
+
+    #[test]
+    fn the_deployed_example_parses_and_validates() {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/config/planner-service.toml");
+        let c = ServiceConfig::load(Preset::Nonholonomic, Some(&file), &[]).unwrap();
+        c.validate().unwrap();
+    }
 }

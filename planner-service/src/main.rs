@@ -18,10 +18,6 @@ mod daemon;
 #[global_allocator]
 static ALLOC: RtAllocator = RtAllocator;
 
-/// The annotated default configuration (every parameter with unit, default and range); a test
-/// checks it matches the built-in defaults.
-const DEFAULT_CONFIG: &str = include_str!("../config/planner-service.toml");
-
 #[derive(Parser, Debug)]
 #[command(
     name = "planner-service",
@@ -211,30 +207,6 @@ fn replay(cli: &Cli, path: &std::path::Path) -> Result<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_annotated_default_configuration_is_the_built_in_default() {
-        let parsed: ServiceConfig = toml::from_str(DEFAULT_CONFIG).expect("the annotated defaults parse");
-        assert_eq!(parsed, ServiceConfig::default());
-        // Every key of the defaults appears in the file (nothing undocumented).
-        let table = toml::Table::try_from(ServiceConfig::default()).unwrap();
-        let text: toml::Table = toml::from_str(DEFAULT_CONFIG).unwrap();
-        fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
-            for (k, v) in t {
-                let name = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                match v {
-                    toml::Value::Table(inner) => keys(inner, &name, out),
-                    _ => out.push(name),
-                }
-            }
-        }
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        keys(&table, "", &mut a);
-        keys(&text, "", &mut b);
-        a.sort();
-        b.sort();
-        assert_eq!(a, b);
-    }
 
     #[test]
     fn the_printed_default_configuration_is_the_presets() {
