@@ -1,79 +1,59 @@
 //! The driver shim's configuration: one TOML file, every parameter with unit and default.
 //!
-//! [`DEFAULT_CONFIG_TOML`] is the commented default file printed by `--print-default-config`; a
-//! unit test keeps it equal to [`ShimConfig::default`].
+//! Every parameter is declared once ([`interfaces::config_section!`]); `--print-default-config`
+//! prints the generated annotated TOML of [`ShimConfig::default`].
 
 use std::path::PathBuf;
 
 use interfaces::IpcConfig;
 use interfaces::config::ClockMode;
+use interfaces::config_section;
+use interfaces::params::{RangeError, Section};
 use interfaces::rt::RealtimeConfig;
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 use crate::kinematics::DiffDrive;
 use crate::limiter::AxisLimits;
 
-/// A configuration value is out of range; the message names the field.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{field} = {value}: {requirement}")]
-pub struct ConfigError {
-    /// Dotted path of the field, e.g. `kinematics.wheel_radius`.
-    pub field: &'static str,
-    /// The offending value, as written.
-    pub value: String,
-    /// What the value must be.
-    pub requirement: &'static str,
-}
+/// The one error of an out-of-range value or broken rule, naming field, value and range.
+pub use interfaces::params::RangeError as ConfigError;
 
-/// The whole configuration of the driver shim.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ShimConfig {
-    /// Control rate [Hz]: wheel commands and drive state are produced this often. 1..=1000,
-    /// default 100.
-    pub rate_hz: f64,
-    /// Which clock the control cycle runs on.
-    pub clock: ClockConfig,
-    /// Geometry of the base.
-    pub kinematics: KinematicsConfig,
-    /// Velocity, acceleration, jerk and wheel-speed limits.
-    pub limits: LimitsConfig,
-    /// Command freshness and timestamp checks.
-    pub watchdog: WatchdogConfig,
-    /// Emergency-stop behaviour.
-    pub estop: EstopConfig,
-    /// Where the wheel commands go.
-    pub backend: BackendConfig,
-    /// Domain and iceoryx2 root directory.
-    pub ipc: IpcConfig,
-    /// Optional real-time set-up of the control thread.
-    pub realtime: RealtimeConfig,
-}
+/// No upper bound: finite and above the lower one.
+const INF: f64 = f64::INFINITY;
 
-impl Default for ShimConfig {
-    fn default() -> Self {
-        Self {
-            rate_hz: 100.0,
-            clock: ClockConfig::default(),
-            kinematics: KinematicsConfig::default(),
-            limits: LimitsConfig::default(),
-            watchdog: WatchdogConfig::default(),
-            estop: EstopConfig::default(),
-            backend: BackendConfig::default(),
-            ipc: IpcConfig::default(),
-            realtime: RealtimeConfig::default(),
-        }
+config_section! {
+    /// The whole configuration of the driver shim.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct ShimConfig {
+        /// Control rate [Hz]: wheel commands and drive state are produced this often.
+        pub rate_hz: f64 = 100.0, closed(1.0, 1000.0);
+        /// Which clock the control cycle runs on.
+        pub clock: ClockConfig = ClockConfig::default(), section;
+        /// Geometry of the base.
+        pub kinematics: KinematicsConfig = KinematicsConfig::default(), section;
+        /// Velocity, acceleration, jerk and wheel-speed limits.
+        pub limits: LimitsConfig = LimitsConfig::default(), section;
+        /// Command freshness and timestamp checks.
+        pub watchdog: WatchdogConfig = WatchdogConfig::default(), section;
+        /// Emergency-stop behaviour.
+        pub estop: EstopConfig = EstopConfig::default(), section;
+        /// Where the wheel commands go.
+        pub backend: BackendConfig = BackendConfig::default(), section;
+        /// Domain and iceoryx2 root directory.
+        pub ipc: IpcConfig = IpcConfig::default(), table;
+        /// Optional real-time set-up of the control thread.
+        pub realtime: RealtimeConfig = RealtimeConfig::default(), table;
     }
 }
 
-/// `[clock]`: which clock the control cycle runs on.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ClockConfig {
-    /// "wall" (deployment) or "lockstep" (the simulator's clock, pgap/sim/clock, as lockstep
-    /// participant driver-shim). Default "wall".
-    pub mode: ClockMode,
+config_section! {
+    /// `[clock]`: which clock the control cycle runs on.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct ClockConfig {
+        /// "wall" (deployment) or "lockstep" (the simulator's clock, pgap/sim/clock, as lockstep
+        /// participant driver-shim).
+        pub mode: ClockMode = ClockMode::Wall, any;
+    }
 }
 
 impl ClockConfig {
@@ -83,93 +63,69 @@ impl ClockConfig {
     }
 }
 
-/// `[kinematics]`: geometry of the differential-drive base.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct KinematicsConfig {
-    /// Wheel radius [m], > 0. Default 0.035 (the simulator's base).
-    pub wheel_radius: f64,
-    /// Distance between the left and right wheel contact points [m], > 0. Default 0.23.
-    pub track_width: f64,
-}
-
-impl Default for KinematicsConfig {
-    fn default() -> Self {
-        Self { wheel_radius: 0.035, track_width: 0.23 }
+config_section! {
+    /// `[kinematics]`: geometry of the differential-drive base.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct KinematicsConfig {
+        /// Wheel radius [m]. Default: the simulator's base.
+        pub wheel_radius: f64 = 0.035, left_open(0.0, INF);
+        /// Distance between the left and right wheel contact points [m].
+        pub track_width: f64 = 0.23, left_open(0.0, INF);
     }
 }
 
-/// `[limits]`: what the shim lets through to the wheels. Linear limits apply to forward and
-/// reverse driving alike, angular ones to both turning directions.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LimitsConfig {
-    /// Largest forward or reverse speed [m/s], > 0. Default 0.5.
-    pub max_linear_velocity: f64,
-    /// Largest yaw rate [rad/s], > 0. Default 2.0.
-    pub max_angular_velocity: f64,
-    /// Largest linear acceleration while speeding up [m/s^2], > 0. Default 1.0.
-    pub max_linear_acceleration: f64,
-    /// Largest linear deceleration while slowing down, also used by the watchdog stop
-    /// [m/s^2], > 0. Default 1.5.
-    pub max_linear_deceleration: f64,
-    /// Largest linear jerk [m/s^3], > 0; unset (the default) means no jerk limit.
-    pub max_linear_jerk: Option<f64>,
-    /// Largest angular acceleration while the yaw rate grows [rad/s^2], > 0. Default 3.0.
-    pub max_angular_acceleration: f64,
-    /// Largest angular deceleration while the yaw rate shrinks [rad/s^2], > 0. Default 3.0.
-    pub max_angular_deceleration: f64,
-    /// Largest angular jerk [rad/s^3], > 0; unset (the default) means no jerk limit.
-    pub max_angular_jerk: Option<f64>,
-    /// Largest wheel angular velocity [rad/s], > 0. A faster command is scaled down as a whole
-    /// (both wheels by one factor), which keeps its curvature. Default 20.0.
-    pub max_wheel_speed: f64,
-}
-
-impl Default for LimitsConfig {
-    fn default() -> Self {
-        Self {
-            max_linear_velocity: 0.5,
-            max_angular_velocity: 2.0,
-            max_linear_acceleration: 1.0,
-            max_linear_deceleration: 1.5,
-            max_linear_jerk: None,
-            max_angular_acceleration: 3.0,
-            max_angular_deceleration: 3.0,
-            max_angular_jerk: None,
-            max_wheel_speed: 20.0,
-        }
+config_section! {
+    /// `[limits]`: what the shim lets through to the wheels. Linear limits apply to forward and
+    /// reverse driving alike, angular ones to both turning directions.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct LimitsConfig {
+        /// Largest forward or reverse speed [m/s].
+        pub max_linear_velocity: f64 = 0.5, left_open(0.0, INF);
+        /// Largest yaw rate [rad/s].
+        pub max_angular_velocity: f64 = 2.0, left_open(0.0, INF);
+        /// Largest linear acceleration while speeding up [m/s^2].
+        pub max_linear_acceleration: f64 = 1.0, left_open(0.0, INF);
+        /// Largest linear deceleration while slowing down, also used by the watchdog stop
+        /// [m/s^2].
+        pub max_linear_deceleration: f64 = 1.5, left_open(0.0, INF);
+        /// Largest linear jerk [m/s^3]; unset (the default) means no jerk limit.
+        pub max_linear_jerk: Option<f64> = None, left_open(0.0, INF);
+        /// Largest angular acceleration while the yaw rate grows [rad/s^2].
+        pub max_angular_acceleration: f64 = 3.0, left_open(0.0, INF);
+        /// Largest angular deceleration while the yaw rate shrinks [rad/s^2].
+        pub max_angular_deceleration: f64 = 3.0, left_open(0.0, INF);
+        /// Largest angular jerk [rad/s^3]; unset (the default) means no jerk limit.
+        pub max_angular_jerk: Option<f64> = None, left_open(0.0, INF);
+        /// Largest wheel angular velocity [rad/s]. A faster command is scaled down as a whole
+        /// (both wheels by one factor), which keeps its curvature.
+        pub max_wheel_speed: f64 = 20.0, left_open(0.0, INF);
     }
 }
 
-/// `[watchdog]`: when a command is too old to move the robot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct WatchdogConfig {
-    /// A command older than this is rejected, and when the command in use becomes older the
-    /// base brakes to a stop at its deceleration limits [s], at least two control periods and
-    /// at most 60. Default 0.5.
-    pub cmd_timeout: f64,
-    /// A command stamped further ahead of the shim's clock than this is rejected (clock skew
-    /// allowance between processes) [s], >= 0. Default 0.1.
-    pub max_future_stamp: f64,
-}
-
-impl Default for WatchdogConfig {
-    fn default() -> Self {
-        Self { cmd_timeout: 0.5, max_future_stamp: 0.1 }
+config_section! {
+    /// `[watchdog]`: when a command is too old to move the robot.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct WatchdogConfig {
+        /// A command older than this is rejected, and when the command in use becomes older the
+        /// base brakes to a stop at its deceleration limits [s]; at least two control periods
+        /// (2 / rate_hz), at most 60 (a stale command must not move the robot).
+        pub cmd_timeout: f64 = 0.5, left_open(0.0, 60.0);
+        /// A command stamped further ahead of the shim's clock than this is rejected (clock
+        /// skew allowance between processes) [s].
+        pub max_future_stamp: f64 = 0.1, closed(0.0, 10.0);
     }
 }
 
-/// `[estop]`: the emergency-stop latch.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EstopConfig {
-    /// Start with the e-stop latched, so that the base moves only after a release message on
-    /// pgap/estop. Use it where an e-stop source is always present: a restarted shim then cannot
-    /// drive before it has heard from that source (iceoryx2 hands the latched message to a new
-    /// subscriber only when the source publishes again). Default false.
-    pub start_latched: bool,
+config_section! {
+    /// `[estop]`: the emergency-stop latch.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct EstopConfig {
+        /// Start with the e-stop latched, so that the base moves only after a release message
+        /// on pgap/estop. Use it where an e-stop source is always present: a restarted shim then
+        /// cannot drive before it has heard from that source (iceoryx2 hands the latched message
+        /// to a new subscriber only when the source publishes again).
+        pub start_latched: bool = false, any;
+    }
 }
 
 /// Which motor back end receives the wheel commands.
@@ -192,62 +148,44 @@ impl BackendKind {
     }
 }
 
-/// `[backend]`: the motor back end.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BackendConfig {
-    /// "sim" (publish on pgap/wheel_cmd) or "odrive" (serial port). Default "sim".
-    pub kind: BackendKind,
-    /// Settings of the "odrive" back end (ignored by "sim").
-    pub odrive: OdriveConfig,
-}
-
-impl Default for BackendConfig {
-    fn default() -> Self {
-        Self { kind: BackendKind::Sim, odrive: OdriveConfig::default() }
+config_section! {
+    /// `[backend]`: the motor back end.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct BackendConfig {
+        /// "sim" (publish WheelCommand on pgap/wheel_cmd for the simulator) or "odrive" (an
+        /// ODrive motor controller on a serial port, see driver-shim/README.md).
+        pub kind: BackendKind = BackendKind::Sim, any;
+        /// Settings of the "odrive" back end (ignored by "sim").
+        pub odrive: OdriveConfig = OdriveConfig::default(), section;
     }
 }
 
-/// `[backend.odrive]`: an ODrive on a serial port (USB CDC or UART), ASCII protocol.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct OdriveConfig {
-    /// Serial device. Default "/dev/ttyACM0" (the ODrive's USB port); prefer a stable
-    /// /dev/serial/by-id/ path in deployment.
-    pub device: PathBuf,
-    /// Baud rate [bit/s]; ignored by USB CDC ports, must match `config.uart_baudrate` on a UART.
-    /// One of 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
-    /// 1000000, 2000000. Default 115200.
-    pub baud: u32,
-    /// ODrive axis (motor number, 0 or 1) driving the left wheel. Default 0.
-    pub left_axis: u8,
-    /// ODrive axis driving the right wheel; must differ from `left_axis`. Default 1.
-    pub right_axis: u8,
-    /// +1 if a positive motor velocity drives the left wheel forward, -1 if the motor is
-    /// mounted mirrored. Default 1.
-    pub left_direction: i8,
-    /// +1 if a positive motor velocity drives the right wheel forward, -1 if mirrored. On most
-    /// bases one side is mirrored: check on the bench with the wheels off the ground. Default 1.
-    pub right_direction: i8,
-    /// Motor turns per wheel turn (gearbox ratio), > 0. Default 1.0 (direct drive).
-    pub gear_ratio: f64,
-    /// After the port fails (unplugged, I/O error), how long to wait between attempts to open it
-    /// again [s], > 0. Default 1.0.
-    pub reopen_interval: f64,
-}
-
-impl Default for OdriveConfig {
-    fn default() -> Self {
-        Self {
-            device: PathBuf::from("/dev/ttyACM0"),
-            baud: 115_200,
-            left_axis: 0,
-            right_axis: 1,
-            left_direction: 1,
-            right_direction: 1,
-            gear_ratio: 1.0,
-            reopen_interval: 1.0,
-        }
+config_section! {
+    /// `[backend.odrive]`: an ODrive on a serial port (USB CDC or UART), ASCII protocol.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct OdriveConfig {
+        /// Serial device: the ODrive's USB port by default; prefer a stable
+        /// /dev/serial/by-id/ path in deployment.
+        pub device: PathBuf = PathBuf::from("/dev/ttyACM0"), any;
+        /// Baud rate [bit/s]; ignored by USB CDC ports, must match `config.uart_baudrate` on a
+        /// UART. One of 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000,
+        /// 921600, 1000000, 2000000.
+        pub baud: u32 = 115_200, any;
+        /// ODrive axis (motor number, 0 or 1) driving the left wheel.
+        pub left_axis: u8 = 0, closed(0, 1);
+        /// ODrive axis driving the right wheel; must differ from `left_axis`.
+        pub right_axis: u8 = 1, closed(0, 1);
+        /// +1 if a positive motor velocity drives the left wheel forward, -1 if the motor is
+        /// mounted mirrored.
+        pub left_direction: i8 = 1, any;
+        /// +1 if a positive motor velocity drives the right wheel forward, -1 if mirrored. On
+        /// most bases one side is mirrored: check on the bench with the wheels off the ground.
+        pub right_direction: i8 = 1, any;
+        /// Motor turns per wheel turn (gearbox ratio); 1 is direct drive.
+        pub gear_ratio: f64 = 1.0, left_open(0.0, INF);
+        /// After the port fails (unplugged, I/O error), how long to wait between attempts to
+        /// open it again [s].
+        pub reopen_interval: f64 = 1.0, left_open(0.0, INF);
     }
 }
 
@@ -255,79 +193,43 @@ impl Default for OdriveConfig {
 pub const SUPPORTED_BAUD_RATES: [u32; 12] =
     [9600, 19200, 38400, 57600, 115_200, 230_400, 460_800, 500_000, 576_000, 921_600, 1_000_000, 2_000_000];
 
-fn positive(field: &'static str, value: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError { field, value: value.to_string(), requirement: "must be a finite number > 0" })
-    }
-}
-
-fn positive_opt(field: &'static str, value: Option<f64>) -> Result<(), ConfigError> {
-    value.map_or(Ok(()), |v| positive(field, v))
-}
-
 impl ShimConfig {
     /// Loads the defaults, then `file`, then `overrides` (`KEY=VALUE`), and validates; the error
     /// lists every problem with its file position or override.
     pub fn load(file: Option<&std::path::Path>, overrides: &[String]) -> Result<Self, interfaces::config::ConfigError> {
-        interfaces::config::load(&Self::default(), file, overrides, |c| c.validate().map_err(|e| e.to_string()))
+        interfaces::config::load_checked(&Self::default(), file, overrides, Self::check)
     }
 
-    /// Checks every range and cross-field rule; the error names the field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(self.rate_hz.is_finite() && (1.0..=1000.0).contains(&self.rate_hz)) {
-            return Err(ConfigError {
-                field: "rate_hz",
-                value: self.rate_hz.to_string(),
-                requirement: "must be within 1..=1000 Hz",
-            });
-        }
-        let k = &self.kinematics;
-        positive("kinematics.wheel_radius", k.wheel_radius)?;
-        positive("kinematics.track_width", k.track_width)?;
-        let l = &self.limits;
-        positive("limits.max_linear_velocity", l.max_linear_velocity)?;
-        positive("limits.max_angular_velocity", l.max_angular_velocity)?;
-        positive("limits.max_linear_acceleration", l.max_linear_acceleration)?;
-        positive("limits.max_linear_deceleration", l.max_linear_deceleration)?;
-        positive_opt("limits.max_linear_jerk", l.max_linear_jerk)?;
-        positive("limits.max_angular_acceleration", l.max_angular_acceleration)?;
-        positive("limits.max_angular_deceleration", l.max_angular_deceleration)?;
-        positive_opt("limits.max_angular_jerk", l.max_angular_jerk)?;
-        positive("limits.max_wheel_speed", l.max_wheel_speed)?;
+    /// The annotated TOML of this configuration, as `--print-default-config` prints it.
+    pub fn annotated(&self) -> String {
+        interfaces::params::annotated_toml(self)
+    }
+
+    /// Pushes every value out of range and every broken cross-field rule.
+    pub fn check(&self, out: &mut Vec<RangeError>) {
+        // The ODrive section too when the sim back end is selected: a mistake in the file must
+        // not wait until someone switches back ends on the robot.
+        self.check_ranges("", out);
         let w = &self.watchdog;
-        positive("watchdog.cmd_timeout", w.cmd_timeout)?;
-        if w.cmd_timeout * self.rate_hz < 2.0 {
-            return Err(ConfigError {
-                field: "watchdog.cmd_timeout",
-                value: w.cmd_timeout.to_string(),
-                requirement: "must cover at least two control periods (2 / rate_hz)",
-            });
+        // Only for a timeout in its range: zero is reported once, as out of range.
+        if w.cmd_timeout > 0.0 && w.cmd_timeout * self.rate_hz < 2.0 {
+            out.push(RangeError::rule(
+                "watchdog.cmd_timeout",
+                w.cmd_timeout,
+                format!("at least two control periods (2 / rate_hz = {})", 2.0 / self.rate_hz),
+            ));
         }
-        if w.cmd_timeout > 60.0 {
-            return Err(ConfigError {
-                field: "watchdog.cmd_timeout",
-                value: w.cmd_timeout.to_string(),
-                requirement: "must be at most 60 s (a stale command must not move the robot)",
-            });
+        self.backend.odrive.check_rules(out);
+        if let Err(message) = self.realtime.validate() {
+            out.push(RangeError::from_message(&message));
         }
-        if !(w.max_future_stamp.is_finite() && (0.0..=10.0).contains(&w.max_future_stamp)) {
-            return Err(ConfigError {
-                field: "watchdog.max_future_stamp",
-                value: w.max_future_stamp.to_string(),
-                requirement: "must be within 0..=10 s",
-            });
-        }
-        // Also when the sim back end is selected: a mistake in the file must not wait until
-        // someone switches back ends on the robot.
-        self.backend.odrive.validate()?;
-        self.realtime.validate().map_err(|message| ConfigError {
-            field: "realtime",
-            value: message,
-            requirement: "see the message",
-        })?;
-        Ok(())
+    }
+
+    /// [`check`](Self::check) as one result: the first problem, or `Ok`.
+    pub fn validate(&self) -> Result<(), RangeError> {
+        let mut out = Vec::new();
+        self.check(&mut out);
+        out.into_iter().next().map_or(Ok(()), Err)
     }
 
     /// Control period [ns].
@@ -364,129 +266,36 @@ impl ShimConfig {
 }
 
 impl OdriveConfig {
-    /// Checks the ODrive settings; the error names the field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let err = |field, value: String, requirement| Err(ConfigError { field, value, requirement });
+    /// The ODrive rules a range per field cannot express, named `backend.odrive.<field>`.
+    pub fn check_rules(&self, out: &mut Vec<RangeError>) {
         if self.device.as_os_str().is_empty() {
-            return err("backend.odrive.device", String::new(), "must name a serial device");
+            out.push(RangeError::rule("backend.odrive.device", "\"\"", "a serial device"));
         }
         if !SUPPORTED_BAUD_RATES.contains(&self.baud) {
-            return err(
+            out.push(RangeError::rule(
                 "backend.odrive.baud",
-                self.baud.to_string(),
-                "must be one of 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, \
-                 921600, 1000000, 2000000",
-            );
-        }
-        for (field, axis) in
-            [("backend.odrive.left_axis", self.left_axis), ("backend.odrive.right_axis", self.right_axis)]
-        {
-            if axis > 1 {
-                return err(field, axis.to_string(), "must be 0 or 1");
-            }
+                self.baud,
+                "one of 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, \
+                 1000000, 2000000",
+            ));
         }
         if self.left_axis == self.right_axis {
-            return err("backend.odrive.right_axis", self.right_axis.to_string(), "must differ from left_axis");
+            out.push(RangeError::rule(
+                "backend.odrive.right_axis",
+                self.right_axis,
+                format!("different from backend.odrive.left_axis = {}", self.left_axis),
+            ));
         }
         for (field, d) in [
             ("backend.odrive.left_direction", self.left_direction),
             ("backend.odrive.right_direction", self.right_direction),
         ] {
             if d != 1 && d != -1 {
-                return err(field, d.to_string(), "must be 1 or -1");
+                out.push(RangeError::rule(field, d, "1 or -1"));
             }
         }
-        positive("backend.odrive.gear_ratio", self.gear_ratio)?;
-        positive("backend.odrive.reopen_interval", self.reopen_interval)?;
-        Ok(())
     }
 }
-
-/// The default configuration file, every parameter with its unit and default.
-pub const DEFAULT_CONFIG_TOML: &str = r#"# driver-shim configuration. Every key is optional; a missing key keeps the default shown.
-# Load with `driver-shim --config FILE`, override single keys with `--set KEY=VALUE`
-# (e.g. --set limits.max_linear_velocity=0.3).
-
-# Control rate [Hz], 1..=1000: wheel commands and pgap/drive_state are produced this often.
-rate_hz = 100.0
-
-[clock]
-# "wall" (deployment) or "lockstep" (the simulator's clock; --set clock.mode=lockstep).
-mode = "wall"
-
-[kinematics]
-# Wheel radius [m], > 0.
-wheel_radius = 0.035
-# Distance between the left and right wheel contact points [m], > 0.
-track_width = 0.23
-
-[limits]
-# Largest forward or reverse speed [m/s], > 0.
-max_linear_velocity = 0.5
-# Largest yaw rate [rad/s], > 0.
-max_angular_velocity = 2.0
-# Linear acceleration while speeding up [m/s^2], > 0.
-max_linear_acceleration = 1.0
-# Linear deceleration while slowing down, also for the watchdog stop [m/s^2], > 0.
-max_linear_deceleration = 1.5
-# Linear jerk [m/s^3], > 0. Unset: no jerk limit.
-# max_linear_jerk = 5.0
-# Angular acceleration while the yaw rate grows [rad/s^2], > 0.
-max_angular_acceleration = 3.0
-# Angular deceleration while the yaw rate shrinks [rad/s^2], > 0.
-max_angular_deceleration = 3.0
-# Angular jerk [rad/s^3], > 0. Unset: no jerk limit.
-# max_angular_jerk = 20.0
-# Largest wheel angular velocity [rad/s], > 0. Faster commands are scaled down as a whole,
-# keeping their curvature.
-max_wheel_speed = 20.0
-
-[watchdog]
-# Commands older than this are rejected; when the command in use gets older, the base brakes
-# to a stop at its deceleration limits [s], 2 / rate_hz <= cmd_timeout <= 60.
-cmd_timeout = 0.5
-# Commands stamped further ahead of the shim's clock are rejected [s], 0..=10.
-max_future_stamp = 0.1
-
-[estop]
-# Start latched: the base moves only after a release (engage = 0) on pgap/estop.
-start_latched = false
-
-[backend]
-# "sim": publish WheelCommand on pgap/wheel_cmd for the simulator.
-# "odrive": an ODrive motor controller on a serial port (see driver-shim/README.md).
-kind = "sim"
-
-[backend.odrive]
-# Serial device; prefer a stable /dev/serial/by-id/ path.
-device = "/dev/ttyACM0"
-# Baud rate [bit/s] (ignored by USB ports; must match the ODrive's UART setting).
-baud = 115200
-# ODrive axis (0 or 1) of each wheel; they must differ.
-left_axis = 0
-right_axis = 1
-# +1 if a positive motor velocity drives that wheel forward, -1 if the motor is mirrored.
-left_direction = 1
-right_direction = 1
-# Motor turns per wheel turn (gearbox), > 0.
-gear_ratio = 1.0
-# Wait between attempts to reopen a failed port [s], > 0.
-reopen_interval = 1.0
-
-[ipc]
-# Domain: processes talk only within one (PGAP_DOMAIN or --domain override it).
-domain = "pgap"
-# iceoryx2 root directory; unset: $XDG_RUNTIME_DIR/pgap/<domain> or /run/pgap/<domain>.
-# root_path = "/run/pgap/pgap"
-
-[realtime]
-# Lock all memory (mlockall) so the control cycle never page-faults.
-lock_memory = false
-# SCHED_FIFO priority of the control thread, 1..=99; 0 keeps the normal scheduler.
-fifo_priority = 0
-# CPU to pin the control thread to; unset: no pinning.
-# cpu = 1
-"#;
 
 #[cfg(test)]
 mod tests {
@@ -495,33 +304,16 @@ mod tests {
 
     #[test]
     fn the_printed_default_file_is_the_default_configuration() {
-        let parsed: ShimConfig = interfaces::config::parse_toml(DEFAULT_CONFIG_TOML, Path::new("default")).unwrap();
+        let parsed: ShimConfig =
+            interfaces::config::parse_toml(&ShimConfig::default().annotated(), Path::new("default")).unwrap();
         assert_eq!(parsed, ShimConfig::default());
         parsed.validate().unwrap();
     }
 
     #[test]
-    fn the_printed_default_file_mentions_every_key() {
-        // Serialise a configuration with every optional key set, then look each key up.
-        let mut c = ShimConfig::default();
-        c.limits.max_linear_jerk = Some(1.0);
-        c.limits.max_angular_jerk = Some(1.0);
-        c.ipc.root_path = Some("/x".into());
-        c.realtime.cpu = Some(0);
-        let table = toml::Table::try_from(&c).unwrap();
-        fn keys(t: &toml::Table, out: &mut Vec<String>) {
-            for (k, v) in t {
-                out.push(k.clone());
-                if let toml::Value::Table(t) = v {
-                    keys(t, out);
-                }
-            }
-        }
-        let mut all = Vec::new();
-        keys(&table, &mut all);
-        for k in all {
-            assert!(DEFAULT_CONFIG_TOML.contains(&k), "{k} is not documented in DEFAULT_CONFIG_TOML");
-        }
+    fn the_deployed_example_parses_and_validates() {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/config/driver-shim.toml");
+        ShimConfig::load(Some(&file), &[]).unwrap();
     }
 
     #[test]
@@ -593,7 +385,7 @@ mod tests {
                 },
                 "backend.odrive.left_direction",
             ),
-            (|c| c.realtime.fifo_priority = 200, "realtime"),
+            (|c| c.realtime.fifo_priority = 200, "realtime.fifo_priority"),
         ];
         for (mutate, field) in cases {
             let mut c = ShimConfig::default();

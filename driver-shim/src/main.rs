@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use driver_shim::config::{BackendKind, DEFAULT_CONFIG_TOML, ShimConfig};
+use driver_shim::config::{BackendKind, ShimConfig};
 use driver_shim::{CoreConfig, DriveCore};
 use interfaces::cli::DaemonArgs;
 use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
@@ -79,7 +79,7 @@ fn real_main() -> Result<()> {
     let cli = Cli::parse();
     let args = &cli.args;
     if args.print_default_config {
-        print!("{DEFAULT_CONFIG_TOML}");
+        print!("{}", ShimConfig::default().annotated());
         return Ok(());
     }
     interfaces::logging::init();

@@ -75,32 +75,47 @@ impl Range {
 
 impl std::fmt::Display for Range {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}{}, {}]", if self.lo_open { "(" } else { "[" }, self.lo, self.hi)
+        let lo = if self.lo_open { "(" } else { "[" };
+        // No value is infinite (they are refused), so an infinite end is an open one.
+        if self.hi == f64::INFINITY {
+            write!(f, "{lo}{}, inf)", self.lo)
+        } else {
+            write!(f, "{lo}{}, {}]", self.lo, self.hi)
+        }
     }
 }
 
-/// A number a [`Range`] can bound.
-pub trait RangeValue: Copy + std::fmt::Display {
-    /// The value as `f64` (configuration integers are far below 2^53, so exactly).
-    fn as_f64(self) -> f64;
+/// A number a [`Range`] can bound; an unset `Option` is in every range.
+pub trait RangeValue {
+    /// The value as `f64` (configuration integers are far below 2^53, so exactly), `None` if
+    /// unset.
+    fn number(&self) -> Option<f64>;
 }
 
 macro_rules! range_value {
     ($($t:ty),*) => {$(
         impl RangeValue for $t {
             #[allow(clippy::cast_precision_loss, clippy::cast_lossless)]
-            fn as_f64(self) -> f64 {
-                self as f64
+            fn number(&self) -> Option<f64> {
+                Some(*self as f64)
             }
         }
     )*};
 }
 range_value!(f64, f32, u8, u16, u32, u64, usize, i8, i16, i32, i64);
 
+impl<T: RangeValue> RangeValue for Option<T> {
+    fn number(&self) -> Option<f64> {
+        self.as_ref().and_then(RangeValue::number)
+    }
+}
+
 /// Pushes a [`RangeError`] for `prefix.name` if `value` is outside `range`.
 pub fn check_range<V: RangeValue>(value: V, range: Range, prefix: &str, name: &str, out: &mut Vec<RangeError>) {
-    if !range.contains(value.as_f64()) {
-        out.push(RangeError { field: join(prefix, name), value: value.to_string(), rule: format!("within {range}") });
+    if let Some(x) = value.number()
+        && !range.contains(x)
+    {
+        out.push(RangeError { field: join(prefix, name), value: x.to_string(), rule: format!("within {range}") });
     }
 }
 
@@ -359,6 +374,12 @@ mod tests {
 
     #[test]
     fn hand_written_messages_keep_their_field_value_and_rule() {
+        assert_eq!(Range::left_open(0.0, f64::INFINITY).to_string(), "(0, inf)");
+        assert!(!Range::left_open(0.0, f64::INFINITY).contains(f64::INFINITY));
+        let mut out = Vec::new();
+        check_range(None::<f64>, Range::closed(1.0, 2.0), "", "jerk", &mut out);
+        check_range(Some(0.5), Range::closed(1.0, 2.0), "", "jerk", &mut out);
+        assert_eq!(out.len(), 1);
         let e = RangeError::from_message("realtime.fifo_priority = 100: must be 0..=99");
         assert_eq!((e.field.as_str(), e.value.as_str(), e.rule.as_str()), ("realtime.fifo_priority", "100", "0..=99"));
         let e = RangeError::from_message("flight_recorder.seconds = 0 is out of range: must be within (0, 120]");
