@@ -44,32 +44,45 @@ impl RangeError {
     }
 }
 
-/// A numeric interval; an open lower end is written `(lo`, a closed one `[lo`. The upper end is
-/// always closed: every range of the configuration is.
+/// A numeric interval, each end open or closed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Range {
     /// Lower end.
     pub lo: f64,
-    /// Upper end (included).
+    /// Upper end.
     pub hi: f64,
     /// The lower end is excluded.
     pub lo_open: bool,
+    /// The upper end is excluded.
+    pub hi_open: bool,
 }
 
 impl Range {
     /// `[lo, hi]`.
     pub const fn closed(lo: f64, hi: f64) -> Self {
-        Self { lo, hi, lo_open: false }
+        Self { lo, hi, lo_open: false, hi_open: false }
     }
 
     /// `(lo, hi]`.
     pub const fn left_open(lo: f64, hi: f64) -> Self {
-        Self { lo, hi, lo_open: true }
+        Self { lo, hi, lo_open: true, hi_open: false }
+    }
+
+    /// `[lo, hi)`.
+    pub const fn right_open(lo: f64, hi: f64) -> Self {
+        Self { lo, hi, lo_open: false, hi_open: true }
+    }
+
+    /// `(lo, hi)`.
+    pub const fn open(lo: f64, hi: f64) -> Self {
+        Self { lo, hi, lo_open: true, hi_open: true }
     }
 
     /// Whether `x` lies in the range; NaN and infinities never do.
     pub fn contains(&self, x: f64) -> bool {
-        x.is_finite() && if self.lo_open { x > self.lo } else { x >= self.lo } && x <= self.hi
+        x.is_finite()
+            && if self.lo_open { x > self.lo } else { x >= self.lo }
+            && if self.hi_open { x < self.hi } else { x <= self.hi }
     }
 }
 
@@ -80,7 +93,7 @@ impl std::fmt::Display for Range {
         if self.hi == f64::INFINITY {
             write!(f, "{lo}{}, inf)", self.lo)
         } else {
-            write!(f, "{lo}{}, {}]", self.lo, self.hi)
+            write!(f, "{lo}{}, {}{}", self.lo, self.hi, if self.hi_open { ")" } else { "]" })
         }
     }
 }
@@ -225,7 +238,8 @@ fn write_plain(table: &toml::Table, path: &str, out: &mut String) {
 /// assert!(interfaces::params::annotated_toml(&Demo::default()).contains("bins = 512"));
 /// ```
 ///
-/// Kinds: `closed(lo, hi)` and `left_open(lo, hi)` for numbers, `any` for values without a
+/// Kinds: `closed(lo, hi)`, `left_open(lo, hi)`, `right_open(lo, hi)` and `open(lo, hi)` for
+/// numbers (an `Option` of a number is checked when set), `any` for values without a
 /// range, `section` for a nested `config_section!` struct, `table` for any other nested
 /// serialisable struct (checked by hand). Cross-field rules go in a hand-written check that
 /// pushes [`RangeError`]s into the same list.
@@ -282,6 +296,12 @@ macro_rules! __param {
     (@check left_open($lo:expr, $hi:expr), $v:expr, $p:expr, $n:expr, $out:expr) => {
         $crate::params::check_range($v, $crate::params::Range::left_open($lo as f64, $hi as f64), $p, $n, $out)
     };
+    (@check right_open($lo:expr, $hi:expr), $v:expr, $p:expr, $n:expr, $out:expr) => {
+        $crate::params::check_range($v, $crate::params::Range::right_open($lo as f64, $hi as f64), $p, $n, $out)
+    };
+    (@check open($lo:expr, $hi:expr), $v:expr, $p:expr, $n:expr, $out:expr) => {
+        $crate::params::check_range($v, $crate::params::Range::open($lo as f64, $hi as f64), $p, $n, $out)
+    };
     (@check section, $v:expr, $p:expr, $n:expr, $out:expr) => {
         $crate::params::Section::check_ranges(&$v, &$crate::params::join($p, $n), $out)
     };
@@ -292,6 +312,12 @@ macro_rules! __param {
     };
     (@leaf left_open($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
         $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::left_open($lo as f64, $hi as f64)), $out)
+    };
+    (@leaf right_open($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::right_open($lo as f64, $hi as f64)), $out)
+    };
+    (@leaf open($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::open($lo as f64, $hi as f64)), $out)
     };
     (@leaf any, $v:expr, $n:expr, $d:expr, $out:expr) => {
         $crate::params::write_value(&$v, $n, $d, None, $out)
@@ -375,6 +401,9 @@ mod tests {
     #[test]
     fn hand_written_messages_keep_their_field_value_and_rule() {
         assert_eq!(Range::left_open(0.0, f64::INFINITY).to_string(), "(0, inf)");
+        assert_eq!(Range::right_open(0.0, 1.0).to_string(), "[0, 1)");
+        assert!(!Range::right_open(0.0, 1.0).contains(1.0) && Range::right_open(0.0, 1.0).contains(0.0));
+        assert!(!Range::open(-0.5, 0.5).contains(-0.5) && Range::open(-0.5, 0.5).contains(0.49));
         assert!(!Range::left_open(0.0, f64::INFINITY).contains(f64::INFINITY));
         let mut out = Vec::new();
         check_range(None::<f64>, Range::closed(1.0, 2.0), "", "jerk", &mut out);

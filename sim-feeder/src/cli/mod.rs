@@ -8,7 +8,7 @@ use interfaces::cli::DaemonArgs;
 use interfaces::clock::Participant;
 use interfaces::exit;
 use sim_feeder::SimConfig;
-use sim_feeder::config::{DEFAULT_CONFIG_TOML, RobotModel};
+use sim_feeder::config::RobotModel;
 
 mod bench;
 mod children;
@@ -318,13 +318,7 @@ fn default_participants(model: RobotModel) -> Vec<Participant> {
 fn load_config(args: &DaemonArgs, extra: &[String]) -> Result<SimConfig> {
     let mut overrides = args.set.clone();
     overrides.extend_from_slice(extra);
-    Ok(interfaces::config::load(&SimConfig::default(), args.config.as_deref(), &overrides, |c: &SimConfig| {
-        c.validate().map_err(|e| match e {
-            // The bare message starts with the field's path.
-            sim_feeder::SimError::Config(m) => m,
-            e => e.to_string(),
-        })
-    })?)
+    Ok(SimConfig::load(args.config.as_deref(), &overrides)?)
 }
 
 /// The lockstep switch as the configuration override every participant gets.
@@ -333,7 +327,7 @@ pub(crate) const LOCKSTEP: &str = "clock.mode=\"lockstep\"";
 /// Runs the command line; returns the process exit code.
 pub fn main(cli: Cli) -> Result<u8> {
     if cli.config.print_default_config {
-        print!("{DEFAULT_CONFIG_TOML}");
+        print!("{}", SimConfig::default().annotated());
         return Ok(exit::SUCCESS);
     }
     let Some(command) = cli.command else {

@@ -9,7 +9,7 @@ use anyhow::Result;
 use clap::Parser;
 use planner_service::config::ServiceConfig;
 use planner_service::pg::Preset;
-use sim_feeder::config::{DEFAULT_CONFIG_TOML, SimConfig};
+use sim_feeder::config::SimConfig;
 
 #[derive(Parser, Debug)]
 #[command(name = "pgap-inproc", about = "Run scenarios with the whole stack in one process (development tool)")]
@@ -52,7 +52,7 @@ fn main() -> Result<()> {
     if cli.robot != "diff-drive" {
         sim_sets.push("base.dynamics=\"first-order\"".into());
     }
-    let defaults: SimConfig = toml::from_str(DEFAULT_CONFIG_TOML)?;
+    let defaults = SimConfig::default();
     let sim_cfg: SimConfig = interfaces::config::layered(&defaults, None, &sim_sets)?;
     let all = pgap_tests::inproc::scenarios(&cli.scenarios)?;
     let todo: Vec<_> = all
