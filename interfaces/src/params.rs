@@ -175,9 +175,26 @@ fn write_doc(docs: &[&str], range: Option<Range>, out: &mut String) {
 
 /// Writes `# doc` lines and `name = value`; a value TOML cannot hold (an unset `Option`) is
 /// written as a commented-out key.
-pub fn write_value<T: Serialize>(value: &T, name: &str, docs: &[&str], range: Option<Range>, out: &mut String) {
+/// `ty` is the field's declared type: an `f32` is written as the `f32` it is (0.15, not the
+/// 0.15000000596046448 its widening to `f64` would print).
+pub fn write_value<T: Serialize>(
+    value: &T,
+    ty: &str,
+    name: &str,
+    docs: &[&str],
+    range: Option<Range>,
+    out: &mut String,
+) {
     write_doc(docs, range, out);
     match toml::Value::try_from(value) {
+        #[allow(clippy::cast_possible_truncation)]
+        Ok(toml::Value::Float(x)) if ty.contains("f32") && x.is_finite() => {
+            let mut text = (x as f32).to_string();
+            if !text.contains(['.', 'e']) {
+                text.push_str(".0");
+            }
+            out.push_str(&format!("{name} = {text}\n"));
+        }
         Ok(v) => out.push_str(&format!("{name} = {v}\n")),
         Err(_) => out.push_str(&format!("# {name} = (unset)\n")),
     }
@@ -279,7 +296,7 @@ macro_rules! config_section {
 
             fn write_toml(&self, prefix: &str, out: &mut ::std::string::String) {
                 let _ = (&prefix, &out);
-                $( $crate::__param!(@leaf $kind $( ( $($arg),* ) )?, self.$field, stringify!($field), &[$($doc),*], out); )*
+                $( $crate::__param!(@leaf $kind $( ( $($arg),* ) )?, self.$field, stringify!($ty), stringify!($field), &[$($doc),*], out); )*
                 $( $crate::__param!(@nested $kind, self.$field, prefix, stringify!($field), &[$($doc),*], out); )*
             }
         }
@@ -307,22 +324,36 @@ macro_rules! __param {
     };
     (@check $other:ident, $v:expr, $p:expr, $n:expr, $out:expr) => {};
 
-    (@leaf closed($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
-        $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::closed($lo as f64, $hi as f64)), $out)
+    (@leaf closed($lo:expr, $hi:expr), $v:expr, $t:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(&$v, $t, $n, $d, Some($crate::params::Range::closed($lo as f64, $hi as f64)), $out)
     };
-    (@leaf left_open($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
-        $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::left_open($lo as f64, $hi as f64)), $out)
+    (@leaf left_open($lo:expr, $hi:expr), $v:expr, $t:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(
+            &$v,
+            $t,
+            $n,
+            $d,
+            Some($crate::params::Range::left_open($lo as f64, $hi as f64)),
+            $out,
+        )
     };
-    (@leaf right_open($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
-        $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::right_open($lo as f64, $hi as f64)), $out)
+    (@leaf right_open($lo:expr, $hi:expr), $v:expr, $t:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(
+            &$v,
+            $t,
+            $n,
+            $d,
+            Some($crate::params::Range::right_open($lo as f64, $hi as f64)),
+            $out,
+        )
     };
-    (@leaf open($lo:expr, $hi:expr), $v:expr, $n:expr, $d:expr, $out:expr) => {
-        $crate::params::write_value(&$v, $n, $d, Some($crate::params::Range::open($lo as f64, $hi as f64)), $out)
+    (@leaf open($lo:expr, $hi:expr), $v:expr, $t:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(&$v, $t, $n, $d, Some($crate::params::Range::open($lo as f64, $hi as f64)), $out)
     };
-    (@leaf any, $v:expr, $n:expr, $d:expr, $out:expr) => {
-        $crate::params::write_value(&$v, $n, $d, None, $out)
+    (@leaf any, $v:expr, $t:expr, $n:expr, $d:expr, $out:expr) => {
+        $crate::params::write_value(&$v, $t, $n, $d, None, $out)
     };
-    (@leaf $other:ident, $v:expr, $n:expr, $d:expr, $out:expr) => {};
+    (@leaf $other:ident, $v:expr, $t:expr, $n:expr, $d:expr, $out:expr) => {};
 
     (@nested section, $v:expr, $p:expr, $n:expr, $d:expr, $out:expr) => {
         $crate::params::write_section(&$v, $p, $n, $d, $out)
@@ -357,6 +388,8 @@ mod tests {
             pub name: String = "a".into(), any;
             /// Unset by default.
             pub limit: Option<u32> = None, any;
+            /// Single precision.
+            pub gain: f32 = 0.15, closed(0, 1);
             /// The inner part.
             pub inner: Inner = Inner::default(), section;
             /// A foreign table.
@@ -393,6 +426,7 @@ mod tests {
         assert!(text.contains("[extra]\nk = 1\n"), "{text}");
         // Keys before tables, or they would land in the last table.
         assert!(text.find("limit = 3").unwrap() < text.find("[inner]").unwrap(), "{text}");
+        assert!(text.contains("\ngain = 0.15\n"), "{text}");
         let unset = annotated_toml(&Outer::default());
         assert!(unset.contains("# limit = (unset)\n"), "{unset}");
         assert_eq!(toml::from_str::<Outer>(&unset).unwrap(), Outer::default());

@@ -1,10 +1,13 @@
 //! The driver's TOML configuration: every key optional, unknown keys rejected, every value
 //! range-checked with the field's name.
 
+use core::f64::consts::PI;
 use std::path::PathBuf;
 
 use interfaces::IpcConfig;
+use interfaces::config_section;
 use interfaces::msg::MAX_BEAMS;
+use interfaces::params::{RangeError, Section};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
@@ -25,175 +28,143 @@ pub enum MotorControl {
     None,
 }
 
-/// `[device]`: the serial port and the device's modes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DeviceConfig {
-    /// Serial device; prefer a stable udev name such as /dev/serial/by-id/... (the driver reopens
-    /// it by name after the device was unplugged).
-    pub path: PathBuf,
-    /// [baud] 115200 (A1, A2M8), 256000 (A2M12, A3, S1), 1000000 (S2, S3).
-    pub baud: u32,
-    /// "standard" (SCAN) or "express" (EXPRESS_SCAN, legacy capsules).
-    pub mode: ScanMode,
-    /// "dtr", "pwm", "speed_ctrl" or "none".
-    pub motor: MotorControl,
-    /// PWM duty for `motor = "pwm"`, 1..=1023 (Slamtec's default 660).
-    pub motor_pwm: u16,
-    /// [rpm] for `motor = "speed_ctrl"`, 60..=1800.
-    pub motor_rpm: u16,
-    /// [s] wait after starting the motor before the scan request, [0, 10].
-    pub spin_up: f64,
-    /// [s] wait after a RESET for the device to reboot, [0, 10].
-    pub reset_wait: f64,
-    /// [s] longest wait for a response descriptor, (0, 10].
-    pub response_timeout: f64,
-    /// [s] no measurement for this long: the stream has stalled, restart the device, (0, 30].
-    pub stall_timeout: f64,
-    /// [s] wait between attempts to reopen a lost device, (0, 60].
-    pub reconnect_interval: f64,
-}
+/// Baud rates the driver accepts.
+pub const SUPPORTED_BAUD_RATES: [u32; 10] =
+    [9600, 19_200, 38_400, 57_600, 115_200, 230_400, 256_000, 460_800, 921_600, 1_000_000];
 
-impl Default for DeviceConfig {
-    fn default() -> Self {
-        Self {
-            path: PathBuf::from("/dev/ttyUSB0"),
-            baud: 115_200,
-            mode: ScanMode::Standard,
-            motor: MotorControl::Dtr,
-            motor_pwm: 660,
-            motor_rpm: 600,
-            spin_up: 1.0,
-            reset_wait: 1.0,
-            response_timeout: 1.0,
-            stall_timeout: 1.0,
-            reconnect_interval: 1.0,
-        }
+config_section! {
+    /// `[device]`: the serial port and the device's modes.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct DeviceConfig {
+        /// Serial device; prefer a stable udev name such as /dev/serial/by-id/... (the driver
+        /// reopens it by name after the device was unplugged).
+        pub path: PathBuf = PathBuf::from("/dev/ttyUSB0"), any;
+        /// [baud] 115200 (A1, A2M8), 256000 (A2M12, A3, S1), 1000000 (S2, S3); also 9600, 19200,
+        /// 38400, 57600, 230400, 460800, 921600.
+        pub baud: u32 = 115_200, any;
+        /// "standard" (SCAN) or "express" (EXPRESS_SCAN, legacy capsules).
+        pub mode: ScanMode = ScanMode::Standard, any;
+        /// "dtr", "pwm", "speed_ctrl" or "none".
+        pub motor: MotorControl = MotorControl::Dtr, any;
+        /// PWM duty for `motor = "pwm"` (Slamtec's default 660).
+        pub motor_pwm: u16 = 660, closed(1, 1023);
+        /// [rpm] for `motor = "speed_ctrl"`.
+        pub motor_rpm: u16 = 600, closed(60, 1800);
+        /// [s] wait after starting the motor before the scan request.
+        pub spin_up: f64 = 1.0, closed(0.0, 10.0);
+        /// [s] wait after a RESET for the device to reboot.
+        pub reset_wait: f64 = 1.0, closed(0.0, 10.0);
+        /// [s] longest wait for a response descriptor.
+        pub response_timeout: f64 = 1.0, left_open(0.0, 10.0);
+        /// [s] no measurement for this long: the stream has stalled, restart the device.
+        pub stall_timeout: f64 = 1.0, left_open(0.0, 30.0);
+        /// [s] wait between attempts to reopen a lost device.
+        pub reconnect_interval: f64 = 1.0, left_open(0.0, 60.0);
     }
 }
 
-/// `[scan]`: how revolutions become `pgap/scan` messages.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ScanConfig {
-    /// Beams per scan over the full turn, 1..=3840.
-    pub beams: u32,
-    /// [m] smallest valid range, >= 0.
-    pub range_min: f32,
-    /// [m] largest valid range, > range_min, <= 100.
-    pub range_max: f32,
-    /// Smallest quality (standard scan 0..=63) that counts as a return.
-    pub min_quality: u8,
-    /// Mounted upside down.
-    pub inverted: bool,
-    /// [rad] angle of the device's zero in the sensor frame, [-pi, pi].
-    pub angle_offset: f32,
-    /// Fewest measurements of a usable revolution, >= 1.
-    pub min_samples: u32,
-}
-
-impl Default for ScanConfig {
-    fn default() -> Self {
-        Self {
-            beams: 360,
-            range_min: 0.15,
-            range_max: 12.0,
-            min_quality: 1,
-            inverted: false,
-            angle_offset: 0.0,
-            min_samples: 100,
-        }
+config_section! {
+    /// `[scan]`: how revolutions become `pgap/scan` messages.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct ScanConfig {
+        /// Beams per scan over the full turn.
+        pub beams: u32 = 360, closed(1, MAX_BEAMS);
+        /// [m] smallest valid range.
+        pub range_min: f32 = 0.15, closed(0.0, 100.0);
+        /// [m] largest valid range, above range_min.
+        pub range_max: f32 = 12.0, left_open(0.0, 100.0);
+        /// Smallest quality (standard scan 0..=63) that counts as a return.
+        pub min_quality: u8 = 1, closed(0, 63);
+        /// Mounted upside down.
+        pub inverted: bool = false, any;
+        /// [rad] angle of the device's zero in the sensor frame.
+        pub angle_offset: f32 = 0.0, closed(-PI, PI);
+        /// Fewest measurements of a usable revolution.
+        pub min_samples: u32 = 100, closed(1, 1e6);
     }
 }
 
-/// `[mount]`: the sensor frame on the robot base.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MountConfig {
-    /// [m] forward of the base origin.
-    pub x: f32,
-    /// [m] left of the base origin.
-    pub y: f32,
-    /// [rad] heading of the sensor's x axis, counter-clockwise.
-    pub yaw: f32,
-}
-
-/// `[health]`: reporting.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HealthConfig {
-    /// [s] between health reports in the log, [1, 3600].
-    pub interval: f64,
-}
-
-impl Default for HealthConfig {
-    fn default() -> Self {
-        Self { interval: 10.0 }
+config_section! {
+    /// `[mount]`: the sensor frame on the robot base.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct MountConfig {
+        /// [m] forward of the base origin.
+        pub x: f32 = 0.0, closed(-10.0, 10.0);
+        /// [m] left of the base origin.
+        pub y: f32 = 0.0, closed(-10.0, 10.0);
+        /// [rad] heading of the sensor's x axis, counter-clockwise.
+        pub yaw: f32 = 0.0, closed(-PI, PI);
     }
 }
 
-/// The whole file.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DriverConfig {
-    /// Shared `[ipc]` section (domain, root path).
-    pub ipc: IpcConfig,
-    /// The device.
-    pub device: DeviceConfig,
-    /// The scans.
-    pub scan: ScanConfig,
-    /// The mount pose.
-    pub mount: MountConfig,
-    /// Health reports.
-    pub health: HealthConfig,
+config_section! {
+    /// `[health]`: reporting.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct HealthConfig {
+        /// [s] between health reports in the log.
+        pub interval: f64 = 10.0, closed(1.0, 3600.0);
+    }
 }
 
-fn range(name: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<(), ConfigError> {
-    let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && v <= hi;
-    if ok {
-        Ok(())
-    } else {
-        let open = if lo_open { "(" } else { "[" };
-        Err(ConfigError(format!("{name} = {v} is out of range: must be within {open}{lo}, {hi}]")))
+config_section! {
+    /// The whole file.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct DriverConfig {
+        /// Shared `[ipc]` section (domain, root path).
+        pub ipc: IpcConfig = IpcConfig::default(), table;
+        /// The device.
+        pub device: DeviceConfig = DeviceConfig::default(), section;
+        /// The scans.
+        pub scan: ScanConfig = ScanConfig::default(), section;
+        /// The mount pose.
+        pub mount: MountConfig = MountConfig::default(), section;
+        /// Health reports.
+        pub health: HealthConfig = HealthConfig::default(), section;
     }
 }
 
 impl DriverConfig {
-    /// Checks every value; the error names the field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    /// Loads the defaults, then `file`, then `overrides` (`KEY=VALUE`), and checks; the error
+    /// lists every problem with its file position or override.
+    pub fn load(file: Option<&std::path::Path>, overrides: &[String]) -> Result<Self, interfaces::config::ConfigError> {
+        interfaces::config::load_checked(&Self::default(), file, overrides, Self::check)
+    }
+
+    /// The annotated TOML of this configuration, as `--print-default-config` prints it.
+    pub fn annotated(&self) -> String {
+        interfaces::params::annotated_toml(self)
+    }
+
+    /// Pushes every value out of range and every broken rule between fields.
+    pub fn check(&self, out: &mut Vec<RangeError>) {
         let d = &self.device;
         if d.path.as_os_str().is_empty() {
-            return Err(ConfigError("device.path is empty".into()));
+            out.push(RangeError::rule("device.path", "\"\"", "a serial device"));
         }
-        if !matches!(
-            d.baud,
-            9600 | 19_200 | 38_400 | 57_600 | 115_200 | 230_400 | 256_000 | 460_800 | 921_600 | 1_000_000
-        ) {
-            return Err(ConfigError(format!(
-                "device.baud = {} is not supported: 115200, 256000, 1000000 (or 9600 .. 921600)",
-                d.baud
-            )));
+        if !SUPPORTED_BAUD_RATES.contains(&d.baud) {
+            out.push(RangeError::rule(
+                "device.baud",
+                d.baud,
+                "115200, 256000, 1000000 (or 9600, 19200, 38400, 57600, 230400, 460800, 921600)",
+            ));
         }
-        range("device.motor_pwm", f64::from(d.motor_pwm), 1.0, 1023.0, false)?;
-        range("device.motor_rpm", f64::from(d.motor_rpm), 60.0, 1800.0, false)?;
-        range("device.spin_up", d.spin_up, 0.0, 10.0, false)?;
-        range("device.reset_wait", d.reset_wait, 0.0, 10.0, false)?;
-        range("device.response_timeout", d.response_timeout, 0.0, 10.0, true)?;
-        range("device.stall_timeout", d.stall_timeout, 0.0, 30.0, true)?;
-        range("device.reconnect_interval", d.reconnect_interval, 0.0, 60.0, true)?;
+        self.check_ranges("", out);
         let s = &self.scan;
-        range("scan.beams", f64::from(s.beams), 1.0, MAX_BEAMS as f64, false)?;
-        range("scan.range_min", f64::from(s.range_min), 0.0, 100.0, false)?;
-        range("scan.range_max", f64::from(s.range_max), f64::from(s.range_min), 100.0, true)?;
-        range("scan.min_quality", f64::from(s.min_quality), 0.0, 63.0, false)?;
-        range("scan.angle_offset", f64::from(s.angle_offset), -core::f64::consts::PI, core::f64::consts::PI, false)?;
-        range("scan.min_samples", f64::from(s.min_samples), 1.0, 1e6, false)?;
-        let m = &self.mount;
-        range("mount.x", f64::from(m.x), -10.0, 10.0, false)?;
-        range("mount.y", f64::from(m.y), -10.0, 10.0, false)?;
-        range("mount.yaw", f64::from(m.yaw), -core::f64::consts::PI, core::f64::consts::PI, false)?;
-        range("health.interval", self.health.interval, 1.0, 3600.0, false)?;
-        Ok(())
+        if s.range_max <= s.range_min {
+            out.push(RangeError::rule(
+                "scan.range_max",
+                s.range_max,
+                format!("above scan.range_min = {}", s.range_min),
+            ));
+        }
+    }
+
+    /// Checks every value; the error names the first problem's field ([`check`](Self::check)
+    /// lists them all).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut out = Vec::new();
+        self.check(&mut out);
+        out.into_iter().next().map_or(Ok(()), |e| Err(ConfigError(e.to_string())))
     }
 
     /// The geometry for the assembler.
@@ -217,23 +188,28 @@ impl DriverConfig {
     }
 }
 
-/// The default configuration as commented TOML (`--print-default-config`).
-pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../deploy/config/rplidar.toml");
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn the_documented_defaults_are_the_code_s_and_valid() {
-        let parsed: DriverConfig = toml::from_str(DEFAULT_CONFIG_TOML).unwrap();
-        let mut expected = DriverConfig::default();
-        // The example names a stable udev path and a mount pose.
-        expected.device.path = parsed.device.path.clone();
-        expected.mount = parsed.mount.clone();
-        assert_eq!(parsed, expected);
+    fn the_printed_defaults_are_the_defaults_and_valid() {
+        let parsed: DriverConfig = toml::from_str(&DriverConfig::default().annotated()).unwrap();
+        assert_eq!(parsed, DriverConfig::default());
         parsed.validate().unwrap();
-        DriverConfig::default().validate().unwrap();
+    }
+
+    #[test]
+    fn the_deployed_example_parses_and_validates() {
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/config/rplidar.toml");
+        let c = DriverConfig::load(Some(&file), &[]).unwrap();
+        // The example differs from the defaults only in its udev path and mount pose.
+        let expected = DriverConfig {
+            device: DeviceConfig { path: c.device.path.clone(), ..DeviceConfig::default() },
+            mount: c.mount.clone(),
+            ..DriverConfig::default()
+        };
+        assert_eq!(c, expected);
     }
 
     #[test]

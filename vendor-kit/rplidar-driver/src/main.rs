@@ -25,7 +25,7 @@ use nix::fcntl::{OFlag, open};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use nix::sys::stat::Mode;
 use nix::sys::termios::{self, BaudRate, ControlFlags, SetArg};
-use rplidar_driver::config::{DEFAULT_CONFIG_TOML, DriverConfig, MotorControl};
+use rplidar_driver::config::{DriverConfig, MotorControl};
 use rplidar_driver::protocol::{
     Command, DESCRIPTOR_LEN, DESCRIPTOR_SYNC, Descriptor, Health, Info, SYNC, express_scan_request, motor_request,
     request,
@@ -59,15 +59,13 @@ struct Cli {
 
 fn load_config(cli: &Cli) -> Result<DriverConfig> {
     let args = &cli.args;
-    Ok(interfaces::config::load(&DriverConfig::default(), args.config.as_deref(), &args.set, |c: &DriverConfig| {
-        c.validate().map_err(|e| e.to_string())
-    })?)
+    Ok(DriverConfig::load(args.config.as_deref(), &args.set)?)
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if cli.args.print_default_config {
-        print!("{DEFAULT_CONFIG_TOML}");
+        print!("{}", DriverConfig::default().annotated());
         return ExitCode::SUCCESS;
     }
     interfaces::logging::init();

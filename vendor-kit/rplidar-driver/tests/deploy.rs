@@ -27,9 +27,12 @@ fn the_example_configuration_passes_check_config_and_a_bad_value_is_named() {
     let out = driver().args(["--check-config", "--set", "device.bogus=1"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("bogus"));
+    // The printed defaults are generated from the declarations: they are the built-in
+    // defaults, a valid file, and the example differs from them only in path and mount.
     let out = driver().arg("--print-default-config").output().unwrap();
-    let text = std::fs::read_to_string(repo().join("deploy/config/rplidar.toml")).unwrap();
-    assert_eq!(String::from_utf8_lossy(&out.stdout), text);
+    let printed: rplidar_driver::config::DriverConfig = toml::from_str(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    assert_eq!(printed, rplidar_driver::config::DriverConfig::default());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("\nrange_min = 0.15\n"));
 }
 
 #[test]
