@@ -232,20 +232,7 @@ pub fn layered<T: Serialize + DeserializeOwned>(
     file: Option<&Path>,
     overrides: &[String],
 ) -> Result<T, ConfigError> {
-    load(defaults, file, overrides, |_| Ok(()))
-}
-
-/// [`layered`], then `validate`. Every problem is reported, not only the first: `validate`
-/// returns the first failed check as a message starting with the field's dotted path (as every
-/// daemon's validators do); that field is then set back to its default and the configuration
-/// checked again, until it passes, a field repeats or [`MAX_PROBLEMS`] are found.
-pub fn load<T: Serialize + DeserializeOwned>(
-    defaults: &T,
-    file: Option<&Path>,
-    overrides: &[String],
-    validate: impl Fn(&T) -> Result<(), String>,
-) -> Result<T, ConfigError> {
-    load_inner(defaults, file, overrides, validate, None::<fn(&T, &mut Vec<RangeError>)>)
+    load_inner(defaults, file, overrides, None::<fn(&T, &mut Vec<RangeError>)>)
 }
 
 /// [`layered`], then `check`, which pushes every value out of range at once (the generated
@@ -257,15 +244,14 @@ pub fn load_checked<T: Serialize + DeserializeOwned>(
     overrides: &[String],
     check: impl Fn(&T, &mut Vec<RangeError>),
 ) -> Result<T, ConfigError> {
-    load_inner(defaults, file, overrides, |_| Ok(()), Some(check))
+    load_inner(defaults, file, overrides, Some(check))
 }
 
 fn load_inner<T: Serialize + DeserializeOwned>(
     defaults: &T,
     file: Option<&Path>,
     overrides: &[String],
-    validate: impl Fn(&T) -> Result<(), String>,
-    checked: Option<impl Fn(&T, &mut Vec<RangeError>)>,
+    check: Option<impl Fn(&T, &mut Vec<RangeError>)>,
 ) -> Result<T, ConfigError> {
     let layers = Layers::build(defaults, file, overrides)?;
     let mut problems = layers.problems.clone();
@@ -273,8 +259,8 @@ fn load_inner<T: Serialize + DeserializeOwned>(
         // Syntax errors: the file's values are unknown.
         return Err(ConfigError::Problems(problems));
     }
-    let (mut table, mut cfg) = match T::deserialize(layers.merged.clone()) {
-        Ok(cfg) => (layers.merged.clone(), cfg),
+    let cfg = match T::deserialize(layers.merged.clone()) {
+        Ok(cfg) => cfg,
         Err(merged_error) => {
             // Each value on its own over the defaults: every bad one is found and named, and
             // the good ones still reach the range checks below.
@@ -291,7 +277,7 @@ fn load_inner<T: Serialize + DeserializeOwned>(
                 }
             }
             match T::deserialize(repaired.clone()) {
-                Ok(cfg) => (repaired, cfg),
+                Ok(cfg) => cfg,
                 Err(e) => {
                     if problems.is_empty() {
                         let origin = layers.file_origin.clone().unwrap_or(Origin::Default);
@@ -304,7 +290,7 @@ fn load_inner<T: Serialize + DeserializeOwned>(
             }
         }
     };
-    if let Some(check) = &checked {
+    if let Some(check) = &check {
         let mut errors = Vec::new();
         check(&cfg, &mut errors);
         for e in errors.into_iter().take(MAX_PROBLEMS.saturating_sub(problems.len())) {
@@ -313,30 +299,6 @@ fn load_inner<T: Serialize + DeserializeOwned>(
                 field: e.field.clone(),
                 message: e.to_string(),
             });
-        }
-        return if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Problems(problems)) };
-    }
-    let mut reset = Vec::new();
-    while problems.len() < MAX_PROBLEMS {
-        let Err(message) = validate(&cfg) else { break };
-        let field = leading_field(&message);
-        let known =
-            !field.is_empty() && (get_path(&table, &field).is_some() || get_path(&layers.defaults, &field).is_some());
-        let field = if known { field } else { String::new() };
-        problems.push(Problem { origin: layers.origin_of(&field), field: field.clone(), message });
-        if field.is_empty() || reset.contains(&field) {
-            break;
-        }
-        match get_path(&layers.defaults, &field) {
-            Some(v) => {
-                let _ = set_path(&mut table, &field, v.clone());
-            }
-            None => remove_path(&mut table, &field),
-        }
-        reset.push(field);
-        match T::deserialize(table.clone()) {
-            Ok(c) => cfg = c,
-            Err(_) => break,
         }
     }
     if problems.is_empty() { Ok(cfg) } else { Err(ConfigError::Problems(problems)) }
@@ -531,71 +493,11 @@ fn collect_leaves(
     }
 }
 
-/// The dotted field path a validator's message starts with (`rate_hz = 0 is out of range`), or
-/// an empty string.
-fn leading_field(message: &str) -> String {
-    let end = message.find(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '.')).unwrap_or(message.len());
-    let f = &message[..end];
-    if f.is_empty() || f.starts_with('.') || f.ends_with('.') { String::new() } else { f.to_owned() }
-}
-
 /// A deserialisation message on one line: without toml's "in `field`" line (the problem names
 /// the field) and the trailing newline.
 fn clean(e: &impl std::fmt::Display) -> String {
     let text = e.to_string();
     text.lines().filter(|l| !l.starts_with("in `")).collect::<Vec<_>>().join(" ").trim_end().to_owned()
-}
-
-fn get_path<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
-    let (head, rest) = match key.split_once('.') {
-        Some((h, r)) => (h, Some(r)),
-        None => (key, None),
-    };
-    let v = table.get(head)?;
-    match rest {
-        None => Some(v),
-        Some(r) => get_path(v.as_table()?, r),
-    }
-}
-
-fn remove_path(table: &mut toml::Table, key: &str) {
-    match key.split_once('.') {
-        None => {
-            table.remove(key);
-        }
-        Some((h, r)) => {
-            if let Some(toml::Value::Table(t)) = table.get_mut(h) {
-                remove_path(t, r);
-            }
-        }
-    }
-}
-
-/// The annotated default file `template` with the values of `values` (say, a preset's) in
-/// place of its own: every uncommented `key = value` line whose key `values` holds gets that
-/// value, comments and layout stay. Keys the template only mentions in comments stay comments.
-pub fn annotate(template: &str, values: &toml::Table) -> String {
-    let mut section = String::new();
-    let mut out = String::with_capacity(template.len());
-    for line in template.lines() {
-        let trimmed = line.trim();
-        if let Some(name) = trimmed.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
-            section = name.trim().to_owned();
-        } else if !trimmed.starts_with('#')
-            && let Some((key, value)) = line.split_once('=')
-            // A single-line value only: multi-line arrays stay as written.
-            && toml::from_str::<toml::Table>(&format!("v = {}", value.trim())).is_ok()
-        {
-            let path = if section.is_empty() { key.trim().to_owned() } else { format!("{section}.{}", key.trim()) };
-            if let Some(v) = get_path(values, &path).filter(|v| !v.is_table()) {
-                out.push_str(&format!("{} = {v}\n", key.trim_end()));
-                continue;
-            }
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    out
 }
 
 fn merge(base: &mut toml::Table, over: toml::Table) {
@@ -686,14 +588,13 @@ mod tests {
         let _ = std::fs::remove_dir_all(dir);
     }
 
-    fn check_demo(c: &Nested) -> Result<(), String> {
+    fn check_demo(c: &Nested, out: &mut Vec<RangeError>) {
         if c.rate_hz <= 0.0 {
-            return Err(format!("rate_hz = {} is out of range: must be > 0", c.rate_hz));
+            out.push(RangeError::rule("rate_hz", c.rate_hz, "> 0"));
         }
         if c.inner.sigma > 1.0 {
-            return Err(format!("inner.sigma = {} is out of range: must be <= 1", c.inner.sigma));
+            out.push(RangeError::rule("inner.sigma", c.inner.sigma, "<= 1"));
         }
-        Ok(())
     }
 
     fn demo_defaults() -> Nested {
@@ -706,7 +607,7 @@ mod tests {
         let file = dir.join("c.toml");
         // An unknown key, a type error and two values out of range.
         std::fs::write(&file, "rate_hz = -1.0\nspeed = 2\n\n[inner]\nbins = \"many\"\n  sigma = 4.0\n").unwrap();
-        let e = load(&demo_defaults(), Some(&file), &[], check_demo).unwrap_err();
+        let e = load_checked(&demo_defaults(), Some(&file), &[], check_demo).unwrap_err();
         let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
         let at = |line, column| Origin::File { path: file.clone(), line, column };
         let found: Vec<(Origin, &str)> = p.iter().map(|p| (p.origin.clone(), p.field.as_str())).collect();
@@ -785,9 +686,13 @@ mod tests {
 
     #[test]
     fn a_bad_override_is_named_by_its_argument() {
-        let e =
-            load(&demo_defaults(), None, &["pg.sigma=0.4".into(), "inner.sigma=7".into(), "bare".into()], check_demo)
-                .unwrap_err();
+        let e = load_checked(
+            &demo_defaults(),
+            None,
+            &["pg.sigma=0.4".into(), "inner.sigma=7".into(), "bare".into()],
+            check_demo,
+        )
+        .unwrap_err();
         let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
         assert_eq!(p.len(), 3, "{e}");
         assert_eq!(p[0].origin, Origin::Set("bare".into()));
@@ -807,20 +712,6 @@ mod tests {
         let ConfigError::Problems(p) = &e else { panic!("{e:?}") };
         assert!(matches!(&p[0].origin, Origin::File { line: 2, .. }), "{e}");
         let _ = std::fs::remove_dir_all(dir);
-    }
-
-    #[test]
-    fn annotate_puts_other_values_into_the_commented_template() {
-        let template =
-            "# rate\nrate_hz = 20.0\nname = \"a\" \n\n[inner]\n# sigma\nsigma = 0.3\n# bins = 1\nbins = 512\n";
-        let values =
-            toml::Table::try_from(Nested { rate_hz: 5.0, name: "b".into(), inner: Inner { sigma: 0.9, bins: 8 } })
-                .unwrap();
-        let text = annotate(template, &values);
-        assert_eq!(
-            text,
-            "# rate\nrate_hz = 5.0\nname = \"b\"\n\n[inner]\n# sigma\nsigma = 0.9\n# bins = 1\nbins = 8\n"
-        );
     }
 
     fn scratch(tag: &str) -> PathBuf {
