@@ -34,15 +34,7 @@ pub mod log;
 pub mod logging;
 pub mod map;
 pub mod msg;
-#[allow(
-    clippy::derivable_impls,
-    clippy::collapsible_if,
-    reason = "being rewritten in parallel (issue 13); fix after the merge"
-)]
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
+pub mod params;
 pub mod rt;
 pub mod service;
 pub mod topics;

@@ -23,10 +23,6 @@ mod daemon;
 #[global_allocator]
 static ALLOC: RtAllocator = RtAllocator;
 
-/// The annotated default configuration (every parameter with unit, default and range); a test
-/// checks it matches the built-in defaults.
-const DEFAULT_CONFIG: &str = include_str!("../config/planner-service.toml");
-
 #[derive(Parser, Debug)]
 #[command(
     name = "planner-service",
@@ -53,10 +49,17 @@ struct Cli {
     args: DaemonArgs,
     /// Defaults to start from (also of --print-default-config): the differential-drive robot or
     /// the ideal holonomic one
-    #[arg(long, global = true, value_enum, default_value = "nonholonomic", help_heading = "Configuration")]
+    #[arg(long, global = true, default_value = "nonholonomic", value_parser = preset_parser(), help_heading = "Configuration")]
     preset: Preset,
     #[command(subcommand)]
     command: Option<Command>,
+}
+
+/// `--preset`: the planner library knows its presets by name, the command line lists them (the
+/// library itself does not depend on clap).
+fn preset_parser() -> impl clap::builder::TypedValueParser<Value = Preset> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Preset::ALL.map(Preset::name)).try_map(|s| s.parse::<Preset>())
 }
 
 #[derive(Subcommand, Debug)]
@@ -88,8 +91,7 @@ fn run() -> Result<u8> {
         return replay(&cli, log);
     }
     if cli.args.print_default_config {
-        let values = toml::Table::try_from(ServiceConfig::preset(cli.preset)).context("the preset's defaults")?;
-        print!("{}", interfaces::config::annotate(DEFAULT_CONFIG, &values));
+        print!("{}", ServiceConfig::preset(cli.preset).annotated());
         return Ok(exit::SUCCESS);
     }
     let cfg = ServiceConfig::load(cli.preset, cli.args.config.as_deref(), &cli.args.set)?;
@@ -212,34 +214,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_annotated_default_configuration_is_the_built_in_default() {
-        let parsed: ServiceConfig = toml::from_str(DEFAULT_CONFIG).expect("the annotated defaults parse");
-        assert_eq!(parsed, ServiceConfig::default());
-        // Every key of the defaults appears in the file (nothing undocumented).
-        let table = toml::Table::try_from(ServiceConfig::default()).unwrap();
-        let text: toml::Table = toml::from_str(DEFAULT_CONFIG).unwrap();
-        fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
-            for (k, v) in t {
-                let name = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                match v {
-                    toml::Value::Table(inner) => keys(inner, &name, out),
-                    _ => out.push(name),
-                }
-            }
-        }
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        keys(&table, "", &mut a);
-        keys(&text, "", &mut b);
-        a.sort();
-        b.sort();
-        assert_eq!(a, b);
-    }
-
-    #[test]
     fn the_printed_default_configuration_is_the_presets() {
         for preset in [Preset::Nonholonomic, Preset::Holonomic] {
-            let values = toml::Table::try_from(ServiceConfig::preset(preset)).unwrap();
-            let printed = interfaces::config::annotate(DEFAULT_CONFIG, &values);
+            let printed = ServiceConfig::preset(preset).annotated();
             let parsed: ServiceConfig = toml::from_str(&printed).expect("the printed defaults parse");
             assert_eq!(parsed, ServiceConfig::preset(preset), "{preset:?}");
         }
