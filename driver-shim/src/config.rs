@@ -232,7 +232,7 @@ impl ShimConfig {
         out.into_iter().next().map_or(Ok(()), Err)
     }
 
-    /// Control period [ns].
+    /// Control period \[ns\].
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
     }

@@ -10,10 +10,6 @@
 //! - [`odrive`]: bytes of the ODrive ASCII protocol.
 //! - [`config`]: the configuration file, its defaults and validation.
 
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod config;
 pub mod control;
 pub mod kinematics;

@@ -29,7 +29,7 @@ pub enum ConfigError {
     TooLarge {
         /// The file.
         path: PathBuf,
-        /// The limit [bytes].
+        /// The limit \[bytes\].
         max: u64,
     },
     /// The TOML of [`parse_toml`] is malformed or has unknown or mistyped fields (the message
@@ -86,7 +86,7 @@ pub enum LimitedReadError {
     /// The file holds more than the limit.
     #[error("larger than the {max} bytes allowed")]
     TooLarge {
-        /// The limit [bytes].
+        /// The limit \[bytes\].
         max: u64,
     },
 }

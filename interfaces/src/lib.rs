@@ -20,10 +20,6 @@
 
 pub mod cli;
 pub mod clock;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod config;
 pub mod domain;
 pub mod error;

@@ -209,7 +209,7 @@ pub fn write_section<S: Section>(section: &S, prefix: &str, name: &str, docs: &[
     section.write_toml(&path, out);
 }
 
-/// Writes a table not declared with [`config_section!`] (documented as a whole, its keys
+/// Writes a table not declared with \[`config_section!`\] (documented as a whole, its keys
 /// as they serialise).
 pub fn write_table<T: Serialize>(value: &T, prefix: &str, name: &str, docs: &[&str], out: &mut String) {
     let path = join(prefix, name);

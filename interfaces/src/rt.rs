@@ -24,9 +24,9 @@ use std::alloc::System;
 
 use serde::{Deserialize, Serialize};
 
-/// Size of one pool block [bytes]; larger requests go to the heap.
+/// Size of one pool block \[bytes\]; larger requests go to the heap.
 pub const POOL_BLOCK_SIZE: usize = 256;
-/// Alignment of every pool block [bytes].
+/// Alignment of every pool block \[bytes\].
 pub const POOL_BLOCK_ALIGN: usize = 64;
 const POOL_WORDS: usize = 4;
 /// Number of pool blocks.
@@ -235,7 +235,7 @@ impl AllocWindow {
     }
 }
 
-/// Warm-up of each daemon's real-time loop [cycles], in one place: first-use initialisation in
+/// Warm-up of each daemon's real-time loop \[cycles\], in one place: first-use initialisation in
 /// iceoryx2, the allocator and the OS (page faults) happens in the first cycles, so their
 /// allocations and times are not held against the cycle. The planner's value is also the rule by
 /// which `sim-feeder` reads its statuses; the shim's control loop runs at a higher rate and its
@@ -256,9 +256,9 @@ pub struct CycleStats {
     pub warmup_cycles: u64,
     /// Cycles run since start, the last one included.
     pub cycles: u64,
-    /// Longest cycle since start [ns].
+    /// Longest cycle since start \[ns\].
     pub worst_ns: u64,
-    /// Longest cycle after warm-up [ns].
+    /// Longest cycle after warm-up \[ns\].
     pub worst_after_warmup_ns: u64,
     /// Cycles longer than the period, and periods skipped.
     pub overruns: u64,
@@ -273,7 +273,7 @@ pub struct CycleStats {
 /// What one cycle did, for [`CycleStats::record`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CycleSample {
-    /// Its duration [ns].
+    /// Its duration \[ns\].
     pub duration_ns: u64,
     /// Whether it took longer than its period.
     pub overran: bool,
@@ -325,7 +325,7 @@ impl CycleStats {
 /// The `[realtime]` section of a daemon's configuration. Every step is optional and skipped
 /// with a warning when the process lacks the permission (see docs/DEPLOYMENT.md for granting
 /// `CAP_SYS_NICE` / `LimitRTPRIO` and `LimitMEMLOCK` without running as root).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RealtimeConfig {
     /// Lock all current and future memory (`mlockall`) so the cycle never page-faults.
@@ -337,22 +337,16 @@ pub struct RealtimeConfig {
     pub cpu: Option<usize>,
 }
 
-impl Default for RealtimeConfig {
-    fn default() -> Self {
-        Self { lock_memory: false, fifo_priority: 0, cpu: None }
-    }
-}
-
 impl RealtimeConfig {
     /// Checks the ranges; the error names the field.
     pub fn validate(&self) -> Result<(), String> {
         if self.fifo_priority > 99 {
             return Err(format!("realtime.fifo_priority = {}: must be 0..=99", self.fifo_priority));
         }
-        if let Some(cpu) = self.cpu {
-            if cpu >= libc::CPU_SETSIZE as usize {
-                return Err(format!("realtime.cpu = {cpu}: no such CPU"));
-            }
+        if let Some(cpu) = self.cpu
+            && cpu >= libc::CPU_SETSIZE as usize
+        {
+            return Err(format!("realtime.cpu = {cpu}: no such CPU"));
         }
         Ok(())
     }

@@ -294,9 +294,9 @@ impl AllocCounts {
 pub struct CycleFigures {
     /// Cycles run since start, this one included.
     pub cycle: u64,
-    /// Compute time of this cycle [ns].
+    /// Compute time of this cycle \[ns\].
     pub compute_ns: u64,
-    /// Worst compute time since start [ns].
+    /// Worst compute time since start \[ns\].
     pub worst_compute_ns: u64,
     /// Deadline overruns since start.
     pub deadline_overruns: u64,

@@ -348,7 +348,7 @@ impl Cycle<'_, '_> {
         self.stats.ipc_failures += 1;
         let failures = self.stats.ipc_failures;
         // Report the first failures and then every 1000th, not every cycle.
-        if failures <= 5 || failures % 1000 == 0 {
+        if failures <= 5 || failures.is_multiple_of(1000) {
             self.queue(Record::IpcFailure { what, failures });
         }
     }
@@ -389,10 +389,10 @@ impl Cycle<'_, '_> {
             heap_allocs_after_warmup: self.stats.cycle.heap_after_warmup,
         };
         let s = glue::status_message(now, out, self.planner.nav(), &figures);
-        if let Some(f) = self.flight.active.as_mut() {
-            if let Some(r) = f.records_mut_last() {
-                r.outputs(&self.flight.command, &s);
-            }
+        if let Some(f) = self.flight.active.as_mut()
+            && let Some(r) = f.records_mut_last()
+        {
+            r.outputs(&self.flight.command, &s);
         }
         if self.ports.status.publish(&s).is_err() {
             self.ipc_failed("publish pgap/planner_status");

@@ -9,21 +9,8 @@
 //! Nothing in this library does I/O, IPC or reads a clock: benchmarks, property tests and replay
 //! call it in-process.
 
-#[allow(clippy::field_reassign_with_default, reason = "being rewritten in parallel (issue 13); fix after the merge")]
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod config;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod cycle;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod dwa;
 pub mod fixed;
 pub mod flight;
@@ -32,9 +19,5 @@ pub mod global;
 pub mod nav;
 pub mod perception;
 pub mod pg;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod replay;
 pub mod safety;

@@ -13,11 +13,6 @@ use planner_service::config::ServiceConfig;
 use planner_service::global::GlobalPlanner;
 use planner_service::pg::Preset;
 
-#[allow(
-    clippy::manual_is_multiple_of,
-    clippy::collapsible_if,
-    reason = "being rewritten in parallel (issue 13); fix after the merge"
-)]
 mod daemon;
 
 #[global_allocator]

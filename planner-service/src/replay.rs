@@ -32,7 +32,7 @@ use crate::global::GlobalPlanner;
 pub struct Divergence {
     /// Index of the cycle in the log (0 = first).
     pub cycle: u64,
-    /// Its time [ns].
+    /// Its time \[ns\].
     pub stamp_ns: u64,
     /// The recorded command (v_x, v_y, omega).
     pub recorded: (f64, f64, f64),

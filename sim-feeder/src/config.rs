@@ -259,7 +259,7 @@ config_section! {
 }
 
 impl SimConfig {
-    /// Simulated time per step [ns].
+    /// Simulated time per step \[ns\].
     pub fn step_ns(&self) -> u64 {
         self.clock.step_ms * 1_000_000
     }

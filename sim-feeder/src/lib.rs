@@ -18,20 +18,12 @@
 
 pub mod base;
 pub mod bench;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod config;
 pub mod error;
 pub mod lidar;
 pub mod report;
 pub mod scenario;
 pub mod sim;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod stats;
 pub mod world;
 

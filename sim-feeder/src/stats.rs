@@ -22,7 +22,7 @@ const OCTAVES: u32 = 32 - 7;
 /// Number of buckets.
 pub const HISTOGRAM_BUCKETS: usize = (LINEAR + OCTAVES * SUB) as usize;
 
-/// Compute times per cycle [µs] in fixed logarithmic buckets: one bucket per microsecond below
+/// Compute times per cycle \[µs\] in fixed logarithmic buckets: one bucket per microsecond below
 /// 128 µs, then 64 buckets per power of two, so a bucket spans at most 1.6 % of its lower bound.
 ///
 /// Every histogram has the same buckets, so merging adds counts and is exact: the merged
@@ -70,7 +70,7 @@ fn bucket_bounds(i: usize) -> (u32, u32) {
 }
 
 impl CycleHistogram {
-    /// Counts one value [µs].
+    /// Counts one value \[µs\].
     pub fn add(&mut self, us: u32) {
         self.counts[bucket(us)] += 1;
         self.count += 1;
@@ -93,17 +93,17 @@ impl CycleHistogram {
         self.count
     }
 
-    /// Largest value (exact) [µs], `None` when empty.
+    /// Largest value (exact) \[µs\], `None` when empty.
     pub fn max(&self) -> Option<u32> {
         (self.count > 0).then_some(self.max_us)
     }
 
-    /// Mean (exact) [µs], `None` when empty.
+    /// Mean (exact) \[µs\], `None` when empty.
     pub fn mean(&self) -> Option<f64> {
         (self.count > 0).then(|| self.sum_us as f64 / self.count as f64)
     }
 
-    /// The `q` quantile (0..=1) by nearest rank at bucket resolution (see the type) [µs].
+    /// The `q` quantile (0..=1) by nearest rank at bucket resolution (see the type) \[µs\].
     pub fn quantile(&self, q: f64) -> Option<u32> {
         if self.count == 0 {
             return None;
@@ -287,13 +287,13 @@ pub struct PlannerFigures {
     pub warmup_cycles: u64,
     /// Cycles after warm-up: the sample of the figures below.
     pub measured_cycles: u64,
-    /// Compute time per cycle (receive, plan, publish) after warm-up: median [µs] (exact).
+    /// Compute time per cycle (receive, plan, publish) after warm-up: median \[µs\] (exact).
     pub cycle_us_p50: Option<u32>,
-    /// 99th percentile by nearest rank [µs] (exact).
+    /// 99th percentile by nearest rank \[µs\] (exact).
     pub cycle_us_p99: Option<u32>,
-    /// Largest [µs].
+    /// Largest \[µs\].
     pub cycle_us_max: Option<u32>,
-    /// Mean [µs].
+    /// Mean \[µs\].
     pub cycle_us_mean: Option<f64>,
     /// The planner's cumulative heap allocations after its warm-up, from the last status.
     pub heap_allocs_after_warmup: Option<u64>,

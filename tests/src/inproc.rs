@@ -27,11 +27,11 @@ const START_NS: u64 = 1_000_000_000;
 pub struct InprocRun {
     /// The outcome.
     pub outcome: Outcome,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub sim_time_s: f64,
-    /// Driven path length [m].
+    /// Driven path length \[m\].
     pub path_len_m: f64,
-    /// Smallest footprint clearance [m].
+    /// Smallest footprint clearance \[m\].
     pub min_clearance_m: f64,
     /// The planner's last state and reason.
     pub planner: String,
@@ -110,11 +110,11 @@ pub fn run_with_snapshots(
                 }
             }
             let nav = cycle.nav();
-            if let Some(&t) = snaps.peek() {
-                if sim.elapsed_s() >= t {
-                    snaps.next();
-                    snap(sim.elapsed_s(), snapshot_svg(sim.world(), nav, sim.truth(), &last_path));
-                }
+            if let Some(&t) = snaps.peek()
+                && sim.elapsed_s() >= t
+            {
+                snaps.next();
+                snap(sim.elapsed_s(), snapshot_svg(sim.world(), nav, sim.truth(), &last_path));
             }
             seq += 1;
             let cmd = VelocityCommand {
@@ -292,15 +292,15 @@ pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose
                 r##"<polyline points="{}" fill="none" stroke="{color}" stroke-width="0.025"/>"##,
                 t.join(" ")
             );
-            if let Some(at) = sc.and_then(|s| s.collision_at) {
-                if let Some(p) = pg.trajectory(i).get(at) {
-                    let q = w(p.pos());
-                    let _ = writeln!(
-                        s,
-                        r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="red" stroke-width="0.01"/>"##,
-                        q.x, -q.y
-                    );
-                }
+            if let Some(at) = sc.and_then(|s| s.collision_at)
+                && let Some(p) = pg.trajectory(i).get(at)
+            {
+                let q = w(p.pos());
+                let _ = writeln!(
+                    s,
+                    r##"<circle cx="{:.3}" cy="{:.3}" r="0.2" fill="none" stroke="red" stroke-width="0.01"/>"##,
+                    q.x, -q.y
+                );
             }
             if let Some(sc) = sc {
                 let _ = writeln!(

@@ -14,11 +14,6 @@ use std::time::{Duration, Instant};
 use interfaces::Domain;
 
 pub mod fault;
-#[allow(clippy::collapsible_if, reason = "being rewritten in parallel (issue 13); fix after the merge")]
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod inproc;
 pub mod shim;
 pub mod sim;

@@ -20,10 +20,6 @@
 //! [`plan`]: GlobalPlanner::plan
 
 mod astar;
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 mod config;
 mod grid;
 mod path;

@@ -9,10 +9,6 @@
 //! command passes through the shared safety layer ([`crate::safety`]). [`config`] holds every
 //! parameter.
 
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod config;
 pub mod control;
 pub mod field;

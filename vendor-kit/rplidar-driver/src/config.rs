@@ -182,7 +182,7 @@ impl DriverConfig {
         }
     }
 
-    /// Time one byte takes on the line (8N1: 10 bits) [ns].
+    /// Time one byte takes on the line (8N1: 10 bits) \[ns\].
     pub fn byte_ns(&self) -> u64 {
         10_000_000_000 / u64::from(self.device.baud)
     }

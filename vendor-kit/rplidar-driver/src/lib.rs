@@ -4,10 +4,6 @@
 //! `LaserScan`s ([`revolution`]) and the configuration ([`config`]). The `pgap-rplidar` binary
 //! adds the serial port, reconnection, health reports and the IPC.
 
-#[allow(
-    rustdoc::broken_intra_doc_links,
-    reason = "units such as [m] read as links; being rewritten in parallel (issue 13), escape after the merge"
-)]
 pub mod config;
 pub mod error;
 pub mod protocol;
