@@ -201,7 +201,7 @@ pub fn simplify(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::geometry::Pose;
     use interfaces::msg::LaserScan;

@@ -241,26 +241,11 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Pose;
     use crate::pg::config::PgConfig;
-    use interfaces::msg::LaserScan;
 
+    /// The gap tests' 512-bin egocircle from a 360-degree scan whose range along bearing a is f(a).
     fn ego_from(f: impl Fn(f64) -> f32) -> Egocircle {
-        let mut s = LaserScan {
-            stamp_ns: 1,
-            angle_min: -core::f32::consts::PI,
-            angle_increment: core::f32::consts::TAU / 3840.0,
-            range_min: 0.05,
-            range_max: 5.0,
-            beam_count: 3840,
-            ..LaserScan::EMPTY
-        };
-        for i in 0..3840 {
-            s.ranges[i] = f(s.angle_min as f64 + i as f64 * s.angle_increment as f64);
-        }
-        let mut e = Egocircle::new(512, 3.0);
-        e.update(&Pose::default(), Some(&s), 0.2);
-        e
+        crate::pg::gap::tests::ego_from(512, f)
     }
 
     #[test]
