@@ -356,16 +356,15 @@ impl Layers {
             Origin::File { path: path.to_owned(), line, column }
         };
         self.file_origin = Some(at(0));
+        // A syntax problem: reported where the parser stood, and the file's contents are not used.
+        let syntax = |e: &toml::de::Error| Problem {
+            origin: at(e.span().map_or(0, |s| s.start)),
+            field: String::new(),
+            message: e.message().trim_end().to_owned(),
+        };
         let (spanned, errors) = toml::de::DeTable::parse_recoverable(&text);
         if !errors.is_empty() {
-            for e in errors.iter().take(MAX_PROBLEMS) {
-                let origin = at(e.span().map_or(0, |s| s.start));
-                self.problems.push(Problem {
-                    origin,
-                    field: String::new(),
-                    message: e.message().trim_end().to_owned(),
-                });
-            }
+            self.problems.extend(errors.iter().take(MAX_PROBLEMS).map(syntax));
             self.file_unreadable = true;
             return Ok(());
         }
@@ -375,12 +374,7 @@ impl Layers {
         let from_file: toml::Table = match toml::from_str(&text) {
             Ok(t) => t,
             Err(e) => {
-                let origin = at(e.span().map_or(0, |s| s.start));
-                self.problems.push(Problem {
-                    origin,
-                    field: String::new(),
-                    message: e.message().trim_end().to_owned(),
-                });
+                self.problems.push(syntax(&e));
                 self.file_unreadable = true;
                 return Ok(());
             }
