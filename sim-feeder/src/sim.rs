@@ -283,6 +283,25 @@ impl Sim {
         self.start_ns
     }
 
+    /// Moves the start of the clock to `start_ns` before the first step. A wall-clock simulation
+    /// anchors its clock when its loop starts, not when it was built: loading the map and joining
+    /// the domain can take hundreds of milliseconds on a loaded board, and every message stamped
+    /// from an earlier anchor would reach the planner that much older (and be refused as stale).
+    /// Returns false, changing nothing, once the simulation has stepped.
+    pub fn restart_clock(&mut self, start_ns: u64) -> bool {
+        if self.now_ns != self.start_ns || self.scan_schedule.k != 0 || self.odom_schedule.k != 0 {
+            return false;
+        }
+        self.start_ns = start_ns;
+        self.now_ns = start_ns;
+        self.scan_schedule.start_ns = start_ns;
+        self.odom_schedule.start_ns = start_ns;
+        if let Some(c) = self.collision.as_mut() {
+            c.time_ns = start_ns;
+        }
+        true
+    }
+
     /// Simulated time since the start \[s\].
     pub fn elapsed_s(&self) -> f64 {
         (self.now_ns - self.start_ns) as f64 * 1e-9
@@ -588,6 +607,20 @@ mod tests {
         assert_eq!(scans.len(), 30, "30 Hz over one second");
         assert_eq!(odoms.len(), 50);
         assert!(odoms.iter().all(|t| t % 20 == 0));
+    }
+
+    #[test]
+    fn a_restarted_clock_stamps_from_the_new_start_and_only_before_the_first_step() {
+        let mut sim =
+            Sim::new(room(), &cfg(RobotModel::Unicycle), Pose2D { x: 2.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS).unwrap();
+        let later = SIM_START_NS + 338_000_000;
+        assert!(sim.restart_clock(later));
+        assert_eq!((sim.start_ns(), sim.now_ns(), sim.odometry().stamp_ns), (later, later, later));
+        assert!(sim.take_due().scan, "the first scan is due at the new start");
+        sim.step();
+        assert!(!sim.take_due().scan, "the next scan keeps its 30 Hz spacing from the new start");
+        assert!(!sim.restart_clock(SIM_START_NS), "a stepped simulation keeps its clock");
+        assert_eq!(sim.now_ns(), later + sim.step_ns());
     }
 
     #[test]

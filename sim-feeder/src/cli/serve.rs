@@ -122,6 +122,8 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
         let mut timer = CycleTimer::wall(step);
         timer.set_heartbeat(service.heartbeat());
         service.ready(&status)?;
+        // Sim time is wall time from here on, whatever the set-up cost.
+        sim.restart_clock(wall_now_ns());
         robot.publish_due(&mut sim);
         while let Some(tick) = timer.wait(&stop)? {
             robot.receive_commands(&mut sim);
