@@ -19,7 +19,7 @@ use planner_service::pg::{PgConfig, PlanInput, Planner};
 use world_scans::{BENCH_WORLDS, Situation, situations};
 
 fn input(c: &Situation) -> PlanInput<'_> {
-    PlanInput { scan: Some(&c.scan), pose: c.pose, local_goal: c.local_goal, velocity: Default::default() }
+    PlanInput { scan: Some(&c.scan), pose: c.pose, local_goal: c.local_goal, velocity: Default::default(), path: &[] }
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {

@@ -1,7 +1,8 @@
 //! The dynamic window approach (DWA), the baseline local planner users would otherwise pick, in
 //! the style of Nav2's DWB: velocity samples within the dynamic window reachable in one control
-//! period, forward rollouts of each, critics on obstacles, goal distance, goal alignment and
-//! speed, lowest total cost wins.
+//! period, forward rollouts of each, critics on obstacles, goal distance, goal alignment, distance
+//! to the global path and speed, lowest total cost wins. With no collision-free sample it turns in
+//! place to look, the same recovery as Potential Gap ([`LookAround`]).
 //!
 //! It sees the world through the same egocircle as Potential Gap (same field of view handling,
 //! same perception-space collision check), and sits behind the same navigator, global planner and
@@ -17,7 +18,7 @@ use crate::geometry::{Pose, V2, bearing, rotate, wrap};
 use crate::perception::{Egocircle, ScanStats};
 use crate::pg::config::{Kinematics, PgConfig};
 use crate::pg::{Decision, PlanInput, PlanOutput};
-use crate::safety::{Command, guard_command};
+use crate::safety::{Command, LookAround, guard_command};
 
 config_section! {
     /// `[dwa]`: the DWA baseline's parameters.
@@ -43,6 +44,9 @@ config_section! {
         pub goal_distance_scale: f64 = 24.0, closed(0.0, 1000.0);
         /// Weight of the end heading's misalignment with the local goal [1/rad].
         pub goal_align_scale: f64 = 8.0, closed(0.0, 1000.0);
+        /// Weight of the rollout end's distance to the global path [1/m] (DWB's PathDist; 0
+        /// turns the path critic off, and without a path it costs nothing).
+        pub path_distance_scale: f64 = 16.0, closed(0.0, 1000.0);
         /// Weight of the obstacle cost.
         pub obstacle_scale: f64 = 4.0, closed(0.0, 1000.0);
         /// Obstacles farther than this from a rollout pose cost nothing [m].
@@ -90,10 +94,17 @@ pub struct DwaPlanner {
     best: FixedVec<Pose>,
     /// The chosen rollout, odom frame.
     executing: FixedVec<Pose>,
+    /// The part of the global path the path critic measures against, robot frame (scratch).
+    path: FixedVec<V2>,
+    look: LookAround,
     last_pose: Option<Pose>,
     last_command: Command,
     output: PlanOutput,
 }
+
+/// Path points the path critic keeps per cycle: the window from the robot to the local goal, a
+/// few metres of path at the global grid's resolution.
+const PATH_WINDOW: usize = 512;
 
 impl DwaPlanner {
     /// A planner using the robot, egocircle, scoring margin and limits of `pg`, the DWA
@@ -107,6 +118,8 @@ impl DwaPlanner {
             rollout: FixedVec::with_capacity(steps),
             best: FixedVec::with_capacity(steps),
             executing: FixedVec::with_capacity(steps),
+            path: FixedVec::with_capacity(PATH_WINDOW),
+            look: LookAround::default(),
             last_pose: None,
             last_command: Command::STOP,
             output: PlanOutput::default(),
@@ -190,8 +203,35 @@ impl DwaPlanner {
             }
         }
         obstacle /= self.rollout.len().max(1) as f64;
-        cfg.goal_distance_scale * distance + cfg.goal_align_scale * align + cfg.obstacle_scale * obstacle
+        let path = if self.path.is_empty() { 0.0 } else { distance_to_polyline(end.pos(), &self.path) };
+        cfg.goal_distance_scale * distance
+            + cfg.goal_align_scale * align
+            + cfg.obstacle_scale * obstacle
+            + cfg.path_distance_scale * path
             - cfg.speed_scale * c.v_x
+    }
+
+    /// Keeps, in the robot frame, the global path from its point nearest the robot on, up to
+    /// the first point farther from the robot than the local goal (plus half a metre): the part
+    /// the robot is to follow now, not a later pass of the same route nearby.
+    fn path_window(&mut self, input: &PlanInput<'_>) {
+        self.path.clear();
+        if self.cfg.path_distance_scale == 0.0 {
+            return;
+        }
+        let robot = input.pose.pos();
+        let d2 = |p: &(f64, f64)| (p.0 - robot.x).powi(2) + (p.1 - robot.y).powi(2);
+        let Some(first) = input.path.iter().enumerate().min_by(|a, b| d2(a.1).total_cmp(&d2(b.1))).map(|(i, _)| i)
+        else {
+            return;
+        };
+        let reach = (input.local_goal - robot).norm() + 0.5;
+        let to_robot = input.pose.inverse();
+        for p in &input.path[first..] {
+            if d2(p).sqrt() > reach || self.path.push(to_robot.apply(V2::new(p.0, p.1))).is_err() {
+                break;
+            }
+        }
     }
 
     /// Runs one cycle: samples the dynamic window around the current velocity, rolls each
@@ -199,6 +239,7 @@ impl DwaPlanner {
     pub fn plan(&mut self, input: &PlanInput<'_>) -> &PlanOutput {
         let scan = self.observe(input.scan, input.pose);
         let goal = input.pose.inverse().apply(input.local_goal);
+        self.path_window(input);
         let lim = &self.pg.limits;
         let holonomic = self.pg.robot.kinematics == Kinematics::Holonomic;
         // The window: what the base can reach within one control period from its velocity.
@@ -246,7 +287,10 @@ impl DwaPlanner {
                 // The same safety layer as Potential Gap's commands.
                 (guard_command(c, &self.ego, &self.pg), Decision::Switched { gap: 0 }, -cost)
             }
-            None => (Command::STOP, Decision::NoFeasibleGap, f64::NEG_INFINITY),
+            None => {
+                let turn = self.look.command(&self.ego, &self.pg.robot.footprint, goal, self.pg.control.look_omega);
+                (turn, Decision::NoFeasibleGap, f64::NEG_INFINITY)
+            }
         };
         self.last_command = command;
         self.output = PlanOutput {
@@ -266,8 +310,23 @@ impl DwaPlanner {
     }
 }
 
+/// Distance from `p` to the polyline through `points` (to the point itself for one point).
+fn distance_to_polyline(p: V2, points: &[V2]) -> f64 {
+    let mut best = points.first().map_or(f64::INFINITY, |q| (p - q).norm());
+    for w in points.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let ab = b - a;
+        let len2 = ab.norm_squared();
+        let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        best = best.min((p - (a + ab * t)).norm());
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
+    use core::f64::consts::PI;
+
     use super::*;
 
     fn planner() -> DwaPlanner {
@@ -277,7 +336,7 @@ mod tests {
     }
 
     fn input(goal: V2, velocity: Command) -> PlanInput<'static> {
-        PlanInput { scan: None, pose: Pose::default(), local_goal: goal, velocity }
+        PlanInput { scan: None, pose: Pose::default(), local_goal: goal, velocity, path: &[] }
     }
 
     #[test]
@@ -297,16 +356,71 @@ mod tests {
         assert!(out.command.omega.abs() < 0.2);
     }
 
-    #[test]
-    fn a_wall_ahead_makes_it_turn_or_stop_but_never_hit_it() {
-        let mut p = planner();
+    /// A wall `distance` ahead, across the bins within 60 of straight ahead.
+    fn wall_ahead(p: &mut DwaPlanner, distance: f64) {
         for k in -60..=60 {
             let i = p.ego.index_of(0.0) as isize + k;
             let a = p.ego.angle(i);
             if a.cos() > 0.1 {
-                p.ego.set_bin(i, 0.45 / a.cos(), 0.2);
+                p.ego.set_bin(i, distance / a.cos(), 0.2);
             }
         }
+    }
+
+    #[test]
+    fn the_path_critic_pulls_the_rollouts_towards_the_global_path() {
+        // The local goal straight ahead, the path bowing to the left on its way there.
+        let path: Vec<(f64, f64)> =
+            (0..=40).map(|k| k as f64 * 0.05).map(|x| (x, 0.6 * (x * PI / 2.0).sin())).collect();
+        // Cruising and already turning left a little: the window spans 0.15 to 0.45 rad/s. The
+        // goal critics off, so that the path critic alone decides the turn.
+        let moving = Command { v_x: 0.3, v_y: 0.0, omega: 0.3 };
+        let cfg = DwaConfig { goal_distance_scale: 0.0, goal_align_scale: 0.0, ..DwaConfig::default() };
+        let mut p = DwaPlanner::new(PgConfig::default(), cfg.clone(), 0.05);
+        p.ego.set_known_free(5.0, 0.2);
+        let following = *p.plan(&PlanInput { path: &path, ..input(V2::new(2.0, 0.0), moving) });
+        let end = *p.executing().last().unwrap();
+        let straight = path.iter().map(|q| (q.0 - 0.6).hypot(q.1)).fold(f64::INFINITY, f64::min);
+        assert!(following.command.omega > 0.3, "turns onto the path: {:?}", following.command);
+        assert!(
+            distance_to_polyline(end.pos(), &p.path) < straight - 0.1,
+            "the rollout ends nearer the path than going straight would: {end:?}"
+        );
+        let mut off = DwaPlanner::new(PgConfig::default(), DwaConfig { path_distance_scale: 0.0, ..cfg }, 0.05);
+        off.ego.set_known_free(5.0, 0.2);
+        let ignored = *off.plan(&PlanInput { path: &path, ..input(V2::new(2.0, 0.0), moving) });
+        let plain = *off.plan(&input(V2::new(2.0, 0.0), moving));
+        assert_eq!(ignored.command, plain.command, "scale 0: the path costs nothing");
+    }
+    #[test]
+    fn the_path_window_starts_at_the_point_nearest_the_robot_and_ends_past_the_local_goal() {
+        let mut p = planner();
+        // A path that passes the robot, goes 4 m on and comes back 1 m to its left.
+        let path = [(-1.0, 0.0), (0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (4.0, 0.0), (4.0, 1.0), (0.0, 1.0)];
+        p.path_window(&PlanInput { path: &path, ..input(V2::new(2.0, 0.0), Command::STOP) });
+        assert_eq!(p.path.as_slice(), &[V2::new(0.0, 0.0), V2::new(1.0, 0.0), V2::new(2.0, 0.0)]);
+        assert!((distance_to_polyline(V2::new(1.5, 0.4), &p.path) - 0.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn with_every_sample_blocked_it_turns_in_place_to_look_like_potential_gap() {
+        let mut p = planner();
+        wall_ahead(&mut p, 0.3);
+        let cruising = Command { v_x: 0.3, v_y: 0.0, omega: 0.0 };
+        let out = *p.plan(&input(V2::new(0.0, 3.0), cruising));
+        assert_eq!(out.decision, Decision::NoFeasibleGap, "{out:?}");
+        assert_eq!(out.command, Command { v_x: 0.0, v_y: 0.0, omega: p.pg.control.look_omega }, "towards the goal");
+        let mut off = DwaPlanner::new(PgConfig::default(), DwaConfig::default(), 0.05);
+        off.pg.control.look_omega = 0.0;
+        off.ego.set_known_free(5.0, 0.2);
+        wall_ahead(&mut off, 0.3);
+        assert_eq!(off.plan(&input(V2::new(0.0, 3.0), cruising)).command, Command::STOP, "recovery off");
+    }
+
+    #[test]
+    fn a_wall_ahead_makes_it_turn_or_stop_but_never_hit_it() {
+        let mut p = planner();
+        wall_ahead(&mut p, 0.45);
         let out = *p.plan(&input(V2::new(3.0, 0.0), Command { v_x: 0.2, v_y: 0.0, omega: 0.0 }));
         if out.decision != Decision::NoFeasibleGap {
             let end = p.executing().last().unwrap();

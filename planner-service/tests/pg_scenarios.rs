@@ -86,7 +86,13 @@ impl World {
 fn one_cycle(world: &World, cfg: PgConfig, goal: V2) -> Planner {
     let mut p = Planner::new(cfg);
     let scan = world.scan(&Pose::default(), 3840, 2.0 * PI);
-    p.plan(&PlanInput { scan: Some(&scan), pose: Pose::default(), local_goal: goal, velocity: Default::default() });
+    p.plan(&PlanInput {
+        scan: Some(&scan),
+        pose: Pose::default(),
+        local_goal: goal,
+        velocity: Default::default(),
+        path: &[],
+    });
     p
 }
 
@@ -162,6 +168,7 @@ fn a_scan_of_invalid_beams_is_not_free_space() {
                     pose: Pose::default(),
                     local_goal: V2::new(3.0, 0.0),
                     velocity: Default::default(),
+                    path: &[],
                 };
                 let out = *p.plan(&input);
                 assert_eq!((out.command.v_x, out.command.v_y), (0.0, 0.0), "range {bad}: {out:?}");
@@ -226,7 +233,9 @@ fn drive(world: &World, cfg: PgConfig, start: Pose, goal: V2, fov: f64, beams: u
     let mut min_clear = f64::INFINITY;
     for _ in 0..(seconds / dt) as usize {
         let scan = world.scan(&pose, beams, fov);
-        let c = p.plan(&PlanInput { scan: Some(&scan), pose, local_goal: goal, velocity: Default::default() }).command;
+        let c = p
+            .plan(&PlanInput { scan: Some(&scan), pose, local_goal: goal, velocity: Default::default(), path: &[] })
+            .command;
         let (vx, vy) = match cfg.robot.kinematics {
             Kinematics::Holonomic => (c.v_x, c.v_y),
             Kinematics::Nonholonomic => (c.v_x, 0.0),
@@ -316,7 +325,7 @@ proptest! {
         let bad = s.ranges[..beams].iter().filter(|r| !(r.is_finite() && **r >= 0.05 && **r <= 5.0)).count();
         for k in 0..3 {
             let pose = Pose::new(0.05 * k as f64, 0.0, 0.02 * k as f64);
-            let out = *p.plan(&PlanInput { scan: Some(&s), pose, local_goal: V2::new(gx, gy), velocity: Default::default() });
+            let out = *p.plan(&PlanInput { scan: Some(&s), pose, local_goal: V2::new(gx, gy), velocity: Default::default(), path: &[] });
             prop_assert!(out.command.v_x.is_finite() && out.command.v_y.is_finite() && out.command.omega.is_finite());
             prop_assert_eq!(out.scan.invalid_beams as usize, bad);
             prop_assert!(p.executing().iter().all(|q| q.is_finite()));

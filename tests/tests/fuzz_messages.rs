@@ -410,6 +410,7 @@ fn the_planner_core_gives_a_finite_command_within_limits_for_any_well_formed_sca
                 pose,
                 local_goal: V2::new(finite(gx), finite(gy)),
                 velocity: planner_service::safety::Command { v_x: finite(vx), v_y: 0.0, omega: 0.0 },
+                path: &[],
             };
             let out = *p.plan(&input);
             let c = out.command;

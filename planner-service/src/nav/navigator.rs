@@ -539,7 +539,8 @@ impl Navigator {
         });
 
         self.local_goal = Some(local_goal);
-        let plan = self.planner.plan(&PlanInput { scan, pose, local_goal, velocity: self.odom_twist });
+        let path = if self.have_path { self.path.as_slice() } else { &[] };
+        let plan = self.planner.plan(&PlanInput { scan, pose, local_goal, velocity: self.odom_twist, path });
         out.plan = plan;
         out.planned = true;
         out.candidate = self.planner.candidate(&plan);

@@ -13,7 +13,7 @@ use super::score::{Score, score_with};
 use crate::fixed::FixedVec;
 use crate::geometry::{Pose, V2};
 use crate::perception::{Egocircle, ScanStats};
-use crate::safety::Command;
+use crate::safety::{Command, LookAround};
 
 /// Inputs of one cycle.
 #[derive(Debug, Clone, Copy)]
@@ -26,6 +26,10 @@ pub struct PlanInput<'a> {
     pub local_goal: V2,
     /// The robot's velocity from odometry (robot frame); used by velocity-space planners.
     pub velocity: Command,
+    /// The global path in the odom frame, empty without one. Potential Gap plans to the local
+    /// goal alone, as in the paper; the DWA baseline's path critic follows the path (as Nav2's
+    /// DWB does).
+    pub path: &'a [(f64, f64)],
 }
 
 /// What the planner decided this cycle.
@@ -104,8 +108,8 @@ pub struct Planner {
     local: FixedVec<Pose>,
     last_pose: Option<Pose>,
     output: PlanOutput,
-    /// Direction of the last look-around turn (+1 counter-clockwise).
-    look_sign: f64,
+    /// The recovery with no feasible trajectory.
+    look: LookAround,
 }
 
 impl Planner {
@@ -128,7 +132,7 @@ impl Planner {
             local: FixedVec::with_capacity(max_poses),
             last_pose: None,
             output: PlanOutput::default(),
-            look_sign: 1.0,
+            look: LookAround::default(),
             cfg,
         }
     }
@@ -297,7 +301,10 @@ impl Planner {
             }
             Decision::NoFeasibleGap => {
                 self.executing.clear();
-                (self.look_around(goal), f64::NEG_INFINITY)
+                (
+                    self.look.command(&self.ego, &self.cfg.robot.footprint, goal, self.cfg.control.look_omega),
+                    f64::NEG_INFINITY,
+                )
             }
         };
         // Validation admits any finite pose and goal, but near f64::MAX the frame transforms
@@ -322,30 +329,6 @@ impl Planner {
             direct_goal: matches!(decision, Decision::Switched { gap } if Some(gap) == direct_at),
         };
         &self.output
-    }
-
-    /// With no feasible trajectory, turn in place to look: towards the local goal if it lies
-    /// off the robot's heading, else on round in the last direction. A narrow field of view
-    /// then uncovers what it could not see (nothing is known free there), and the turn itself
-    /// is checked in perception space.
-    fn look_around(&mut self, goal: V2) -> Command {
-        let w = self.cfg.control.look_omega;
-        if w <= 0.0 {
-            return Command::STOP;
-        }
-        let bearing = goal.y.atan2(goal.x);
-        if bearing.abs() > 0.3 {
-            self.look_sign = bearing.signum();
-        }
-        let omega = w * self.look_sign;
-        let fp = &self.cfg.robot.footprint;
-        let turns_clear = (1..=4).all(|k| {
-            let p = Pose::new(0.0, 0.0, omega * 0.1 * k as f64);
-            let (d0, hit0) = self.ego.check_pose(&Pose::default(), fp, 0.0, 1.0);
-            let (d, hit) = self.ego.check_pose(&p, fp, 0.0, 1.0);
-            !hit || (hit0 && d >= d0)
-        });
-        if turns_clear { Command { v_x: 0.0, v_y: 0.0, omega } } else { Command::STOP }
     }
 
     /// Gap detection, simplification and manipulation for the local goal `goal` (robot frame);
@@ -419,6 +402,7 @@ mod tests {
             pose: Pose::default(),
             local_goal: V2::new(5.0, 0.0),
             velocity: Command::STOP,
+            path: &[],
         };
         let expected = *original.plan(&input);
         let got = *copy.plan(&input);

@@ -2,12 +2,15 @@
 //! nonholonomic conversion ([`project`], in `projection.rs`), then the arc guard
 //! ([`arc_guard()`]). Potential Gap's controller applies them inside its tracking;
 //! [`guard_command`] applies them to a command chosen by another planner (the DWA baseline), so
-//! both are held to the same rules.
+//! both are held to the same rules. [`LookAround`] is the recovery both use when nothing they
+//! propose is feasible.
 
 mod arc_guard;
+mod look_around;
 mod projection;
 
 pub use arc_guard::arc_guard;
+pub use look_around::LookAround;
 pub use projection::project;
 pub(crate) use projection::project_and_convert;
 
