@@ -6,11 +6,12 @@
 //!   produced;
 //! - [`summary`]: counts and merged compute-time figures, overall and per group;
 //! - [`render`]: `runs.csv`, `summary.json`, `report.md`;
-//! - [`plot`]: the outcome-share bar charts (SVG).
+//! - [`plot`]: the outcome-share bar charts (SVG);
+//! - [`shard`]: slices of a campaign (`--shard K/N`) and their merge.
 
 use std::ops::RangeInclusive;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::RobotModel;
 use crate::error::SimError;
@@ -20,6 +21,7 @@ use crate::stats::PlannerFigures;
 
 pub mod plot;
 pub mod render;
+pub mod shard;
 pub mod summary;
 
 /// Fields of view of the paper's experiments \[deg\].
@@ -30,7 +32,8 @@ pub const PAPER_ROBOTS: [RobotModel; 3] = [RobotModel::Holonomic, RobotModel::Un
 pub const ROBOT_ORDER: [RobotModel; 3] = PAPER_ROBOTS;
 
 /// The local planner a run uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum PlannerKind {
     /// Potential Gap (planner-service's default).
     PotentialGap,
@@ -73,7 +76,7 @@ pub const DEFAULT_VARIANT: &str = "default";
 
 /// A planner configuration under test: a name and planner-service `--set KEY=VALUE` overrides
 /// (the same mechanism as `sim-feeder run --planner-set KEY=VALUE`).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Variant {
     /// Name in results and run directories.
     pub name: String,
@@ -232,7 +235,7 @@ pub struct Selection {
 }
 
 /// One run of a bench.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Job {
     /// Scenario family.
     pub family: String,
@@ -416,7 +419,7 @@ pub fn parse_result(text: &str) -> Result<ResultDigest, String> {
 }
 
 /// What one run of a bench gave.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRow {
     /// The run.
     pub job: Job,

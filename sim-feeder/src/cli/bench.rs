@@ -18,6 +18,7 @@ use interfaces::ShutdownFlag;
 use interfaces::exit::ConfigProblem;
 use sim_feeder::bench::plot::report_plots;
 use sim_feeder::bench::render::{ReportInput, report_md, runs_csv, summary_json};
+use sim_feeder::bench::shard::{self, IndexedRow, SHARD_FILE, SHARD_FORMAT, Shard, ShardRecord};
 use sim_feeder::bench::summary::{BenchInfo, Summary};
 use sim_feeder::bench::{self, Job, RunRow, Selection};
 use sim_feeder::report::Outcome;
@@ -33,6 +34,7 @@ const STOP_GRACE: Duration = Duration::from_secs(5);
 /// What one run was started with.
 struct RunSpec<'a> {
     exe: &'a Path,
+    scenarios: &'a Path,
     args: &'a BenchArgs,
     config: &'a DaemonArgs,
     out: &'a Path,
@@ -41,16 +43,25 @@ struct RunSpec<'a> {
 /// Runs the bench; returns the exit code (0 when every run ended, 1 when interrupted or when a
 /// run could not be executed; the outcomes themselves are results, not errors).
 pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
-    // The scenario file and the selection configure the bench: their errors are configuration
-    // errors (exit code 3).
-    let jobs = scenario::load_scenarios(&args.scenarios)
+    let Some(scenarios) = args.scenarios.as_deref() else {
+        return Err(ConfigProblem("bench: --scenarios FILE.csv is required".into()).into());
+    };
+    // The scenario file, the selection and the shard configure the bench: their errors are
+    // configuration errors (exit code 3).
+    let (all, shard) = scenario::load_scenarios(scenarios)
         .map_err(anyhow::Error::from)
-        .and_then(|scenarios| Ok(bench::plan(&scenarios, &selection(args)?)?))
+        .and_then(|list| {
+            let all = bench::plan(&list, &selection(args)?)?;
+            let shard = args.shard.as_deref().map(shard::parse_shard).transpose()?.unwrap_or(Shard::WHOLE);
+            Ok((all, shard))
+        })
         .map_err(|e| ConfigProblem(format!("{e:#}")))?;
+    let mine = shard::select(&all, shard);
     if config.check_config {
-        println!("bench selection is valid: {} runs", jobs.len());
+        println!("bench selection is valid: {} runs (shard {shard}: {})", all.len(), mine.len());
         return Ok(0);
     }
+    let (indices, jobs): (Vec<usize>, Vec<Job>) = mine.into_iter().unzip();
     let parallel = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
     let runs_dir = args.out.join("runs");
     fs::create_dir_all(&runs_dir).with_context(|| format!("cannot create '{}'", runs_dir.display()))?;
@@ -63,7 +74,7 @@ pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    let spec = RunSpec { exe: &exe, args, config, out: &args.out };
+    let spec = RunSpec { exe: &exe, scenarios, args, config, out: &args.out };
     let next = AtomicUsize::new(0);
     let rows: Mutex<Vec<(usize, RunRow)>> = Mutex::new(Vec::with_capacity(jobs.len()));
     let started = Instant::now();
@@ -89,23 +100,95 @@ pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
     let wall_s = started.elapsed().as_secs_f64();
     let mut rows = rows.into_inner().unwrap_or_else(|e| e.into_inner());
     rows.sort_by_key(|(i, _)| *i);
-    let rows: Vec<RunRow> = rows.into_iter().map(|(_, r)| r).collect();
-
     let info = BenchInfo { wall_s, planned: jobs.len() as u64, interrupted: stop.is_set(), jobs: parallel };
-    let summary = Summary::new(&rows, info);
-    let plots = report_plots(&rows);
+    let record = ShardRecord {
+        format: SHARD_FORMAT,
+        shard,
+        selected: all.len() as u64,
+        digest: shard::selection_digest(&all),
+        wall_s,
+        interrupted: info.interrupted,
+        jobs: parallel,
+        rows: rows.iter().map(|(i, r)| IndexedRow { index: indices[*i], row: r.clone() }).collect(),
+    };
+    let rows: Vec<RunRow> = rows.into_iter().map(|(_, r)| r).collect();
+    let summary = write_outputs(&args.out, &rows, info, &record)?;
+    Ok(print_summary(&summary, &args.out))
+}
+
+/// `sim-feeder bench merge`: the whole campaign from its slices' output directories.
+pub fn merge(dirs: &[std::path::PathBuf], out: &Path) -> Result<u8> {
+    let mut records = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        let path = d.join(SHARD_FILE);
+        let text = fs::read_to_string(&path).with_context(|| format!("cannot read '{}'", path.display()))?;
+        records.push(ShardRecord::parse(&text).map_err(|e| anyhow::anyhow!("'{}': {e}", path.display()))?);
+    }
+    let (rows, info) = shard::merge(&records).map_err(|e| ConfigProblem(e.to_string()))?;
+    fs::create_dir_all(out.join("runs")).with_context(|| format!("cannot create '{}'", out.display()))?;
+    let out_is = |d: &Path| fs::canonicalize(d).ok() == fs::canonicalize(out).ok();
+    for (d, r) in dirs.iter().zip(&records) {
+        if out_is(d) {
+            continue;
+        }
+        for x in &r.rows {
+            let to = out.join(&x.row.run_dir);
+            let _ = fs::remove_dir_all(&to);
+            copy_dir(&d.join(&x.row.run_dir), &to)
+                .with_context(|| format!("cannot copy run '{}' of '{}'", x.row.run_dir, d.display()))?;
+        }
+    }
+    let first = &records[0];
+    let mut whole = ShardRecord {
+        shard: Shard::WHOLE,
+        wall_s: info.wall_s,
+        interrupted: info.interrupted,
+        jobs: info.jobs,
+        rows: records.iter().flat_map(|r| r.rows.iter().cloned()).collect(),
+        ..first.clone()
+    };
+    whole.rows.sort_by_key(|x| x.index);
+    let summary = write_outputs(out, &rows, info, &whole)?;
+    Ok(print_summary(&summary, out))
+}
+
+/// Copies the files of directory `from` (a run's: results, picture, logs) into `to`, recursively.
+fn copy_dir(from: &Path, to: &Path) -> std::io::Result<()> {
+    fs::create_dir_all(to)?;
+    for e in fs::read_dir(from)? {
+        let e = e?;
+        let target = to.join(e.file_name());
+        if e.file_type()?.is_dir() {
+            copy_dir(&e.path(), &target)?;
+        } else {
+            fs::copy(e.path(), target)?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes runs.csv, summary.json, the plots, report.md and shard.json into `out`.
+fn write_outputs(out: &Path, rows: &[RunRow], info: BenchInfo, record: &ShardRecord) -> Result<Summary> {
+    let summary = Summary::new(rows, info);
+    let plots = report_plots(rows);
     let write = |name: &str, text: &str| {
-        let path = args.out.join(name);
+        let path = out.join(name);
         fs::write(&path, text).with_context(|| format!("cannot write '{}'", path.display()))
     };
-    write("runs.csv", &runs_csv(&rows)?)?;
+    write("runs.csv", &runs_csv(rows)?)?;
     write("summary.json", &summary_json(&summary))?;
     for p in &plots {
         write(&p.file, &p.svg)?;
     }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    write("report.md", &report_md(&ReportInput { summary: &summary, rows: &rows, plots: &plots, command: &command }))?;
+    write("report.md", &report_md(&ReportInput { summary: &summary, rows, plots: &plots, command: &command }))?;
+    write(SHARD_FILE, &record.to_json())?;
+    Ok(summary)
+}
 
+/// Prints the one-line summary; the exit code: 1 when interrupted or when a run could not be
+/// executed, else 0.
+fn print_summary(summary: &Summary, out: &Path) -> u8 {
     let o = &summary.overall;
     println!(
         "runs={} success={} collision={} abort={} timeout={} error={} sim_s={:.0} wall_s={:.1} \
@@ -117,19 +200,19 @@ pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
         o.timeout,
         o.error,
         o.sim_s,
-        wall_s,
+        summary.wall_s,
         o.realtime_factor.map_or_else(|| "-".to_owned(), |f| format!("{f:.1}")),
         figure(o.planner_cycle_us_p50),
         figure(o.planner_cycle_us_p99),
         figure(o.planner_cycle_us_max),
         figure(o.planner_allocs_per_cycle_max),
-        args.out.join("report.md").display(),
+        out.join("report.md").display(),
     );
     if summary.interrupted {
         eprintln!("sim-feeder: bench interrupted: {} of {} runs not made", summary.not_run, summary.planned);
-        return Ok(1);
+        return 1;
     }
-    Ok(if o.error > 0 { 1 } else { 0 })
+    if o.error > 0 { 1 } else { 0 }
 }
 
 fn figure<T: std::fmt::Display>(v: Option<T>) -> String {
@@ -174,7 +257,7 @@ fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) ->
     a.extend([
         "run".to_owned(),
         "--scenarios".to_owned(),
-        spec.args.scenarios.display().to_string(),
+        spec.scenarios.display().to_string(),
         "--family".to_owned(),
         job.family.clone(),
         "--seed".to_owned(),

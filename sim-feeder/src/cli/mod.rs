@@ -30,6 +30,7 @@ Three subcommands:
 diff-drive robot) in a fresh isolated domain, publishes the goal, and reports exactly one outcome \
 (exit code 0 success, 10 collision, 11 abort, 12 timeout; 1 an error during the run).
   bench  many runs in parallel (families x seeds x fields of view x robots x planners), each as `run` does it, aggregated into DIR/runs.csv, DIR/summary.json and DIR/report.md with plots.
+  bench --shard K/N makes only every N-th of those runs, starting with run K, and `bench merge DIR..` combines the slices' output directories into the outputs of the whole campaign (docs/CAMPAIGNS.md).
   serve  the simulator alone, as a daemon, for deployment-like runs and fault tests.
 
 Configuration: --config FILE and --set KEY=VALUE layer the simulator's own settings (see \
@@ -48,6 +49,7 @@ Examples:
   sim-feeder bench --scenarios worlds/scenarios.csv --family sector --seeds 0 --fov 60,360 \\
       --planner potential-gap,dwa
   sim-feeder bench --scenarios worlds/scenarios.csv --paper --family sector --seeds 0 --fov 360
+  sim-feeder bench --scenarios worlds/scenarios.csv --family sector,office --seeds 0 --shard 2/2
   sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0
   sim-feeder serve --map worlds/sector.yaml --start -9,6.2,0 --set clock.mode=lockstep \\
       --participants planner
@@ -111,10 +113,13 @@ struct ChildArgs {
 
 /// `sim-feeder bench`.
 #[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct BenchArgs {
+    #[command(subcommand)]
+    action: Option<BenchAction>,
     /// Scenario CSV, as for `run`
-    #[arg(long, value_name = "FILE.csv")]
-    scenarios: PathBuf,
+    #[arg(long, value_name = "FILE.csv", required = true)]
+    scenarios: Option<PathBuf>,
     /// Families to run, comma separated [default: every family of the file]
     #[arg(long, value_name = "F[,F..]", value_delimiter = ',')]
     family: Vec<String>,
@@ -161,8 +166,33 @@ struct BenchArgs {
     /// `planner-service replay`); successful runs' logs are deleted
     #[arg(long)]
     keep_failed_logs: bool,
+    /// Make only the K-th of N disjoint slices of the selected runs (every N-th run of the plan,
+    /// starting with run K), for a campaign spread over machines or cluster tasks; `bench merge`
+    /// puts the slices' output directories back together (docs/CAMPAIGNS.md)
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
     #[command(flatten)]
     children: ChildArgs,
+}
+
+/// What `sim-feeder bench` does besides running a selection.
+#[derive(Debug, Subcommand)]
+enum BenchAction {
+    /// Combine the output directories of a sharded campaign (`bench --shard K/N`, every slice
+    /// once) into the runs.csv, summary.json and report.md one unsharded bench would write
+    Merge(MergeArgs),
+}
+
+/// `sim-feeder bench merge`.
+#[derive(Debug, Args)]
+struct MergeArgs {
+    /// Output directories of the slices (each holds a shard.json), in any order
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+    /// Output directory of the whole campaign; the runs' directories are copied into its runs/
+    /// unless it is one of the slices' directories
+    #[arg(long, value_name = "DIR", default_value = "runs/bench")]
+    out: PathBuf,
 }
 
 /// Noise preset on the command line.
@@ -346,6 +376,7 @@ pub fn main(cli: Cli) -> Result<u8> {
             let cfg = load_config(&cli.config, &extra)?;
             run::run(&args, &cli.config, cfg)
         }
+        Command::Bench(BenchArgs { action: Some(BenchAction::Merge(m)), .. }) => bench::merge(&m.dirs, &m.out),
         Command::Bench(args) => {
             if cli.config.domain.domain.is_some() || cli.config.domain.ipc_root.is_some() {
                 Cli::command()
