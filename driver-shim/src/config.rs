@@ -40,9 +40,9 @@ config_section! {
         /// Where the wheel commands go.
         pub backend: BackendConfig = BackendConfig::default(), section;
         /// Domain and iceoryx2 root directory.
-        pub ipc: IpcConfig = IpcConfig::default(), table;
+        pub ipc: IpcConfig = IpcConfig::default(), section;
         /// Optional real-time set-up of the control thread.
-        pub realtime: RealtimeConfig = RealtimeConfig::default(), table;
+        pub realtime: RealtimeConfig = RealtimeConfig::default(), section;
     }
 }
 
@@ -220,9 +220,6 @@ impl ShimConfig {
             ));
         }
         self.backend.odrive.check_rules(out);
-        if let Err(message) = self.realtime.validate() {
-            out.push(RangeError::from_message(&message));
-        }
     }
 
     /// [`check`](Self::check) as one result: the first problem, or `Ok`.

@@ -8,8 +8,6 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
-
 use crate::error::IpcError;
 
 /// Environment variable naming the domain (overrides configuration).
@@ -19,24 +17,20 @@ pub const ENV_ROOT: &str = "PGAP_IPC_ROOT";
 /// Default domain name.
 pub const DEFAULT_DOMAIN: &str = "pgap";
 
-/// The `[ipc]` section shared by every daemon's configuration file.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct IpcConfig {
-    /// Domain name: letters, digits, `-` and `_`, at most 24 characters. Processes talk only within
-    /// one domain. Default "pgap"; the environment variable `PGAP_DOMAIN` overrides it.
-    pub domain: String,
-    /// Directory for iceoryx2's records of this domain, created with mode 0700. Default:
-    /// `$XDG_RUNTIME_DIR/pgap/<domain>` when that variable is set, else `/run/pgap/<domain>`
-    /// (systemd's `RuntimeDirectory=pgap`); never under /tmp, whose cleaners would delete the
-    /// records of a running daemon. At most [`max_root_len`] bytes (56 for domain "pgap").
-    /// `PGAP_IPC_ROOT` overrides it.
-    pub root_path: Option<PathBuf>,
-}
-
-impl Default for IpcConfig {
-    fn default() -> Self {
-        Self { domain: DEFAULT_DOMAIN.to_owned(), root_path: None }
+crate::config_section! {
+    /// The `[ipc]` section shared by every daemon's configuration file. The name and root have
+    /// no numeric range: [`Domain::new`] checks them once the environment has had its say.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct IpcConfig {
+        /// Domain name: letters, digits, `-` and `_`, at most 24 characters. Processes talk only
+        /// within one domain. The environment variable `PGAP_DOMAIN` overrides it.
+        pub domain: String = DEFAULT_DOMAIN.to_owned(), any;
+        /// Directory for iceoryx2's records of this domain, created with mode 0700. Unset:
+        /// `$XDG_RUNTIME_DIR/pgap/<domain>` when that variable is set, else `/run/pgap/<domain>`
+        /// (systemd's `RuntimeDirectory=pgap`); never under /tmp, whose cleaners would delete
+        /// the records of a running daemon. At most 56 bytes for domain "pgap" (`max_root_len`).
+        /// `PGAP_IPC_ROOT` overrides it.
+        pub root_path: Option<PathBuf> = None, any;
     }
 }
 

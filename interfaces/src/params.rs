@@ -27,23 +27,6 @@ impl RangeError {
     }
 }
 
-impl RangeError {
-    /// The error of a hand-written validator that returns `"<field> = <value>: <rule>"` or
-    /// `"<field> = <value> is out of range: must be <rule>"` (sections not declared with
-    /// [`config_section!`](crate::config_section) yet); any other message becomes the rule.
-    pub fn from_message(message: &str) -> Self {
-        let Some((field, rest)) = message.split_once(" = ") else {
-            let (field, rule) = message.split_once(' ').unwrap_or((message, ""));
-            return Self { field: field.to_owned(), value: String::new(), rule: rule.to_owned() };
-        };
-        let (value, rule) = match rest.split_once(" is out of range: must be ") {
-            Some(parts) => parts,
-            None => rest.split_once(": ").map_or((rest, ""), |(v, r)| (v, r.trim_start_matches("must be "))),
-        };
-        Self { field: field.to_owned(), value: value.to_owned(), rule: rule.to_owned() }
-    }
-}
-
 /// A numeric interval, each end open or closed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Range {
@@ -433,7 +416,7 @@ mod tests {
     }
 
     #[test]
-    fn hand_written_messages_keep_their_field_value_and_rule() {
+    fn ranges_print_and_contain_as_their_brackets_say() {
         assert_eq!(Range::left_open(0.0, f64::INFINITY).to_string(), "(0, inf)");
         assert_eq!(Range::right_open(0.0, 1.0).to_string(), "[0, 1)");
         assert!(!Range::right_open(0.0, 1.0).contains(1.0) && Range::right_open(0.0, 1.0).contains(0.0));
@@ -443,10 +426,7 @@ mod tests {
         check_range(None::<f64>, Range::closed(1.0, 2.0), "", "jerk", &mut out);
         check_range(Some(0.5), Range::closed(1.0, 2.0), "", "jerk", &mut out);
         assert_eq!(out.len(), 1);
-        let e = RangeError::from_message("realtime.fifo_priority = 100: must be 0..=99");
-        assert_eq!((e.field.as_str(), e.value.as_str(), e.rule.as_str()), ("realtime.fifo_priority", "100", "0..=99"));
-        let e = RangeError::from_message("flight_recorder.seconds = 0 is out of range: must be within (0, 120]");
-        assert_eq!(e.to_string(), "flight_recorder.seconds = 0 is out of range: must be within (0, 120]");
+        assert_eq!(out[0].to_string(), "jerk = 0.5 is out of range: must be within [1, 2]");
     }
 
     #[test]

@@ -22,8 +22,6 @@ use core::cell::{Cell, UnsafeCell};
 use core::sync::atomic::{AtomicU64, Ordering};
 use std::alloc::System;
 
-use serde::{Deserialize, Serialize};
-
 /// Size of one pool block \[bytes\]; larger requests go to the heap.
 pub const POOL_BLOCK_SIZE: usize = 256;
 /// Alignment of every pool block \[bytes\].
@@ -322,35 +320,22 @@ impl CycleStats {
     }
 }
 
-/// The `[realtime]` section of a daemon's configuration. Every step is optional and skipped
-/// with a warning when the process lacks the permission (see docs/DEPLOYMENT.md for granting
-/// `CAP_SYS_NICE` / `LimitRTPRIO` and `LimitMEMLOCK` without running as root).
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RealtimeConfig {
-    /// Lock all current and future memory (`mlockall`) so the cycle never page-faults.
-    /// Default false.
-    pub lock_memory: bool,
-    /// SCHED_FIFO priority of the cycle thread, 1..=99; 0 keeps the normal scheduler. Default 0.
-    pub fifo_priority: u8,
-    /// CPU the cycle thread is pinned to; none by default.
-    pub cpu: Option<usize>,
+crate::config_section! {
+    /// The `[realtime]` section of a daemon's configuration. Every step is optional and skipped
+    /// with a warning when the process lacks the permission (see docs/DEPLOYMENT.md for granting
+    /// `CAP_SYS_NICE` / `LimitRTPRIO` and `LimitMEMLOCK` without running as root).
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct RealtimeConfig {
+        /// Lock all current and future memory (`mlockall`) so the cycle never page-faults.
+        pub lock_memory: bool = false, any;
+        /// SCHED_FIFO priority of the cycle thread, 1 to 99; 0 keeps the normal scheduler.
+        pub fifo_priority: u8 = 0, closed(0, 99);
+        /// CPU the cycle thread is pinned to (below the kernel's CPU_SETSIZE); unset: none.
+        pub cpu: Option<usize> = None, right_open(0, libc::CPU_SETSIZE);
+    }
 }
 
 impl RealtimeConfig {
-    /// Checks the ranges; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.fifo_priority > 99 {
-            return Err(format!("realtime.fifo_priority = {}: must be 0..=99", self.fifo_priority));
-        }
-        if let Some(cpu) = self.cpu
-            && cpu >= libc::CPU_SETSIZE as usize
-        {
-            return Err(format!("realtime.cpu = {cpu}: no such CPU"));
-        }
-        Ok(())
-    }
-
     /// Applies the set-up to the calling thread (and process, for memory locking). Returns a
     /// warning for every step that could not be done; never fails.
     pub fn apply_to_current_thread(&self) -> Vec<String> {
@@ -380,8 +365,8 @@ impl RealtimeConfig {
             }
         }
         if let Some(cpu) = self.cpu {
-            // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays within it because
-            // `validate` bounded `cpu` by CPU_SETSIZE.
+            // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET indexes it with a bounds
+            // check (the range check has already refused a `cpu` beyond CPU_SETSIZE).
             let rc = unsafe {
                 let mut set: libc::cpu_set_t = core::mem::zeroed();
                 libc::CPU_SET(cpu, &mut set);
@@ -424,10 +409,19 @@ mod tests {
 
     #[test]
     fn out_of_range_realtime_settings_name_the_field() {
-        let c = RealtimeConfig { fifo_priority: 120, ..Default::default() };
-        assert!(c.validate().unwrap_err().contains("realtime.fifo_priority"));
-        let c = RealtimeConfig { cpu: Some(100_000), ..Default::default() };
-        assert!(c.validate().unwrap_err().contains("realtime.cpu"));
+        use crate::params::range_errors;
+        let c = RealtimeConfig { fifo_priority: 120, cpu: Some(100_000), ..Default::default() };
+        let text: Vec<String> = range_errors(&c, "realtime").iter().map(ToString::to_string).collect();
+        assert_eq!(
+            text,
+            [
+                "realtime.fifo_priority = 120 is out of range: must be within [0, 99]",
+                "realtime.cpu = 100000 is out of range: must be within [0, 1024)",
+            ]
+        );
+        assert!(range_errors(&RealtimeConfig { fifo_priority: 99, cpu: Some(0), ..Default::default() }, "").is_empty());
+        let back: RealtimeConfig = toml::from_str(&crate::params::annotated_toml(&RealtimeConfig::default())).unwrap();
+        assert_eq!(back, RealtimeConfig::default());
     }
 
     #[test]

@@ -84,11 +84,11 @@ config_section! {
         /// The global planner.
         pub global: GlobalConfig = global_defaults(&PgConfig::default()), section;
         /// Domain and IPC root.
-        pub ipc: IpcConfig = IpcConfig::default(), table;
+        pub ipc: IpcConfig = IpcConfig::default(), section;
         /// Optional real-time set-up of the planning thread.
-        pub realtime: RealtimeConfig = RealtimeConfig::default(), table;
+        pub realtime: RealtimeConfig = RealtimeConfig::default(), section;
         /// The flight recorder.
-        pub flight_recorder: FlightRecorderConfig = FlightRecorderConfig::default(), table;
+        pub flight_recorder: FlightRecorderConfig = FlightRecorderConfig::default(), section;
     }
 }
 
@@ -123,11 +123,6 @@ impl ServiceConfig {
         self.planner.check_rules("planner", out);
         self.dwa.check_rules(out);
         self.global.check_rules(out);
-        for legacy in [self.realtime.validate(), self.flight_recorder.validate()] {
-            if let Err(message) = legacy {
-                out.push(RangeError::from_message(&message));
-            }
-        }
         let circumscribed = self.planner.robot.footprint.circumscribed_radius();
         if self.global.robot_radius > circumscribed + 1e-9 {
             out.push(RangeError::rule(
@@ -185,6 +180,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("planner.projection.r_min"), "{e}");
+    }
+
+    #[test]
+    fn the_shared_sections_range_errors_name_the_field() {
+        let sets = ["realtime.fifo_priority=100", "realtime.cpu=5000", "flight_recorder.seconds=0"];
+        let sets: Vec<String> = sets.iter().map(|s| (*s).to_owned()).collect();
+        let Err(ConfigError::Problems(p)) = ServiceConfig::load(Preset::Nonholonomic, None, &sets) else {
+            panic!("accepted {sets:?}")
+        };
+        let fields: Vec<&str> = p.iter().map(|p| p.field.as_str()).collect();
+        assert_eq!(fields, ["realtime.fifo_priority", "realtime.cpu", "flight_recorder.seconds"]);
+        // Their documentation and defaults are in the annotated file, which loads back.
+        let text = ServiceConfig::default().annotated();
+        for key in ["[ipc]\n", "[realtime]\n", "# Range: [0, 99].\nfifo_priority = 0\n", "# How much to keep [s]."] {
+            assert!(text.contains(key), "{key} missing from\n{text}");
+        }
+        assert_eq!(toml::from_str::<ServiceConfig>(&text).unwrap(), ServiceConfig::default());
     }
 
     #[test]

@@ -9,7 +9,6 @@
 use interfaces::log::{LogError, LogHeader, LogWriter};
 use interfaces::msg::{LaserScan, NavGoal, Odometry, PlannerStatus, VelocityCommand};
 use interfaces::topics::TopicId;
-use serde::{Deserialize, Serialize};
 
 /// Scans kept per cycle (a 30 Hz lidar gives at most 2 per 20 Hz cycle).
 pub const SCANS_PER_CYCLE: usize = 2;
@@ -18,45 +17,25 @@ pub const ODOM_PER_CYCLE: usize = 8;
 /// Goal messages kept per cycle.
 pub const GOALS_PER_CYCLE: usize = 4;
 
-/// `[flight_recorder]`
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FlightRecorderConfig {
-    /// Keep the last `seconds` of inputs and outputs and write them on an incident. Default true.
-    pub enabled: bool,
-    /// How much to keep \[s\]. Default 10, range (0, 120].
-    pub seconds: f64,
-    /// Where incident logs go. Default: `$STATE_DIRECTORY/incidents` under systemd (the unit's
-    /// `StateDirectory=pgap`), else `$XDG_STATE_HOME/pgap/incidents`, else
-    /// `~/.local/state/pgap/incidents`.
-    pub directory: Option<std::path::PathBuf>,
-    /// An incident is also a stop from at least this forward speed to zero within one cycle
-    /// while navigating (the planner had to brake: blocked, or the arc guard) [m/s]. Default
-    /// 0.15, range (0, 10].
-    pub sudden_stop_speed: f64,
-}
-
-impl Default for FlightRecorderConfig {
-    fn default() -> Self {
-        Self { enabled: true, seconds: 10.0, directory: None, sudden_stop_speed: 0.15 }
+interfaces::config_section! {
+    /// `[flight_recorder]`
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct FlightRecorderConfig {
+        /// Keep the last `seconds` of inputs and outputs and write them on an incident.
+        pub enabled: bool = true, any;
+        /// How much to keep [s].
+        pub seconds: f64 = 10.0, left_open(0.0, 120.0);
+        /// Where incident logs go. Unset: `$STATE_DIRECTORY/incidents` under systemd (the unit's
+        /// `StateDirectory=pgap`), else `$XDG_STATE_HOME/pgap/incidents`, else
+        /// `~/.local/state/pgap/incidents`.
+        pub directory: Option<std::path::PathBuf> = None, any;
+        /// An incident is also a stop from at least this forward speed to zero within one cycle
+        /// while navigating (the planner had to brake: blocked, or the arc guard) [m/s].
+        pub sudden_stop_speed: f64 = 0.15, left_open(0.0, 10.0);
     }
 }
 
 impl FlightRecorderConfig {
-    /// Checks the ranges; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        if !(self.seconds.is_finite() && self.seconds > 0.0 && self.seconds <= 120.0) {
-            return Err(format!("flight_recorder.seconds = {} is out of range: must be within (0, 120]", self.seconds));
-        }
-        if !(self.sudden_stop_speed.is_finite() && self.sudden_stop_speed > 0.0 && self.sudden_stop_speed <= 10.0) {
-            return Err(format!(
-                "flight_recorder.sudden_stop_speed = {} is out of range: must be within (0, 10]",
-                self.sudden_stop_speed
-            ));
-        }
-        Ok(())
-    }
-
     /// The directory incident logs go to.
     pub fn resolved_directory(&self) -> std::path::PathBuf {
         if let Some(d) = &self.directory {
@@ -239,6 +218,21 @@ impl FlightRecorder {
 mod tests {
     use super::*;
     use interfaces::log::{LogMessage, LogReader};
+
+    #[test]
+    fn out_of_range_recorder_settings_name_the_field() {
+        let c = FlightRecorderConfig { seconds: 0.0, sudden_stop_speed: 10.5, ..Default::default() };
+        let text: Vec<String> =
+            interfaces::params::range_errors(&c, "flight_recorder").iter().map(ToString::to_string).collect();
+        assert_eq!(
+            text,
+            [
+                "flight_recorder.seconds = 0 is out of range: must be within (0, 120]",
+                "flight_recorder.sudden_stop_speed = 10.5 is out of range: must be within (0, 10]",
+            ]
+        );
+        assert!(interfaces::params::range_errors(&FlightRecorderConfig::default(), "").is_empty());
+    }
 
     #[test]
     fn the_ring_keeps_the_newest_cycles_in_order() {

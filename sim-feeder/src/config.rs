@@ -25,9 +25,9 @@ config_section! {
     #[derive(Debug, Clone, PartialEq)]
     pub struct SimConfig {
         /// Domain and iceoryx2 root directory (shared by every daemon).
-        pub ipc: IpcConfig = IpcConfig::default(), table;
+        pub ipc: IpcConfig = IpcConfig::default(), section;
         /// Memory locking, priority and CPU of the simulation thread (shared by every daemon).
-        pub realtime: RealtimeConfig = RealtimeConfig::default(), table;
+        pub realtime: RealtimeConfig = RealtimeConfig::default(), section;
         /// Simulated time and lockstep.
         pub clock: ClockConfig = ClockConfig::default(), section;
         /// The simulated lidar.
@@ -277,9 +277,6 @@ impl SimConfig {
 
     /// Pushes every value out of range and every broken rule between fields.
     pub fn check(&self, out: &mut Vec<RangeError>) {
-        if let Err(m) = self.realtime.validate() {
-            out.push(RangeError::from_message(&m));
-        }
         self.check_ranges("", out);
         let c = &self.clock;
         let step_rate = 1000.0 / c.step_ms.max(1) as f64;

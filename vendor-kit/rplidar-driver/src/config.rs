@@ -111,7 +111,7 @@ config_section! {
     #[derive(Debug, Clone, PartialEq)]
     pub struct DriverConfig {
         /// Shared `[ipc]` section (domain, root path).
-        pub ipc: IpcConfig = IpcConfig::default(), table;
+        pub ipc: IpcConfig = IpcConfig::default(), section;
         /// The device.
         pub device: DeviceConfig = DeviceConfig::default(), section;
         /// The scans.
