@@ -237,12 +237,14 @@ impl AllocWindow {
 /// iceoryx2, the allocator and the OS (page faults) happens in the first cycles, so their
 /// allocations and times are not held against the cycle. The planner's value is also the rule by
 /// which `sim-feeder` reads its statuses; the shim's control loop runs at a higher rate and its
-/// back ends open lazily, so it waits longer.
+/// back ends open lazily, so it waits longer, and so does the simulator's step at that rate.
 pub mod warmup {
     /// planner-service's planning cycle.
     pub const PLANNER: u64 = 20;
     /// driver-shim's control cycle.
     pub const DRIVER_SHIM: u64 = 100;
+    /// `sim-feeder serve`'s simulation step (100 Hz by default, like the shim's cycle).
+    pub const SIM: u64 = 100;
 }
 
 /// A daemon's cycle figures: cycles run, worst cycle time, overruns, heap and pool allocations,

@@ -8,6 +8,7 @@ use interfaces::clock::{CycleTimer, LockstepMaster, ParticipantSet, wall_now_ns}
 use interfaces::config::ClockMode;
 use interfaces::exit::{self, ConfigProblem};
 use interfaces::msg::Pose2D;
+use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats};
 use interfaces::{Ipc, ShutdownFlag};
 use sim_feeder::sim::SIM_START_NS;
 use sim_feeder::{Sim, SimConfig, World};
@@ -63,6 +64,9 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
     for w in cfg.realtime.apply_to_current_thread() {
         tracing::warn!("{w}");
     }
+    // As in the other daemons: the small allocations of iceoryx2's loans come from the pool.
+    rt::use_reserved_pool();
+    let mut cycles = CycleStats::new(rt::warmup::SIM);
     let ipc = Ipc::open(&domain, "sim-feeder")?;
     let mut robot = RobotPorts::open(&ipc, sim.model())?;
     // systemd: READY once the robot's topics (and in lockstep the clock) are open; the watchdog
@@ -103,10 +107,17 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
             dropped.push(missing.to_string());
         }
         while !stop.is_set() && end_ns.is_none_or(|e| sim.now_ns() < e) {
+            // The simulator's own work is its cycle; the wait for the participants is not.
+            let meter = Meter::start();
             robot.receive_commands(&mut sim);
             sim.step();
             robot.publish_due(&mut sim);
-            let report = match master.tick(sim.now_ns(), &stop) {
+            match master.publish_tick(sim.now_ns()) {
+                Err(_) if stop.is_set() => break,
+                r => r?,
+            }
+            cycles.record(meter.sample(cfg.step_ns(), 0));
+            let report = match master.wait_acks(&stop) {
                 Err(_) if stop.is_set() => break,
                 r => r?,
             };
@@ -126,6 +137,7 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
         sim.restart_clock(wall_now_ns());
         robot.publish_due(&mut sim);
         while let Some(tick) = timer.wait(&stop)? {
+            let meter = Meter::start();
             robot.receive_commands(&mut sim);
             // Keep simulated time on the wall clock: integrate the steps a late cycle missed.
             late_steps += tick.skipped;
@@ -133,6 +145,7 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
                 sim.step();
             }
             robot.publish_due(&mut sim);
+            cycles.record(meter.sample(cfg.step_ns(), tick.skipped));
             report_collision(&sim, &mut collision_reported);
             if end_ns.is_some_and(|e| sim.now_ns() >= e) {
                 break;
@@ -154,12 +167,42 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
         commands_overflowed = c.overflowed,
         command_timeouts = c.timeouts,
         late_steps,
+        cycles = cycles.cycles,
+        worst_cycle_us = cycles.worst_after_warmup_ns / 1000,
+        overruns = cycles.overruns,
+        heap_allocs_after_warmup = cycles.heap_after_warmup,
+        worst_cycle_heap_allocs = cycles.worst_cycle_heap,
+        pool_allocs = cycles.pool_allocs,
         publish_failures = robot.publish_failures,
         receive_failures = robot.receive_failures,
         dropped_participants = ?dropped,
         "simulator stopped"
     );
     Ok(0)
+}
+
+/// One simulation cycle being measured, for [`CycleStats`].
+struct Meter {
+    window: AllocWindow,
+    started: Instant,
+}
+
+impl Meter {
+    fn start() -> Self {
+        Self { window: AllocWindow::start(), started: Instant::now() }
+    }
+
+    /// The cycle so far, against the step period `step_ns`, after `skipped` missed periods.
+    fn sample(&self, step_ns: u64, skipped: u64) -> CycleSample {
+        let duration_ns = self.started.elapsed().as_nanos() as u64;
+        CycleSample {
+            duration_ns,
+            overran: duration_ns > step_ns,
+            skipped,
+            heap: self.window.heap_allocs(),
+            pool: self.window.pool_allocs(),
+        }
+    }
 }
 
 /// When a run of `duration_s` (positive) from `start_ns` ends [ns]. A duration beyond the range
