@@ -5,6 +5,8 @@
 //! - [`base`]: differential-drive, unicycle and holonomic base models, exact arc integration.
 //! - [`sim`]: the simulation stepped on a fixed time grid: command consumption, bumper,
 //!   odometry, clearance and path length.
+//! - [`lockstep`]: the lockstep driver: the one stepping order of `run`, `serve` and
+//!   `pgap-inproc`, over any [`lockstep::Participants`].
 //! - [`scenario`]: the benchmark's scenario CSV.
 //! - [`report`]: outcomes, `result.json`, the SVG picture of a run.
 //! - [`stats`]: the planner's figures of a run (compute time, allocations) and the mergeable
@@ -21,6 +23,7 @@ pub mod bench;
 pub mod config;
 pub mod error;
 pub mod lidar;
+pub mod lockstep;
 pub mod report;
 pub mod scenario;
 pub mod sim;

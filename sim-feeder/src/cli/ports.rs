@@ -6,6 +6,7 @@ use interfaces::msg::{LaserScan, Odometry, VelocityCommand, WheelCommand};
 use interfaces::{Ipc, Publisher, Subscriber, topics};
 use sim_feeder::Sim;
 use sim_feeder::config::RobotModel;
+use sim_feeder::lockstep::SensorFrame;
 
 /// The simulated robot's side of the IPC.
 pub struct RobotPorts {
@@ -71,54 +72,17 @@ impl RobotPorts {
         }
     }
 
-    /// Publishes the sensor data due at the simulation's current time.
-    pub fn publish_due(&mut self, sim: &mut Sim) {
-        let due = sim.take_due();
-        if due.scan && self.scan.publish_with(|s| sim.fill_scan(s)).is_err() {
+    /// Publishes the sensor data of `sensors` that is due.
+    pub fn publish(&mut self, sensors: &SensorFrame) {
+        if let Some(scan) = sensors.scan()
+            && self.scan.publish_with(|s| *s = *scan).is_err()
+        {
             self.publish_failures += 1;
         }
-        if due.odom && self.odom.publish(&sim.odometry()).is_err() {
-            self.publish_failures += 1;
-        }
-    }
-
-    /// Computes the sensor data due at the simulation's current time (ray casting included)
-    /// into `next`, to be published later by [`RobotPorts::publish_prepared`].
-    pub fn prepare_due(sim: &mut Sim, next: &mut Prepared) {
-        let due = sim.take_due();
-        next.scan = due.scan;
-        if due.scan {
-            sim.fill_scan(&mut next.scan_msg);
-        }
-        next.odom = due.odom.then(|| sim.odometry());
-    }
-
-    /// Publishes what [`RobotPorts::prepare_due`] computed.
-    pub fn publish_prepared(&mut self, next: &Prepared) {
-        if next.scan && self.scan.publish_with(|s| *s = *next.scan_msg).is_err() {
-            self.publish_failures += 1;
-        }
-        if let Some(o) = &next.odom
+        if let Some(o) = &sensors.odom
             && self.odom.publish(o).is_err()
         {
             self.publish_failures += 1;
         }
-    }
-}
-
-/// Sensor data of the next step, computed ahead while the participants run the current one.
-#[derive(Debug)]
-pub struct Prepared {
-    /// A scan is due.
-    pub scan: bool,
-    /// The scan.
-    pub scan_msg: Box<interfaces::msg::LaserScan>,
-    /// Odometry, if due.
-    pub odom: Option<interfaces::msg::Odometry>,
-}
-
-impl Default for Prepared {
-    fn default() -> Self {
-        Self { scan: false, scan_msg: Box::new(interfaces::msg::LaserScan::EMPTY), odom: None }
     }
 }

@@ -14,13 +14,18 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use std::ops::ControlFlow;
+
 use interfaces::clock::{LockstepMaster, Participant};
 use interfaces::log::LogHeader;
 use interfaces::map::OccupancyMap;
-use interfaces::msg::{GoalCommand, NavGoal, PlannerState, PlannerStatus, StatusReason, Trajectory};
+use interfaces::msg::{
+    GoalCommand, NavGoal, PlannerState, PlannerStatus, SimClock, StatusReason, Trajectory, VelocityCommand,
+};
 use interfaces::topics::TopicId;
-use interfaces::{Domain, Ipc, ShutdownFlag, topics};
+use interfaces::{Domain, Ipc, Publisher, ShutdownFlag, Subscriber, topics};
 use sim_feeder::config::RobotModel;
+use sim_feeder::lockstep::{LockstepDriver, Participants, Pipeline, SensorFrame};
 use sim_feeder::report::{self, CollisionReport, Outcome, Picture, Point, RecordReport, RunResult};
 use sim_feeder::scenario::{self, Scenario};
 use sim_feeder::sim::SIM_START_NS;
@@ -28,7 +33,7 @@ use sim_feeder::stats::{PlannerFigures, PlannerTally};
 use sim_feeder::{Sim, SimConfig, World};
 
 use super::children::Children;
-use super::ports::{Prepared, Received, RobotPorts};
+use super::ports::{Received, RobotPorts};
 use super::record::{Rec, Recorder};
 use super::{LOCKSTEP, RunArgs, default_participants};
 use interfaces::cli::DaemonArgs;
@@ -377,9 +382,10 @@ fn drive(
     rec: &mut Rec,
 ) -> Ended {
     let mut view = PlannerView { goal_id, ..Default::default() };
-    let mut steps = 0;
+    let mut driver = LockstepDriver::new(Pipeline::Ahead);
     let mut wall = Instant::now();
-    let r = drive_loop(cfg, sc, domain, participants, sim, stop, abort, &mut view, &mut steps, &mut wall, rec);
+    let r = RunParticipants::open(cfg, sc, domain, participants, sim.model(), stop, abort, &mut view, &mut wall, rec)
+        .and_then(|mut p| driver.run(sim, &mut p));
     let (outcome, error) = match r {
         Ok(o) => (o, None),
         // A signal also interrupts the lockstep wait, which the IPC layer reports as an error.
@@ -390,7 +396,7 @@ fn drive(
         outcome,
         error,
         trajectories: std::mem::take(&mut view.trajectories),
-        steps,
+        steps: driver.steps(),
         wall: wall.elapsed(),
         planner_state: view.state,
         planner_reason: view.reason,
@@ -398,150 +404,197 @@ fn drive(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn drive_loop(
-    cfg: &SimConfig,
-    sc: &Scenario,
-    domain: &Domain,
-    participants: &[Participant],
-    sim: &mut Sim,
-    stop: &ShutdownFlag,
-    abort: &ShutdownFlag,
-    view: &mut PlannerView,
-    steps: &mut u64,
-    wall: &mut Instant,
-    rec: &mut Rec,
-) -> Result<Outcome> {
-    let ipc = Ipc::open(domain, "sim-feeder")?;
-    let mut robot = RobotPorts::open(&ipc, sim.model())?;
-    let goals = ipc.publisher(&topics::GOAL)?;
-    let status = ipc.subscriber(&topics::PLANNER_STATUS)?;
-    let trajectories = ipc.subscriber(&topics::TRAJECTORY)?;
-    // Recording only: the planner's commands also where the base takes wheel commands, and the
-    // clock ticks exactly as the lockstep master published them.
-    let cmd_vel =
-        (rec.active() && sim.model() == RobotModel::DiffDrive).then(|| ipc.subscriber(&topics::CMD_VEL)).transpose()?;
-    let clock = rec.active().then(|| ipc.subscriber(&topics::SIM_CLOCK)).transpose()?;
-    let mut last_tick = 0;
-    let mut record_ticks = |rec: &mut Rec, at_ns: u64| -> Result<()> {
-        if let Some(c) = &clock {
+/// The daemons of a run as the lockstep driver's participants: the robot's topics, the goal,
+/// the planner's outputs, the recorder, and the outcome rules.
+struct RunParticipants<'a> {
+    cfg: &'a SimConfig,
+    sc: &'a Scenario,
+    stop: &'a ShutdownFlag,
+    abort: &'a ShutdownFlag,
+    view: &'a mut PlannerView,
+    /// Reset when every participant has joined: the run's wall time excludes the start-up.
+    wall: &'a mut Instant,
+    rec: &'a mut Rec,
+    master: LockstepMaster,
+    robot: RobotPorts,
+    goals: Publisher<NavGoal>,
+    status: Subscriber<PlannerStatus>,
+    trajectories: Subscriber<Trajectory>,
+    /// Recording only: the planner's commands also where the base takes wheel commands.
+    cmd_vel: Option<Subscriber<VelocityCommand>>,
+    /// Recording only: the clock ticks exactly as the lockstep master published them.
+    clock: Option<Subscriber<SimClock>>,
+    last_tick: u64,
+    /// The time of the last tick published.
+    tick_ns: u64,
+    /// Declared last: the ports above are closed before the node.
+    _ipc: Ipc,
+}
+
+impl<'a> RunParticipants<'a> {
+    #[allow(clippy::too_many_arguments)]
+    fn open(
+        cfg: &'a SimConfig,
+        sc: &'a Scenario,
+        domain: &Domain,
+        participants: &[Participant],
+        model: RobotModel,
+        stop: &'a ShutdownFlag,
+        abort: &'a ShutdownFlag,
+        view: &'a mut PlannerView,
+        wall: &'a mut Instant,
+        rec: &'a mut Rec,
+    ) -> Result<Self> {
+        let ipc = Ipc::open(domain, "sim-feeder")?;
+        let ack_timeout = Duration::from_secs_f64(cfg.clock.ack_timeout_s);
+        Ok(Self {
+            robot: RobotPorts::open(&ipc, model)?,
+            goals: ipc.publisher(&topics::GOAL)?,
+            status: ipc.subscriber(&topics::PLANNER_STATUS)?,
+            trajectories: ipc.subscriber(&topics::TRAJECTORY)?,
+            cmd_vel: (rec.active() && model == RobotModel::DiffDrive)
+                .then(|| ipc.subscriber(&topics::CMD_VEL))
+                .transpose()?,
+            clock: rec.active().then(|| ipc.subscriber(&topics::SIM_CLOCK)).transpose()?,
+            master: LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?,
+            last_tick: 0,
+            tick_ns: SIM_START_NS,
+            cfg,
+            sc,
+            stop,
+            abort,
+            view,
+            wall,
+            rec,
+            _ipc: ipc,
+        })
+    }
+
+    fn record_ticks(&mut self, at_ns: u64) -> Result<()> {
+        if let Some(c) = &self.clock {
             // The master repeats tick 1 until everyone has joined: keep each tick once.
+            let (rec, last_tick) = (&mut *self.rec, &mut self.last_tick);
             c.drain(|m| {
-                if m.tick > last_tick {
-                    last_tick = m.tick;
+                if m.tick > *last_tick {
+                    *last_tick = m.tick;
                     rec.put(TopicId::SimClock, at_ns, m);
                 }
             })?;
         }
         Ok(())
-    };
-    let ack_timeout = Duration::from_secs_f64(cfg.clock.ack_timeout_s);
-    let mut master = LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?;
-    let goal_id = view.goal_id;
-    let goal = |stamp_ns| NavGoal {
-        stamp_ns,
-        goal_id,
-        x: sc.goal.0,
-        y: sc.goal.1,
-        yaw: 0.0,
-        tolerance: cfg.run.goal_tolerance,
-        command: GoalCommand::Navigate.code(),
-        _reserved: 0,
-    };
+    }
 
-    // The participants run their first cycle on the sensor data of the start time. The goal
-    // follows from the next step on: by then every participant has run a cycle, so its
-    // subscribers exist and the goal arrives at the same step in every run (goals have no
-    // history, so one published earlier could reach a slow starter or not).
-    let mut next = Prepared::default();
-    // The simulated time of the tick whose messages are being published or received.
-    let mut tick_ns = sim.now_ns();
-    RobotPorts::prepare_due(sim, &mut next);
-    robot.publish_prepared(&next);
-    record_prepared(rec, tick_ns, &next);
-    let missing = master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), abort)?;
-    record_ticks(rec, tick_ns)?;
-    if abort.is_set() {
-        return Err(stopped(stop));
+    fn goal(&self, stamp_ns: u64) -> NavGoal {
+        NavGoal {
+            stamp_ns,
+            goal_id: self.view.goal_id,
+            x: self.sc.goal.0,
+            y: self.sc.goal.1,
+            yaw: 0.0,
+            tolerance: self.cfg.run.goal_tolerance,
+            command: GoalCommand::Navigate.code(),
+            _reserved: 0,
+        }
     }
-    if !missing.is_empty() {
-        bail!("lockstep participants {missing} did not join within {} s", cfg.clock.start_timeout_s);
+}
+
+impl Participants for RunParticipants<'_> {
+    type Done = Outcome;
+    type Error = anyhow::Error;
+
+    fn publish(&mut self, tick_ns: u64, sensors: &SensorFrame) -> Result<()> {
+        self.robot.publish(sensors);
+        if let Some(scan) = sensors.scan() {
+            self.rec.put(TopicId::Scan, tick_ns, scan);
+        }
+        if let Some(o) = &sensors.odom {
+            self.rec.put(TopicId::Odom, tick_ns, o);
+        }
+        Ok(())
     }
-    *wall = Instant::now();
-    // Pipelined: the motion over [t, t + step] uses only commands stamped before t, so the step
-    // after a tick (and its ray casting) is computed while the participants run that tick.
-    sim.step();
-    *steps += 1;
-    RobotPorts::prepare_due(sim, &mut next);
-    loop {
-        // Every participant has finished the last tick: its output is in our buffers, and the
-        // simulation is one step ahead of it.
-        if let Some(c) = &cmd_vel {
-            c.drain(|m| rec.put(TopicId::CmdVel, tick_ns, m))?;
+
+    fn start(&mut self, tick_ns: u64) -> Result<()> {
+        let c = &self.cfg.clock;
+        let missing = self.master.start(tick_ns, Duration::from_secs_f64(c.start_timeout_s), self.abort)?;
+        self.record_ticks(tick_ns)?;
+        if self.abort.is_set() {
+            return Err(stopped(self.stop));
         }
-        robot.receive_commands_with(sim, |c| match c {
-            Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),
-            Received::Velocity(m) => rec.put(TopicId::CmdVel, tick_ns, m),
-        });
-        status.drain(|s| {
-            rec.put(TopicId::PlannerStatus, tick_ns, s);
-            view.status(s);
-        })?;
-        trajectories.drain(|t| {
-            rec.put(TopicId::Trajectory, tick_ns, t);
-            view.trajectory(t, sim);
-        })?;
-        let truth = sim.truth();
-        let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
-        if let Some(outcome) = report::judge(
-            sim.collision().is_some(),
-            to_goal,
-            cfg.run.goal_tolerance,
-            view.aborted,
-            sim.elapsed_s(),
-            cfg.run.timeout_s,
-        ) {
-            return Ok(outcome);
+        if !missing.is_empty() {
+            bail!("lockstep participants {missing} did not join within {} s", c.start_timeout_s);
         }
-        if abort.is_set() {
-            return Err(stopped(stop));
+        *self.wall = Instant::now();
+        Ok(())
+    }
+
+    fn tick(&mut self, tick_ns: u64) -> Result<()> {
+        // The goal follows the start tick: by then every participant has run a cycle, so its
+        // subscribers exist and the goal arrives at the same step in every run (goals have no
+        // history, so one published earlier could reach a slow starter or not). The planner may
+        // also subscribe late: repeat until it answers.
+        if !self.view.acknowledged {
+            let g = self.goal(tick_ns);
+            self.goals.publish(&g)?;
+            self.rec.put(TopicId::Goal, tick_ns, &g);
         }
-        tick_ns = sim.now_ns();
-        robot.publish_prepared(&next);
-        record_prepared(rec, tick_ns, &next);
-        if !view.acknowledged {
-            // The planner may subscribe late and goals have no history: repeat until it answers.
-            let g = goal(tick_ns);
-            goals.publish(&g)?;
-            rec.put(TopicId::Goal, tick_ns, &g);
-        }
-        master.publish_tick(tick_ns)?;
-        record_ticks(rec, tick_ns)?;
-        sim.step();
-        *steps += 1;
-        RobotPorts::prepare_due(sim, &mut next);
-        let report = master.wait_acks(abort)?;
-        if abort.is_set() {
-            return Err(stopped(stop));
+        self.master.publish_tick(tick_ns)?;
+        self.tick_ns = tick_ns;
+        self.record_ticks(tick_ns)
+    }
+
+    fn wait(&mut self) -> Result<()> {
+        let report = self.master.wait_acks(self.abort)?;
+        if self.abort.is_set() {
+            return Err(stopped(self.stop));
         }
         if !report.missing.is_empty() {
             bail!(
                 "lockstep participants {} did not acknowledge the step at t = {:.2} s within {} s",
                 report.missing,
-                sim.elapsed_s(),
-                cfg.clock.ack_timeout_s
+                (self.tick_ns - SIM_START_NS) as f64 * 1e-9,
+                self.cfg.clock.ack_timeout_s
             );
         }
+        Ok(())
     }
-}
 
-/// Logs the sensor data just published from `next`.
-fn record_prepared(rec: &mut Rec, at_ns: u64, next: &Prepared) {
-    if next.scan {
-        rec.put(TopicId::Scan, at_ns, &*next.scan_msg);
-    }
-    if let Some(o) = &next.odom {
-        rec.put(TopicId::Odom, at_ns, o);
+    fn collect(&mut self, tick_ns: u64, sim: &mut Sim) -> Result<ControlFlow<Outcome>> {
+        // Every participant has finished the tick: its output is in our buffers (and the
+        // simulation is one step ahead of it).
+        let (rec, view) = (&mut *self.rec, &mut *self.view);
+        if let Some(c) = &self.cmd_vel {
+            c.drain(|m| rec.put(TopicId::CmdVel, tick_ns, m))?;
+        }
+        self.robot.receive_commands_with(sim, |c| match c {
+            Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),
+            Received::Velocity(m) => rec.put(TopicId::CmdVel, tick_ns, m),
+        });
+        self.status.drain(|s| {
+            rec.put(TopicId::PlannerStatus, tick_ns, s);
+            view.status(s);
+        })?;
+        self.trajectories.drain(|t| {
+            rec.put(TopicId::Trajectory, tick_ns, t);
+            view.trajectory(t, sim);
+        })?;
+        let truth = sim.truth();
+        let (sc, run) = (self.sc, &self.cfg.run);
+        let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
+        let judged = report::judge(
+            sim.collision().is_some(),
+            to_goal,
+            run.goal_tolerance,
+            view.aborted,
+            sim.elapsed_s(),
+            run.timeout_s,
+        );
+        if let Some(outcome) = judged {
+            return Ok(ControlFlow::Break(outcome));
+        }
+        if self.abort.is_set() {
+            return Err(stopped(self.stop));
+        }
+        Ok(ControlFlow::Continue(()))
     }
 }
 

@@ -1,5 +1,6 @@
 //! `sim-feeder serve`: the simulator as a standalone daemon, in real time or in lockstep.
 
+use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -10,6 +11,7 @@ use interfaces::exit::{self, ConfigProblem};
 use interfaces::msg::Pose2D;
 use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats};
 use interfaces::{Ipc, ShutdownFlag};
+use sim_feeder::lockstep::{LockstepDriver, Participants, Pipeline, SensorFrame};
 use sim_feeder::sim::SIM_START_NS;
 use sim_feeder::{Sim, SimConfig, World};
 
@@ -88,6 +90,7 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
         "simulator serving"
     );
 
+    let mut sensors = SensorFrame::default();
     if lockstep {
         let participants =
             if args.participants.is_empty() { default_participants(cfg.base.model) } else { args.participants.clone() };
@@ -95,47 +98,28 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
             LockstepMaster::new(&ipc, &participants, step, Duration::from_secs_f64(cfg.clock.ack_timeout_s))?;
         master.set_heartbeat(service.heartbeat());
         service.ready(&status)?;
-        robot.publish_due(&mut sim);
-        let missing = match master.start(sim.now_ns(), Duration::from_secs_f64(cfg.clock.start_timeout_s), &stop) {
-            // A signal interrupts the wait, which the IPC layer reports as an error.
-            Err(_) if stop.is_set() => ParticipantSet::EMPTY,
-            r => r?,
+        let mut daemons = Daemons {
+            master,
+            robot: &mut robot,
+            stop: &stop,
+            cfg: &cfg,
+            end_ns,
+            start_ns,
+            tick_ns: start_ns,
+            dropped: &mut dropped,
+            cycles: &mut cycles,
+            meter: None,
+            collision_reported: &mut collision_reported,
         };
-        if !missing.is_empty() && !stop.is_set() {
-            tracing::warn!(%missing, "lockstep participants did not join; going on without them");
-            master.forget(missing);
-            dropped.push(missing.to_string());
-        }
-        while !stop.is_set() && end_ns.is_none_or(|e| sim.now_ns() < e) {
-            // The simulator's own work is its cycle; the wait for the participants is not.
-            let meter = Meter::start();
-            robot.receive_commands(&mut sim);
-            sim.step();
-            robot.publish_due(&mut sim);
-            match master.publish_tick(sim.now_ns()) {
-                Err(_) if stop.is_set() => break,
-                r => r?,
-            }
-            cycles.record(meter.sample(cfg.step_ns(), 0));
-            let report = match master.wait_acks(&stop) {
-                Err(_) if stop.is_set() => break,
-                r => r?,
-            };
-            if !report.missing.is_empty() && !stop.is_set() {
-                // A crashed participant must not hang the simulation (interfaces::clock).
-                tracing::warn!(missing = %report.missing, t_s = sim.elapsed_s(), "participants stopped acknowledging; going on without them");
-                master.forget(report.missing);
-                dropped.push(report.missing.to_string());
-            }
-            report_collision(&sim, &mut collision_reported);
-        }
+        LockstepDriver::new(Pipeline::Off).run(&mut sim, &mut daemons)?;
     } else {
         let mut timer = CycleTimer::wall(step);
         timer.set_heartbeat(service.heartbeat());
         service.ready(&status)?;
         // Sim time is wall time from here on, whatever the set-up cost.
         sim.restart_clock(wall_now_ns());
-        robot.publish_due(&mut sim);
+        sensors.take_due(&mut sim);
+        robot.publish(&sensors);
         while let Some(tick) = timer.wait(&stop)? {
             let meter = Meter::start();
             robot.receive_commands(&mut sim);
@@ -144,7 +128,8 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
             for _ in 0..=tick.skipped {
                 sim.step();
             }
-            robot.publish_due(&mut sim);
+            sensors.take_due(&mut sim);
+            robot.publish(&sensors);
             cycles.record(meter.sample(cfg.step_ns(), tick.skipped));
             report_collision(&sim, &mut collision_reported);
             if end_ns.is_some_and(|e| sim.now_ns() >= e) {
@@ -179,6 +164,88 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
         "simulator stopped"
     );
     Ok(0)
+}
+
+/// The lockstep participants of `serve`, whoever they are: a participant that stops
+/// acknowledging is reported and left out, so a crash does not hang the simulation
+/// (`interfaces::clock`); a stop request or the end of `--duration` ends the run.
+struct Daemons<'a> {
+    master: LockstepMaster,
+    robot: &'a mut RobotPorts,
+    stop: &'a ShutdownFlag,
+    cfg: &'a SimConfig,
+    end_ns: Option<u64>,
+    start_ns: u64,
+    /// The time of the last tick published.
+    tick_ns: u64,
+    dropped: &'a mut Vec<String>,
+    cycles: &'a mut CycleStats,
+    /// The simulator's own work is its cycle (from the commands' arrival to the tick's
+    /// publication); the wait for the participants is not.
+    meter: Option<Meter>,
+    collision_reported: &'a mut bool,
+}
+
+impl Participants for Daemons<'_> {
+    type Done = ();
+    type Error = anyhow::Error;
+
+    fn publish(&mut self, _tick_ns: u64, sensors: &SensorFrame) -> Result<()> {
+        self.robot.publish(sensors);
+        Ok(())
+    }
+
+    fn start(&mut self, tick_ns: u64) -> Result<()> {
+        let timeout = Duration::from_secs_f64(self.cfg.clock.start_timeout_s);
+        let missing = match self.master.start(tick_ns, timeout, self.stop) {
+            // A signal interrupts the wait, which the IPC layer reports as an error.
+            Err(_) if self.stop.is_set() => ParticipantSet::EMPTY,
+            r => r?,
+        };
+        if !missing.is_empty() && !self.stop.is_set() {
+            tracing::warn!(%missing, "lockstep participants did not join; going on without them");
+            self.master.forget(missing);
+            self.dropped.push(missing.to_string());
+        }
+        Ok(())
+    }
+
+    fn tick(&mut self, tick_ns: u64) -> Result<()> {
+        match self.master.publish_tick(tick_ns) {
+            // `collect` ends the run.
+            Err(_) if self.stop.is_set() => return Ok(()),
+            r => r?,
+        }
+        self.tick_ns = tick_ns;
+        if let Some(m) = self.meter.take() {
+            self.cycles.record(m.sample(self.cfg.step_ns(), 0));
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self) -> Result<()> {
+        let report = match self.master.wait_acks(self.stop) {
+            Err(_) if self.stop.is_set() => return Ok(()),
+            r => r?,
+        };
+        if !report.missing.is_empty() && !self.stop.is_set() {
+            let t_s = (self.tick_ns - self.start_ns) as f64 * 1e-9;
+            tracing::warn!(missing = %report.missing, t_s, "participants stopped acknowledging; going on without them");
+            self.master.forget(report.missing);
+            self.dropped.push(report.missing.to_string());
+        }
+        Ok(())
+    }
+
+    fn collect(&mut self, _tick_ns: u64, sim: &mut Sim) -> Result<ControlFlow<()>> {
+        report_collision(sim, self.collision_reported);
+        if self.stop.is_set() || self.end_ns.is_some_and(|e| sim.now_ns() >= e) {
+            return Ok(ControlFlow::Break(()));
+        }
+        self.meter = Some(Meter::start());
+        self.robot.receive_commands(sim);
+        Ok(ControlFlow::Continue(()))
+    }
 }
 
 /// One simulation cycle being measured, for [`CycleStats`].
