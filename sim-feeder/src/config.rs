@@ -258,7 +258,22 @@ config_section! {
     }
 }
 
+/// The override that puts a daemon (or the simulator itself) on the simulator's lockstep clock.
+pub const LOCKSTEP_SETTING: &str = "clock.mode=\"lockstep\"";
+
 impl SimConfig {
+    /// What driver-shim runs with on this simulated base, as `KEY=VALUE` overrides: the lockstep
+    /// clock, the simulated back end and the base's wheel geometry. `sim-feeder run` gives them
+    /// to the shim process, `pgap-inproc` loads its in-process shim core from them.
+    pub fn shim_settings(&self) -> Vec<String> {
+        vec![
+            LOCKSTEP_SETTING.to_owned(),
+            "backend.kind=\"sim\"".to_owned(),
+            format!("kinematics.wheel_radius={:?}", self.base.wheel_radius),
+            format!("kinematics.track_width={:?}", self.base.track_width),
+        ]
+    }
+
     /// Simulated time per step \[ns\].
     pub fn step_ns(&self) -> u64 {
         self.clock.step_ms * 1_000_000

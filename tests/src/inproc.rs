@@ -1,26 +1,29 @@
 //! The whole stack in one process, without IPC: the simulator core, the navigator (with the
-//! global planner run in-line) and the driver shim's control core, stepped on the same tick grid
-//! as the real lockstep run, the planner through the daemon's own cycle
-//! (`planner_service::cycle::PlannerCycle`) with the inputs its subscribers would hold. A development tool for
-//! diagnosing and comparing configurations quickly; the real benchmark runs the real processes.
+//! global planner run in-line) and the driver shim's control core, stepped by the lockstep
+//! driver of `sim-feeder serve` (`sim_feeder::lockstep`, not pipelined), the planner through the
+//! daemon's own cycle (`planner_service::cycle::PlannerCycle`) with the inputs its subscribers
+//! would hold, the shim core with the configuration `sim-feeder run` gives the shim process. A
+//! development tool for diagnosing and comparing configurations quickly; the real benchmark runs
+//! the real processes.
 
+use std::convert::Infallible;
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use driver_shim::config::ShimConfig;
 use driver_shim::control::{CoreConfig, DriveCore};
 use interfaces::map::OccupancyMap;
-use interfaces::msg::{GoalCommand, LaserScan, NavGoal, VelocityCommand, WheelCommand};
+use interfaces::msg::{GoalCommand, NavGoal, VelocityCommand, WheelCommand};
 use planner_service::config::ServiceConfig;
 use planner_service::cycle::{InlineGlobal, PlannerCycle, QueuedInputs};
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::Navigator;
 use sim_feeder::config::{RobotModel, SimConfig};
+use sim_feeder::lockstep::{LockstepDriver, Participants, Pipeline, SensorFrame};
 use sim_feeder::report::{self, Outcome, Picture, Point};
 use sim_feeder::scenario::Scenario;
+use sim_feeder::sim::SIM_START_NS;
 use sim_feeder::{Sim, World};
-
-/// Simulated start time, as in `sim-feeder run`.
-const START_NS: u64 = 1_000_000_000;
 
 /// What one in-process run produced.
 #[derive(Debug, Clone)]
@@ -39,9 +42,25 @@ pub struct InprocRun {
     pub svg: String,
 }
 
-/// Runs `sc` with `planner` (the planner-service configuration) and `sim` (the simulator's).
-pub fn run(sc: &Scenario, planner: &ServiceConfig, sim_cfg: &SimConfig, seed: u64) -> anyhow::Result<InprocRun> {
-    run_with_snapshots(sc, planner, sim_cfg, seed, &[], &mut |_, _| {})
+/// The driver-shim configuration of a simulated run of `sim_cfg`: the settings `sim-feeder run`
+/// gives the shim process ([`SimConfig::shim_settings`]), then `extra` (`KEY=VALUE`, as its
+/// `--shim-set`).
+pub fn shim_config(sim_cfg: &SimConfig, extra: &[String]) -> anyhow::Result<ShimConfig> {
+    let mut sets = sim_cfg.shim_settings();
+    sets.extend_from_slice(extra);
+    Ok(ShimConfig::load(None, &sets)?)
+}
+
+/// Runs `sc` with `planner` (the planner-service configuration), `shim` (the driver shim's, see
+/// [`shim_config`]) and `sim` (the simulator's).
+pub fn run(
+    sc: &Scenario,
+    planner: &ServiceConfig,
+    shim: &ShimConfig,
+    sim_cfg: &SimConfig,
+    seed: u64,
+) -> anyhow::Result<InprocRun> {
+    run_with_snapshots(sc, planner, shim, sim_cfg, seed, &[], &mut |_, _| {})
 }
 
 /// [`run`], calling `snap(time_s, svg)` with a [`snapshot_svg`] at the first planning cycle at or
@@ -49,6 +68,7 @@ pub fn run(sc: &Scenario, planner: &ServiceConfig, sim_cfg: &SimConfig, seed: u6
 pub fn run_with_snapshots(
     sc: &Scenario,
     planner: &ServiceConfig,
+    shim: &ShimConfig,
     sim_cfg: &SimConfig,
     seed: u64,
     at_s: &[f64],
@@ -56,141 +76,203 @@ pub fn run_with_snapshots(
 ) -> anyhow::Result<InprocRun> {
     let mut snaps: Vec<f64> = at_s.to_vec();
     snaps.sort_by(f64::total_cmp);
-    let mut snaps = snaps.into_iter().peekable();
     let world = World::load(&sc.map)?;
     let known = OccupancyMap::load(&sc.known_map)?;
-    let mut sim = Sim::new(world, sim_cfg, sc.start, seed, START_NS)?;
-    let mut global = InlineGlobal::new(GlobalPlanner::new(&planner.global, Some(&known), (0.0, 0.0))?);
-    let mut cycle = PlannerCycle::new(planner);
-    // What the planner's subscribers would hold at its next cycle.
-    let mut inputs = QueuedInputs::like_subscribers();
-    let mut answered = 0;
-    let mut shim = DriveCore::new(CoreConfig::from_config(&ShimConfig::default()));
-    let mut scan = Box::new(LaserScan::EMPTY);
-    let period_ns = (1e9 / planner.rate_hz) as u64;
-    let mut next_plan = START_NS;
-    let mut seq = 0;
-    let goal = NavGoal {
-        stamp_ns: START_NS,
-        goal_id: 1,
-        x: sc.goal.0,
-        y: sc.goal.1,
-        yaw: 0.0,
-        tolerance: sim_cfg.run.goal_tolerance,
-        command: GoalCommand::Navigate.code(),
-        _reserved: 0,
+    let mut sim = Sim::new(world, sim_cfg, sc.start, seed, SIM_START_NS)?;
+    let mut stack = Stack {
+        global: InlineGlobal::new(GlobalPlanner::new(&planner.global, Some(&known), (0.0, 0.0))?),
+        cycle: PlannerCycle::new(planner),
+        inputs: QueuedInputs::like_subscribers(),
+        answered: 0,
+        shim: DriveCore::new(CoreConfig::from_config(shim)),
+        model: sim.model(),
+        period_ns: (1e9 / planner.rate_hz) as u64,
+        next_plan: SIM_START_NS,
+        seq: 0,
+        goal: NavGoal {
+            stamp_ns: SIM_START_NS,
+            goal_id: 1,
+            x: sc.goal.0,
+            y: sc.goal.1,
+            yaw: 0.0,
+            tolerance: sim_cfg.run.goal_tolerance,
+            command: GoalCommand::Navigate.code(),
+            _reserved: 0,
+        },
+        goal_tolerance: sim_cfg.run.goal_tolerance,
+        timeout_s: sim_cfg.run.timeout_s,
+        aborted: false,
+        planner_state: String::new(),
+        last_path: Vec::new(),
+        planned: false,
+        velocity: None,
+        wheels: None,
+        snaps: snaps.into_iter().peekable(),
+        snap,
     };
-    let mut aborted = false;
-    let mut planner_state = String::new();
-    let mut last_path: Vec<(f64, f64)> = Vec::new();
-    loop {
-        let now = sim.now_ns();
-        let due = sim.take_due();
+    let outcome = match LockstepDriver::new(Pipeline::Off).run(&mut sim, &mut stack) {
+        Ok(outcome) => outcome,
+        Err(never) => match never {},
+    };
+    let stats = sim.stats();
+    let path = sim.path();
+    let title = format!(
+        "{} {} | {} (in-process) | {:.1} s | {}",
+        sc.family,
+        sc.seed,
+        outcome.name(),
+        sim.elapsed_s(),
+        stack.planner_state
+    );
+    let collision = sim.collision().map(|c| Point { x: c.x, y: c.y });
+    let global_path: Vec<Point> = stack.last_path.iter().map(|&(x, y)| Point { x, y }).collect();
+    let mut svg = report::render_svg(&Picture {
+        world: sim.world(),
+        path: &path,
+        start: [sc.start.x, sc.start.y, sc.start.yaw],
+        goal: Point { x: sc.goal.0, y: sc.goal.1 },
+        goal_tolerance: sim_cfg.run.goal_tolerance,
+        robot_radius: sim.footprint().circumscribed_radius(),
+        collision,
+        trajectories: &[],
+        title: &title,
+    });
+    // The global path on top, dashed.
+    if let Some(end) = svg.rfind("</svg>") {
+        let pts: Vec<String> = global_path.iter().map(|p| format!("{:.3},{:.3}", p.x, -p.y)).collect();
+        svg.insert_str(
+            end,
+            &format!(r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.06" stroke-dasharray="0.2 0.15"/>"##, pts.join(" ")),
+        );
+    }
+    Ok(InprocRun {
+        outcome,
+        sim_time_s: sim.elapsed_s(),
+        path_len_m: stats.path_length_m,
+        min_clearance_m: stats.min_clearance_m,
+        planner: stack.planner_state,
+        svg,
+    })
+}
+
+/// The planner and shim cores as lockstep participants: each tick runs the planner's cycle when
+/// it is due and the shim's every tick, on what the subscribers would hold.
+struct Stack<'a> {
+    global: InlineGlobal,
+    cycle: PlannerCycle,
+    /// What the planner's subscribers would hold at its next cycle.
+    inputs: QueuedInputs,
+    answered: u64,
+    shim: DriveCore,
+    model: RobotModel,
+    period_ns: u64,
+    next_plan: u64,
+    seq: u64,
+    goal: NavGoal,
+    goal_tolerance: f64,
+    timeout_s: f64,
+    aborted: bool,
+    planner_state: String,
+    last_path: Vec<(f64, f64)>,
+    /// The tick's outputs, handed to the simulation in `collect`.
+    planned: bool,
+    velocity: Option<VelocityCommand>,
+    wheels: Option<WheelCommand>,
+    snaps: std::iter::Peekable<std::vec::IntoIter<f64>>,
+    snap: &'a mut dyn FnMut(f64, String),
+}
+
+impl Participants for Stack<'_> {
+    type Done = Outcome;
+    type Error = Infallible;
+
+    fn publish(&mut self, _tick_ns: u64, sensors: &SensorFrame) -> Result<(), Infallible> {
         // The sensor data of this tick reaches the planner's inputs before its cycle at this
-        // tick, as in the real lockstep run; the cycle is the daemon's own.
-        if due.scan {
-            sim.fill_scan(&mut scan);
-            inputs.scan(&scan);
+        // tick, as in the real lockstep run.
+        if let Some(scan) = sensors.scan() {
+            self.inputs.scan(scan);
         }
-        if due.odom {
-            inputs.odom(&sim.odometry());
+        if let Some(o) = &sensors.odom {
+            self.inputs.odom(o);
         }
-        if now >= next_plan {
-            next_plan += period_ns;
-            if seq == 0 {
-                inputs.goal(&NavGoal { stamp_ns: now, ..goal });
+        Ok(())
+    }
+
+    fn start(&mut self, tick_ns: u64) -> Result<(), Infallible> {
+        self.tick(tick_ns)
+    }
+
+    fn tick(&mut self, now: u64) -> Result<(), Infallible> {
+        self.planned = now >= self.next_plan;
+        if self.planned {
+            self.next_plan += self.period_ns;
+            if self.seq == 0 {
+                self.inputs.goal(&NavGoal { stamp_ns: now, ..self.goal });
             }
-            let out = cycle.step(now, &mut inputs, &mut global, None);
-            let result = global.last();
-            if result.request_seq != answered {
-                answered = result.request_seq;
+            // The daemon's own cycle.
+            let out = self.cycle.step(now, &mut self.inputs, &mut self.global, None);
+            let result = self.global.last();
+            if result.request_seq != self.answered {
+                self.answered = result.request_seq;
                 if !result.path.as_slice().is_empty() {
-                    last_path.clear();
-                    last_path.extend_from_slice(result.path.as_slice());
+                    self.last_path.clear();
+                    self.last_path.extend_from_slice(result.path.as_slice());
                 }
             }
-            let nav = cycle.nav();
-            if let Some(&t) = snaps.peek()
-                && sim.elapsed_s() >= t
-            {
-                snaps.next();
-                snap(sim.elapsed_s(), snapshot_svg(sim.world(), nav, sim.truth(), &last_path));
-            }
-            seq += 1;
+            self.seq += 1;
             let cmd = VelocityCommand {
                 stamp_ns: now,
-                seq,
+                seq: self.seq,
                 v_x: out.command.v_x,
                 v_y: out.command.v_y,
                 omega: out.command.omega,
             };
-            planner_state = format!("{}/{}", out.state.name(), out.reason.name());
-            aborted = out.state == interfaces::msg::PlannerState::Aborted;
-            match sim.model() {
+            self.planner_state = format!("{}/{}", out.state.name(), out.reason.name());
+            self.aborted = out.state == interfaces::msg::PlannerState::Aborted;
+            match self.model {
                 RobotModel::DiffDrive => {
-                    let _ = shim.on_command(&cmd, now);
+                    let _ = self.shim.on_command(&cmd, now);
                 }
-                _ => {
-                    let _ = sim.push_velocity_command(&cmd);
-                }
+                _ => self.velocity = Some(cmd),
             }
         }
-        if sim.model() == RobotModel::DiffDrive {
-            let w = shim.step(now).wheels;
-            let _ =
-                sim.push_wheel_command(&WheelCommand { stamp_ns: now, seq, left_rad_s: w.left, right_rad_s: w.right });
+        if self.model == RobotModel::DiffDrive {
+            let w = self.shim.step(now).wheels;
+            self.wheels = Some(WheelCommand { stamp_ns: now, seq: self.seq, left_rad_s: w.left, right_rad_s: w.right });
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self) -> Result<(), Infallible> {
+        // The cores ran to completion in `tick`.
+        Ok(())
+    }
+
+    fn collect(&mut self, _tick_ns: u64, sim: &mut Sim) -> Result<ControlFlow<Outcome>, Infallible> {
+        if self.planned
+            && let Some(&t) = self.snaps.peek()
+            && sim.elapsed_s() >= t
+        {
+            self.snaps.next();
+            (self.snap)(sim.elapsed_s(), snapshot_svg(sim.world(), self.cycle.nav(), sim.truth(), &self.last_path));
+        }
+        if let Some(cmd) = self.velocity.take() {
+            let _ = sim.push_velocity_command(&cmd);
+        }
+        if let Some(w) = self.wheels.take() {
+            let _ = sim.push_wheel_command(&w);
         }
         let truth = sim.truth();
-        let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
-        if let Some(outcome) = report::judge(
+        let to_goal = (truth.x - self.goal.x).hypot(truth.y - self.goal.y);
+        let judged = report::judge(
             sim.collision().is_some(),
             to_goal,
-            sim_cfg.run.goal_tolerance,
-            aborted,
+            self.goal_tolerance,
+            self.aborted,
             sim.elapsed_s(),
-            sim_cfg.run.timeout_s,
-        ) {
-            let stats = sim.stats();
-            let path = sim.path();
-            let title = format!(
-                "{} {} | {} (in-process) | {:.1} s | {}",
-                sc.family,
-                sc.seed,
-                outcome.name(),
-                sim.elapsed_s(),
-                planner_state
-            );
-            let collision = sim.collision().map(|c| Point { x: c.x, y: c.y });
-            let global_path: Vec<Point> = last_path.iter().map(|&(x, y)| Point { x, y }).collect();
-            let mut svg = report::render_svg(&Picture {
-                world: sim.world(),
-                path: &path,
-                start: [sc.start.x, sc.start.y, sc.start.yaw],
-                goal: Point { x: sc.goal.0, y: sc.goal.1 },
-                goal_tolerance: sim_cfg.run.goal_tolerance,
-                robot_radius: sim.footprint().circumscribed_radius(),
-                collision,
-                trajectories: &[],
-                title: &title,
-            });
-            // The global path on top, dashed.
-            if let Some(end) = svg.rfind("</svg>") {
-                let pts: Vec<String> = global_path.iter().map(|p| format!("{:.3},{:.3}", p.x, -p.y)).collect();
-                svg.insert_str(
-                    end,
-                    &format!(r##"<polyline points="{}" fill="none" stroke="#8a2be2" stroke-width="0.06" stroke-dasharray="0.2 0.15"/>"##, pts.join(" ")),
-                );
-            }
-            return Ok(InprocRun {
-                outcome,
-                sim_time_s: sim.elapsed_s(),
-                path_len_m: stats.path_length_m,
-                min_clearance_m: stats.min_clearance_m,
-                planner: planner_state,
-                svg,
-            });
-        }
-        sim.step();
+            self.timeout_s,
+        );
+        Ok(judged.map_or(ControlFlow::Continue(()), ControlFlow::Break))
     }
 }
 
@@ -341,4 +423,24 @@ pub fn snapshot_svg(world: &World, nav: &Navigator, truth: interfaces::msg::Pose
     );
     s.push_str("</svg>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use driver_shim::config::BackendKind;
+    use interfaces::config::ClockMode;
+
+    #[test]
+    fn the_in_process_shim_has_the_settings_of_the_shim_process_then_the_extra_ones() {
+        let mut sim = SimConfig::default();
+        sim.base.wheel_radius = 0.11;
+        sim.base.track_width = 0.4;
+        let shim = shim_config(&sim, &["limits.max_linear_velocity=0.3".into()]).unwrap();
+        assert_eq!((shim.kinematics.wheel_radius, shim.kinematics.track_width), (0.11, 0.4));
+        assert_eq!((shim.clock.mode, shim.backend.kind), (ClockMode::Lockstep, BackendKind::Sim));
+        assert_eq!(shim.limits.max_linear_velocity, 0.3);
+        let bad = shim_config(&sim, &["limits.max_linear_velocity=-1".into()]).unwrap_err().to_string();
+        assert!(bad.contains("limits.max_linear_velocity"), "{bad}");
+    }
 }

@@ -322,7 +322,7 @@ fn load_config(args: &DaemonArgs, extra: &[String]) -> Result<SimConfig> {
 }
 
 /// The lockstep switch as the configuration override every participant gets.
-pub(crate) const LOCKSTEP: &str = "clock.mode=\"lockstep\"";
+pub(crate) const LOCKSTEP: &str = sim_feeder::config::LOCKSTEP_SETTING;
 
 /// Runs the command line; returns the process exit code.
 pub fn main(cli: Cli) -> Result<u8> {

@@ -211,17 +211,13 @@ fn spawn_children(
             .context("the sim-feeder executable has no directory (use --bin-dir)")?,
     };
     if cfg.base.model == RobotModel::DiffDrive {
-        let mut shim = vec![
-            "--set".to_owned(),
-            LOCKSTEP.to_owned(),
-            "--set".to_owned(),
-            "backend.kind=\"sim\"".to_owned(),
-            "--set".to_owned(),
-            format!("kinematics.wheel_radius={:?}", cfg.base.wheel_radius),
-            "--set".to_owned(),
-            format!("kinematics.track_width={:?}", cfg.base.track_width),
-        ];
-        shim.extend(args.children.shim_set.iter().flat_map(|s| ["--set".to_owned(), s.clone()]));
+        // The same settings pgap-inproc's in-process shim gets.
+        let shim: Vec<String> = cfg
+            .shim_settings()
+            .into_iter()
+            .chain(args.children.shim_set.iter().cloned())
+            .flat_map(|s| ["--set".to_owned(), s])
+            .collect();
         children.spawn("driver-shim", &bin_dir, &shim, domain, out.join("driver-shim.log"))?;
     }
     children.spawn("planner-service", &bin_dir, planner, domain, out.join("planner-service.log"))

@@ -32,6 +32,11 @@ struct Cli {
     /// Planner configuration override (repeatable), as planner-service --set.
     #[arg(long = "set")]
     sets: Vec<String>,
+    /// Driver-shim configuration override (repeatable), as `sim-feeder run --shim-set`: after the
+    /// settings `sim-feeder run` gives the shim (lockstep clock, simulated back end, the base's
+    /// wheel geometry).
+    #[arg(long = "shim-set")]
+    shim_sets: Vec<String>,
     /// Write an SVG per run into this directory.
     #[arg(long)]
     svg: Option<PathBuf>,
@@ -54,6 +59,7 @@ fn main() -> Result<()> {
     }
     let defaults = SimConfig::default();
     let sim_cfg: SimConfig = interfaces::config::layered(&defaults, None, &sim_sets)?;
+    let shim = pgap_tests::inproc::shim_config(&sim_cfg, &cli.shim_sets)?;
     let all = pgap_tests::inproc::scenarios(&cli.scenarios)?;
     let todo: Vec<_> = all
         .into_iter()
@@ -74,7 +80,7 @@ fn main() -> Result<()> {
                         let _ = std::fs::write(dir.join(format!("{}-{}-t{:.1}.svg", sc.family, sc.seed, t)), svg);
                     }
                 };
-                match pgap_tests::inproc::run_with_snapshots(&sc, &planner, &sim_cfg, sc.seed, &cli.snapshot, &mut write_snap) {
+                match pgap_tests::inproc::run_with_snapshots(&sc, &planner, &shim, &sim_cfg, sc.seed, &cli.snapshot, &mut write_snap) {
                     Ok(r) => {
                         println!(
                             "outcome={} family={} seed={} sim_time_s={:.1} path_len_m={:.2} min_clearance_m={:.3} planner={}",
