@@ -1,10 +1,31 @@
 //! Planar geometry shared by the planner and the simulator, defined once.
 
-use core::f64::consts::{FRAC_PI_2, PI};
+use core::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use serde::{Deserialize, Serialize};
 
 use crate::msg::Pose2D;
+
+// The two angle wraps. Both are kept, each named by its range, because the benchmark's outcomes
+// depend on their last bits: the planner's form rounds every angle it wraps (`a + pi - pi` is not
+// `a` bit for bit), the simulator's returns an angle already in range unchanged. Replacing either
+// by the other changed the outcomes of development runs, so the planner (poses, gaps, control,
+// DWA) keeps [-pi, pi) and the simulator (ground truth, path sampling) keeps (-pi, pi].
+
+/// An angle wrapped into [-pi, pi): the planner's wrap.
+#[inline]
+pub fn wrap_right_open(a: f64) -> f64 {
+    (a + PI).rem_euclid(TAU) - PI
+}
+
+/// An angle wrapped into (-pi, pi], unchanged when already there: the simulator's wrap.
+pub fn wrap_left_open(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    if w <= -PI { w + TAU } else { w }
+}
 
 /// atan2 to within 1e-5 rad, several times faster than the libm one (a minimax polynomial on
 /// one octant): for binning bearings, selecting beams with a margin and weighting the
@@ -132,6 +153,20 @@ fn rect_box_distance(centre: &Pose2D, a: f64, b: f64, x0: f64, y0: f64, x1: f64,
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_wrap_keeps_its_range_and_only_the_simulators_keeps_angles_in_range_as_they_are() {
+        assert_eq!(wrap_right_open(PI), -PI);
+        assert_eq!(wrap_left_open(PI), PI);
+        assert_eq!(wrap_left_open(-PI), PI);
+        assert!((wrap_right_open(3.0 * PI + 0.1) - (-PI + 0.1)).abs() < 1e-12);
+        assert!((wrap_left_open(-7.0) - (-7.0 + TAU)).abs() < 1e-12);
+        // Why there are two: the planner's wrap moves an angle already in range by a rounding
+        // step, the simulator's does not.
+        assert_eq!(wrap_left_open(0.1), 0.1);
+        assert_ne!(wrap_right_open(0.1), 0.1);
+        assert!((wrap_right_open(0.1) - 0.1).abs() < 1e-15);
+    }
     use proptest::prelude::*;
 
     #[test]

@@ -1,8 +1,6 @@
 //! Planar geometry shared by the local planners, perception, the safety layer and the navigator
 //! (vectors, poses); [`interfaces::geometry`] has what the simulator shares too.
 
-use core::f64::consts::{PI, TAU};
-
 use interfaces::geometry::fast_atan2;
 
 pub use nalgebra::Vector2;
@@ -10,11 +8,9 @@ pub use nalgebra::Vector2;
 /// A point or vector in the robot (or odom) frame \[m\].
 pub type V2 = Vector2<f64>;
 
-/// Wraps an angle to [-pi, pi).
-#[inline]
-pub fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(TAU) - PI
-}
+/// Wraps an angle to [-pi, pi): [`interfaces::geometry::wrap_right_open`], where the reason for
+/// the simulator's different range is written.
+pub use interfaces::geometry::wrap_right_open as wrap;
 
 /// Rotates `v` by `a` radians counter-clockwise.
 #[inline]
@@ -119,6 +115,7 @@ impl Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::f64::consts::{PI, TAU};
     use proptest::prelude::*;
 
     proptest! {

@@ -1,6 +1,7 @@
 //! Base models: differential drive (first or second order wheel dynamics), ideal unicycle and
 //! ideal holonomic base; and exact integration of a constant body twist along its arc.
 
+use interfaces::geometry::wrap_left_open;
 use interfaces::msg::{Pose2D, Twist2D};
 
 use crate::config::{BaseConfig, Dynamics, RobotModel};
@@ -145,18 +146,8 @@ pub fn integrate(pose: &Pose2D, t: &Twist2D, dt: f64) -> Pose2D {
     Pose2D {
         x: pose.x + k * (c * t.v_x - s * t.v_y),
         y: pose.y + k * (s * t.v_x + c * t.v_y),
-        yaw: wrap_angle(pose.yaw + dtheta),
+        yaw: wrap_left_open(pose.yaw + dtheta),
     }
-}
-
-/// Angle in (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    if a > -PI && a <= PI {
-        return a;
-    }
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI { w + TAU } else { w }
 }
 
 #[cfg(test)]
@@ -165,7 +156,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn close(a: &Pose2D, b: &Pose2D, tol: f64) -> bool {
-        (a.x - b.x).abs() < tol && (a.y - b.y).abs() < tol && wrap_angle(a.yaw - b.yaw).abs() < tol
+        (a.x - b.x).abs() < tol && (a.y - b.y).abs() < tol && wrap_left_open(a.yaw - b.yaw).abs() < tol
     }
 
     #[test]
@@ -185,7 +176,7 @@ mod tests {
         let r = v / w;
         let (cx, cy) = (start.x - r * start.yaw.sin(), start.y + r * start.yaw.cos());
         let yaw = start.yaw + w * 3.0;
-        let want = Pose2D { x: cx + r * yaw.sin(), y: cy - r * yaw.cos(), yaw: wrap_angle(yaw) };
+        let want = Pose2D { x: cx + r * yaw.sin(), y: cy - r * yaw.cos(), yaw: wrap_left_open(yaw) };
         assert!(close(&p, &want, 1e-12), "{p:?} vs {want:?}");
     }
 
@@ -265,10 +256,10 @@ mod tests {
     #[test]
     fn angles_wrap_into_the_half_open_interval() {
         use std::f64::consts::PI;
-        assert_eq!(wrap_angle(PI), PI);
-        assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
-        assert!((wrap_angle(3.0 * PI + 0.1) - (-PI + 0.1)).abs() < 1e-12);
-        assert!((wrap_angle(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+        assert_eq!(wrap_left_open(PI), PI);
+        assert!((wrap_left_open(-PI) - PI).abs() < 1e-15);
+        assert!((wrap_left_open(3.0 * PI + 0.1) - (-PI + 0.1)).abs() < 1e-12);
+        assert!((wrap_left_open(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
     }
 
     proptest! {

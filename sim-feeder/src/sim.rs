@@ -13,11 +13,12 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::Normal;
 use serde::Serialize;
 
-use crate::base::{Base, Target, integrate, wrap_angle};
+use crate::base::{Base, Target, integrate};
 use crate::config::{FootprintShape, OdometryConfig, RobotModel, SimConfig};
 use crate::error::SimError;
 use crate::lidar::Lidar;
 use crate::world::World;
+use interfaces::geometry::wrap_left_open;
 
 /// Simulated time of the first tick \[ns\]: 1 s, so that a stamp of 0 always means "unset".
 pub const SIM_START_NS: u64 = 1_000_000_000;
@@ -214,7 +215,7 @@ impl Sim {
         };
         let mut odom_rng = ChaCha8Rng::seed_from_u64(seed);
         odom_rng.set_stream(ODOM_STREAM);
-        let start = Pose2D { yaw: wrap_angle(start.yaw), ..start };
+        let start = Pose2D { yaw: wrap_left_open(start.yaw), ..start };
         let mut sim = Self {
             lidar: Lidar::new(&cfg.lidar, seed)?,
             base: Base::new(&cfg.base),
@@ -551,7 +552,8 @@ impl Sim {
     fn record_path(&mut self) {
         let s = self.sample();
         let moved = self.path.last().is_none_or(|l| {
-            (s.x - l.x).hypot(s.y - l.y) >= PATH_SAMPLE_DISTANCE || wrap_angle(s.yaw - l.yaw).abs() >= PATH_SAMPLE_TURN
+            (s.x - l.x).hypot(s.y - l.y) >= PATH_SAMPLE_DISTANCE
+                || wrap_left_open(s.yaw - l.yaw).abs() >= PATH_SAMPLE_TURN
         });
         if moved || self.collision.is_some_and(|c| c.time_ns + self.step_ns > self.now_ns) {
             self.path.push(s);
