@@ -25,9 +25,9 @@ config_section! {
     #[derive(Debug, Clone, PartialEq)]
     pub struct SimConfig {
         /// Domain and iceoryx2 root directory (shared by every daemon).
-        pub ipc: IpcConfig = IpcConfig::default(), table;
+        pub ipc: IpcConfig = IpcConfig::default(), section;
         /// Memory locking, priority and CPU of the simulation thread (shared by every daemon).
-        pub realtime: RealtimeConfig = RealtimeConfig::default(), table;
+        pub realtime: RealtimeConfig = RealtimeConfig::default(), section;
         /// Simulated time and lockstep.
         pub clock: ClockConfig = ClockConfig::default(), section;
         /// The simulated lidar.
@@ -258,7 +258,22 @@ config_section! {
     }
 }
 
+/// The override that puts a daemon (or the simulator itself) on the simulator's lockstep clock.
+pub const LOCKSTEP_SETTING: &str = "clock.mode=\"lockstep\"";
+
 impl SimConfig {
+    /// What driver-shim runs with on this simulated base, as `KEY=VALUE` overrides: the lockstep
+    /// clock, the simulated back end and the base's wheel geometry. `sim-feeder run` gives them
+    /// to the shim process, `pgap-inproc` loads its in-process shim core from them.
+    pub fn shim_settings(&self) -> Vec<String> {
+        vec![
+            LOCKSTEP_SETTING.to_owned(),
+            "backend.kind=\"sim\"".to_owned(),
+            format!("kinematics.wheel_radius={:?}", self.base.wheel_radius),
+            format!("kinematics.track_width={:?}", self.base.track_width),
+        ]
+    }
+
     /// Simulated time per step \[ns\].
     pub fn step_ns(&self) -> u64 {
         self.clock.step_ms * 1_000_000
@@ -277,9 +292,6 @@ impl SimConfig {
 
     /// Pushes every value out of range and every broken rule between fields.
     pub fn check(&self, out: &mut Vec<RangeError>) {
-        if let Err(m) = self.realtime.validate() {
-            out.push(RangeError::from_message(&m));
-        }
         self.check_ranges("", out);
         let c = &self.clock;
         let step_rate = 1000.0 / c.step_ms.max(1) as f64;
