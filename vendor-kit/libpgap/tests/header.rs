@@ -117,7 +117,11 @@ fn every_prototype_matches_the_rust_function() {
 }
 
 fn compile(compiler: &str, std: &str, source: &str, ext: &str) {
-    let dir = std::env::temp_dir().join(format!("pgap-header-{}-{compiler}", std::process::id()));
+    // One directory per call: the tests run in parallel threads of one process, and one call's
+    // clean-up must not remove another's source.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("pgap-header-{}-{compiler}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let src = dir.join(format!("check.{ext}"));
     std::fs::write(&src, source).unwrap();
