@@ -28,6 +28,7 @@ extern "C" {
 #define PGAP_TOPIC_ODOM "pgap/odom"
 #define PGAP_TOPIC_CMD_VEL "pgap/cmd_vel"
 #define PGAP_TOPIC_WHEEL_CMD "pgap/wheel_cmd"
+#define PGAP_TOPIC_WHEEL_STATE "pgap/wheel_state"
 #define PGAP_TOPIC_GOAL "pgap/goal"
 #define PGAP_TOPIC_PLANNER_STATUS "pgap/planner_status"
 #define PGAP_TOPIC_TRAJECTORY "pgap/trajectory"
@@ -41,6 +42,7 @@ extern "C" {
 #define PGAP_ODOMETRY_TYPE_NAME "pgap::Odometry.v1"
 #define PGAP_VELOCITY_COMMAND_TYPE_NAME "pgap::VelocityCommand.v1"
 #define PGAP_WHEEL_COMMAND_TYPE_NAME "pgap::WheelCommand.v1"
+#define PGAP_WHEEL_STATE_TYPE_NAME "pgap::WheelState.v1"
 #define PGAP_NAV_GOAL_TYPE_NAME "pgap::NavGoal.v1"
 #define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v4"
 #define PGAP_SIM_CLOCK_TYPE_NAME "pgap::SimClock.v1"
@@ -101,6 +103,18 @@ typedef struct pgap_WheelCommand {
     double left_rad_s;  /* [rad/s], positive drives forward */
     double right_rad_s; /* [rad/s], positive drives forward */
 } pgap_WheelCommand;
+
+/* pgap/wheel_state: measured wheel feedback (encoders) */
+typedef struct pgap_WheelState {
+    uint64_t stamp_ns;            /* time of the measurement [ns] */
+    uint64_t seq;                 /* +1 per message */
+    double left_position_rad;     /* [rad] since start, positive forward, not wrapped */
+    double left_velocity_rad_s;   /* [rad/s], positive drives forward */
+    double right_position_rad;    /* [rad] */
+    double right_velocity_rad_s;  /* [rad/s] */
+    uint32_t error;               /* motor controller error code, 0: none */
+    uint32_t _reserved;
+} pgap_WheelState;
 
 #define PGAP_GOAL_NAVIGATE 0u
 #define PGAP_GOAL_CANCEL 1u
@@ -329,6 +343,17 @@ PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, stamp_ns) == 0, "offset of pgap_W
 PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, seq) == 8, "offset of pgap_WheelCommand.seq");
 PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, left_rad_s) == 16, "offset of pgap_WheelCommand.left_rad_s");
 PGAP_STATIC_ASSERT(offsetof(pgap_WheelCommand, right_rad_s) == 24, "offset of pgap_WheelCommand.right_rad_s");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_WheelState) == 56, "size of pgap_WheelState");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_WheelState) == 8, "alignment of pgap_WheelState");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, stamp_ns) == 0, "offset of pgap_WheelState.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, seq) == 8, "offset of pgap_WheelState.seq");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, left_position_rad) == 16, "offset of pgap_WheelState.left_position_rad");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, left_velocity_rad_s) == 24, "offset of pgap_WheelState.left_velocity_rad_s");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, right_position_rad) == 32, "offset of pgap_WheelState.right_position_rad");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, right_velocity_rad_s) == 40, "offset of pgap_WheelState.right_velocity_rad_s");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, error) == 48, "offset of pgap_WheelState.error");
+PGAP_STATIC_ASSERT(offsetof(pgap_WheelState, _reserved) == 52, "offset of pgap_WheelState._reserved");
 
 PGAP_STATIC_ASSERT(sizeof(pgap_NavGoal) == 56, "size of pgap_NavGoal");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_NavGoal) == 8, "alignment of pgap_NavGoal");

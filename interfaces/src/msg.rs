@@ -250,6 +250,33 @@ message! { "pgap::WheelCommand.v1" =>
     }
 }
 
+message! { "pgap::WheelState.v1" =>
+    /// Measured wheel positions and velocities of a differential-drive base, published on
+    /// `pgap/wheel_state` by the simulator's base model (the encoders of the simulated wheels)
+    /// and read by the driver shim's `sim` back end as its wheel feedback.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct WheelState {
+        /// Time of the measurement \[ns\].
+        pub stamp_ns: u64,
+        /// Sequence number, +1 per message.
+        pub seq: u64,
+        /// Left wheel angle since start \[rad\], positive when driving forward (not wrapped).
+        pub left_position_rad: f64,
+        /// Left wheel angular velocity [rad/s], positive drives the robot forward.
+        pub left_velocity_rad_s: f64,
+        /// Right wheel angle since start \[rad\], positive when driving forward (not wrapped).
+        pub right_position_rad: f64,
+        /// Right wheel angular velocity [rad/s], positive drives the robot forward.
+        pub right_velocity_rad_s: f64,
+        /// Error code of the motor controller (0: none; the simulator reports 0 unless a test
+        /// injects a fault).
+        pub error: u32,
+        /// Always zero.
+        pub _reserved: u32,
+    }
+}
+
 /// What a [`NavGoal`] message asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GoalCommand {

@@ -136,6 +136,8 @@ macro_rules! topic_table {
             SimClock = 9, SIM_CLOCK, "pgap/sim/clock", $crate::msg::SimClock, SENSOR_QOS, Inline;
             /// The planner's gaps, local goals and scores per cycle (planner → anyone).
             Gaps = 10, GAPS, "pgap/gaps", $crate::msg::Gaps, SENSOR_QOS, Box;
+            /// Measured wheel positions and velocities (simulated base → driver shim).
+            WheelState = 11, WHEEL_STATE, "pgap/wheel_state", $crate::msg::WheelState, SENSOR_QOS, Inline;
         }
     };
 }

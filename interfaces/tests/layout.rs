@@ -55,6 +55,20 @@ fn layouts() -> Vec<Layout> {
         layout!(Odometry, "pgap_Odometry", [stamp_ns, seq, pose, twist]),
         layout!(VelocityCommand, "pgap_VelocityCommand", [stamp_ns, seq, v_x, v_y, omega]),
         layout!(WheelCommand, "pgap_WheelCommand", [stamp_ns, seq, left_rad_s, right_rad_s]),
+        layout!(
+            WheelState,
+            "pgap_WheelState",
+            [
+                stamp_ns,
+                seq,
+                left_position_rad,
+                left_velocity_rad_s,
+                right_position_rad,
+                right_velocity_rad_s,
+                error,
+                _reserved
+            ]
+        ),
         layout!(NavGoal, "pgap_NavGoal", [stamp_ns, goal_id, x, y, yaw, tolerance, command, _reserved]),
         layout!(
             PlannerStatus,
@@ -126,6 +140,7 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         ("pgap_Odometry", 64, 8),
         ("pgap_VelocityCommand", 40, 8),
         ("pgap_WheelCommand", 32, 8),
+        ("pgap_WheelState", 56, 8),
         ("pgap_NavGoal", 56, 8),
         ("pgap_PlannerStatus", 152, 8),
         ("pgap_SimClock", 24, 8),
@@ -285,6 +300,16 @@ fn every_message_survives_a_postcard_round_trip() {
     round_trip(odom);
     round_trip(VelocityCommand { stamp_ns: 1, seq: 2, v_x: 0.5, v_y: 0.1, omega: -1.0 });
     round_trip(WheelCommand { stamp_ns: 3, seq: 4, left_rad_s: 5.5, right_rad_s: -5.5 });
+    round_trip(WheelState {
+        stamp_ns: 3,
+        seq: 4,
+        left_position_rad: 12.5,
+        left_velocity_rad_s: 5.5,
+        right_position_rad: -3.25,
+        right_velocity_rad_s: -5.5,
+        error: 2,
+        _reserved: 0,
+    });
     round_trip(NavGoal { stamp_ns: 9, goal_id: 7, x: 8.0, y: 4.6, yaw: 0.0, tolerance: 0.5, command: 0, _reserved: 0 });
     round_trip(NavGoal { command: GoalCommand::Cancel.code(), ..Default::default() });
     round_trip(PlannerStatus {
