@@ -7,6 +7,7 @@
 //! - [`kinematics`]: (v, omega) <-> wheel speeds, curvature-keeping saturation.
 //! - [`limiter`]: one velocity component's velocity, acceleration, deceleration and jerk limits.
 //! - [`control`]: the per-cycle core, (time, messages) -> wheel speeds + `DriveState`.
+//! - [`odometry`]: wheel readings integrated into odometry (exact arcs).
 //! - [`odrive`]: bytes of the ODrive ASCII protocol.
 //! - [`config`]: the configuration file, its defaults and validation.
 
@@ -14,6 +15,7 @@ pub mod config;
 pub mod control;
 pub mod kinematics;
 pub mod limiter;
+pub mod odometry;
 pub mod odrive;
 
 pub use config::ShimConfig;
