@@ -33,6 +33,8 @@ pub struct Base {
     time_constant: f64,
     /// Actual wheel speeds [rad/s] (differential drive).
     wheels: [f64; 2],
+    /// Wheel angles since start [rad] (differential drive): the encoders.
+    positions: [f64; 2],
     target: Target,
 }
 
@@ -47,6 +49,7 @@ impl Base {
             max_wheel_accel: cfg.max_wheel_accel,
             time_constant: cfg.motor_time_constant,
             wheels: [0.0; 2],
+            positions: [0.0; 2],
             target: Target::Stop,
         }
     }
@@ -71,6 +74,12 @@ impl Base {
     /// Current wheel speeds [rad/s] (zero for the ideal models).
     pub fn wheel_speeds(&self) -> [f64; 2] {
         self.wheels
+    }
+
+    /// Wheel angles since start [rad] (zero for the ideal models): the exact integral of the
+    /// wheel speeds, which is what an encoder counts.
+    pub fn wheel_positions(&self) -> [f64; 2] {
+        self.positions
     }
 
     /// Stops at once (a bumper hit): wheels and target to zero.
@@ -106,6 +115,8 @@ impl Base {
                     // The speed changes within the interval: hold its mean.
                     Dynamics::SecondOrder => (0.5 * (before[0] + self.wheels[0]), 0.5 * (before[1] + self.wheels[1])),
                 };
+                self.positions[0] += left * dt;
+                self.positions[1] += right * dt;
                 self.wheel_twist(left, right)
             }
             RobotModel::Unicycle => match self.target {

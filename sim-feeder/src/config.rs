@@ -36,6 +36,8 @@ config_section! {
         pub base: BaseConfig = BaseConfig::default(), section;
         /// Odometry published to the planner.
         pub odometry: OdometryConfig = OdometryConfig::default(), section;
+        /// The wheel encoders of the differential-drive base (`pgap/wheel_state`).
+        pub wheel_feedback: WheelFeedbackConfig = WheelFeedbackConfig::default(), section;
         /// The bumper footprint used for collisions and clearance.
         pub footprint: FootprintConfig = FootprintConfig::default(), section;
         /// Scenario outcome rules (`sim-feeder run`).
@@ -196,6 +198,13 @@ config_section! {
     /// `[odometry]`: what the planner is told about the motion (ground truth stays private).
     #[derive(Debug, Clone, PartialEq)]
     pub struct OdometryConfig {
+        /// Who publishes pgap/odom for the "diff-drive" base: "shim" (driver-shim integrates
+        /// the wheel feedback of pgap/wheel_state, the deployed configuration), "sim" (the
+        /// simulator's own odometry: ideal, or with the drift and noise below) or "external"
+        /// (neither; another process publishes it). The ideal models ("unicycle",
+        /// "holonomic") run without a shim: the simulator publishes their odometry whatever
+        /// this says. The settings below apply to the simulator's odometry only.
+        pub source: OdomSource = OdomSource::Sim, any;
         /// Publication rate [Hz], at most the step rate (1000 / clock.step_ms).
         pub rate_hz: f64 = 50.0, left_open(0.0, INF);
         /// Standard deviation of white noise on the measured forward and sideways speed [m/s];
@@ -218,6 +227,60 @@ impl OdometryConfig {
             && self.angular_noise_std == 0.0
             && self.linear_scale_error == 0.0
             && self.angular_bias == 0.0
+    }
+}
+
+/// Which process publishes `pgap/odom` for a differential-drive base.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OdomSource {
+    /// driver-shim, from the wheel feedback (`pgap/wheel_state`).
+    Shim,
+    /// The simulator (ideal odometry, or with the configured drift).
+    Sim,
+    /// Neither: another process.
+    External,
+}
+
+impl OdomSource {
+    /// Name as written in the configuration and in results.
+    pub const fn name(self) -> &'static str {
+        match self {
+            OdomSource::Shim => "shim",
+            OdomSource::Sim => "sim",
+            OdomSource::External => "external",
+        }
+    }
+}
+
+config_section! {
+    /// `[wheel_feedback]`: the simulated wheel encoders, published every step on
+    /// pgap/wheel_state for a "diff-drive" base (the driver shim's sim back end reads them).
+    /// Every effect is off by default; noise is seeded.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct WheelFeedbackConfig {
+        /// Standard deviation of white noise on each reported wheel angle [rad]; drawn per
+        /// message and wheel, not accumulated (encoder jitter).
+        pub position_noise_std: f64 = 0.0, closed(0.0, 1.0);
+        /// Standard deviation of white noise on each reported wheel velocity [rad/s]; drawn per
+        /// message and wheel.
+        pub velocity_noise_std: f64 = 0.0, closed(0.0, 100.0);
+        /// Slip [1]: the fraction of the wheels' rotation that does not move the base (the
+        /// encoders count it, the ground truth does not), so wheel odometry over-estimates
+        /// distance and turn. 0 is no slip.
+        pub slip: f64 = 0.0, closed(0.0, 0.5);
+    }
+}
+
+impl SimConfig {
+    /// Whether the simulator itself publishes `pgap/odom` (always for the ideal models).
+    pub fn sim_publishes_odometry(&self) -> bool {
+        self.base.model != RobotModel::DiffDrive || self.odometry.source == OdomSource::Sim
+    }
+
+    /// Whether driver-shim publishes `pgap/odom` (a "diff-drive" base with source "shim").
+    pub fn shim_publishes_odometry(&self) -> bool {
+        self.base.model == RobotModel::DiffDrive && self.odometry.source == OdomSource::Shim
     }
 }
 

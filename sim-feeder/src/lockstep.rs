@@ -9,7 +9,7 @@
 
 use std::ops::ControlFlow;
 
-use interfaces::msg::{LaserScan, Odometry};
+use interfaces::msg::{LaserScan, Odometry, WheelState};
 
 use crate::Sim;
 
@@ -34,11 +34,13 @@ pub struct SensorFrame {
     pub scan_msg: Box<LaserScan>,
     /// Odometry, if due.
     pub odom: Option<Odometry>,
+    /// The wheel encoders' reading (every step, differential drive only).
+    pub wheels: Option<WheelState>,
 }
 
 impl Default for SensorFrame {
     fn default() -> Self {
-        Self { scan: false, scan_msg: Box::new(LaserScan::EMPTY), odom: None }
+        Self { scan: false, scan_msg: Box::new(LaserScan::EMPTY), odom: None, wheels: None }
     }
 }
 
@@ -51,6 +53,7 @@ impl SensorFrame {
             sim.fill_scan(&mut self.scan_msg);
         }
         self.odom = due.odom.then(|| sim.odometry());
+        self.wheels = sim.wheel_state();
     }
 
     /// The scan, if one is due.

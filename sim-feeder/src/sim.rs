@@ -7,14 +7,14 @@
 //! does not depend on timing. Two runs fed the same commands produce identical trajectories.
 
 use interfaces::geometry::Footprint;
-use interfaces::msg::{LaserScan, Odometry, Pose2D, Twist2D, VelocityCommand, WheelCommand};
+use interfaces::msg::{LaserScan, Odometry, Pose2D, Twist2D, VelocityCommand, WheelCommand, WheelState};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::Normal;
 use serde::Serialize;
 
 use crate::base::{Base, Target, integrate};
-use crate::config::{FootprintShape, OdometryConfig, RobotModel, SimConfig};
+use crate::config::{FootprintShape, OdometryConfig, RobotModel, SimConfig, WheelFeedbackConfig};
 use crate::error::SimError;
 use crate::lidar::Lidar;
 use crate::world::World;
@@ -32,6 +32,8 @@ pub const MAX_PLAUSIBLE_WHEEL_SPEED: f64 = 1000.0;
 
 /// RNG stream of the odometry noise.
 const ODOM_STREAM: u64 = 2;
+/// RNG stream of the wheel encoder noise.
+const WHEEL_STREAM: u64 = 4;
 /// Commands kept while waiting for their time (a command is used once its stamp is in the past).
 const INBOX_CAPACITY: usize = 16;
 /// The recorded path gets a new sample after this much motion [m] or turn [rad].
@@ -180,6 +182,9 @@ pub struct Sim {
     odom_schedule: Schedule,
     scan_seq: u64,
     odom_seq: u64,
+    wheel_cfg: WheelFeedbackConfig,
+    wheel_rng: ChaCha8Rng,
+    wheel_seq: u64,
     inbox: Vec<Command>,
     active: Option<Command>,
     timed_out: bool,
@@ -215,6 +220,8 @@ impl Sim {
         };
         let mut odom_rng = ChaCha8Rng::seed_from_u64(seed);
         odom_rng.set_stream(ODOM_STREAM);
+        let mut wheel_rng = ChaCha8Rng::seed_from_u64(seed);
+        wheel_rng.set_stream(WHEEL_STREAM);
         let start = Pose2D { yaw: wrap_left_open(start.yaw), ..start };
         let mut sim = Self {
             lidar: Lidar::new(&cfg.lidar, seed)?,
@@ -235,6 +242,9 @@ impl Sim {
             odom_schedule: Schedule::new(start_ns, o.rate_hz),
             scan_seq: 0,
             odom_seq: 0,
+            wheel_cfg: cfg.wheel_feedback.clone(),
+            wheel_rng,
+            wheel_seq: 0,
             inbox: Vec::with_capacity(INBOX_CAPACITY),
             active: None,
             timed_out: false,
@@ -367,6 +377,37 @@ impl Sim {
         Odometry { stamp_ns: self.now_ns, seq: self.odom_seq, pose: self.odom, twist: self.odom_twist }
     }
 
+    /// The wheel encoders' reading at the current time (differential drive only; `None` for
+    /// the ideal models), with the configured encoder noise (seeded; drawn only when set).
+    pub fn wheel_state(&mut self) -> Option<WheelState> {
+        if self.base.model() != RobotModel::DiffDrive {
+            return None;
+        }
+        self.wheel_seq += 1;
+        let (p, w) = (self.base.wheel_positions(), self.base.wheel_speeds());
+        let mut m = [p[0], w[0], p[1], w[1]];
+        let c = &self.wheel_cfg;
+        for (i, x) in m.iter_mut().enumerate() {
+            let std = if i % 2 == 0 { c.position_noise_std } else { c.velocity_noise_std };
+            if std > 0.0 {
+                // A positive, finite standard deviation: the distribution exists.
+                if let Ok(n) = Normal::new(0.0, std) {
+                    *x += self.wheel_rng.sample(n);
+                }
+            }
+        }
+        Some(WheelState {
+            stamp_ns: self.now_ns,
+            seq: self.wheel_seq,
+            left_position_rad: m[0],
+            left_velocity_rad_s: m[1],
+            right_position_rad: m[2],
+            right_velocity_rad_s: m[3],
+            error: 0,
+            _reserved: 0,
+        })
+    }
+
     /// Offers a wheel command (differential drive).
     pub fn push_wheel_command(&mut self, cmd: &WheelCommand) -> Result<(), CommandRejection> {
         let result = self.check_wheel(cmd).map(|()| Command {
@@ -482,7 +523,8 @@ impl Sim {
             if self.collision.is_some() {
                 break;
             }
-            let twist = self.base.advance(dt);
+            let wheel_twist = self.base.advance(dt);
+            let twist = self.ground_twist(wheel_twist);
             let next = integrate(&self.truth, &twist, dt);
             if self.world.collides(&self.footprint, &next) {
                 let hit = self.first_contact(&twist, dt);
@@ -506,6 +548,17 @@ impl Sim {
         }
         self.now_ns = now + self.step_ns;
         self.record_path();
+    }
+
+    /// The motion over ground of a wheel twist: with slip, the base moves by the unslipped part
+    /// of the wheels' rotation only.
+    fn ground_twist(&self, t: Twist2D) -> Twist2D {
+        let k = 1.0 - self.wheel_cfg.slip;
+        if k == 1.0 || self.base.model() != RobotModel::DiffDrive {
+            t
+        } else {
+            Twist2D { v_x: t.v_x * k, v_y: t.v_y * k, omega: t.omega * k }
+        }
     }
 
     /// Earliest time in `(0, dt]` at which the footprint, moving with `twist` from the current
@@ -767,6 +820,71 @@ mod tests {
         assert_ne!(a.1, c.1, "another seed, other noise");
         let exact = scripted_run(3, false);
         assert!(exact.0.iter().any(|p| p.x > 1.5), "the robot moved");
+    }
+
+    fn wheels(stamp_ns: u64, left: f64, right: f64) -> WheelCommand {
+        WheelCommand { stamp_ns, seq: 0, left_rad_s: left, right_rad_s: right }
+    }
+
+    #[test]
+    fn the_wheel_state_counts_the_wheels_rotation_and_moves_with_the_truth() {
+        let mut c = cfg(RobotModel::DiffDrive);
+        c.base.dynamics = Dynamics::FirstOrder;
+        let mut sim = Sim::new(room(), &c, Pose2D { x: 1.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS).unwrap();
+        let first = sim.wheel_state().unwrap();
+        assert_eq!((first.stamp_ns, first.seq, first.left_position_rad, first.error), (SIM_START_NS, 1, 0.0, 0));
+        sim.push_wheel_command(&wheels(sim.now_ns(), 10.0, 10.0)).unwrap();
+        for _ in 0..41 {
+            sim.step();
+        }
+        // Moving from the second step on: 40 steps of 10 ms at 10 rad/s (within the command timeout).
+        let w = sim.wheel_state().unwrap();
+        assert_eq!(w.stamp_ns, sim.now_ns());
+        assert!((w.left_position_rad - 4.0).abs() < 1e-9 && (w.right_position_rad - 4.0).abs() < 1e-9, "{w:?}");
+        assert_eq!((w.left_velocity_rad_s, w.right_velocity_rad_s), (10.0, 10.0));
+        // Without slip the ground moved by radius x angle.
+        assert!((sim.truth().x - 1.0 - 0.035 * 4.0).abs() < 1e-9, "{:?}", sim.truth());
+        let mut ideal = Sim::new(room(), &cfg(RobotModel::Unicycle), Pose2D::default(), 0, SIM_START_NS).unwrap();
+        assert_eq!(ideal.wheel_state(), None, "no wheels on the ideal models");
+    }
+
+    #[test]
+    fn slip_moves_the_base_less_than_the_encoders_count() {
+        let mut c = cfg(RobotModel::DiffDrive);
+        c.base.dynamics = Dynamics::FirstOrder;
+        c.wheel_feedback.slip = 0.1;
+        let mut sim = Sim::new(room(), &c, Pose2D { x: 1.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS).unwrap();
+        sim.push_wheel_command(&wheels(sim.now_ns(), 10.0, 10.0)).unwrap();
+        for _ in 0..41 {
+            sim.step();
+        }
+        let w = sim.wheel_state().unwrap();
+        assert!((w.left_position_rad - 4.0).abs() < 1e-9, "{w:?}");
+        assert!((sim.truth().x - 1.0 - 0.9 * 0.035 * 4.0).abs() < 1e-9, "{:?}", sim.truth());
+    }
+
+    #[test]
+    fn encoder_noise_is_seeded_and_off_by_default() {
+        let run = |seed: u64, noise: f64| {
+            let mut c = cfg(RobotModel::DiffDrive);
+            c.wheel_feedback.position_noise_std = noise;
+            c.wheel_feedback.velocity_noise_std = noise;
+            let mut sim = Sim::new(room(), &c, Pose2D { x: 1.0, y: 5.0, yaw: 0.0 }, seed, SIM_START_NS).unwrap();
+            sim.push_wheel_command(&wheels(sim.now_ns(), 5.0, 8.0)).unwrap();
+            (0..50)
+                .map(|_| {
+                    sim.step();
+                    sim.wheel_state().unwrap()
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(run(7, 0.01), run(7, 0.01));
+        assert_ne!(run(7, 0.01), run(8, 0.01));
+        let (exact, noisy) = (run(7, 0.0), run(7, 0.01));
+        assert_ne!(exact, noisy);
+        assert_eq!(run(8, 0.0), exact, "without noise the seed changes nothing");
+        let err = exact.iter().zip(&noisy).map(|(a, b)| (a.left_position_rad - b.left_position_rad).abs());
+        assert!(err.fold(0.0, f64::max) < 0.06, "noise of 0.01 rad is not accumulated");
     }
 
     #[test]

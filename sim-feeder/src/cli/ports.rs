@@ -2,16 +2,20 @@
 //! of the simulated base, all through `interfaces::ipc`.
 
 use anyhow::Result;
-use interfaces::msg::{LaserScan, Odometry, VelocityCommand, WheelCommand};
+use interfaces::msg::{LaserScan, Odometry, VelocityCommand, WheelCommand, WheelState};
 use interfaces::{Ipc, Publisher, Subscriber, topics};
 use sim_feeder::Sim;
+use sim_feeder::SimConfig;
 use sim_feeder::config::RobotModel;
 use sim_feeder::lockstep::SensorFrame;
 
 /// The simulated robot's side of the IPC.
 pub struct RobotPorts {
     scan: Publisher<LaserScan>,
-    odom: Publisher<Odometry>,
+    /// `None` when another process publishes the odometry (`odometry.source`).
+    odom: Option<Publisher<Odometry>>,
+    /// The wheel encoders (differential drive).
+    wheels: Option<Publisher<WheelState>>,
     input: Input,
     /// Publishing failures (reported at the end, never logged per tick).
     pub publish_failures: u64,
@@ -35,15 +39,19 @@ enum Input {
 
 impl RobotPorts {
     /// Opens the sensor topics and the command topic the base model takes (`pgap/wheel_cmd` for
-    /// the differential drive, `pgap/cmd_vel` otherwise).
-    pub fn open(ipc: &Ipc, model: RobotModel) -> Result<Self> {
+    /// the differential drive, `pgap/cmd_vel` otherwise). `pgap/odom` only when the simulator
+    /// publishes the odometry ([`SimConfig::sim_publishes_odometry`]), `pgap/wheel_state` for
+    /// the differential drive.
+    pub fn open(ipc: &Ipc, cfg: &SimConfig) -> Result<Self> {
+        let model = cfg.base.model;
         let input = match model {
             RobotModel::DiffDrive => Input::Wheels(ipc.subscriber(&topics::WHEEL_CMD)?),
             RobotModel::Unicycle | RobotModel::Holonomic => Input::Velocity(ipc.subscriber(&topics::CMD_VEL)?),
         };
         Ok(Self {
             scan: ipc.publisher(&topics::SCAN)?,
-            odom: ipc.publisher(&topics::ODOM)?,
+            odom: if cfg.sim_publishes_odometry() { Some(ipc.publisher(&topics::ODOM)?) } else { None },
+            wheels: if model == RobotModel::DiffDrive { Some(ipc.publisher(&topics::WHEEL_STATE)?) } else { None },
             input,
             publish_failures: 0,
             receive_failures: 0,
@@ -79,8 +87,14 @@ impl RobotPorts {
         {
             self.publish_failures += 1;
         }
-        if let Some(o) = &sensors.odom
-            && self.odom.publish(o).is_err()
+        // The wheels first: in lockstep the shim integrates them into the odometry of this tick.
+        if let (Some(w), Some(p)) = (&sensors.wheels, &self.wheels)
+            && p.publish(w).is_err()
+        {
+            self.publish_failures += 1;
+        }
+        if let (Some(o), Some(p)) = (&sensors.odom, &self.odom)
+            && p.publish(o).is_err()
         {
             self.publish_failures += 1;
         }

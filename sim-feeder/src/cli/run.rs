@@ -20,7 +20,8 @@ use interfaces::clock::{CycleTimer, LockstepMaster, Participant, wall_now_ns};
 use interfaces::log::LogHeader;
 use interfaces::map::OccupancyMap;
 use interfaces::msg::{
-    DriveState, GoalCommand, NavGoal, PlannerState, PlannerStatus, SimClock, StatusReason, Trajectory, VelocityCommand,
+    DriveState, GoalCommand, NavGoal, Odometry, PlannerState, PlannerStatus, SimClock, StatusReason, Trajectory,
+    VelocityCommand,
 };
 use interfaces::topics::TopicId;
 use interfaces::{Domain, Ipc, Publisher, ShutdownFlag, Subscriber, topics};
@@ -493,6 +494,8 @@ struct RunParticipants<'a> {
     cmd_vel: Option<Subscriber<VelocityCommand>>,
     /// Recording only: the clock ticks exactly as the lockstep master published them.
     clock: Option<Subscriber<SimClock>>,
+    /// Recording only: the odometry another process (the shim) publishes.
+    odom: Option<Subscriber<Odometry>>,
     last_tick: u64,
     /// The time of the last tick published.
     tick_ns: u64,
@@ -517,7 +520,7 @@ impl<'a> RunParticipants<'a> {
         let ipc = Ipc::open(domain, "sim-feeder")?;
         let ack_timeout = Duration::from_secs_f64(cfg.clock.ack_timeout_s);
         Ok(Self {
-            robot: RobotPorts::open(&ipc, model)?,
+            robot: RobotPorts::open(&ipc, cfg)?,
             goals: ipc.publisher(&topics::GOAL)?,
             status: ipc.subscriber(&topics::PLANNER_STATUS)?,
             trajectories: ipc.subscriber(&topics::TRAJECTORY)?,
@@ -525,6 +528,7 @@ impl<'a> RunParticipants<'a> {
                 .then(|| ipc.subscriber(&topics::CMD_VEL))
                 .transpose()?,
             clock: rec.active().then(|| ipc.subscriber(&topics::SIM_CLOCK)).transpose()?,
+            odom: (rec.active() && !cfg.sim_publishes_odometry()).then(|| ipc.subscriber(&topics::ODOM)).transpose()?,
             master: if cfg.clock.mode == interfaces::config::ClockMode::Lockstep {
                 Some(LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?)
             } else {
@@ -651,8 +655,13 @@ impl Participants for RunParticipants<'_> {
         if let Some(scan) = sensors.scan() {
             self.rec.put(TopicId::Scan, tick_ns, scan);
         }
-        if let Some(o) = &sensors.odom {
+        if let Some(o) = &sensors.odom
+            && self.cfg.sim_publishes_odometry()
+        {
             self.rec.put(TopicId::Odom, tick_ns, o);
+        }
+        if let Some(w) = &sensors.wheels {
+            self.rec.put(TopicId::WheelState, tick_ns, w);
         }
         Ok(())
     }
@@ -712,6 +721,9 @@ impl Participants for RunParticipants<'_> {
         let (rec, view) = (&mut *self.rec, &mut *self.view);
         if let Some(c) = &self.cmd_vel {
             c.drain(|m| rec.put(TopicId::CmdVel, tick_ns, m))?;
+        }
+        if let Some(o) = &self.odom {
+            o.drain(|m| rec.put(TopicId::Odom, tick_ns, m))?;
         }
         self.robot.receive_commands_with(sim, |c| match c {
             Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),

@@ -70,7 +70,7 @@ pub fn serve(args: &ServeArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8
     rt::use_reserved_pool();
     let mut cycles = CycleStats::new(rt::warmup::SIM);
     let ipc = Ipc::open(&domain, "sim-feeder")?;
-    let mut robot = RobotPorts::open(&ipc, sim.model())?;
+    let mut robot = RobotPorts::open(&ipc, &cfg)?;
     // systemd: READY once the robot's topics (and in lockstep the clock) are open; the watchdog
     // is fed by the stepping loop.
     let mut service = interfaces::service::Service::from_env("sim-feeder");
