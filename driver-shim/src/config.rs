@@ -39,6 +39,8 @@ config_section! {
         pub estop: EstopConfig = EstopConfig::default(), section;
         /// Where the wheel commands go.
         pub backend: BackendConfig = BackendConfig::default(), section;
+        /// Wheel odometry from the back end's feedback.
+        pub odometry: OdometryConfig = OdometryConfig::default(), section;
         /// Domain and iceoryx2 root directory.
         pub ipc: IpcConfig = IpcConfig::default(), section;
         /// Optional real-time set-up of the control thread.
@@ -128,6 +130,29 @@ config_section! {
     }
 }
 
+config_section! {
+    /// `[odometry]`: the back end's wheel feedback integrated into the odometry of the base
+    /// (exact arcs), published on pgap/odom every cycle that brings a new reading, stamped with
+    /// the reading's time.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct OdometryConfig {
+        /// Publish pgap/odom. One process publishes the odometry: enable it when the shim is
+        /// that process (`sim-feeder run` does for its diff-drive base), leave it off when the
+        /// base or another process does. A second live publisher is reported as an error.
+        pub publish: bool = false, any;
+        /// Initial position of the base in the odom frame, x [m].
+        pub initial_x: f64 = 0.0, closed(-1.0e6, 1.0e6);
+        /// Initial position of the base in the odom frame, y [m].
+        pub initial_y: f64 = 0.0, closed(-1.0e6, 1.0e6);
+        /// Initial heading of the base in the odom frame [rad].
+        pub initial_yaw: f64 = 0.0, closed(-10.0, 10.0);
+        /// A reading that implies a wheel faster than this (an encoder glitch, a controller
+        /// reset) is rejected and becomes the new reference [rad/s]; well above
+        /// limits.max_wheel_speed.
+        pub max_plausible_wheel_speed: f64 = 200.0, left_open(0.0, INF);
+    }
+}
+
 /// Which motor back end receives the wheel commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -186,6 +211,11 @@ config_section! {
         /// After the port fails (unplugged, I/O error), how long to wait between attempts to
         /// open it again [s].
         pub reopen_interval: f64 = 1.0, left_open(0.0, INF);
+        /// Every cycle with no query outstanding asks for both motors' position and velocity
+        /// and both axes' error ("f" and "r axisN.error"). Answers not all in by the next cycle
+        /// are counted late; not all in after this long, they are missing: counted, the input
+        /// flushed, and the queries sent again [s].
+        pub feedback_timeout: f64 = 0.05, left_open(0.0, 1.0);
     }
 }
 
@@ -220,6 +250,14 @@ impl ShimConfig {
             ));
         }
         self.backend.odrive.check_rules(out);
+        let o = &self.odometry;
+        if o.max_plausible_wheel_speed > 0.0 && o.max_plausible_wheel_speed <= self.limits.max_wheel_speed {
+            out.push(RangeError::rule(
+                "odometry.max_plausible_wheel_speed",
+                o.max_plausible_wheel_speed,
+                format!("above limits.max_wheel_speed = {}", self.limits.max_wheel_speed),
+            ));
+        }
     }
 
     /// [`check`](Self::check) as one result: the first problem, or `Ok`.
@@ -232,6 +270,12 @@ impl ShimConfig {
     /// Control period \[ns\].
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    /// The odometry's initial pose.
+    pub fn initial_pose(&self) -> crate::odometry::OdomPose {
+        let o = &self.odometry;
+        crate::odometry::OdomPose { x: o.initial_x, y: o.initial_y, yaw: o.initial_yaw }
     }
 
     /// The base geometry.
@@ -350,7 +394,10 @@ mod tests {
     #[test]
     fn out_of_range_values_are_errors_naming_the_field() {
         type Case = (fn(&mut ShimConfig), &'static str);
-        let cases: [Case; 14] = [
+        let cases: [Case; 17] = [
+            (|c| c.odometry.initial_yaw = f64::NAN, "odometry.initial_yaw"),
+            (|c| c.odometry.max_plausible_wheel_speed = 0.0, "odometry.max_plausible_wheel_speed"),
+            (|c| c.odometry.max_plausible_wheel_speed = 10.0, "odometry.max_plausible_wheel_speed"),
             (|c| c.rate_hz = 0.0, "rate_hz"),
             (|c| c.kinematics.wheel_radius = 0.0, "kinematics.wheel_radius"),
             (|c| c.kinematics.track_width = f64::NAN, "kinematics.track_width"),

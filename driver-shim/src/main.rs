@@ -13,11 +13,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use driver_shim::config::{BackendKind, ShimConfig};
+use driver_shim::odometry::{OdomEstimate, WheelOdometry};
 use driver_shim::{CoreConfig, DriveCore};
 use interfaces::cli::DaemonArgs;
 use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
 use interfaces::config::ClockMode;
 use interfaces::ipc::PublisherWatch;
+use interfaces::msg::{Odometry, Pose2D, Twist2D};
 use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats, RtAllocator};
 use interfaces::{Domain, Ipc, ShutdownFlag, topics};
 
@@ -111,6 +113,7 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     let mut backend: Box<dyn Backend> = match config.backend.kind {
         BackendKind::Sim => {
             let wheels = ipc.publisher(&topics::WHEEL_CMD)?;
+            let feedback = ipc.subscriber(&topics::WHEEL_STATE)?;
             // Two shims would both command the simulated wheels.
             let live = wheels.live_publishers()?;
             if live > 1 {
@@ -120,7 +123,7 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
                     domain.name()
                 );
             }
-            Box::new(SimBackend::new(wheels))
+            Box::new(SimBackend::new(wheels, feedback))
         }
         BackendKind::Odrive => {
             let o = &config.backend.odrive;
@@ -142,6 +145,22 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
             }
             Box::new(b)
         }
+    };
+    // The odometry: only one live process may publish it.
+    let odom_pub = if config.odometry.publish {
+        let p = ipc.publisher(&topics::ODOM)?;
+        let live = p.live_publishers()?;
+        if live > 1 {
+            bail!(
+                "another live process publishes {} in domain '{}' (the simulator, the base or a second driver-shim?): \
+                 refusing to start with odometry.publish = true",
+                topics::ODOM.name,
+                domain.name()
+            );
+        }
+        Some(p)
+    } else {
+        None
     };
     let period = Duration::from_nanos(config.period_ns());
     let mut timer = if config.clock.mode == ClockMode::Lockstep {
@@ -172,6 +191,10 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     rt::use_reserved_pool();
 
     let mut core = DriveCore::new(CoreConfig::from_config(config));
+    let mut odometry =
+        WheelOdometry::new(config.drive(), config.odometry.max_plausible_wheel_speed, config.initial_pose());
+    let mut odom_seq = 0u64;
+    let mut odom_watch = PublisherWatch::new(1, PUBLISHER_CHECK_NS);
     let mut stats = LoopStats { cycle: CycleStats::new(rt::warmup::DRIVER_SHIM), ..LoopStats::default() };
     // One planner may command the base, and one shim the simulated wheels.
     let mut cmd_watch = PublisherWatch::new(1, PUBLISHER_CHECK_NS);
@@ -203,6 +226,21 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
             .is_err()
         {
             stats.ipc_errors += 1;
+        }
+        match backend.poll_feedback(now) {
+            Ok(Some(f)) => {
+                stats.feedback_samples += 1;
+                if let Ok(Some(e)) = odometry.update(&f.reading)
+                    && let Some(p) = &odom_pub
+                {
+                    odom_seq += 1;
+                    if p.publish(&odometry_message(&e, odom_seq)).is_err() {
+                        stats.ipc_errors += 1;
+                    }
+                }
+            }
+            Ok(None) => {}
+            Err(_) => stats.ipc_errors += 1,
         }
         let out = core.step(now);
         let sent = backend.send(now, out.wheels);
@@ -269,6 +307,25 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
             t.command_conflict.store(u64::from(core.command_conflict()), Relaxed);
         }
         t.ignored_while_conflicting.store(core.counters().ignored_while_conflicting, Relaxed);
+        let o = odometry.counters();
+        t.feedback_samples.store(stats.feedback_samples, Relaxed);
+        t.odometry_rejected_not_finite.store(o.rejected_not_finite, Relaxed);
+        t.odometry_rejected_out_of_order.store(o.rejected_out_of_order, Relaxed);
+        t.odometry_rejected_implausible.store(o.rejected_implausible, Relaxed);
+        t.odometry_published.store(odom_seq, Relaxed);
+        if let Some(f) = backend.feedback_counts() {
+            t.feedback_late.store(f.late, Relaxed);
+            t.feedback_missing.store(f.missing, Relaxed);
+            t.feedback_malformed.store(f.malformed, Relaxed);
+        }
+        // A second live publisher of the odometry: the planner would see two poses. Reported
+        // as an error (the reporter names the topic); a restarting predecessor is told apart.
+        if let Some(p) = &odom_pub
+            && odom_watch.update(p.registered_publishers(), mono_ns, || p.live_publishers()).is_some()
+        {
+            t.odom_publishers.store(odom_watch.live() as u64, Relaxed);
+            t.odom_conflict.store(u64::from(odom_watch.conflict()), Relaxed);
+        }
     };
 
     service.stopping();
@@ -312,9 +369,20 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     result
 }
 
+/// The odometry message of an estimate.
+fn odometry_message(e: &OdomEstimate, seq: u64) -> Odometry {
+    Odometry {
+        stamp_ns: e.stamp_ns,
+        seq,
+        pose: Pose2D { x: e.pose.x, y: e.pose.y, yaw: e.pose.yaw },
+        twist: Twist2D { v_x: e.twist.v, v_y: 0.0, omega: e.twist.omega },
+    }
+}
+
 /// Counts kept by the loop itself (the core keeps the others).
 #[derive(Debug, Default)]
 struct LoopStats {
+    feedback_samples: u64,
     skipped: u64,
     ipc_errors: u64,
     backend_failures: u64,

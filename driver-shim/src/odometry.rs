@@ -263,7 +263,8 @@ mod tests {
         let mut o = WheelOdometry::new(BASE, 50.0, OdomPose::default());
         o.update(&reading(1_000, 0.0, 0.0)).unwrap();
         assert_eq!(o.update(&reading(2_000, f64::NAN, 0.0)), Err(ReadingRejection::NotFinite));
-        let inf = WheelReading { velocity: WheelSpeeds { left: f64::INFINITY, right: 0.0 }, ..reading(2_000, 0.0, 0.0) };
+        let inf =
+            WheelReading { velocity: WheelSpeeds { left: f64::INFINITY, right: 0.0 }, ..reading(2_000, 0.0, 0.0) };
         assert_eq!(o.update(&inf), Err(ReadingRejection::NotFinite));
         assert!(matches!(o.update(&reading(500, 0.1, 0.1)), Err(ReadingRejection::OutOfOrder { .. })));
         // 1 rad in 10 ms is 100 rad/s, over the bound of 50.

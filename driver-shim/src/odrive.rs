@@ -11,14 +11,29 @@
 //!
 //! Velocities are motor turns per second with four decimals (fixed point, no exponent, `-` only
 //! for non-zero negative values), `wheel_rad_s / 2pi * gear_ratio * direction`.
+//!
+//! With the feedback queries ([`OdriveMapping::encode_with_queries`]) the frame goes on with
+//!
+//! ```text
+//! f L\n                 feedback of the left motor: answered "<pos turns> <vel turns/s>\n"
+//! f R\n
+//! r axisL.error\n       error of the left axis: answered "<integer>\n"
+//! r axisR.error\n
+//! ```
+//!
+//! and [`FeedbackParser`] matches the answers, in order, to the queries that went out.
 
 use core::f64::consts::TAU;
 
 use crate::config::OdriveConfig;
 use crate::kinematics::WheelSpeeds;
 
-/// Bytes of the longest frame (two 17-byte setpoints and two 4-byte feeds) rounded up.
-pub const FRAME_CAPACITY: usize = 64;
+/// Bytes of the longest frame (two 17-byte setpoints, two 4-byte feeds, two 4-byte feedback
+/// queries and two 14-byte error reads) rounded up.
+pub const FRAME_CAPACITY: usize = 128;
+
+/// Feedback queries in a frame: two feedback reads, two error reads.
+pub const QUERIES: usize = 4;
 
 /// Largest setpoint magnitude written [turns/s]; larger values (far beyond any motor) are
 /// clamped so that the text always fits the frame.
@@ -29,6 +44,9 @@ pub const MAX_TURNS_PER_S: f64 = 9999.9999;
 pub struct Frame {
     bytes: [u8; FRAME_CAPACITY],
     len: usize,
+    /// Offsets of the query lines' first bytes (`queries` of them valid).
+    query_starts: [usize; QUERIES],
+    queries: usize,
 }
 
 impl core::fmt::Debug for Frame {
@@ -39,7 +57,7 @@ impl core::fmt::Debug for Frame {
 
 impl Default for Frame {
     fn default() -> Self {
-        Self { bytes: [0; FRAME_CAPACITY], len: 0 }
+        Self { bytes: [0; FRAME_CAPACITY], len: 0, query_starts: [0; QUERIES], queries: 0 }
     }
 }
 
@@ -47,6 +65,12 @@ impl Frame {
     /// The encoded bytes.
     pub fn as_bytes(&self) -> &[u8] {
         &self.bytes[..self.len]
+    }
+
+    /// How many of the frame's query lines went out (whole, or cut and completed later) when the
+    /// port took its first `written` bytes.
+    pub fn queries_sent(&self, written: usize) -> usize {
+        self.query_starts[..self.queries].iter().filter(|s| **s < written).count()
     }
 
     fn push(&mut self, b: u8) {
@@ -110,6 +134,13 @@ impl OdriveMapping {
         }
     }
 
+    /// Wheel angle [rad] and velocity [rad/s] of the left (`right` false) or right motor's
+    /// reading in turns and turns/s.
+    pub fn wheel_of(&self, right: bool, pos_turns: f64, vel_turns_s: f64) -> (f64, f64) {
+        let scale = if right { self.right_scale } else { self.left_scale };
+        (pos_turns / scale, vel_turns_s / scale)
+    }
+
     /// Motor setpoints [turns/s] (left, right) for wheel speeds [rad/s].
     pub fn motor_turns(&self, wheels: WheelSpeeds) -> (f64, f64) {
         (wheels.left * self.left_scale, wheels.right * self.right_scale)
@@ -131,7 +162,181 @@ impl OdriveMapping {
             frame.push_uint(u64::from(axis), 1);
             frame.push(b'\n');
         }
+        frame.queries = 0;
     }
+
+    /// [`encode`](Self::encode), then the feedback queries of both motors and the error reads
+    /// of both axes (their answers come in this order: [`Answer::ALL`]).
+    pub fn encode_with_queries(&self, wheels: WheelSpeeds, frame: &mut Frame) {
+        self.encode(wheels, frame);
+        let mut k = 0;
+        for axis in [self.left_axis, self.right_axis] {
+            frame.query_starts[k] = frame.len;
+            k += 1;
+            frame.push_str(b"f ");
+            frame.push_uint(u64::from(axis), 1);
+            frame.push(b'\n');
+        }
+        for axis in [self.left_axis, self.right_axis] {
+            frame.query_starts[k] = frame.len;
+            k += 1;
+            frame.push_str(b"r axis");
+            frame.push_uint(u64::from(axis), 1);
+            frame.push_str(b".error\n");
+        }
+        frame.queries = k;
+    }
+}
+
+/// What a query line asks for, in frame order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Answer {
+    /// Position and velocity of the left motor.
+    LeftFeedback,
+    /// Position and velocity of the right motor.
+    RightFeedback,
+    /// Error code of the left axis.
+    LeftError,
+    /// Error code of the right axis.
+    RightError,
+}
+
+impl Answer {
+    /// The answers of a frame's queries, in order.
+    pub const ALL: [Answer; QUERIES] =
+        [Answer::LeftFeedback, Answer::RightFeedback, Answer::LeftError, Answer::RightError];
+}
+
+/// The answers of one set of queries, in the controller's units.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Answers {
+    /// (position [turns], velocity [turns/s]) of the left motor.
+    pub left: Option<(f64, f64)>,
+    /// Of the right motor.
+    pub right: Option<(f64, f64)>,
+    /// Error code of the left axis.
+    pub left_error: Option<u32>,
+    /// Of the right axis.
+    pub right_error: Option<u32>,
+}
+
+/// Bytes of an answer line kept (longer lines are garbage).
+const LINE_CAPACITY: usize = 64;
+
+/// Matches the controller's answer lines, in order, to the queries that went out. Fixed-size,
+/// allocation-free.
+#[derive(Debug, Clone)]
+pub struct FeedbackParser {
+    expected: usize,
+    got: usize,
+    answers: Answers,
+    line: [u8; LINE_CAPACITY],
+    line_len: usize,
+    overlong: bool,
+    /// Answer lines that did not parse as what their query asks (counted, their slot consumed).
+    pub malformed: u64,
+    /// Bytes that arrived while no answer was expected.
+    pub unexpected: u64,
+}
+
+impl Default for FeedbackParser {
+    fn default() -> Self {
+        Self {
+            expected: 0,
+            got: 0,
+            answers: Answers::default(),
+            line: [0; LINE_CAPACITY],
+            line_len: 0,
+            overlong: false,
+            malformed: 0,
+            unexpected: 0,
+        }
+    }
+}
+
+impl FeedbackParser {
+    /// Starts a new set: the first `count` queries of [`Answer::ALL`] went out.
+    pub fn expect(&mut self, count: usize) {
+        self.expected = count.min(QUERIES);
+        self.got = 0;
+        self.answers = Answers::default();
+    }
+
+    /// Answers still outstanding.
+    pub fn outstanding(&self) -> usize {
+        self.expected - self.got
+    }
+
+    /// Forgets the set and any partial line (after a timeout the input is flushed too).
+    pub fn reset(&mut self) {
+        self.expected = 0;
+        self.got = 0;
+        self.line_len = 0;
+        self.overlong = false;
+    }
+
+    /// Takes received bytes; returns the answers once every expected one arrived.
+    pub fn push(&mut self, bytes: &[u8]) -> Option<Answers> {
+        let mut done = None;
+        for &b in bytes {
+            if b == b'\r' {
+                continue;
+            }
+            if b != b'\n' {
+                if self.line_len < LINE_CAPACITY {
+                    self.line[self.line_len] = b;
+                    self.line_len += 1;
+                } else {
+                    self.overlong = true;
+                }
+                continue;
+            }
+            let (len, overlong) = (self.line_len, self.overlong);
+            self.line_len = 0;
+            self.overlong = false;
+            if self.got >= self.expected {
+                self.unexpected += len as u64 + 1;
+                continue;
+            }
+            let kind = Answer::ALL[self.got];
+            self.got += 1;
+            let text = if overlong { None } else { core::str::from_utf8(&self.line[..len]).ok() };
+            let ok = match (kind, text) {
+                (Answer::LeftFeedback | Answer::RightFeedback, Some(t)) => parse_pair(t).is_some_and(|p| {
+                    if kind == Answer::LeftFeedback {
+                        self.answers.left = Some(p);
+                    } else {
+                        self.answers.right = Some(p);
+                    }
+                    true
+                }),
+                (Answer::LeftError | Answer::RightError, Some(t)) => t.trim().parse::<u32>().ok().is_some_and(|e| {
+                    if kind == Answer::LeftError {
+                        self.answers.left_error = Some(e);
+                    } else {
+                        self.answers.right_error = Some(e);
+                    }
+                    true
+                }),
+                (_, None) => false,
+            };
+            if !ok {
+                self.malformed += 1;
+            }
+            if self.got == self.expected {
+                done = Some(self.answers);
+            }
+        }
+        done
+    }
+}
+
+/// Two finite numbers separated by white space.
+fn parse_pair(t: &str) -> Option<(f64, f64)> {
+    let mut it = t.split_ascii_whitespace();
+    let a: f64 = it.next()?.parse().ok()?;
+    let b: f64 = it.next()?.parse().ok()?;
+    (it.next().is_none() && a.is_finite() && b.is_finite()).then_some((a, b))
 }
 
 #[cfg(test)]
@@ -170,6 +375,36 @@ mod tests {
         assert_eq!(encode(&c, 0.0, -0.0), "v 0 0.0000 0\nv 1 0.0000 0\nu 0\nu 1\n");
         assert_eq!(encode(&c, -1e-9, TAU * 0.00005), "v 0 0.0000 0\nv 1 0.0001 0\nu 0\nu 1\n");
         assert_eq!(encode(&c, TAU * 12.34567, 0.0).lines().next(), Some("v 0 12.3457 0"));
+    }
+
+    #[test]
+    fn queries_follow_the_setpoints_and_their_answers_are_matched_in_order() {
+        let c = OdriveConfig { right_direction: -1, gear_ratio: 2.0, ..Default::default() };
+        let m = OdriveMapping::new(&c);
+        let mut f = Frame::default();
+        m.encode_with_queries(WheelSpeeds::ZERO, &mut f);
+        let text = String::from_utf8(f.as_bytes().to_vec()).unwrap();
+        assert_eq!(text, "v 0 0.0000 0\nv 1 0.0000 0\nu 0\nu 1\nf 0\nf 1\nr axis0.error\nr axis1.error\n");
+        assert!(text.len() <= FRAME_CAPACITY);
+        let first_query = text.find("f 0").unwrap();
+        assert_eq!(f.queries_sent(text.len()), 4);
+        assert_eq!(f.queries_sent(first_query), 0);
+        assert_eq!(f.queries_sent(first_query + 1), 1, "a cut line is completed later");
+        let mut p = FeedbackParser::default();
+        p.expect(4);
+        assert_eq!(p.push(b"1.5 -0.25\r\n-2.0 "), None);
+        assert_eq!(p.outstanding(), 3);
+        let a = p.push(b"0.5\n0\n16\n").unwrap();
+        assert_eq!(a.left, Some((1.5, -0.25)));
+        assert_eq!(a.right, Some((-2.0, 0.5)));
+        assert_eq!((a.left_error, a.right_error), (Some(0), Some(16)));
+        // Turns to wheel radians: one motor turn is half a wheel turn, the right one mirrored.
+        let (pos, vel) = m.wheel_of(true, a.right.unwrap().0, a.right.unwrap().1);
+        assert!((pos - core::f64::consts::PI * 2.0).abs() < 1e-12 && (vel + core::f64::consts::PI * 0.5).abs() < 1e-12);
+        // Garbage takes its query's slot and is counted; lines nobody asked for are counted too.
+        p.expect(2);
+        let a = p.push(b"unknown command\nnan 1\nextra\n").unwrap();
+        assert_eq!((a.left, a.right, p.malformed, p.unexpected), (None, None, 2, 6));
     }
 
     #[test]

@@ -58,6 +58,16 @@ telemetry! {
     cmd_vel_publishers: "Live publishers of pgap/cmd_vel at the last check.",
     wheel_cmd_publishers: "Live publishers of pgap/wheel_cmd at the last check (sim back end).",
     ignored_while_conflicting: "Valid commands dropped during a command conflict.",
+    feedback_samples: "Wheel feedback samples received from the back end.",
+    feedback_late: "Feedback query sets not answered by the next cycle (serial back end).",
+    feedback_missing: "Feedback query sets not answered within backend.odrive.feedback_timeout.",
+    feedback_malformed: "Feedback answer lines that did not parse.",
+    odometry_rejected_not_finite: "Wheel readings rejected as NaN or infinite.",
+    odometry_rejected_out_of_order: "Wheel readings rejected as older than the last one.",
+    odometry_rejected_implausible: "Wheel readings rejected as implying an implausible wheel speed.",
+    odometry_published: "Odometry messages published on pgap/odom.",
+    odom_publishers: "Live publishers of pgap/odom at the last check (with odometry.publish).",
+    odom_conflict: "1 while more than one live process publishes pgap/odom.",
 }
 
 /// The reporter thread; stops when dropped.
@@ -134,6 +144,37 @@ pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
             ignored = now.ignored_while_conflicting,
             "one publisher of the drive commands again; waiting for a fresh velocity command"
         );
+    }
+    let odom_rejected = |s: &Snapshot| {
+        s.odometry_rejected_not_finite + s.odometry_rejected_out_of_order + s.odometry_rejected_implausible
+    };
+    if odom_rejected(now) > odom_rejected(prev) {
+        tracing::warn!(
+            not_finite = d(prev.odometry_rejected_not_finite, now.odometry_rejected_not_finite),
+            out_of_order = d(prev.odometry_rejected_out_of_order, now.odometry_rejected_out_of_order),
+            implausible = d(prev.odometry_rejected_implausible, now.odometry_rejected_implausible),
+            total = odom_rejected(now),
+            "rejected wheel readings (not integrated into the odometry)"
+        );
+    }
+    if now.feedback_missing > prev.feedback_missing || now.feedback_malformed > prev.feedback_malformed {
+        tracing::warn!(
+            missing = d(prev.feedback_missing, now.feedback_missing),
+            malformed = d(prev.feedback_malformed, now.feedback_malformed),
+            late = d(prev.feedback_late, now.feedback_late),
+            total_missing = now.feedback_missing,
+            "motor controller feedback missing or malformed"
+        );
+    }
+    if now.odom_conflict == 1 && prev.odom_conflict == 0 {
+        tracing::error!(
+            topic = interfaces::topics::ODOM.name,
+            publishers = now.odom_publishers,
+            "more than one live process publishes pgap/odom (the simulator, the base or a second driver-shim?): \
+             the planner sees two odometries; only one process may publish it"
+        );
+    } else if now.odom_conflict == 0 && prev.odom_conflict == 1 {
+        tracing::info!(topic = interfaces::topics::ODOM.name, "one publisher of pgap/odom again");
     }
     if now.watchdog_trips > prev.watchdog_trips {
         tracing::warn!(

@@ -107,7 +107,8 @@ fn the_odrive_back_end_sends_velocity_setpoints_and_watchdog_feeds_and_zero_on_e
     }
     let text = String::from_utf8_lossy(&bytes).into_owned();
     for line in text.lines() {
-        let ok = line.starts_with("v 0 ") || line.starts_with("v 1 ") || line == "u 0" || line == "u 1";
+        let query = line == "f 0" || line == "f 1" || line == "r axis0.error" || line == "r axis1.error";
+        let ok = query || line.starts_with("v 0 ") || line.starts_with("v 1 ") || line == "u 0" || line == "u 1";
         assert!(ok, "unexpected line {line:?}");
     }
     // The ramp reached the motors: setpoints rose from zero, never above the target.

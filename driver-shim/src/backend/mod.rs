@@ -10,6 +10,7 @@ pub mod sim;
 use std::time::Duration;
 
 use driver_shim::WheelSpeeds;
+use driver_shim::odometry::WheelReading;
 use nix::errno::Errno;
 use thiserror::Error;
 
@@ -36,6 +37,19 @@ pub enum BackendError {
     /// The wheel command could not be published.
     #[error("cannot publish on pgap/wheel_cmd")]
     Publish,
+    /// The wheel feedback could not be received.
+    #[error("cannot receive the wheel feedback")]
+    Receive,
+}
+
+/// One feedback sample of the motor controller: both wheels' measured position and velocity
+/// and its error state.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Feedback {
+    /// The wheels' encoders, stamped with the measurement time.
+    pub reading: WheelReading,
+    /// The controller's error code (0: none), as the controller reports it.
+    pub error: u32,
 }
 
 impl BackendError {
@@ -49,6 +63,7 @@ impl BackendError {
             Some(BackendError::ShortWrite) => (4, 0),
             Some(BackendError::Io(e)) => (5, e as i32),
             Some(BackendError::Publish) => (6, 0),
+            Some(BackendError::Receive) => (7, 0),
         };
         (kind << 32) | u64::from(errno as u32)
     }
@@ -63,9 +78,23 @@ impl BackendError {
             4 => Some(BackendError::ShortWrite),
             5 => Some(BackendError::Io(errno)),
             6 => Some(BackendError::Publish),
+            7 => Some(BackendError::Receive),
             _ => None,
         }
     }
+}
+
+/// Counts of the feedback exchange, since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FeedbackCounts {
+    /// Query sets answered completely.
+    pub answered: u64,
+    /// Query sets not fully answered by the next cycle (counted once per set).
+    pub late: u64,
+    /// Query sets not fully answered within `feedback_timeout`.
+    pub missing: u64,
+    /// Answer lines that did not parse.
+    pub malformed: u64,
 }
 
 /// A motor back end.
@@ -77,9 +106,18 @@ pub trait Backend {
     /// returned and the next call tries again.
     fn send(&mut self, now_ns: u64, wheels: WheelSpeeds) -> Result<(), BackendError>;
 
+    /// The newest wheel feedback that arrived since the last call, without waiting (`None`:
+    /// nothing new). Called once per cycle, before [`send`](Self::send).
+    fn poll_feedback(&mut self, now_ns: u64) -> Result<Option<Feedback>, BackendError>;
+
     /// Commands zero, waiting up to `timeout` for it to go out. Only for the orderly shutdown,
     /// outside the control cycle.
     fn stop(&mut self, now_ns: u64, timeout: Duration) -> Result<(), BackendError>;
+
+    /// Counts of a request-and-answer feedback exchange (serial controllers), if it has one.
+    fn feedback_counts(&self) -> Option<FeedbackCounts> {
+        None
+    }
 
     /// Publishers registered on the back end's output topic (`pgap/wheel_cmd`), if it has one;
     /// no allocation.
@@ -107,6 +145,7 @@ mod tests {
             Some(BackendError::ShortWrite),
             Some(BackendError::Io(Errno::EIO)),
             Some(BackendError::Publish),
+            Some(BackendError::Receive),
         ] {
             assert_eq!(BackendError::from_code(BackendError::to_code(e)), e);
         }

@@ -20,14 +20,15 @@ use std::time::{Duration, Instant};
 
 use driver_shim::WheelSpeeds;
 use driver_shim::config::OdriveConfig;
-use driver_shim::odrive::{FRAME_CAPACITY, Frame, OdriveMapping};
+use driver_shim::odometry::WheelReading;
+use driver_shim::odrive::{FRAME_CAPACITY, FeedbackParser, Frame, OdriveMapping};
 use nix::errno::Errno;
 use nix::fcntl::{OFlag, open};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use nix::sys::stat::Mode;
 use nix::sys::termios::{self, BaudRate, ControlFlags, SetArg};
 
-use super::{Backend, BackendError};
+use super::{Backend, BackendError, Feedback, FeedbackCounts};
 
 /// The termios speed constant of a baud rate the configuration allows.
 fn baud_rate(baud: u32) -> Option<BaudRate> {
@@ -85,6 +86,12 @@ pub struct OdriveSerial {
     /// When the closed port may be opened again (cycle clock) [ns].
     next_open_ns: Option<u64>,
     reopen_interval_ns: u64,
+    parser: FeedbackParser,
+    /// Cycle time the outstanding queries were sent at [ns].
+    queried_ns: Option<u64>,
+    late_counted: bool,
+    feedback_timeout_ns: u64,
+    counts: FeedbackCounts,
 }
 
 impl OdriveSerial {
@@ -101,6 +108,11 @@ impl OdriveSerial {
             tail_end: 0,
             next_open_ns: None,
             reopen_interval_ns: (cfg.reopen_interval * 1e9) as u64,
+            parser: FeedbackParser::default(),
+            queried_ns: None,
+            late_counted: false,
+            feedback_timeout_ns: (cfg.feedback_timeout * 1e9) as u64,
+            counts: FeedbackCounts::default(),
         };
         let err = match open_port(&cfg.device, cfg.baud) {
             Ok(fd) => {
@@ -143,6 +155,37 @@ impl OdriveSerial {
         }
     }
 
+    /// Forgets the outstanding queries (after a timeout, or with the port closed).
+    fn drop_queries(&mut self) {
+        self.parser.reset();
+        self.queried_ns = None;
+        self.late_counted = false;
+    }
+
+    /// Reads what the port holds (never waits) and matches it to the outstanding queries.
+    fn read_answers(&mut self) -> Result<Option<driver_shim::odrive::Answers>, BackendError> {
+        let mut buf = [0u8; 256];
+        let mut done = None;
+        loop {
+            let Some(fd) = self.port.as_ref() else {
+                return Ok(done);
+            };
+            match nix::unistd::read(fd.as_fd(), &mut buf) {
+                Ok(0) => return Ok(done),
+                Ok(n) => {
+                    if let Some(a) = self.parser.push(&buf[..n]) {
+                        done = Some(a);
+                    }
+                    if n < buf.len() {
+                        return Ok(done);
+                    }
+                }
+                Err(Errno::EAGAIN | Errno::EINTR) => return Ok(done),
+                Err(e) => return Err(BackendError::Io(e)),
+            }
+        }
+    }
+
     /// One non-blocking write; `Ok(0)` when the port takes nothing now.
     fn write_some(&mut self, bytes: &[u8], now_ns: u64) -> Result<usize, BackendError> {
         let Some(fd) = self.port.as_ref() else {
@@ -180,6 +223,12 @@ impl OdriveSerial {
         let frame = self.frame;
         let bytes = frame.as_bytes();
         let n = self.write_some(bytes, now_ns)?;
+        let queries = frame.queries_sent(n);
+        if queries > 0 {
+            self.parser.expect(queries);
+            self.queried_ns = Some(now_ns);
+            self.late_counted = false;
+        }
         if n == bytes.len() {
             return Ok(());
         }
@@ -202,9 +251,71 @@ impl Backend for OdriveSerial {
     }
 
     fn send(&mut self, now_ns: u64, wheels: WheelSpeeds) -> Result<(), BackendError> {
-        self.mapping.encode(wheels, &mut self.frame);
+        // Ask again only when the last answers are in (or were given up): one set in flight.
+        if self.queried_ns.is_none() {
+            self.mapping.encode_with_queries(wheels, &mut self.frame);
+        } else {
+            self.mapping.encode(wheels, &mut self.frame);
+        }
         self.ensure_open(now_ns)?;
         self.flush_once(now_ns)
+    }
+
+    fn feedback_counts(&self) -> Option<FeedbackCounts> {
+        Some(FeedbackCounts { malformed: self.parser.malformed, ..self.counts })
+    }
+
+    fn poll_feedback(&mut self, now_ns: u64) -> Result<Option<Feedback>, BackendError> {
+        if self.port.is_none() {
+            self.drop_queries();
+            return Ok(None);
+        }
+        let Some(sent_ns) = self.queried_ns else {
+            // Nothing asked: whatever arrives is unexpected (counted by the parser).
+            let _ = self.read_answers()?;
+            return Ok(None);
+        };
+        match self.read_answers()? {
+            Some(a) => {
+                self.queried_ns = None;
+                let (Some(l), Some(r)) = (a.left, a.right) else {
+                    // Answered, but not with positions: a malformed answer, already counted.
+                    return Ok(None);
+                };
+                self.counts.answered += 1;
+                let (lp, lv) = self.mapping.wheel_of(false, l.0, l.1);
+                let (rp, rv) = self.mapping.wheel_of(true, r.0, r.1);
+                let error = match (a.left_error, a.right_error) {
+                    (Some(e), _) if e != 0 => e,
+                    (_, Some(e)) => e,
+                    _ => 0,
+                };
+                Ok(Some(Feedback {
+                    reading: WheelReading {
+                        stamp_ns: sent_ns,
+                        left_position: lp,
+                        right_position: rp,
+                        velocity: WheelSpeeds { left: lv, right: rv },
+                    },
+                    error,
+                }))
+            }
+            None => {
+                let waited = now_ns.saturating_sub(sent_ns);
+                if waited >= self.feedback_timeout_ns {
+                    // Missing: a fault for the caller to notice (no feedback), not a stall.
+                    self.counts.missing += 1;
+                    if let Some(fd) = self.port.as_ref() {
+                        let _ = termios::tcflush(fd, termios::FlushArg::TCIFLUSH);
+                    }
+                    self.drop_queries();
+                } else if waited > 0 && !self.late_counted {
+                    self.late_counted = true;
+                    self.counts.late += 1;
+                }
+                Ok(None)
+            }
+        }
     }
 
     fn stop(&mut self, now_ns: u64, timeout: Duration) -> Result<(), BackendError> {
@@ -289,7 +400,9 @@ mod tests {
         assert_eq!(err, None);
         b.send(1, WheelSpeeds { left: TAU, right: TAU * 0.5 }).unwrap();
         b.send(2, WheelSpeeds { left: -TAU * 0.25, right: 0.0 }).unwrap();
-        let expected = "v 0 1.0000 0\nv 1 -0.5000 0\nu 0\nu 1\nv 0 -0.2500 0\nv 1 0.0000 0\nu 0\nu 1\n";
+        // The first frame asks for feedback; while those answers are outstanding the next does not.
+        let expected = "v 0 1.0000 0\nv 1 -0.5000 0\nu 0\nu 1\nf 0\nf 1\nr axis0.error\nr axis1.error\n\
+                        v 0 -0.2500 0\nv 1 0.0000 0\nu 0\nu 1\n";
         let got = read_available(&p.master, expected.len(), Duration::from_secs(5));
         assert_eq!(String::from_utf8_lossy(&got), expected);
     }
@@ -332,7 +445,9 @@ mod tests {
             &text[text.len().saturating_sub(80)..]
         );
         for line in text.lines() {
-            let ok = line == "v 0 0.1592 0"
+            let query = line == "f 0" || line == "f 1" || line == "r axis0.error" || line == "r axis1.error";
+            let ok = query
+                || line == "v 0 0.1592 0"
                 || line == "v 1 -0.1592 0"
                 || line == "u 0"
                 || line == "u 1"
@@ -367,6 +482,79 @@ mod tests {
         // A device that does not exist fails to open, with the reason.
         let mut missing = OdriveSerial::new(&config(&path.with_file_name("no-such-tty"))).0;
         assert_eq!(missing.send(0, WheelSpeeds::ZERO), Err(BackendError::Open(Errno::ENOENT)));
+    }
+
+    /// Writes `text` to the master side (the controller's answers).
+    fn answer(p: &Pty, text: &str) {
+        nix::unistd::write(p.master.as_fd(), text.as_bytes()).unwrap();
+    }
+
+    /// Polls the back end (at cycle time `now_ns`) for up to a second until feedback arrives.
+    fn poll_until_feedback(b: &mut OdriveSerial, now_ns: u64) -> Option<Feedback> {
+        let deadline = Instant::now() + Duration::from_secs(1);
+        while Instant::now() < deadline {
+            if let Some(f) = b.poll_feedback(now_ns).unwrap() {
+                return Some(f);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        None
+    }
+
+    #[test]
+    fn feedback_answers_become_wheel_readings_stamped_with_the_query_cycle() {
+        let p = pty();
+        let cfg = OdriveConfig { gear_ratio: 2.0, ..config(&p.path) };
+        let (mut b, _) = OdriveSerial::new(&cfg);
+        assert_eq!(b.poll_feedback(1_000).unwrap(), None, "nothing asked yet");
+        b.send(1_000, WheelSpeeds::ZERO).unwrap();
+        let sent = read_available(&p.master, 74, Duration::from_secs(5));
+        assert!(String::from_utf8_lossy(&sent).ends_with("f 0\nf 1\nr axis0.error\nr axis1.error\n"));
+        // One motor turn is half a wheel turn; the right motor is mirrored.
+        answer(&p, "2.0 1.0\n-4.0 -2.0\n0\n0\n");
+        let f = poll_until_feedback(&mut b, 1_000).expect("feedback");
+        assert_eq!((f.reading.stamp_ns, f.error), (1_000, 0));
+        assert!((f.reading.left_position - TAU).abs() < 1e-12, "{f:?}");
+        assert!((f.reading.right_position - TAU * 2.0).abs() < 1e-12, "{f:?}");
+        assert!((f.reading.velocity.left - TAU * 0.5).abs() < 1e-12 && (f.reading.velocity.right - TAU).abs() < 1e-12);
+        // The next frame asks again; an axis error is reported.
+        b.send(11_000_000, WheelSpeeds::ZERO).unwrap();
+        let _ = read_available(&p.master, 74, Duration::from_secs(5));
+        answer(&p, "2.0 0.0\n-4.0 0.0\n0\n256\n");
+        assert_eq!(poll_until_feedback(&mut b, 11_000_000).map(|f| f.error), Some(256));
+        let c = b.feedback_counts().unwrap();
+        assert_eq!((c.answered, c.late, c.missing, c.malformed), (2, 0, 0, 0));
+    }
+
+    #[test]
+    fn unanswered_queries_are_late_then_missing_and_asked_again() {
+        let p = pty();
+        let cfg = OdriveConfig { feedback_timeout: 0.05, ..config(&p.path) };
+        let (mut b, _) = OdriveSerial::new(&cfg);
+        let ms = 1_000_000;
+        b.send(0, WheelSpeeds::ZERO).unwrap();
+        // Next cycle: no answer yet, late (the cycle does not wait).
+        let started = Instant::now();
+        assert_eq!(b.poll_feedback(10 * ms).unwrap(), None);
+        assert!(started.elapsed() < Duration::from_millis(20), "polling never waits");
+        b.send(10 * ms, WheelSpeeds::ZERO).unwrap();
+        assert_eq!(b.poll_feedback(20 * ms).unwrap(), None);
+        assert_eq!(b.feedback_counts().unwrap().late, 1, "counted once per set");
+        // Past the timeout: missing, and the next frame asks again.
+        assert_eq!(b.poll_feedback(60 * ms).unwrap(), None);
+        assert_eq!(b.feedback_counts().unwrap().missing, 1);
+        let _ = read_available(&p.master, usize::MAX, Duration::from_millis(100));
+        b.send(70 * ms, WheelSpeeds::ZERO).unwrap();
+        let text = read_available(&p.master, 74, Duration::from_secs(5));
+        assert!(String::from_utf8_lossy(&text).contains("f 0\nf 1\n"), "{:?}", String::from_utf8_lossy(&text));
+        // Garbage answers are counted, and give no reading.
+        answer(&p, "unknown command\n1 2\n0\n0\n");
+        let deadline = Instant::now() + Duration::from_secs(1);
+        while b.feedback_counts().unwrap().malformed == 0 && Instant::now() < deadline {
+            assert_eq!(b.poll_feedback(71 * ms).unwrap(), None);
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        assert_eq!(b.feedback_counts().unwrap().malformed, 1);
     }
 
     #[test]
