@@ -361,6 +361,9 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
         accepted = k.accepted,
         rejected = k.rejected(),
         backend_failures = stats.backend_failures,
+        feedback_samples = stats.feedback_samples,
+        odometry_published = odom_seq,
+        odometry_rejected = odometry.counters().rejected(),
         "driver-shim stopped"
     );
     if result.is_ok() && stopped.is_err() {

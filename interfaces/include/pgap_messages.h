@@ -35,6 +35,7 @@ extern "C" {
 #define PGAP_TOPIC_DRIVE_STATE "pgap/drive_state"
 #define PGAP_TOPIC_ESTOP "pgap/estop"
 #define PGAP_TOPIC_SIM_CLOCK "pgap/sim/clock"
+#define PGAP_TOPIC_SIM_CLOCK_LATE "pgap/sim/clock_late"
 #define PGAP_TOPIC_GAPS "pgap/gaps"
 
 /* Versioned iceoryx2 payload type names. */

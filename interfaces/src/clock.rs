@@ -9,6 +9,13 @@
 //!    [`topics::SIM_ACK_EVENT`] with its [`Participant`] code as event id, exactly once per tick.
 //! 3. When every expected participant has acknowledged, the simulator integrates to `t + step`.
 //!
+//! The planner is a late participant ([`Participant::is_late`]): it runs a tick after every
+//! other participant has, on the tick the simulator publishes again on
+//! [`topics::SIM_CLOCK_LATE`] (notifying [`topics::SIM_CLOCK_LATE_EVENT`]) once the others
+//! acknowledged. What the driver shim publishes in its cycle at `t` (the odometry it integrates
+//! from the wheel feedback of `t`) is thus in the planner's cycle at `t` in every run, as the
+//! simulator's own sensor data is.
+//!
 //! Determinism needs one more rule, applied by consumers of commands: a command is used by the
 //! first cycle whose time is strictly later than the command's stamp, so a command computed at
 //! `t` takes effect at `t + step` whichever process the scheduler ran first.
@@ -55,6 +62,12 @@ impl Participant {
         }
     }
 
+    /// True for the participant that runs each tick after the others (the planner, which reads
+    /// what the driver shim publishes in the same tick).
+    pub const fn is_late(self) -> bool {
+        matches!(self, Participant::Planner)
+    }
+
     fn bit(self) -> u8 {
         1 << self.code()
     }
@@ -97,6 +110,21 @@ impl ParticipantSet {
     /// True for the empty set.
     pub fn is_empty(self) -> bool {
         self.0 == 0
+    }
+
+    /// Members in both sets.
+    pub fn intersect(self, other: Self) -> Self {
+        Self(self.0 & other.0)
+    }
+
+    /// Members of either set.
+    pub fn union(self, other: Self) -> Self {
+        Self(self.0 | other.0)
+    }
+
+    /// The late participants ([`Participant::is_late`]).
+    pub fn late() -> Self {
+        Self(Participant::ALL.iter().filter(|p| p.is_late()).fold(0, |acc, p| acc | p.bit()))
     }
 }
 
@@ -242,10 +270,15 @@ impl CycleTimer {
     /// A timer on the simulator's clock, taking part in lockstep as `participant`.
     pub fn lockstep(ipc: &Ipc, participant: Participant, period: Duration) -> Result<Self, IpcError> {
         let period_ns = period.as_nanos().max(1) as u64;
+        let (clock, wake) = if participant.is_late() {
+            (ipc.subscriber(&topics::SIM_CLOCK_LATE)?, ipc.listener(topics::SIM_CLOCK_LATE_EVENT)?)
+        } else {
+            (ipc.subscriber(&topics::SIM_CLOCK)?, ipc.listener(topics::SIM_CLOCK_EVENT)?)
+        };
         let port = LockstepPort {
             participant,
-            clock: ipc.subscriber(&topics::SIM_CLOCK)?,
-            wake: ipc.listener(topics::SIM_CLOCK_EVENT)?,
+            clock,
+            wake,
             ack: ipc.notifier(topics::SIM_ACK_EVENT)?,
             last_tick: None,
             pending_ack: false,
@@ -401,8 +434,12 @@ impl LockstepPort {
 pub struct LockstepMaster {
     clock: Publisher<SimClock>,
     wake: Notifier,
+    clock_late: Publisher<SimClock>,
+    wake_late: Notifier,
     acks: Listener,
     expected: ParticipantSet,
+    /// Early participants that did not acknowledge the current tick in time.
+    missing_early: ParticipantSet,
     step_ns: u64,
     tick: u64,
     ack_timeout: Duration,
@@ -439,8 +476,11 @@ impl LockstepMaster {
         Ok(Self {
             clock: ipc.publisher(&topics::SIM_CLOCK)?,
             wake: ipc.notifier(topics::SIM_CLOCK_EVENT)?,
+            clock_late: ipc.publisher(&topics::SIM_CLOCK_LATE)?,
+            wake_late: ipc.notifier(topics::SIM_CLOCK_LATE_EVENT)?,
             acks: ipc.listener(topics::SIM_ACK_EVENT)?,
             expected: ParticipantSet::of(participants),
+            missing_early: ParticipantSet::EMPTY,
             step_ns: step.as_nanos() as u64,
             tick: 0,
             ack_timeout,
@@ -478,59 +518,88 @@ impl LockstepMaster {
         let mut acked = ParticipantSet::EMPTY;
         // Ticks start at 1 so that a participant's "newer than the last tick" test is simple.
         self.tick = 1;
-        while !acked.contains_all(self.expected) {
-            self.beat();
-            if shutdown.is_set() || started.elapsed() > timeout {
-                return Ok(self.expected.minus(acked));
-            }
-            self.publish(stamp_ns)?;
-            let round = std::time::Instant::now();
-            while round.elapsed() < Duration::from_millis(100) && !acked.contains_all(self.expected) {
-                self.acks.wait(Duration::from_millis(20), |id| {
-                    acked.insert_code(id);
-                })?;
+        // The early participants join first, then the late ones run the first tick after them.
+        for late in [false, true] {
+            let phase = self.phase(late);
+            while !acked.contains_all(phase) {
+                self.beat();
+                if shutdown.is_set() || started.elapsed() > timeout {
+                    return Ok(self.expected.minus(acked));
+                }
+                self.publish(stamp_ns, late)?;
+                let round = std::time::Instant::now();
+                while round.elapsed() < Duration::from_millis(100) && !acked.contains_all(phase) {
+                    self.acks.wait(Duration::from_millis(20), |id| {
+                        acked.insert_code(id);
+                    })?;
+                }
             }
         }
         Ok(ParticipantSet::EMPTY)
     }
 
+    /// The expected participants of the early or the late phase.
+    fn phase(&self, late: bool) -> ParticipantSet {
+        let l = self.expected.intersect(ParticipantSet::late());
+        if late { l } else { self.expected.minus(l) }
+    }
+
     /// Publishes the next tick at `stamp_ns` and waits for every participant's acknowledgement.
     pub fn tick(&mut self, stamp_ns: u64, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
-        self.publish_tick(stamp_ns)?;
+        self.publish_tick(stamp_ns, shutdown)?;
         self.wait_acks(shutdown)
     }
 
-    /// Publishes the next tick at `stamp_ns` without waiting: the simulator may work on the step
-    /// after it (which must not depend on this tick's outputs) while the participants run, and
-    /// then calls [`LockstepMaster::wait_acks`].
-    pub fn publish_tick(&mut self, stamp_ns: u64) -> Result<(), IpcError> {
+    /// Publishes the next tick at `stamp_ns`, waits for the early participants (the driver
+    /// shim: tens of microseconds), then publishes it for the late ones (the planner) and
+    /// returns without waiting for them: the simulator may work on the step after it (which
+    /// must not depend on this tick's outputs) while the planner runs, and then calls
+    /// [`LockstepMaster::wait_acks`].
+    pub fn publish_tick(&mut self, stamp_ns: u64, shutdown: &ShutdownFlag) -> Result<(), IpcError> {
         self.tick += 1;
-        self.publish(stamp_ns)
+        let early = self.phase(false);
+        self.missing_early = ParticipantSet::EMPTY;
+        if !early.is_empty() {
+            self.publish(stamp_ns, false)?;
+            self.missing_early = self.wait_for(early, shutdown)?;
+        }
+        if !self.phase(true).is_empty() {
+            self.publish(stamp_ns, true)?;
+        }
+        Ok(())
     }
 
-    /// Waits for every participant's acknowledgement of the last published tick.
+    /// Waits for the late participants' acknowledgement of the last published tick; reports
+    /// every participant, early or late, that did not acknowledge it in time.
     pub fn wait_acks(&mut self, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
+        let late = self.phase(true);
+        let missing = if late.is_empty() { ParticipantSet::EMPTY } else { self.wait_for(late, shutdown)? };
+        Ok(TickReport { missing: missing.union(self.missing_early) })
+    }
+
+    /// Waits up to the acknowledgement timeout for every member of `set`; returns those missing.
+    fn wait_for(&mut self, set: ParticipantSet, shutdown: &ShutdownFlag) -> Result<ParticipantSet, IpcError> {
         self.beat();
         let started = std::time::Instant::now();
         let mut acked = ParticipantSet::EMPTY;
-        let (acks, expected) = (&self.acks, self.expected);
+        let acks = &self.acks;
         spin_until(|| {
             acks.poll(|id| {
                 acked.insert_code(id);
             })?;
-            Ok(acked.contains_all(expected))
+            Ok(acked.contains_all(set))
         })?;
-        while !acked.contains_all(self.expected) {
+        while !acked.contains_all(set) {
             self.beat();
             let left = self.ack_timeout.saturating_sub(started.elapsed());
             if left.is_zero() || shutdown.is_set() {
-                return Ok(TickReport { missing: self.expected.minus(acked) });
+                return Ok(set.minus(acked));
             }
             self.acks.wait(left.min(LOCKSTEP_POLL), |id| {
                 acked.insert_code(id);
             })?;
         }
-        Ok(TickReport { missing: ParticipantSet::EMPTY })
+        Ok(ParticipantSet::EMPTY)
     }
 
     /// Stops waiting for `participants` (they were reported missing and are presumed dead).
@@ -538,10 +607,15 @@ impl LockstepMaster {
         self.expected = self.expected.minus(participants);
     }
 
-    fn publish(&mut self, stamp_ns: u64) -> Result<(), IpcError> {
+    fn publish(&mut self, stamp_ns: u64, late: bool) -> Result<(), IpcError> {
         let msg = SimClock { stamp_ns, tick: self.tick, step_ns: self.step_ns };
-        self.clock.publish(&msg)?;
-        self.wake.notify(0)
+        if late {
+            self.clock_late.publish(&msg)?;
+            self.wake_late.notify(0)
+        } else {
+            self.clock.publish(&msg)?;
+            self.wake.notify(0)
+        }
     }
 }
 

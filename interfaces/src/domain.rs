@@ -269,7 +269,7 @@ mod tests {
                 topics::ESTOP,
                 topics::SIM_CLOCK
             );
-            for event in [topics::SIM_CLOCK_EVENT, topics::SIM_ACK_EVENT] {
+            for event in [topics::SIM_CLOCK_EVENT, topics::SIM_CLOCK_LATE_EVENT, topics::SIM_ACK_EVENT] {
                 let _l = ipc.listener(event).unwrap();
                 let _n = ipc.notifier(event).unwrap();
             }

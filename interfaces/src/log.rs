@@ -437,6 +437,7 @@ mod tests {
             LogMessage::SimClock(SimClock { tick: 7, ..Default::default() }),
             LogMessage::Gaps(Box::new(Gaps { cycle: 8, gap_count: 1, ..Gaps::EMPTY })),
             LogMessage::WheelState(WheelState { left_position_rad: 9.0, ..Default::default() }),
+            LogMessage::SimClockLate(SimClock { tick: 10, ..Default::default() }),
         ];
         assert_eq!(messages.len(), TopicId::COUNT);
         for (i, m) in messages.iter().enumerate() {

@@ -138,6 +138,9 @@ macro_rules! topic_table {
             Gaps = 10, GAPS, "pgap/gaps", $crate::msg::Gaps, SENSOR_QOS, Box;
             /// Measured wheel positions and velocities (simulated base → driver shim).
             WheelState = 11, WHEEL_STATE, "pgap/wheel_state", $crate::msg::WheelState, SENSOR_QOS, Inline;
+            /// Simulated time for the late lockstep participants (the planner), published once
+            /// every other participant finished the tick (simulator → planner).
+            SimClockLate = 12, SIM_CLOCK_LATE, "pgap/sim/clock_late", $crate::msg::SimClock, SENSOR_QOS, Inline;
         }
     };
 }
@@ -235,6 +238,8 @@ topic_table!(define_topics);
 
 /// Event service the simulator notifies after publishing each [`SIM_CLOCK`] tick.
 pub const SIM_CLOCK_EVENT: &str = "pgap/sim/clock";
+/// Event service the simulator notifies after publishing each [`SIM_CLOCK_LATE`] tick.
+pub const SIM_CLOCK_LATE_EVENT: &str = "pgap/sim/clock_late";
 /// Event service lockstep participants notify (event id = participant code) when a tick is done.
 pub const SIM_ACK_EVENT: &str = "pgap/sim/ack";
 

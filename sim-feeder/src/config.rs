@@ -204,7 +204,7 @@ config_section! {
         /// (neither; another process publishes it). The ideal models ("unicycle",
         /// "holonomic") run without a shim: the simulator publishes their odometry whatever
         /// this says. The settings below apply to the simulator's odometry only.
-        pub source: OdomSource = OdomSource::Sim, any;
+        pub source: OdomSource = OdomSource::Shim, any;
         /// Publication rate [Hz], at most the step rate (1000 / clock.step_ms).
         pub rate_hz: f64 = 50.0, left_open(0.0, INF);
         /// Standard deviation of white noise on the measured forward and sideways speed [m/s];
@@ -334,6 +334,20 @@ impl SimConfig {
             "backend.kind=\"sim\"".to_owned(),
             format!("kinematics.wheel_radius={:?}", self.base.wheel_radius),
             format!("kinematics.track_width={:?}", self.base.track_width),
+        ]
+    }
+
+    /// What driver-shim additionally runs with when it publishes the odometry
+    /// ([`SimConfig::shim_publishes_odometry`]; none otherwise): publishing on, from `start`.
+    pub fn shim_odometry_settings(&self, start: interfaces::msg::Pose2D) -> Vec<String> {
+        if !self.shim_publishes_odometry() {
+            return Vec::new();
+        }
+        vec![
+            "odometry.publish=true".to_owned(),
+            format!("odometry.initial_x={:?}", start.x),
+            format!("odometry.initial_y={:?}", start.y),
+            format!("odometry.initial_yaw={:?}", start.yaw),
         ]
     }
 

@@ -102,6 +102,9 @@ pub struct RunResult {
     pub beams: u32,
     /// Robot model name.
     pub robot: String,
+    /// Who published `pgap/odom`: "sim" (the simulator), "shim" (driver-shim, from the wheel
+    /// feedback) or "external".
+    pub odometry_source: String,
     /// World map file.
     pub map: String,
     /// Known map file given to the planner.

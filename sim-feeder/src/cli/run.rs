@@ -124,7 +124,7 @@ pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
     let cleanup = PrivateDomain(private.then(|| domain.clone()));
     let mut children = Children::default();
     let spawned =
-        if private { spawn_children(args, &cfg, &planner_args, &domain, &out, &mut children) } else { Ok(()) };
+        if private { spawn_children(args, &cfg, &sc, &planner_args, &domain, &out, &mut children) } else { Ok(()) };
     let mut processes = children.pids();
     processes.push(("sim-feeder".to_owned(), std::process::id()));
     let watch = Watch::start(children, stop.clone());
@@ -205,6 +205,7 @@ fn planner_args(args: &RunArgs, cfg: &SimConfig, known_map: &Path, out: &Path) -
 fn spawn_children(
     args: &RunArgs,
     cfg: &SimConfig,
+    sc: &Scenario,
     planner: &[String],
     domain: &Domain,
     out: &Path,
@@ -221,9 +222,12 @@ fn spawn_children(
     if cfg.base.model == RobotModel::DiffDrive {
         // The same settings pgap-inproc's in-process shim gets.
         // On the wall clock (--realtime) the shim keeps its own clock.
+        // With odometry.source = "shim" the shim integrates the wheels into pgap/odom, from the
+        // start pose (the odom frame is the map frame at the start, as with the sim's odometry).
         let shim: Vec<String> = cfg
             .shim_settings()
             .into_iter()
+            .chain(cfg.shim_odometry_settings(sc.start))
             .filter(|s| !(args.realtime && s == LOCKSTEP))
             .chain(args.children.shim_set.iter().cloned())
             .flat_map(|s| ["--set".to_owned(), s])
@@ -691,8 +695,9 @@ impl Participants for RunParticipants<'_> {
             self.goals.publish(&g)?;
             self.rec.put(TopicId::Goal, tick_ns, &g);
         }
+        let abort = self.abort;
         if let Some(m) = self.master.as_mut() {
-            m.publish_tick(tick_ns)?;
+            m.publish_tick(tick_ns, abort)?;
         }
         self.tick_ns = tick_ns;
         self.record_ticks(tick_ns)
@@ -782,6 +787,7 @@ fn build_result(
         fov_deg: cfg.lidar.fov_deg,
         beams: cfg.lidar.beam_count(),
         robot: cfg.base.model.name().to_owned(),
+        odometry_source: if cfg.sim_publishes_odometry() { "sim" } else { cfg.odometry.source.name() }.to_owned(),
         map: sc.map.display().to_string(),
         known_map: known_map.display().to_string(),
         start: [sc.start.x, sc.start.y, sc.start.yaw],

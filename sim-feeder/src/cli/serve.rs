@@ -214,7 +214,7 @@ impl Participants for Daemons<'_> {
     }
 
     fn tick(&mut self, tick_ns: u64) -> Result<()> {
-        match self.master.publish_tick(tick_ns) {
+        match self.master.publish_tick(tick_ns, self.stop) {
             // `collect` ends the run.
             Err(_) if self.stop.is_set() => return Ok(()),
             r => r?,
