@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use heapless::spsc::Queue;
 use interfaces::clock::{CycleTimer, Participant};
+use interfaces::ipc::{PublisherWatch, WatchChange};
 use interfaces::msg::{Gaps, LaserScan, PlannerState, PlannerStatus, StatusReason, Trajectory, VelocityCommand};
 use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
@@ -27,6 +28,10 @@ use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, run_global};
 use triple_buffer::triple_buffer;
+
+/// How often the live publishers of `pgap/odom` are counted again while more than one is
+/// registered [ns].
+const ODOM_PUBLISHER_CHECK_NS: u64 = 1_000_000_000;
 
 /// Capacity of the log queue [records].
 const LOG_QUEUE: usize = 512;
@@ -78,6 +83,8 @@ enum Record {
     },
     /// Periodic figures.
     Summary(Summary),
+    /// More than one live process publishes `pgap/odom` (`Some(live)`), or one again (`None`).
+    OdomPublishers(Option<usize>),
     /// The global planner did not answer within the lockstep wait.
     GlobalLate {
         seq: u64,
@@ -215,6 +222,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
                 last_state: None,
             },
             seq: 0,
+            odom_watch: PublisherWatch::new(1, ODOM_PUBLISHER_CHECK_NS),
             flight: Flight {
                 active,
                 to_writer: ring_out,
@@ -270,6 +278,8 @@ struct Cycle<'a, 'q> {
     stats: Stats,
     seq: u64,
     flight: Flight<'q>,
+    /// One process may publish the odometry (the simulator, the driver shim or the base).
+    odom_watch: PublisherWatch,
 }
 
 /// Why the flight recorder wrote a log.
@@ -425,6 +435,14 @@ impl Cycle<'_, '_> {
 
     /// Outside the measured cycle: hand events to the log thread and periodic figures.
     fn after_cycle(&mut self, now: u64, out: &NavOutput) {
+        // A second live odometry publisher (listing the nodes only while more than one is
+        // registered, so a restarting publisher's dead predecessor is told apart).
+        let odom = &self.ports.odom;
+        match self.odom_watch.update(odom.registered_publishers(), now, || odom.live_publishers()) {
+            Some(WatchChange::Conflict(live)) => self.queue(Record::OdomPublishers(Some(live))),
+            Some(WatchChange::Cleared) => self.queue(Record::OdomPublishers(None)),
+            None => {}
+        }
         let log = &mut self.log;
         self.planner.nav_mut().drain_events(|e| {
             let _ = log.enqueue(Record::Nav(e));
@@ -611,6 +629,14 @@ fn log(r: Record) {
             state = s.state.map(|x| x.name()),
             "cycle figures"
         ),
+        Record::OdomPublishers(Some(live)) => tracing::error!(
+            topic = topics::ODOM.name,
+            publishers = live,
+            "more than one live process publishes pgap/odom (the simulator, the driver shim, the base?): \
+             their poses interleave; only one may publish it (sim-feeder odometry.source, driver-shim \
+             odometry.publish)"
+        ),
+        Record::OdomPublishers(None) => tracing::info!(topic = topics::ODOM.name, "one publisher of pgap/odom again"),
         Record::GlobalLate { seq } => {
             tracing::error!(seq, "global planner did not answer within 30 s")
         }
