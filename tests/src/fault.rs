@@ -213,6 +213,9 @@ impl Stack {
             Role::Sim => {
                 let s = self.sim_start;
                 cmd.arg("serve").arg("--map").arg(&self.map).arg(format!("--start={},{},{}", s.x, s.y, s.yaw));
+                // The simulator's odometry: the faults injected here are the processes', and
+                // the shim's odometry would tie the planner's inputs to the shim's life.
+                cmd.args(["--set", "odometry.source=\"sim\""]);
             }
             Role::Planner => {
                 cmd.arg("--set").arg(format!("global.known_map={:?}", self.known.display().to_string()));

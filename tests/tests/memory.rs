@@ -72,6 +72,7 @@ fn planner_resident_memory_does_not_grow_over_10000_lockstep_cycles() {
         .args(["--robot", "diff-drive", "--participants", "planner,driver-shim,tool"])
         .args(["--set", "clock.mode=\"lockstep\""])
         .stdout(Stdio::null());
+    // The deployed configuration: the shim integrates the wheels into the odometry.
     td.spawn(&mut sim);
     let mut planner = td.command("planner-service");
     planner
@@ -83,7 +84,8 @@ fn planner_resident_memory_does_not_grow_over_10000_lockstep_cycles() {
         .stdout(Stdio::null());
     let planner_pid = td.spawn(&mut planner).id();
     let mut shim = td.command("driver-shim");
-    for s in sim_feeder::config::SimConfig::default().shim_settings() {
+    let cfg = sim_feeder::config::SimConfig::default();
+    for s in cfg.shim_settings().into_iter().chain(cfg.shim_odometry_settings(START)) {
         shim.arg("--set").arg(s);
     }
     let shim_pid = td.spawn(shim.stdout(Stdio::null())).id();

@@ -176,7 +176,8 @@ fn the_children_get_the_documented_arguments_and_a_dying_child_ends_the_run_clea
     assert_eq!(
         args("driver-shim"),
         "--set\nclock.mode=\"lockstep\"\n--set\nbackend.kind=\"sim\"\n--set\nkinematics.wheel_radius=0.035\n--set\n\
-         kinematics.track_width=0.23\n--set\nlimits.max_linear_velocity=0.3\n"
+         kinematics.track_width=0.23\n--set\nodometry.publish=true\n--set\nodometry.initial_x=1.0\n--set\n\
+         odometry.initial_y=3.2\n--set\nodometry.initial_yaw=0.0\n--set\nlimits.max_linear_velocity=0.3\n"
     );
     // Both children ran in the run's private domain, which is gone now, and both were reaped.
     let env = std::fs::read_to_string(bin.join("planner-service.env")).unwrap();

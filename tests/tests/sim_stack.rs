@@ -28,7 +28,9 @@ fn the_runner_drives_the_real_driver_shim_in_lockstep() {
     .stdout(Stdio::null());
     td.spawn(&mut shim);
     let out = dir.0.join("out");
-    let (o, r) = attached_run_with(&td, &csv, 0, &out, Script::Drive, "diff-drive", "tool,driver-shim", &[]);
+    // This shim (started here) does not integrate the odometry: the simulator publishes it.
+    let extra = ["--set", "odometry.source=\"sim\""];
+    let (o, r) = attached_run_with(&td, &csv, 0, &out, Script::Drive, "diff-drive", "tool,driver-shim", &extra);
     assert_eq!(
         o.status.code(),
         Some(0),
