@@ -2,7 +2,7 @@
 //! by exact arc integration (as ROS's `diff_drive_controller` does), and the body twist from the
 //! measured wheel velocities. Pure: the readings carry their stamps, nothing reads a clock.
 //!
-//! Between two readings each wheel turned by `d_left`, `d_right` [rad]. With wheel radius `r`
+//! Between two readings each wheel turned by `d_left`, `d_right` \[rad\]. With wheel radius `r`
 //! and track width `b` the base moved `ds = r (d_left + d_right) / 2` along its path and turned
 //! by `dθ = r (d_right - d_left) / b`. Wheel speeds constant over the interval (all two readings
 //! can tell) drive an arc of that length and turn, whose chord is
@@ -129,7 +129,7 @@ fn wrap(yaw: f64) -> f64 {
     if w == -PI { PI } else { w }
 }
 
-/// The pose after the wheels turned by `d_left`, `d_right` [rad] from `pose` at constant speeds.
+/// The pose after the wheels turned by `d_left`, `d_right` \[rad\] from `pose` at constant speeds.
 pub fn integrate_arc(drive: &DiffDrive, pose: OdomPose, d_left: f64, d_right: f64) -> OdomPose {
     let r = drive.wheel_radius;
     let ds = 0.5 * r * (d_left + d_right);

@@ -134,7 +134,7 @@ impl OdriveMapping {
         }
     }
 
-    /// Wheel angle [rad] and velocity [rad/s] of the left (`right` false) or right motor's
+    /// Wheel angle \[rad\] and velocity [rad/s] of the left (`right` false) or right motor's
     /// reading in turns and turns/s.
     pub fn wheel_of(&self, right: bool, pos_turns: f64, vel_turns_s: f64) -> (f64, f64) {
         let scale = if right { self.right_scale } else { self.left_scale };
@@ -210,7 +210,7 @@ impl Answer {
 /// The answers of one set of queries, in the controller's units.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Answers {
-    /// (position [turns], velocity [turns/s]) of the left motor.
+    /// (position \[turns\], velocity [turns/s]) of the left motor.
     pub left: Option<(f64, f64)>,
     /// Of the right motor.
     pub right: Option<(f64, f64)>,

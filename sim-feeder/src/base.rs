@@ -33,7 +33,7 @@ pub struct Base {
     time_constant: f64,
     /// Actual wheel speeds [rad/s] (differential drive).
     wheels: [f64; 2],
-    /// Wheel angles since start [rad] (differential drive): the encoders.
+    /// Wheel angles since start \[rad\] (differential drive): the encoders.
     positions: [f64; 2],
     target: Target,
 }
@@ -76,7 +76,7 @@ impl Base {
         self.wheels
     }
 
-    /// Wheel angles since start [rad] (zero for the ideal models): the exact integral of the
+    /// Wheel angles since start \[rad\] (zero for the ideal models): the exact integral of the
     /// wheel speeds, which is what an encoder counts.
     pub fn wheel_positions(&self) -> [f64; 2] {
         self.positions
