@@ -136,11 +136,13 @@ macro_rules! topic_table {
             SimClock = 9, SIM_CLOCK, "pgap/sim/clock", $crate::msg::SimClock, SENSOR_QOS, Inline;
             /// The planner's gaps, local goals and scores per cycle (planner → anyone).
             Gaps = 10, GAPS, "pgap/gaps", $crate::msg::Gaps, SENSOR_QOS, Box;
+            /// The global path in use, when it changes (planner → viewers).
+            GlobalPath = 11, GLOBAL_PATH, "pgap/global_path", $crate::msg::GlobalPath, LATCHED_QOS, Box;
             /// Measured wheel positions and velocities (simulated base → driver shim).
-            WheelState = 11, WHEEL_STATE, "pgap/wheel_state", $crate::msg::WheelState, SENSOR_QOS, Inline;
+            WheelState = 12, WHEEL_STATE, "pgap/wheel_state", $crate::msg::WheelState, SENSOR_QOS, Inline;
             /// Simulated time for the late lockstep participants (the planner), published once
             /// every other participant finished the tick (simulator → planner).
-            SimClockLate = 12, SIM_CLOCK_LATE, "pgap/sim/clock_late", $crate::msg::SimClock, SENSOR_QOS, Inline;
+            SimClockLate = 13, SIM_CLOCK_LATE, "pgap/sim/clock_late", $crate::msg::SimClock, SENSOR_QOS, Inline;
         }
     };
 }

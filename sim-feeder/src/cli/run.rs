@@ -20,8 +20,8 @@ use interfaces::clock::{CycleTimer, LockstepMaster, Participant, wall_now_ns};
 use interfaces::log::LogHeader;
 use interfaces::map::OccupancyMap;
 use interfaces::msg::{
-    DriveState, GoalCommand, NavGoal, Odometry, PlannerState, PlannerStatus, SimClock, StatusReason, Trajectory,
-    VelocityCommand,
+    DriveState, Gaps, GlobalPath, GoalCommand, NavGoal, Odometry, PlannerState, PlannerStatus, SimClock,
+    StatusReason, Trajectory, VelocityCommand,
 };
 use interfaces::topics::TopicId;
 use interfaces::{Domain, Ipc, Publisher, ShutdownFlag, Subscriber, topics};
@@ -35,7 +35,7 @@ use sim_feeder::{Sim, SimConfig, World};
 
 use super::children::Children;
 use super::ports::{Received, RobotPorts};
-use super::record::{Rec, Recorder};
+use super::record::{self, Rec, Recorder};
 use super::resources::Resources;
 use super::{LOCKSTEP, RunArgs, default_participants};
 use interfaces::cli::DaemonArgs;
@@ -101,7 +101,7 @@ pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
     let planner_args = planner_args(args, &cfg, &known_map, &out);
     let goal_id = goal_id(private);
     let mut rec = Rec::default();
-    if let Some(path) = &args.record {
+    if let Some(path) = &record::log_path(args.record.as_deref(), args.mcap.as_deref()) {
         let mut header = LogHeader::new("sim-feeder run", domain.name());
         if private {
             // As planner-service got them (replay runs in-process, whatever the clock mode).
@@ -123,10 +123,14 @@ pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
 
     let cleanup = PrivateDomain(private.then(|| domain.clone()));
     let mut children = Children::default();
-    let spawned =
+    let mut spawned =
         if private { spawn_children(args, &cfg, &sc, &planner_args, &domain, &out, &mut children) } else { Ok(()) };
     let mut processes = children.pids();
     processes.push(("sim-feeder".to_owned(), std::process::id()));
+    // The viewer is not one of the stack's processes: spawned after their pids were taken.
+    if let (Ok(()), Some(port)) = (&spawned, args.foxglove) {
+        spawned = spawn_viewer(args, port, &known_map, &domain, &out, &mut children);
+    }
     let watch = Watch::start(children, stop.clone());
     let ended = match spawned {
         Ok(()) if args.realtime => {
@@ -135,7 +139,7 @@ pub fn run(args: &RunArgs, daemon: &DaemonArgs, cfg: SimConfig) -> Result<u8> {
         Ok(()) => drive(goal_id, &cfg, &sc, &domain, &participants, &mut sim, &stop, &watch.abort, &mut rec),
         Err(e) => Ended::error(format!("{e:#}"), Vec::new(), 0, Duration::ZERO),
     };
-    let record = rec.finish();
+    let record = record::with_mcap(rec.finish(), args.record.is_some(), args.mcap.as_deref());
     let (mut children, child_exit) = watch.finish();
     children.stop(STOP_GRACE);
     drop(children);
@@ -202,6 +206,34 @@ fn planner_args(args: &RunArgs, cfg: &SimConfig, known_map: &Path, out: &Path) -
     planner
 }
 
+/// The directory of the daemons' executables: --bin-dir, else sim-feeder's own.
+fn bin_dir(args: &RunArgs) -> Result<PathBuf> {
+    Ok(match &args.children.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .context("cannot find the sim-feeder executable (use --bin-dir)")?
+            .parent()
+            .map(Path::to_path_buf)
+            .context("the sim-feeder executable has no directory (use --bin-dir)")?,
+    })
+}
+
+/// `--foxglove PORT`: the live Foxglove view of the run, with the known map.
+fn spawn_viewer(
+    args: &RunArgs,
+    port: u16,
+    known_map: &Path,
+    domain: &Domain,
+    out: &Path,
+    children: &mut Children,
+) -> Result<()> {
+    let viewer = ["foxglove".to_owned(), "--port".to_owned(), port.to_string(), "--map".to_owned()];
+    let viewer: Vec<String> = viewer.into_iter().chain([known_map.to_string_lossy().into_owned()]).collect();
+    children.spawn("pgap-topic", &bin_dir(args)?, &viewer, domain, out.join("pgap-topic.log"))?;
+    eprintln!("sim-feeder: live view on ws://127.0.0.1:{port} (Foxglove, layout docs/foxglove-layout.json)");
+    Ok(())
+}
+
 fn spawn_children(
     args: &RunArgs,
     cfg: &SimConfig,
@@ -211,14 +243,7 @@ fn spawn_children(
     out: &Path,
     children: &mut Children,
 ) -> Result<()> {
-    let bin_dir = match &args.children.bin_dir {
-        Some(d) => d.clone(),
-        None => std::env::current_exe()
-            .context("cannot find the sim-feeder executable (use --bin-dir)")?
-            .parent()
-            .map(Path::to_path_buf)
-            .context("the sim-feeder executable has no directory (use --bin-dir)")?,
-    };
+    let bin_dir = bin_dir(args)?;
     if cfg.base.model == RobotModel::DiffDrive {
         // The same settings pgap-inproc's in-process shim gets.
         // On the wall clock (--realtime) the shim keeps its own clock.
@@ -500,6 +525,9 @@ struct RunParticipants<'a> {
     clock: Option<Subscriber<SimClock>>,
     /// Recording only: the odometry another process (the shim) publishes.
     odom: Option<Subscriber<Odometry>>,
+    /// Recording only: the planner's gaps of each cycle (what the live view and MCAP show).
+    gaps: Option<Subscriber<Gaps>>,
+    global_path: Option<Subscriber<GlobalPath>>,
     last_tick: u64,
     /// The time of the last tick published.
     tick_ns: u64,
@@ -533,6 +561,8 @@ impl<'a> RunParticipants<'a> {
                 .transpose()?,
             clock: rec.active().then(|| ipc.subscriber(&topics::SIM_CLOCK)).transpose()?,
             odom: (rec.active() && !cfg.sim_publishes_odometry()).then(|| ipc.subscriber(&topics::ODOM)).transpose()?,
+            gaps: rec.active().then(|| ipc.subscriber(&topics::GAPS)).transpose()?,
+            global_path: rec.active().then(|| ipc.subscriber(&topics::GLOBAL_PATH)).transpose()?,
             master: if cfg.clock.mode == interfaces::config::ClockMode::Lockstep {
                 Some(LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?)
             } else {
@@ -742,6 +772,12 @@ impl Participants for RunParticipants<'_> {
             rec.put(TopicId::Trajectory, tick_ns, t);
             view.trajectory(t, sim);
         })?;
+        if let Some(g) = &self.gaps {
+            g.drain(|m| rec.put(TopicId::Gaps, tick_ns, m))?;
+        }
+        if let Some(p) = &self.global_path {
+            p.drain(|m| rec.put(TopicId::GlobalPath, tick_ns, m))?;
+        }
         let truth = sim.truth();
         let (sc, run) = (self.sc, &self.cfg.run);
         let to_goal = (truth.x - sc.goal.0).hypot(truth.y - sc.goal.1);
