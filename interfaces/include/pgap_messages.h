@@ -37,6 +37,7 @@ extern "C" {
 #define PGAP_TOPIC_ESTOP "pgap/estop"
 #define PGAP_TOPIC_SIM_CLOCK "pgap/sim/clock"
 #define PGAP_TOPIC_SIM_CLOCK_LATE "pgap/sim/clock_late"
+#define PGAP_TOPIC_SIM_ACK "pgap/sim/ack"
 #define PGAP_TOPIC_GAPS "pgap/gaps"
 #define PGAP_TOPIC_GLOBAL_PATH "pgap/global_path"
 
@@ -49,6 +50,7 @@ extern "C" {
 #define PGAP_NAV_GOAL_TYPE_NAME "pgap::NavGoal.v1"
 #define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v4"
 #define PGAP_SIM_CLOCK_TYPE_NAME "pgap::SimClock.v1"
+#define PGAP_SIM_ACK_TYPE_NAME "pgap::SimAck.v1"
 #define PGAP_TRAJECTORY_TYPE_NAME "pgap::Trajectory.v1"
 #define PGAP_DRIVE_STATE_TYPE_NAME "pgap::DriveState.v1"
 #define PGAP_EMERGENCY_STOP_TYPE_NAME "pgap::EmergencyStop.v1"
@@ -204,6 +206,15 @@ typedef struct pgap_SimClock {
     uint64_t tick;
     uint64_t step_ns;
 } pgap_SimClock;
+
+/* pgap/sim/ack: a lockstep participant's acknowledgement (simulation tools only) */
+typedef struct pgap_SimAck {
+    uint64_t stamp_ns;    /* simulated time of the tick acknowledged [ns] */
+    uint64_t tick;        /* the tick acknowledged */
+    uint64_t next_due_ns; /* simulated time of the participant's next due cycle [ns]; 0: every tick */
+    uint32_t participant; /* 1 planner, 2 driver shim, 3 tool */
+    uint32_t _reserved;
+} pgap_SimAck;
 
 typedef struct pgap_TrajectoryPose {
     float x;   /* [m] */
@@ -418,6 +429,13 @@ PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_SimClock) == 8, "alignment of pgap_SimClock
 PGAP_STATIC_ASSERT(offsetof(pgap_SimClock, stamp_ns) == 0, "offset of pgap_SimClock.stamp_ns");
 PGAP_STATIC_ASSERT(offsetof(pgap_SimClock, tick) == 8, "offset of pgap_SimClock.tick");
 PGAP_STATIC_ASSERT(offsetof(pgap_SimClock, step_ns) == 16, "offset of pgap_SimClock.step_ns");
+PGAP_STATIC_ASSERT(sizeof(pgap_SimAck) == 32, "size of pgap_SimAck");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_SimAck) == 8, "alignment of pgap_SimAck");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, stamp_ns) == 0, "offset of pgap_SimAck.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, tick) == 8, "offset of pgap_SimAck.tick");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, next_due_ns) == 16, "offset of pgap_SimAck.next_due_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, participant) == 24, "offset of pgap_SimAck.participant");
+PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, _reserved) == 28, "offset of pgap_SimAck._reserved");
 
 PGAP_STATIC_ASSERT(sizeof(pgap_TrajectoryPose) == 12, "size of pgap_TrajectoryPose");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_TrajectoryPose) == 4, "alignment of pgap_TrajectoryPose");

@@ -5,9 +5,19 @@
 //! 1. The simulator publishes the sensor data of time `t`, then a [`SimClock`] tick with
 //!    `stamp_ns = t` on [`topics::SIM_CLOCK`], then notifies [`topics::SIM_CLOCK_EVENT`].
 //! 2. Each participant wakes, takes the newest tick it has not yet handled, runs the cycles due
-//!    at `t` (all messages it reads were published before the tick), and notifies
-//!    [`topics::SIM_ACK_EVENT`] with its [`Participant`] code as event id, exactly once per tick.
-//! 3. When every expected participant has acknowledged, the simulator integrates to `t + step`.
+//!    at `t` (all messages it reads were published before the tick), publishes a [`SimAck`] on
+//!    [`topics::SIM_ACK`] (the tick and the time its next cycle is due) and notifies
+//!    [`topics::SIM_ACK_EVENT`] with its [`Participant`] code as event id, once per tick it is
+//!    woken for.
+//! 3. When every participant due at `t` has acknowledged, the simulator integrates to
+//!    `t + step`.
+//!
+//! A participant is due at `t` when the next due time of its last acknowledgement is at or
+//! before `t` (or it never acknowledged); the simulator expects, and wakes, only the due ones.
+//! The planner, at 20 Hz in a 100 Hz simulation, is thus woken on one tick in five instead of
+//! handling and acknowledging every tick, which is most of what lockstep costs between its
+//! cycles. An acknowledgement names its tick, so one that arrives after the simulator moved on
+//! is not taken for the next tick's.
 //!
 //! The planner is a late participant ([`Participant::is_late`]): it runs a tick after every
 //! other participant has, on the tick the simulator publishes again on
@@ -25,7 +35,7 @@ use std::time::Duration;
 
 use crate::error::IpcError;
 use crate::ipc::{Ipc, Listener, Notifier, Publisher, ShutdownFlag, Subscriber};
-use crate::msg::SimClock;
+use crate::msg::{SimAck, SimClock};
 use crate::service::Heartbeat;
 use crate::topics;
 
@@ -203,7 +213,9 @@ struct LockstepPort {
     clock: Subscriber<SimClock>,
     wake: Listener,
     ack: Notifier,
+    ack_msg: Publisher<SimAck>,
     last_tick: Option<u64>,
+    last_stamp_ns: u64,
     pending_ack: bool,
     next_due_ns: Option<u64>,
 }
@@ -239,15 +251,36 @@ const LOCKSTEP_SPIN: Duration = Duration::from_micros(500);
 /// Polls `ready` (yielding between polls) until it returns true or `LOCKSTEP_SPIN` has passed;
 /// returns whether it did.
 fn spin_until(mut ready: impl FnMut() -> Result<bool, IpcError>) -> Result<bool, IpcError> {
-    let until = std::time::Instant::now() + LOCKSTEP_SPIN;
-    loop {
+    let mut spin = SpinWait::new();
+    while spin.again() {
         if ready()? {
             return Ok(true);
         }
-        if std::time::Instant::now() >= until {
-            return Ok(false);
+    }
+    Ok(false)
+}
+
+/// The polling budget of one lockstep wait: `again` is true at once, then, yielding the CPU
+/// before each further poll, until `LOCKSTEP_SPIN` has passed.
+struct SpinWait {
+    until: std::time::Instant,
+    first: bool,
+}
+
+impl SpinWait {
+    fn new() -> Self {
+        Self { until: std::time::Instant::now() + LOCKSTEP_SPIN, first: true }
+    }
+
+    fn again(&mut self) -> bool {
+        if std::mem::take(&mut self.first) {
+            return true;
+        }
+        if std::time::Instant::now() >= self.until {
+            return false;
         }
         std::thread::yield_now();
+        true
     }
 }
 
@@ -280,7 +313,9 @@ impl CycleTimer {
             clock,
             wake,
             ack: ipc.notifier(topics::SIM_ACK_EVENT)?,
+            ack_msg: ipc.publisher(&topics::SIM_ACK)?,
             last_tick: None,
+            last_stamp_ns: 0,
             pending_ack: false,
             next_due_ns: None,
         };
@@ -372,6 +407,15 @@ impl LockstepPort {
     fn acknowledge(&mut self) -> Result<(), IpcError> {
         if self.pending_ack {
             self.pending_ack = false;
+            let ack = SimAck {
+                stamp_ns: self.last_stamp_ns,
+                tick: self.last_tick.unwrap_or(0),
+                next_due_ns: self.next_due_ns.unwrap_or(0),
+                participant: self.participant.code() as u32,
+                _reserved: 0,
+            };
+            // The sample first: the simulator may be polling it instead of the event.
+            self.ack_msg.publish(&ack)?;
             self.ack.notify(self.participant.code())?;
         }
         Ok(())
@@ -400,6 +444,7 @@ impl LockstepPort {
             })?;
             if let Some(c) = newest.filter(|c| self.last_tick.is_none_or(|t| c.tick > t)) {
                 self.last_tick = Some(c.tick);
+                self.last_stamp_ns = c.stamp_ns;
                 self.pending_ack = true;
                 let due = *self.next_due_ns.get_or_insert(c.stamp_ns);
                 if c.stamp_ns >= due {
@@ -430,14 +475,21 @@ impl LockstepPort {
     }
 }
 
-/// The simulator's side of lockstep: publishes ticks and waits for every participant.
+/// The simulator's side of lockstep: publishes ticks and waits for every participant due.
 pub struct LockstepMaster {
     clock: Publisher<SimClock>,
     wake: Notifier,
     clock_late: Publisher<SimClock>,
     wake_late: Notifier,
-    acks: Listener,
+    acks: Subscriber<SimAck>,
+    ack_wake: Listener,
     expected: ParticipantSet,
+    /// Per participant code: simulated time of its next due cycle (0: due at every tick, and
+    /// before its first acknowledgement).
+    next_due_ns: [u64; PARTICIPANT_SLOTS],
+    /// Participants due at the current tick, and those of them that acknowledged it.
+    due: ParticipantSet,
+    acked: ParticipantSet,
     /// Early participants that did not acknowledge the current tick in time.
     missing_early: ParticipantSet,
     step_ns: u64,
@@ -445,6 +497,9 @@ pub struct LockstepMaster {
     ack_timeout: Duration,
     heartbeat: Option<Heartbeat>,
 }
+
+/// Slots of [`LockstepMaster`]'s per-participant table, indexed by [`Participant::code`].
+const PARTICIPANT_SLOTS: usize = 4;
 
 impl fmt::Debug for LockstepMaster {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -478,8 +533,12 @@ impl LockstepMaster {
             wake: ipc.notifier(topics::SIM_CLOCK_EVENT)?,
             clock_late: ipc.publisher(&topics::SIM_CLOCK_LATE)?,
             wake_late: ipc.notifier(topics::SIM_CLOCK_LATE_EVENT)?,
-            acks: ipc.listener(topics::SIM_ACK_EVENT)?,
+            acks: ipc.subscriber(&topics::SIM_ACK)?,
+            ack_wake: ipc.listener(topics::SIM_ACK_EVENT)?,
             expected: ParticipantSet::of(participants),
+            next_due_ns: [0; PARTICIPANT_SLOTS],
+            due: ParticipantSet::EMPTY,
+            acked: ParticipantSet::EMPTY,
             missing_early: ParticipantSet::EMPTY,
             step_ns: step.as_nanos() as u64,
             tick: 0,
@@ -506,8 +565,9 @@ impl LockstepMaster {
         self.step_ns
     }
 
-    /// Waits (up to `timeout`) until every participant has joined: publishes tick 0 at
-    /// `stamp_ns` and repeats it until all acknowledged. Returns those still missing.
+    /// Waits (up to `timeout`) until every participant has joined: publishes tick 1 at
+    /// `stamp_ns` and repeats it until all acknowledged (the early participants first, then the
+    /// late ones on the same tick). Returns those still missing.
     pub fn start(
         &mut self,
         stamp_ns: u64,
@@ -515,33 +575,32 @@ impl LockstepMaster {
         shutdown: &ShutdownFlag,
     ) -> Result<ParticipantSet, IpcError> {
         let started = std::time::Instant::now();
-        let mut acked = ParticipantSet::EMPTY;
         // Ticks start at 1 so that a participant's "newer than the last tick" test is simple.
         self.tick = 1;
-        // The early participants join first, then the late ones run the first tick after them.
+        self.due = self.expected;
+        self.acked = ParticipantSet::EMPTY;
         for late in [false, true] {
-            let phase = self.phase(late);
-            while !acked.contains_all(phase) {
+            let phase = self.phase(self.expected, late);
+            while !self.acked.contains_all(phase) {
                 self.beat();
                 if shutdown.is_set() || started.elapsed() > timeout {
-                    return Ok(self.expected.minus(acked));
+                    return Ok(self.expected.minus(self.acked));
                 }
                 self.publish(stamp_ns, late)?;
                 let round = std::time::Instant::now();
-                while round.elapsed() < Duration::from_millis(100) && !acked.contains_all(phase) {
-                    self.acks.wait(Duration::from_millis(20), |id| {
-                        acked.insert_code(id);
-                    })?;
+                while round.elapsed() < Duration::from_millis(100) && !self.acked.contains_all(phase) {
+                    self.ack_wake.wait(Duration::from_millis(20), |_| {})?;
+                    self.collect_acks()?;
                 }
             }
         }
         Ok(ParticipantSet::EMPTY)
     }
 
-    /// The expected participants of the early or the late phase.
-    fn phase(&self, late: bool) -> ParticipantSet {
-        let l = self.expected.intersect(ParticipantSet::late());
-        if late { l } else { self.expected.minus(l) }
+    /// The members of `set` in the early or the late phase.
+    fn phase(&self, set: ParticipantSet, late: bool) -> ParticipantSet {
+        let l = set.intersect(ParticipantSet::late());
+        if late { l } else { set.minus(l) }
     }
 
     /// Publishes the next tick at `stamp_ns` and waits for every participant's acknowledgement.
@@ -550,55 +609,78 @@ impl LockstepMaster {
         self.wait_acks(shutdown)
     }
 
-    /// Publishes the next tick at `stamp_ns`, waits for the early participants (the driver
-    /// shim: tens of microseconds), then publishes it for the late ones (the planner) and
-    /// returns without waiting for them: the simulator may work on the step after it (which
-    /// must not depend on this tick's outputs) while the planner runs, and then calls
+    /// Publishes the next tick at `stamp_ns` to the participants due at it. When a late
+    /// participant (the planner) is due, it first waits for the early ones (the driver shim:
+    /// tens of microseconds) and then publishes the tick for the late ones. Returns without
+    /// waiting for the rest: the simulator may work on the step after it (which must not
+    /// depend on this tick's outputs) while they run, and then calls
     /// [`LockstepMaster::wait_acks`].
     pub fn publish_tick(&mut self, stamp_ns: u64, shutdown: &ShutdownFlag) -> Result<(), IpcError> {
         self.tick += 1;
-        let early = self.phase(false);
+        self.acked = ParticipantSet::EMPTY;
         self.missing_early = ParticipantSet::EMPTY;
+        let mut due = ParticipantSet::EMPTY;
+        for p in Participant::ALL {
+            if self.expected.contains_all(ParticipantSet::of(&[p])) && self.next_due_ns[p.code()] <= stamp_ns {
+                due.insert_code(p.code());
+            }
+        }
+        self.due = due;
+        let (early, late) = (self.phase(due, false), self.phase(due, true));
         if !early.is_empty() {
             self.publish(stamp_ns, false)?;
-            self.missing_early = self.wait_for(early, shutdown)?;
         }
-        if !self.phase(true).is_empty() {
+        if !late.is_empty() {
+            if !early.is_empty() {
+                self.missing_early = self.wait_for(early, shutdown)?;
+            }
             self.publish(stamp_ns, true)?;
         }
         Ok(())
     }
 
-    /// Waits for the late participants' acknowledgement of the last published tick; reports
-    /// every participant, early or late, that did not acknowledge it in time.
+    /// Waits for the acknowledgements of the last published tick; reports every participant
+    /// due at it, early or late, that did not acknowledge it in time.
     pub fn wait_acks(&mut self, shutdown: &ShutdownFlag) -> Result<TickReport, IpcError> {
-        let late = self.phase(true);
-        let missing = if late.is_empty() { ParticipantSet::EMPTY } else { self.wait_for(late, shutdown)? };
+        let rest = self.due.minus(self.missing_early);
+        let missing = self.wait_for(rest, shutdown)?;
         Ok(TickReport { missing: missing.union(self.missing_early) })
+    }
+
+    /// Takes the acknowledgements that arrived: those of the current tick count, with the
+    /// acknowledger's next due time; older ones (a participant woken for a tick it had nothing
+    /// due at, answering after the simulator moved on) are dropped.
+    fn collect_acks(&mut self) -> Result<(), IpcError> {
+        let (tick, acked, next_due) = (self.tick, &mut self.acked, &mut self.next_due_ns);
+        self.acks.drain(|a| {
+            if a.tick == tick && acked.insert_code(a.participant as usize) {
+                next_due[a.participant as usize] = a.next_due_ns;
+            }
+        })?;
+        Ok(())
     }
 
     /// Waits up to the acknowledgement timeout for every member of `set`; returns those missing.
     fn wait_for(&mut self, set: ParticipantSet, shutdown: &ShutdownFlag) -> Result<ParticipantSet, IpcError> {
         self.beat();
         let started = std::time::Instant::now();
-        let mut acked = ParticipantSet::EMPTY;
-        let acks = &self.acks;
-        spin_until(|| {
-            acks.poll(|id| {
-                acked.insert_code(id);
-            })?;
-            Ok(acked.contains_all(set))
-        })?;
-        while !acked.contains_all(set) {
+        // Polls the samples (shared memory, no system call) while the participants are quick.
+        let mut spin = SpinWait::new();
+        while !self.acked.contains_all(set) && spin.again() {
+            self.collect_acks()?;
+        }
+        while !self.acked.contains_all(set) {
             self.beat();
             let left = self.ack_timeout.saturating_sub(started.elapsed());
             if left.is_zero() || shutdown.is_set() {
-                return Ok(set.minus(acked));
+                return Ok(set.minus(self.acked));
             }
-            self.acks.wait(left.min(LOCKSTEP_POLL), |id| {
-                acked.insert_code(id);
-            })?;
+            self.ack_wake.wait(left.min(LOCKSTEP_POLL), |_| {})?;
+            self.collect_acks()?;
         }
+        // Notifications of the acknowledgements taken while polling: consumed here, so that
+        // they do not end the next blocking wait at once.
+        self.ack_wake.poll(|_| {})?;
         Ok(ParticipantSet::EMPTY)
     }
 

@@ -439,6 +439,7 @@ mod tests {
             LogMessage::GlobalPath(Box::new(GlobalPath { goal_id: 9, point_count: 2, ..GlobalPath::EMPTY })),
             LogMessage::WheelState(WheelState { left_position_rad: 9.0, ..Default::default() }),
             LogMessage::SimClockLate(SimClock { tick: 10, ..Default::default() }),
+            LogMessage::SimAck(SimAck { tick: 11, participant: 1, ..Default::default() }),
         ];
         assert_eq!(messages.len(), TopicId::COUNT);
         for (i, m) in messages.iter().enumerate() {

@@ -667,6 +667,28 @@ message! { "pgap::SimClock.v1" =>
     }
 }
 
+message! { "pgap::SimAck.v1" =>
+    /// A lockstep participant's acknowledgement of a tick, on `pgap/sim/ack` (then the
+    /// `pgap/sim/ack` event service is notified with the participant's code as event id).
+    ///
+    /// It says when the participant next has a cycle due, so the simulator wakes it only on the
+    /// ticks it works on (the 20 Hz planner on every fifth tick of a 100 Hz simulation).
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct SimAck {
+        /// Simulated time of the tick acknowledged \[ns\].
+        pub stamp_ns: u64,
+        /// The tick acknowledged ([`SimClock::tick`]).
+        pub tick: u64,
+        /// Simulated time of the participant's next due cycle \[ns\]; 0: every tick.
+        pub next_due_ns: u64,
+        /// The participant's code (1 planner, 2 driver shim, 3 tool).
+        pub participant: u32,
+        /// Always zero.
+        pub _reserved: u32,
+    }
+}
+
 /// One pose of a [`Trajectory`], single precision to keep the message small.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]

@@ -143,6 +143,9 @@ macro_rules! topic_table {
             /// Simulated time for the late lockstep participants (the planner), published once
             /// every other participant finished the tick (simulator → planner).
             SimClockLate = 13, SIM_CLOCK_LATE, "pgap/sim/clock_late", $crate::msg::SimClock, SENSOR_QOS, Inline;
+            /// Lockstep acknowledgements with each participant's next due time (participants →
+            /// simulator); every one must be seen.
+            SimAck = 14, SIM_ACK, "pgap/sim/ack", $crate::msg::SimAck, EVENT_QOS, Inline;
         }
     };
 }

@@ -102,6 +102,7 @@ fn layouts() -> Vec<Layout> {
             ]
         ),
         layout!(SimClock, "pgap_SimClock", [stamp_ns, tick, step_ns]),
+        layout!(SimAck, "pgap_SimAck", [stamp_ns, tick, next_due_ns, participant, _reserved]),
         layout!(TrajectoryPose, "pgap_TrajectoryPose", [x, y, yaw]),
         layout!(Trajectory, "pgap_Trajectory", [stamp_ns, goal_id, score, pose_count, poses]),
         layout!(
@@ -146,6 +147,7 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         ("pgap_NavGoal", 56, 8),
         ("pgap_PlannerStatus", 152, 8),
         ("pgap_SimClock", 24, 8),
+        ("pgap_SimAck", 32, 8),
         ("pgap_TrajectoryPose", 12, 4),
         ("pgap_Trajectory", 1_560, 8),
         ("pgap_DriveState", 80, 8),
@@ -339,6 +341,7 @@ fn every_message_survives_a_postcard_round_trip() {
         ..Default::default()
     });
     round_trip(SimClock { stamp_ns: 10_000_000, tick: 1, step_ns: 10_000_000 });
+    round_trip(SimAck { stamp_ns: 20_000_000, tick: 2, next_due_ns: 50_000_000, participant: 1, _reserved: 0 });
     let mut traj = Trajectory { stamp_ns: 12, goal_id: 7, score: -3.5, pose_count: 3, ..Trajectory::EMPTY };
     traj.poses[2] = TrajectoryPose { x: 1.0, y: 2.0, yaw: 0.5 };
     round_trip(traj);

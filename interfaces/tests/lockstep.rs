@@ -12,7 +12,7 @@ fn test_domain(tag: &str) -> Domain {
 }
 
 #[test]
-fn a_participant_runs_its_cycles_on_simulated_time_and_acknowledges_every_tick() {
+fn a_participant_runs_its_cycles_on_simulated_time_and_is_woken_only_for_them() {
     let domain = test_domain("a");
     let stop = ShutdownFlag::manual();
     let participant = std::thread::spawn({
@@ -32,12 +32,16 @@ fn a_participant_runs_its_cycles_on_simulated_time_and_acknowledges_every_tick()
     let ipc = Ipc::open(&domain, "master").unwrap();
     let step = Duration::from_millis(10);
     let mut master = LockstepMaster::new(&ipc, &[Participant::Planner], step, Duration::from_secs(10)).unwrap();
+    // What the participant acknowledges, seen by a third party.
+    let acks = ipc.subscriber(&interfaces::topics::SIM_ACK).unwrap();
+    let mut acked = Vec::new();
     let t0 = 1_000_000_000u64;
     assert_eq!(master.start(t0, Duration::from_secs(20), &stop).unwrap(), ParticipantSet::EMPTY);
     let started = std::time::Instant::now();
     for k in 1..=100u64 {
         let report = master.tick(t0 + k * 10_000_000, &stop).unwrap();
         assert!(report.missing.is_empty(), "tick {k}: {}", report.missing);
+        acks.drain(|a| acked.push((a.stamp_ns, a.next_due_ns))).unwrap();
     }
     eprintln!("100 lockstep ticks took {:?}", started.elapsed());
     stop.set();
@@ -46,6 +50,10 @@ fn a_participant_runs_its_cycles_on_simulated_time_and_acknowledges_every_tick()
     // Cycles at t0, t0 + 20 ms, ..., t0 + 1000 ms: every one on simulated time, none skipped.
     let expected: Vec<u64> = (0..=50).map(|i| t0 + i * 20_000_000).collect();
     assert_eq!(times, expected);
+    // Woken and acknowledging only at its cycles, not at the ticks between them, each ack
+    // announcing the next cycle.
+    let expected_acks: Vec<(u64, u64)> = (0..=50).map(|i| (t0 + i * 20_000_000, t0 + (i + 1) * 20_000_000)).collect();
+    assert_eq!(acked, expected_acks);
 }
 
 #[test]

@@ -367,6 +367,7 @@ pub fn visit_message<V: MessageVisitor>(m: &LogMessage, visitor: &mut V) {
         LogMessage::GlobalPath(x) => visitor.visit(TopicId::GlobalPath, &**x),
         LogMessage::WheelState(x) => visitor.visit(TopicId::WheelState, x),
         LogMessage::SimClockLate(x) => visitor.visit(TopicId::SimClockLate, x),
+        LogMessage::SimAck(x) => visitor.visit(TopicId::SimAck, x),
     }
 }
 
