@@ -121,7 +121,11 @@ impl NoisePreset {
     /// `realistic`: wheel slip makes odometry read 1.5 % more travel than driven, with white
     /// noise of 0.02 m/s and 0.03 rad/s per 10 ms step on the measured speeds (a random walk of
     /// about 2 mm and 0.2 degrees in 10 s); 1 cm Gaussian range noise; 0.5 % of the beams
-    /// dropped (about 3 of the 640 beams of a 60-degree scan, 19 of 3840 at 360 degrees).
+    /// dropped (about 3 of the 640 beams of a 60-degree scan, 19 of 3840 at 360 degrees). Where
+    /// the driver shim integrates the wheel encoders into odometry (diff-drive, the default), the
+    /// same 1.5 % slip is in the encoders, with 0.002 rad of jitter on each reading (a
+    /// 4096-count encoder's resolution) and 0.14 rad/s of noise on the measured wheel speeds
+    /// (0.03 rad/s on the yaw rate, as above).
     pub const fn overrides(self) -> &'static [&'static str] {
         match self {
             NoisePreset::None => &[],
@@ -131,6 +135,9 @@ impl NoisePreset {
                 "odometry.angular_noise_std=0.03",
                 "lidar.noise_std=0.01",
                 "lidar.dropout=0.005",
+                "wheel_feedback.slip=0.015",
+                "wheel_feedback.position_noise_std=0.002",
+                "wheel_feedback.velocity_noise_std=0.14",
             ],
         }
     }
@@ -482,6 +489,7 @@ mod tests {
         let c: SimConfig = interfaces::config::layered(&SimConfig::default(), None, &o).unwrap();
         c.validate().unwrap();
         assert_eq!((c.odometry.linear_scale_error, c.lidar.noise_std, c.lidar.dropout), (0.015, 0.01, 0.005));
+        assert_eq!(c.wheel_feedback.slip, 0.015);
         assert!(!c.odometry.is_exact());
         assert!(NoisePreset::None.overrides().is_empty());
     }
