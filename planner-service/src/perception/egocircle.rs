@@ -304,11 +304,25 @@ impl Egocircle {
             let half = if r <= inflation { PI } else { (inflation / r).asin() };
             let w = (half / self.bin_width).ceil() as isize;
             let w = w.min(self.n as isize / 2);
-            for s in -w..=w {
-                let j = self.wrap_index(k as isize + s);
-                if self.inflated[j] > reduced {
-                    self.inflated[j] = reduced;
+            // The bins k - w ..= k + w, wrapped, as at most two contiguous runs (a loop the
+            // compiler turns into vector minima; this spread is most of the refresh).
+            let (lo, hi) = (k as isize - w, k as isize + w);
+            let n = self.n as isize;
+            let lower = |v: &mut [f64]| {
+                for x in v {
+                    if *x > reduced {
+                        *x = reduced;
+                    }
                 }
+            };
+            if lo < 0 {
+                lower(&mut self.inflated[(lo + n) as usize..]);
+                lower(&mut self.inflated[..=hi.min(n - 1) as usize]);
+            } else if hi >= n {
+                lower(&mut self.inflated[lo as usize..]);
+                lower(&mut self.inflated[..=(hi - n).min(n - 1) as usize]);
+            } else {
+                lower(&mut self.inflated[lo as usize..=hi as usize]);
             }
         }
     }
@@ -360,6 +374,44 @@ mod tests {
             }
             assert_eq!(e.wrap_index(-1), n - 1);
             assert_eq!(e.wrap_index(n as isize), 0);
+        }
+    }
+
+    proptest::proptest! {
+        /// The inflation spread (two contiguous runs per bin) equals the bin-by-bin wrapped
+        /// spread it replaced, bit for bit.
+        #[test]
+        fn the_inflated_copy_is_the_wrapped_minimum_over_each_bins_angular_half_width(
+            n in 8usize..600,
+            ranges in proptest::collection::vec(proptest::option::weighted(0.7, 0.05f64..4.0), 600),
+            inflation in 0.0f64..1.5,
+        ) {
+            let mut e = Egocircle::new(n, 3.0);
+            for (k, r) in ranges.iter().take(n).enumerate() {
+                e.set_bin(k as isize, r.unwrap_or(f64::INFINITY), 0.0);
+            }
+            e.refresh_ranges(inflation);
+            let mut expected: Vec<f64> = (0..n).map(|k| e.range[k].min(e.limit[k])).collect();
+            if inflation > 0.0 {
+                for k in 0..n {
+                    let r = e.limit[k];
+                    if e.px[k].is_nan() && r >= e.max_depth {
+                        continue;
+                    }
+                    let reduced = (r - inflation).max(0.0);
+                    let half = if r <= inflation { PI } else { (inflation / r).asin() };
+                    let w = ((half / e.bin_width).ceil() as isize).min(n as isize / 2);
+                    for s in -w..=w {
+                        let j = e.wrap_index(k as isize + s);
+                        if expected[j] > reduced {
+                            expected[j] = reduced;
+                        }
+                    }
+                }
+            }
+            for k in 0..n {
+                proptest::prop_assert_eq!(e.inflated[k].to_bits(), expected[k].to_bits(), "bin {}", k);
+            }
         }
     }
 }
