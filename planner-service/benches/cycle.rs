@@ -16,7 +16,7 @@ use std::time::Instant;
 use criterion::{Criterion, criterion_group};
 use interfaces::msg::{Gaps, LaserScan, NavGoal, Odometry, Pose2D, Trajectory, Twist2D};
 use planner_service::config::ServiceConfig;
-use planner_service::cycle::{self, CycleFigures, CycleInputs, GlobalLink, InlineGlobal, PlannerCycle};
+use planner_service::cycle::{self, CycleFigures, GlobalLink, InlineGlobal, PlannerCycle};
 use planner_service::fixed::FixedVec;
 use planner_service::geometry::V2;
 use planner_service::global::GlobalPlanner;
@@ -27,7 +27,7 @@ use planner_service::pg::{PgConfig, PlanInput, Planner};
 use sim_feeder::config::LidarConfig;
 use sim_feeder::lidar::Lidar;
 use sim_feeder::world::World;
-use world_scans::{BENCH_WORLDS, Situation, situations};
+use world_scans::{BENCH_WORLDS, OneEach, Situation, situations};
 
 fn input(c: &Situation) -> PlanInput<'_> {
     PlanInput { scan: Some(&c.scan), pose: c.pose, local_goal: c.local_goal, velocity: Default::default(), path: &[] }
@@ -74,25 +74,6 @@ fn percentiles(label: &str, cases: &[Situation]) {
         trajectories.len(),
         gaps as f64 / cycles.len() as f64
     );
-}
-
-/// One cycle's inputs, as the daemon's subscribers hand them over.
-struct OneEach<'a> {
-    goal: Option<&'a NavGoal>,
-    scan: &'a LaserScan,
-    odom: &'a Odometry,
-}
-
-impl CycleInputs for OneEach<'_> {
-    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal)) {
-        self.goal.into_iter().for_each(take);
-    }
-    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
-        take(self.scan);
-    }
-    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
-        take(self.odom);
-    }
 }
 
 /// The global planner after the cycle, as on its own thread in the daemon: a request is copied

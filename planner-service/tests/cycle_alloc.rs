@@ -12,12 +12,12 @@
 #[allow(dead_code)] // only `worlds_dir` and the worlds are used here
 mod common;
 
-use common::world_scans::{BENCH_WORLDS, worlds_dir};
+use common::world_scans::{BENCH_WORLDS, OneEach, worlds_dir};
 use heapless::spsc::Queue;
 use interfaces::msg::{Gaps, LaserScan, NavGoal, Odometry, Pose2D, Trajectory, Twist2D, gap_flags};
 use interfaces::rt::{AllocWindow, RtAllocator, thread_pool_allocs};
 use planner_service::config::ServiceConfig;
-use planner_service::cycle::{self, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
+use planner_service::cycle::{self, AllocCounts, CycleFigures, PlannerCycle, ThreadGlobal};
 use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, run_global};
@@ -65,27 +65,6 @@ fn the_navigator_and_the_daemon_glue_allocate_nothing_after_warm_up() {
         .map(|s| (s.cycle, s.scan_age_ns, s.odom_age_ns))
         .collect();
     assert_eq!(late, [(500, 50_000_000, 0), (600, 0, 50_000_000)]);
-}
-
-/// One cycle's inputs as the daemon's subscribers would hand them over.
-struct OneEach<'a> {
-    goal: Option<&'a NavGoal>,
-    scan: &'a LaserScan,
-    odom: &'a Odometry,
-}
-
-impl CycleInputs for OneEach<'_> {
-    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal)) {
-        self.goal.into_iter().for_each(take);
-    }
-
-    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
-        take(self.scan);
-    }
-
-    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
-        take(self.odom);
-    }
 }
 
 struct Report {

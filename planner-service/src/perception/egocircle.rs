@@ -409,8 +409,8 @@ mod tests {
                     }
                 }
             }
-            for k in 0..n {
-                proptest::prop_assert_eq!(e.inflated[k].to_bits(), expected[k].to_bits(), "bin {}", k);
+            for (k, (got, want)) in e.inflated.iter().zip(&expected).enumerate() {
+                proptest::prop_assert_eq!(got.to_bits(), want.to_bits(), "bin {}", k);
             }
         }
     }

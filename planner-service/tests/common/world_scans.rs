@@ -5,7 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use interfaces::geometry::Footprint;
-use interfaces::msg::{LaserScan, Pose2D};
+use interfaces::msg::{LaserScan, NavGoal, Odometry, Pose2D};
+use planner_service::cycle::CycleInputs;
 use planner_service::geometry::{Pose, V2};
 use sim_feeder::config::LidarConfig;
 use sim_feeder::lidar::Lidar;
@@ -65,3 +66,26 @@ pub const BENCH_WORLDS: &[ScenarioLine<'static>] = &[
     ("office_0.yaml", (-2.34, 13.34), (17.44, 25.05)),
     ("sector.yaml", (-9.0, 6.1996), (9.0, 4.6432)),
 ];
+
+/// One cycle's inputs as the daemon's subscribers would hand them over: at most one goal, one
+/// scan and one odometry message.
+#[allow(dead_code, reason = "included by test binaries that do not all run whole cycles")]
+pub struct OneEach<'a> {
+    pub goal: Option<&'a NavGoal>,
+    pub scan: &'a LaserScan,
+    pub odom: &'a Odometry,
+}
+
+impl CycleInputs for OneEach<'_> {
+    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal)) {
+        self.goal.into_iter().for_each(take);
+    }
+
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
+        take(self.scan);
+    }
+
+    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
+        take(self.odom);
+    }
+}

@@ -349,6 +349,29 @@ struct Ended {
 }
 
 impl Ended {
+    /// How a simulation loop that ran with `view` ended: its outcome, or its error.
+    fn of_loop(r: Result<Outcome>, stop: &ShutdownFlag, view: &mut PlannerView, steps: u64, wall: Duration) -> Self {
+        let (outcome, error) = match r {
+            Ok(o) => (o, None),
+            // A signal also interrupts the lockstep wait, which the IPC layer reports as an error.
+            Err(_) if stop.is_set() => (Outcome::Error, Some("interrupted".to_owned())),
+            Err(e) => (Outcome::Error, Some(format!("{e:#}"))),
+        };
+        Self {
+            outcome,
+            error,
+            trajectories: std::mem::take(&mut view.trajectories),
+            steps,
+            wall,
+            planner_state: view.state,
+            planner_reason: view.reason,
+            planner: view.tally.figures(),
+            latency: None,
+            late_steps: 0,
+            resources: Vec::new(),
+        }
+    }
+
     fn error(message: String, trajectories: Vec<Vec<Point>>, steps: u64, wall: Duration) -> Self {
         Self {
             outcome: Outcome::Error,
@@ -436,25 +459,7 @@ fn drive(
     let mut wall = Instant::now();
     let r = RunParticipants::open(cfg, sc, domain, participants, sim.model(), stop, abort, &mut view, &mut wall, rec)
         .and_then(|mut p| driver.run(sim, &mut p));
-    let (outcome, error) = match r {
-        Ok(o) => (o, None),
-        // A signal also interrupts the lockstep wait, which the IPC layer reports as an error.
-        Err(_) if stop.is_set() => (Outcome::Error, Some("interrupted".to_owned())),
-        Err(e) => (Outcome::Error, Some(format!("{e:#}"))),
-    };
-    Ended {
-        outcome,
-        error,
-        trajectories: std::mem::take(&mut view.trajectories),
-        steps: driver.steps(),
-        wall: wall.elapsed(),
-        planner_state: view.state,
-        planner_reason: view.reason,
-        planner: view.tally.figures(),
-        latency: None,
-        late_steps: 0,
-        resources: Vec::new(),
-    }
+    Ended::of_loop(r, stop, &mut view, driver.steps(), wall.elapsed())
 }
 
 /// `--realtime`: the simulation on the wall clock, like `serve`, with the daemons on their own
@@ -477,26 +482,14 @@ fn drive_realtime(
     let mut resources = None;
     let r = RunParticipants::open(cfg, sc, domain, &[], sim.model(), stop, abort, &mut view, &mut wall, rec)
         .and_then(|mut p| p.run_realtime(sim, processes, &mut resources, &mut steps, &mut late_steps));
-    let (outcome, error) = match r {
-        Ok(o) => (o, None),
-        Err(_) if stop.is_set() => (Outcome::Error, Some("interrupted".to_owned())),
-        Err(e) => (Outcome::Error, Some(format!("{e:#}"))),
-    };
     if late_steps > 0 {
         tracing::warn!(late_steps, "the real-time loop was late: simulated time fell behind the wall clock");
     }
     Ended {
-        outcome,
-        error,
-        trajectories: std::mem::take(&mut view.trajectories),
-        steps,
-        wall: wall.elapsed(),
-        planner_state: view.state,
-        planner_reason: view.reason,
-        planner: view.tally.figures(),
         latency: Some(view.latency.figures()),
         late_steps,
         resources: resources.map(|r: Resources| r.finish()).unwrap_or_default(),
+        ..Ended::of_loop(r, stop, &mut view, steps, wall.elapsed())
     }
 }
 
