@@ -26,19 +26,36 @@ const OPEN_RIGHT: u8 = 2;
 const OPEN_DOWN: u8 = 4;
 const OPEN_UP: u8 = 8;
 
-/// Per-beam scratch of [`World::cast_scan`], kept by the caller so that a scan allocates nothing.
+/// Per-beam and per-tile scratch of [`World::cast_scan`], kept by the caller so that a scan
+/// allocates nothing (the tile list grows to the largest count once, on the first scans).
 #[derive(Debug, Clone, Default)]
 pub struct ScanScratch {
     inv_dx: Vec<f64>,
     inv_dy: Vec<f64>,
     best: Vec<f64>,
+    tiles: Vec<TileVisit>,
 }
 
 impl ScanScratch {
     /// Scratch for scans of up to `beams` beams without allocating.
     pub fn with_capacity(beams: usize) -> Self {
-        Self { inv_dx: Vec::with_capacity(beams), inv_dy: Vec::with_capacity(beams), best: Vec::with_capacity(beams) }
+        Self {
+            inv_dx: Vec::with_capacity(beams),
+            inv_dy: Vec::with_capacity(beams),
+            best: Vec::with_capacity(beams),
+            tiles: Vec::new(),
+        }
     }
+}
+
+/// A tile the sweep caster visits: its sort key (the bits of its distance from the origin, a
+/// non-negative `f32`, above the tile index, so that sorting is by distance and deterministic),
+/// its distance from the origin [cells] and the beam ranges that may reach its cells.
+#[derive(Debug, Clone, Copy)]
+struct TileVisit {
+    key: u64,
+    dist: f64,
+    beams: [(u32, u32); 3],
 }
 
 impl World {
@@ -57,6 +74,13 @@ impl World {
     /// two crossings into it; it stops at the first occupied cell it visits, which is the one it
     /// enters first. So the minimum entry time over the visited occupied cells is its result.
     /// The cost grows with the obstacle boundary in range, not with the free space the rays cross.
+    ///
+    /// Two culls leave the minima unchanged. A tile no beam's angle falls near (the tile's
+    /// angular extent, with the cells' margin) holds no cell any beam enters. And the tiles are
+    /// visited nearest first: a beam enters no cell of a tile sooner than the tile's distance
+    /// from the origin, so a tile is skipped when every beam that may reach it already hits
+    /// something nearer (beyond rounding). The minimum over the cells does not depend on their
+    /// order: entry times are never NaN once stored, and a zero entry time is always -0.0.
     #[allow(clippy::too_many_arguments)]
     pub fn cast_scan(
         &self,
@@ -86,7 +110,7 @@ impl World {
             self.cast_fan(ox, oy, &dirs[..n], max_range, out);
             return;
         }
-        let ScanScratch { inv_dx, inv_dy, best } = scratch;
+        let ScanScratch { inv_dx, inv_dy, best, tiles } = scratch;
         inv_dx.clear();
         inv_dy.clear();
         best.clear();
@@ -109,75 +133,102 @@ impl World {
         let clamp_tile = |c: f64, count: i64| (floor_i64(c) >> EDGE_TILE_SHIFT).clamp(0, count - 1);
         let (tx0, tx1) = (clamp_tile(u0 - reach, self.edge_tiles_w), clamp_tile(u0 + reach, self.edge_tiles_w));
         let (ty0, ty1) = (clamp_tile(v0 - reach, self.edge_tiles_h), clamp_tile(v0 + reach, self.edge_tiles_h));
+        // The tiles in range that hold cells and that some beam may reach, nearest first: a tile
+        // whose beams all hit something nearer than the tile is then skipped.
+        tiles.clear();
         for ty in ty0..=ty1 {
             for tx in tx0..=tx1 {
-                let (bx, by) = ((tx * tile) as f64, (ty * tile) as f64);
-                if box_beyond(u0, v0, bx, by, bx + tile as f64, by + tile as f64, reach2) {
+                let t = (ty * self.edge_tiles_w + tx) as usize;
+                if self.edge_start[t] == self.edge_start[t + 1] {
                     continue;
                 }
-                let t = (ty * self.edge_tiles_w + tx) as usize;
-                for e in &self.edges[self.edge_start[t] as usize..self.edge_start[t + 1] as usize] {
-                    let (cx, cy) = (e.ix as i64, e.iy as i64);
-                    let (mx, my) = (cx.cmp(&ix0), cy.cmp(&iy0));
-                    // The traversal enters a cell from the neighbour on the origin's side.
-                    let from_x = match mx {
-                        std::cmp::Ordering::Greater => e.open & OPEN_LEFT,
-                        std::cmp::Ordering::Less => e.open & OPEN_RIGHT,
-                        std::cmp::Ordering::Equal => 0,
-                    };
-                    let from_y = match my {
-                        std::cmp::Ordering::Greater => e.open & OPEN_DOWN,
-                        std::cmp::Ordering::Less => e.open & OPEN_UP,
-                        std::cmp::Ordering::Equal => 0,
-                    };
-                    if from_x | from_y == 0 {
-                        continue;
-                    }
-                    let (fx, fy) = (cx as f64, cy as f64);
-                    if box_beyond(u0, v0, fx, fy, fx + 1.0, fy + 1.0, reach2) {
-                        continue;
-                    }
-                    // Face offsets as the traversal computes them: its crossing time of the
-                    // face at column index k is (k as f64 - u0) * inv_dx.
-                    let (xa, xb) = (fx - u0, (cx + 1) as f64 - u0);
-                    let (ya, yb) = (fy - v0, (cy + 1) as f64 - v0);
-                    let sweep = |lo: usize, hi: usize, best: &mut [f64]| {
-                        for i in lo..hi {
-                            let Some((nx, ex)) = crossings(mx, xa, xb, inv_dx[i]) else {
-                                continue;
-                            };
-                            let Some((ny, ey)) = crossings(my, ya, yb, inv_dy[i]) else {
-                                continue;
-                            };
-                            if nx < ey && ny <= ex {
-                                let t_enter = nx.max(ny);
-                                if t_enter < best[i] {
-                                    best[i] = t_enter;
-                                }
+                let (bx, by) = ((tx * tile) as f64, (ty * tile) as f64);
+                let (x1, y1) = (bx + tile as f64, by + tile as f64);
+                let dx = (bx - u0).max(u0 - x1).max(0.0);
+                let dy = (by - v0).max(v0 - y1).max(0.0);
+                let d2 = dx * dx + dy * dy;
+                if d2 > reach2 {
+                    continue;
+                }
+                let Some(beams) = tile_beams(u0, v0, bx, by, a0, inv_inc, n) else {
+                    continue;
+                };
+                let dist = d2.sqrt();
+                tiles.push(TileVisit { key: (u64::from((dist as f32).to_bits()) << 32) | t as u64, dist, beams });
+            }
+        }
+        tiles.sort_unstable_by_key(|v| v.key);
+        for visit in tiles.iter() {
+            // Every cell of the tile is at least `dist` from the origin, so a beam enters it no
+            // sooner (the crossing times are exact to a few ulps, the directions unit to 1e-15):
+            // when every beam that may reach the tile already hits something nearer, none of its
+            // cells can lower a beam's best time (the update is strict).
+            let below = visit.dist * (1.0 - 1e-6) - 1e-6;
+            if visit.beams.iter().all(|&(lo, hi)| best[lo as usize..hi as usize].iter().all(|&b| b < below)) {
+                continue;
+            }
+            let t = (visit.key & 0xffff_ffff) as usize;
+            for e in &self.edges[self.edge_start[t] as usize..self.edge_start[t + 1] as usize] {
+                let (cx, cy) = (e.ix as i64, e.iy as i64);
+                let (mx, my) = (cx.cmp(&ix0), cy.cmp(&iy0));
+                // The traversal enters a cell from the neighbour on the origin's side.
+                let from_x = match mx {
+                    std::cmp::Ordering::Greater => e.open & OPEN_LEFT,
+                    std::cmp::Ordering::Less => e.open & OPEN_RIGHT,
+                    std::cmp::Ordering::Equal => 0,
+                };
+                let from_y = match my {
+                    std::cmp::Ordering::Greater => e.open & OPEN_DOWN,
+                    std::cmp::Ordering::Less => e.open & OPEN_UP,
+                    std::cmp::Ordering::Equal => 0,
+                };
+                if from_x | from_y == 0 {
+                    continue;
+                }
+                let (fx, fy) = (cx as f64, cy as f64);
+                if box_beyond(u0, v0, fx, fy, fx + 1.0, fy + 1.0, reach2) {
+                    continue;
+                }
+                // Face offsets as the traversal computes them: its crossing time of the
+                // face at column index k is (k as f64 - u0) * inv_dx.
+                let (xa, xb) = (fx - u0, (cx + 1) as f64 - u0);
+                let (ya, yb) = (fy - v0, (cy + 1) as f64 - v0);
+                let sweep = |lo: usize, hi: usize, best: &mut [f64]| {
+                    for i in lo..hi {
+                        let Some((nx, ex)) = crossings(mx, xa, xb, inv_dx[i]) else {
+                            continue;
+                        };
+                        let Some((ny, ey)) = crossings(my, ya, yb, inv_dy[i]) else {
+                            continue;
+                        };
+                        if nx < ey && ny <= ex {
+                            let t_enter = nx.max(ny);
+                            if t_enter < best[i] {
+                                best[i] = t_enter;
                             }
                         }
-                    };
-                    let (px, py) = (fx + 0.5 - u0, fy + 0.5 - v0);
-                    let d2 = px * px + py * py;
-                    if d2 <= 4.0 {
-                        // Next to the origin the angular extent is wide: try every beam.
-                        sweep(0, n, best);
-                        continue;
                     }
-                    // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
-                    // <= r / sqrt(d^2 - r^2) of the centre's direction.
-                    let half = CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
-                    let mut rel = fast_atan2(py, px) - a0;
-                    while rel < 0.0 {
-                        rel += std::f64::consts::TAU;
-                    }
-                    // The extent may wrap around: try it a turn lower and higher too.
-                    for turn in [-std::f64::consts::TAU, 0.0, std::f64::consts::TAU] {
-                        let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
-                        let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
-                        if lo < hi {
-                            sweep(lo as usize, hi as usize, best);
-                        }
+                };
+                let (px, py) = (fx + 0.5 - u0, fy + 0.5 - v0);
+                let d2 = px * px + py * py;
+                if d2 <= 4.0 {
+                    // Next to the origin the angular extent is wide: try every beam.
+                    sweep(0, n, best);
+                    continue;
+                }
+                // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
+                // <= r / sqrt(d^2 - r^2) of the centre's direction.
+                let half = CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
+                let mut rel = fast_atan2(py, px) - a0;
+                while rel < 0.0 {
+                    rel += std::f64::consts::TAU;
+                }
+                // The extent may wrap around: try it a turn lower and higher too.
+                for turn in [-std::f64::consts::TAU, 0.0, std::f64::consts::TAU] {
+                    let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
+                    let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
+                    if lo < hi {
+                        sweep(lo as usize, hi as usize, best);
                     }
                 }
             }
@@ -197,6 +248,49 @@ fn box_beyond(px: f64, py: f64, x0: f64, y0: f64, x1: f64, y1: f64, reach2: f64)
     let dy = (y0 - py).max(py - y1).max(0.0);
     dx * dx + dy * dy > reach2
 }
+
+/// The beam ranges (at most three, ends exclusive, empty ones as (0, 0)) that hold every beam of
+/// a scan of `n` beams from angle `a0` (in [0, 2 pi)) at `1 / inv_inc` apart that may enter a
+/// cell of the tile with lower-left corner (`bx`, `by`), seen from (`u0`, `v0`); `None` when no
+/// beam may.
+///
+/// The tile lies within `TILE_RADIUS` of its centre, so (farther than that) within
+/// asin(R / D) <= R / sqrt(D^2 - R^2) of the centre's direction; the same angular margin and
+/// index rounding as the cells' extents make the ranges hold every beam of every cell's extent.
+/// Near the origin: every beam.
+#[inline]
+fn tile_beams(u0: f64, v0: f64, bx: f64, by: f64, a0: f64, inv_inc: f64, n: usize) -> Option<[(u32, u32); 3]> {
+    let half_tile = 0.5 * (1u32 << EDGE_TILE_SHIFT) as f64;
+    let (px, py) = (bx + half_tile - u0, by + half_tile - v0);
+    let d2 = px * px + py * py;
+    let near = TILE_RADIUS + 1.0;
+    if d2 <= near * near {
+        return Some([(0, n as u32), (0, 0), (0, 0)]);
+    }
+    let half = TILE_RADIUS / (d2 - TILE_RADIUS * TILE_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
+    if half >= std::f64::consts::PI {
+        return Some([(0, n as u32), (0, 0), (0, 0)]);
+    }
+    let mut rel = fast_atan2(py, px) - a0;
+    while rel < 0.0 {
+        rel += std::f64::consts::TAU;
+    }
+    let mut out = [(0, 0); 3];
+    let mut any = false;
+    for (k, turn) in [-std::f64::consts::TAU, 0.0, std::f64::consts::TAU].into_iter().enumerate() {
+        let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
+        let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
+        if lo < hi {
+            out[k] = (lo as u32, hi as u32);
+            any = true;
+        }
+    }
+    any.then_some(out)
+}
+
+/// Radius [cells] of a disc about a tile's centre that holds the tile (more than
+/// 2^EDGE_TILE_SHIFT / sqrt(2)).
+const TILE_RADIUS: f64 = (1u32 << EDGE_TILE_SHIFT) as f64 * 0.707_2;
 
 /// Radius [cells] of a disc about a cell's centre that holds the cell (more than sqrt(1/2)).
 const CELL_RADIUS: f64 = 0.707_2;

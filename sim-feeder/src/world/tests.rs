@@ -448,6 +448,43 @@ proptest! {
     }
 
     #[test]
+    fn sweep_scans_behind_walls_and_outside_narrow_fields_of_view_equal_ray_by_ray_traversal(
+        rects in proptest::collection::vec((0usize..160, 0usize..160, 1usize..40, 1usize..6, any::<bool>()), 1..24),
+        noise in proptest::collection::vec(proptest::bool::weighted(0.004), 160 * 160),
+        ox in -1.0f64..9.0, oy in -1.0f64..9.0, yaw in -7.0f64..7.0, fov_deg in 1.0f64..360.0,
+        n in 2usize..1200, max in 0.5f64..12.0, full in any::<bool>(), snap in any::<bool>(),
+    ) {
+        // Walls (many tiles hidden behind nearer ones) and a few scattered cells on a world of
+        // 10 x 10 tiles, scanned with fields of view from 1 to 360 degrees.
+        let mut cells = noise;
+        for &(x, y, len, thick, vertical) in &rects {
+            let (w, h) = if vertical { (thick, len) } else { (len, thick) };
+            for iy in y..(y + h).min(160) {
+                for ix in x..(x + w).min(160) {
+                    cells[iy * 160 + ix] = true;
+                }
+            }
+        }
+        let w = random_world(&cells, 160, 0.05);
+        let (ox, oy) = if snap { ((ox * 20.0).round() / 20.0, (oy * 40.0).round() / 40.0) } else { (ox, oy) };
+        let fov = fov_deg.to_radians();
+        let (inc, amin) = if full {
+            (std::f64::consts::TAU / n as f64, -std::f64::consts::PI)
+        } else {
+            (fov / (n - 1) as f64, -0.5 * fov)
+        };
+        let dirs = scan_dirs(yaw, amin, inc, n);
+        // One scratch for two scans: what the first leaves behind must not matter.
+        let mut scratch = ScanScratch::default();
+        let mut out = vec![0.0; n];
+        w.cast_scan(ox, oy, yaw + amin + 1.0, inc, &scan_dirs(yaw + 1.0, amin, inc, n), max, &mut scratch, &mut out);
+        w.cast_scan(ox, oy, yaw + amin, inc, &dirs, max, &mut scratch, &mut out);
+        for (i, &(dx, dy)) in dirs.iter().enumerate() {
+            prop_assert_eq!(out[i].to_bits(), w.cast_plain(ox, oy, dx, dy, max).to_bits(), "beam {}", i);
+        }
+    }
+
+    #[test]
     fn clearance_and_bumper_agree_with_brute_force(
         cells in proptest::collection::vec(proptest::bool::weighted(0.05), 20 * 20),
         x in -0.5f64..2.5, y in -0.5f64..2.5, yaw in -3.2f64..3.2,
