@@ -219,6 +219,9 @@ impl World {
                 // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
                 // <= r / sqrt(d^2 - r^2) of the centre's direction.
                 let half = CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
+                // No beam enters the cell sooner than its disc's distance from the origin: as for
+                // the tiles, the cell is skipped where every beam of its extent hits nearer.
+                let below = (d2.sqrt() - CELL_RADIUS) * (1.0 - 1e-6) - 1e-6;
                 let mut rel = fast_atan2(py, px) - a0;
                 while rel < 0.0 {
                     rel += std::f64::consts::TAU;
@@ -228,7 +231,10 @@ impl World {
                     let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
                     let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
                     if lo < hi {
-                        sweep(lo as usize, hi as usize, best);
+                        let (lo, hi) = (lo as usize, hi as usize);
+                        if best[lo..hi].iter().any(|&b| b >= below) {
+                            sweep(lo, hi, best);
+                        }
                     }
                 }
             }
