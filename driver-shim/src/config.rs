@@ -41,6 +41,8 @@ config_section! {
         pub backend: BackendConfig = BackendConfig::default(), section;
         /// Wheel odometry from the back end's feedback.
         pub odometry: OdometryConfig = OdometryConfig::default(), section;
+        /// Motor faults: when the back end's feedback stops the base.
+        pub faults: FaultsConfig = FaultsConfig::default(), section;
         /// Domain and iceoryx2 root directory.
         pub ipc: IpcConfig = IpcConfig::default(), section;
         /// Optional real-time set-up of the control thread.
@@ -153,6 +155,25 @@ config_section! {
     }
 }
 
+config_section! {
+    /// `[faults]`: the motor fault monitor. A controller error, a wheel that does not follow its
+    /// command, or lost feedback stops the base at once (zero wheel speeds, no ramp) and latches
+    /// the fault in pgap/drive_state (flag FAULT, code `fault`) until the shim restarts.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct FaultsConfig {
+        /// A wheel whose measured speed differs from its command by more than this is not
+        /// following [rad/s]; allow for the acceleration lag of one control period and for
+        /// encoder noise.
+        pub tracking_error_rad_s: f64 = 3.0, left_open(0.0, INF);
+        /// How long a wheel may not follow before it is a fault [s].
+        pub tracking_time_s: f64 = 0.5, closed(0.0, 10.0);
+        /// Without usable wheel feedback for this long (after the first sample arrived) the
+        /// feedback is lost [s]; longer than backend.odrive.feedback_timeout, which counts a
+        /// single late answer set, and than two control periods.
+        pub feedback_timeout_s: f64 = 0.25, left_open(0.0, 10.0);
+    }
+}
+
 /// Which motor back end receives the wheel commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -250,6 +271,17 @@ impl ShimConfig {
             ));
         }
         self.backend.odrive.check_rules(out);
+        let f = &self.faults;
+        let floor = (2.0 / self.rate_hz).max(self.backend.odrive.feedback_timeout);
+        if f.feedback_timeout_s > 0.0 && f.feedback_timeout_s <= floor {
+            out.push(RangeError::rule(
+                "faults.feedback_timeout_s",
+                f.feedback_timeout_s,
+                format!(
+                    "longer than two control periods and than backend.odrive.feedback_timeout (more than {floor} s)"
+                ),
+            ));
+        }
         let o = &self.odometry;
         if o.max_plausible_wheel_speed > 0.0 && o.max_plausible_wheel_speed <= self.limits.max_wheel_speed {
             out.push(RangeError::rule(
@@ -257,6 +289,16 @@ impl ShimConfig {
                 o.max_plausible_wheel_speed,
                 format!("above limits.max_wheel_speed = {}", self.limits.max_wheel_speed),
             ));
+        }
+    }
+
+    /// The fault monitor's settings.
+    pub fn fault_config(&self) -> crate::faults::FaultConfig {
+        let f = &self.faults;
+        crate::faults::FaultConfig {
+            tracking_error: f.tracking_error_rad_s,
+            tracking_time_ns: (f.tracking_time_s * 1e9).round() as u64,
+            feedback_lost_ns: (f.feedback_timeout_s * 1e9).round() as u64,
         }
     }
 
@@ -394,7 +436,11 @@ mod tests {
     #[test]
     fn out_of_range_values_are_errors_naming_the_field() {
         type Case = (fn(&mut ShimConfig), &'static str);
-        let cases: [Case; 17] = [
+        let cases: [Case; 21] = [
+            (|c| c.faults.tracking_error_rad_s = 0.0, "faults.tracking_error_rad_s"),
+            (|c| c.faults.tracking_time_s = f64::NAN, "faults.tracking_time_s"),
+            (|c| c.faults.feedback_timeout_s = 0.0, "faults.feedback_timeout_s"),
+            (|c| c.faults.feedback_timeout_s = 0.04, "faults.feedback_timeout_s"),
             (|c| c.odometry.initial_yaw = f64::NAN, "odometry.initial_yaw"),
             (|c| c.odometry.max_plausible_wheel_speed = 0.0, "odometry.max_plausible_wheel_speed"),
             (|c| c.odometry.max_plausible_wheel_speed = 10.0, "odometry.max_plausible_wheel_speed"),

@@ -16,8 +16,10 @@
 //!   the target is zero and the limiter brakes at the deceleration limits.
 //! - E-stop: an engaging message zeroes the wheels in the same cycle, without ramp, drops every
 //!   held command, and latches; only commands received after a release move the base again.
+//! - Motor fault ([`DriveCore::latch_fault`], from the fault monitor): like the e-stop, zero at
+//!   once without ramp, but latched until the process restarts (no message clears it).
 
-use interfaces::msg::{DriveState, EmergencyStop, VelocityCommand, drive_flags};
+use interfaces::msg::{DriveFault, DriveState, EmergencyStop, VelocityCommand, drive_flags};
 use interfaces::validate::{self, StampError, StampPolicy};
 use thiserror::Error;
 
@@ -118,6 +120,8 @@ pub struct Counters {
     pub rejected_out_of_order: u64,
     /// Valid commands dropped because the e-stop was latched.
     pub ignored_while_estopped: u64,
+    /// Valid commands dropped while a motor fault was latched.
+    pub ignored_while_faulted: u64,
     /// Valid commands dropped while more than one process published commands.
     pub ignored_while_conflicting: u64,
     /// Times a second live command publisher appeared (transitions to a conflict).
@@ -183,6 +187,8 @@ pub struct DriveCore {
     /// Stamp of the last command applied, kept through an e-stop for the age report.
     last_applied_ns: Option<u64>,
     estop_latched: bool,
+    /// The latched motor fault (`DriveFault::None`: none).
+    fault: DriveFault,
     inhibited: bool,
     conflict: bool,
     was_fresh: bool,
@@ -207,6 +213,7 @@ impl DriveCore {
             last_accepted_ns: None,
             last_applied_ns: None,
             estop_latched: cfg.start_latched,
+            fault: DriveFault::None,
             inhibited: false,
             conflict: false,
             was_fresh: false,
@@ -235,6 +242,23 @@ impl DriveCore {
     /// The body velocity applied by the last cycle.
     pub fn applied(&self) -> BodyVelocity {
         self.applied
+    }
+
+    /// Latches a motor fault: from the next [`step`](Self::step) on the wheels are commanded
+    /// zero at once (no ramp) and the drive state carries the flag and the cause, until the
+    /// process restarts. The first cause is kept.
+    pub fn latch_fault(&mut self, cause: DriveFault) {
+        if self.fault != DriveFault::None || cause == DriveFault::None {
+            return;
+        }
+        self.fault = cause;
+        self.held_len = 0;
+        self.active = None;
+    }
+
+    /// The latched motor fault (`DriveFault::None`: none).
+    pub fn fault(&self) -> DriveFault {
+        self.fault
     }
 
     /// Makes the next [`step`](Self::step) brake towards zero as if no command were fresh (the
@@ -323,6 +347,10 @@ impl DriveCore {
             self.counters.ignored_while_estopped += 1;
             return Ok(());
         }
+        if self.fault != DriveFault::None {
+            self.counters.ignored_while_faulted += 1;
+            return Ok(());
+        }
         if self.conflict {
             // Which of the publishers sent it is unknown: neither may steer. The stamps still
             // order the stream, so a command older than the last one is rejected as before.
@@ -375,9 +403,14 @@ impl DriveCore {
             flags |= drive_flags::COMMAND_CONFLICT;
         }
         let mut limited = false;
+        if self.fault != DriveFault::None {
+            flags |= drive_flags::FAULT;
+        }
         if self.estop_latched {
-            self.inhibited = false;
             flags |= drive_flags::ESTOP_LATCHED;
+        }
+        if self.estop_latched || self.fault != DriveFault::None {
+            self.inhibited = false;
             self.linear.reset();
             self.angular.reset();
             self.applied = BodyVelocity::ZERO;
@@ -427,7 +460,7 @@ impl DriveCore {
                 v_x: self.applied.v,
                 omega: self.applied.omega,
                 flags,
-                _reserved: 0,
+                fault: self.fault.code(),
                 rejected_commands: self.counters.rejected(),
                 backend_failures: 0,
                 command_age_ns: self.last_applied_ns.map_or(u64::MAX, |s| now_ns.saturating_sub(s)),

@@ -7,12 +7,14 @@
 //! - [`kinematics`]: (v, omega) <-> wheel speeds, curvature-keeping saturation.
 //! - [`limiter`]: one velocity component's velocity, acceleration, deceleration and jerk limits.
 //! - [`control`]: the per-cycle core, (time, messages) -> wheel speeds + `DriveState`.
+//! - [`faults`]: the motor fault monitor (controller error, tracking error, lost feedback).
 //! - [`odometry`]: wheel readings integrated into odometry (exact arcs).
 //! - [`odrive`]: bytes of the ODrive ASCII protocol.
 //! - [`config`]: the configuration file, its defaults and validation.
 
 pub mod config;
 pub mod control;
+pub mod faults;
 pub mod kinematics;
 pub mod limiter;
 pub mod odometry;

@@ -13,8 +13,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use driver_shim::config::{BackendKind, ShimConfig};
+use driver_shim::faults::{FaultMonitor, FeedbackSample};
 use driver_shim::odometry::{OdomEstimate, WheelOdometry};
-use driver_shim::{CoreConfig, DriveCore};
+use driver_shim::{CoreConfig, DriveCore, WheelSpeeds};
 use interfaces::cli::DaemonArgs;
 use interfaces::clock::{CycleTimer, Participant, wall_now_ns};
 use interfaces::config::ClockMode;
@@ -191,6 +192,9 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     rt::use_reserved_pool();
 
     let mut core = DriveCore::new(CoreConfig::from_config(config));
+    let mut faults = FaultMonitor::new(config.fault_config());
+    // What the wheels were last told: the command this cycle's feedback answers.
+    let mut last_sent = WheelSpeeds::ZERO;
     let mut odometry =
         WheelOdometry::new(config.drive(), config.odometry.max_plausible_wheel_speed, config.initial_pose());
     let mut odom_seq = 0u64;
@@ -211,6 +215,9 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
         let started = Instant::now();
         let now = tick.now_ns;
         last_now = now;
+        // The fault monitor's clock: simulated time in lockstep, else CLOCK_MONOTONIC (the
+        // wall clock may step; the tick's time is the wall clock, for the command stamps).
+        let mono_now = if timer.is_lockstep() { now } else { monotonic.elapsed().as_nanos() as u64 };
         stats.skipped += tick.skipped;
 
         // --- the cycle: no allocation, no lock, no blocking call, no formatting ---
@@ -227,9 +234,11 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
         {
             stats.ipc_errors += 1;
         }
+        let mut sample = None;
         match backend.poll_feedback(now) {
             Ok(Some(f)) => {
                 stats.feedback_samples += 1;
+                sample = Some(FeedbackSample { measured: f.reading.velocity, error: f.error });
                 if let Ok(Some(e)) = odometry.update(&f.reading)
                     && let Some(p) = &odom_pub
                 {
@@ -242,8 +251,14 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
             Ok(None) => {}
             Err(_) => stats.ipc_errors += 1,
         }
+        if let Some(f) = faults.update(mono_now, last_sent, sample) {
+            // Stops the wheels in this very cycle; the reporter logs it.
+            core.latch_fault(f.cause);
+            stats.fault = Some(f);
+        }
         let out = core.step(now);
         let sent = backend.send(now, out.wheels);
+        last_sent = out.wheels;
         if let Err(e) = sent {
             stats.backend_failures += 1;
             stats.backend_last_error = BackendError::to_code(Some(e));
@@ -307,6 +322,13 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
             t.command_conflict.store(u64::from(core.command_conflict()), Relaxed);
         }
         t.ignored_while_conflicting.store(core.counters().ignored_while_conflicting, Relaxed);
+        t.ignored_while_faulted.store(core.counters().ignored_while_faulted, Relaxed);
+        t.feedback_not_finite.store(faults.not_finite(), Relaxed);
+        if let Some(f) = stats.fault.take() {
+            t.fault_error_code.store(u64::from(f.error_code), Relaxed);
+            t.fault_tracking_error.store(f.tracking_error.to_bits(), Relaxed);
+            t.fault.store(u64::from(f.cause.code()), Relaxed);
+        }
         let o = odometry.counters();
         t.feedback_samples.store(stats.feedback_samples, Relaxed);
         t.odometry_rejected_not_finite.store(o.rejected_not_finite, Relaxed);
@@ -343,6 +365,10 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
     if core.command_conflict() {
         last.flags |= interfaces::msg::drive_flags::COMMAND_CONFLICT;
     }
+    if core.fault() != interfaces::msg::DriveFault::None {
+        last.flags |= interfaces::msg::drive_flags::FAULT;
+        last.fault = core.fault().code();
+    }
     let _ = state_pub.publish(&last);
     drop(reporter);
     match stopped {
@@ -364,6 +390,7 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
         feedback_samples = stats.feedback_samples,
         odometry_published = odom_seq,
         odometry_rejected = odometry.counters().rejected(),
+        fault = core.fault().name(),
         "driver-shim stopped"
     );
     if result.is_ok() && stopped.is_err() {
@@ -390,5 +417,7 @@ struct LoopStats {
     ipc_errors: u64,
     backend_failures: u64,
     backend_last_error: u64,
+    /// A fault that tripped in this cycle, for the telemetry.
+    fault: Option<driver_shim::faults::Fault>,
     cycle: CycleStats,
 }

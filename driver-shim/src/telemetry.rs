@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::time::Duration;
 
-use interfaces::msg::drive_flags;
+use interfaces::msg::{DriveFault, drive_flags};
 
 use crate::backend::BackendError;
 
@@ -68,6 +68,11 @@ telemetry! {
     odometry_published: "Odometry messages published on pgap/odom.",
     odom_publishers: "Live publishers of pgap/odom at the last check (with odometry.publish).",
     odom_conflict: "1 while more than one live process publishes pgap/odom.",
+    fault: "The latched motor fault (DriveFault code; 0: none).",
+    fault_error_code: "The controller's error code at a controller-error fault.",
+    fault_tracking_error: "The tracking error at a tracking-error fault (f64 bits) [rad/s].",
+    ignored_while_faulted: "Valid commands dropped while a motor fault was latched.",
+    feedback_not_finite: "Wheel feedback samples with a NaN or infinite speed (no feedback to the fault monitor).",
 }
 
 /// The reporter thread; stops when dropped.
@@ -123,6 +128,15 @@ pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
             out_of_order = d(prev.rejected_out_of_order, now.rejected_out_of_order),
             total = rejected(now),
             "rejected velocity commands"
+        );
+    }
+    if now.fault != 0 && prev.fault == 0 {
+        let cause = DriveFault::from_code(now.fault as u32).unwrap_or(DriveFault::None);
+        tracing::error!(
+            fault = cause.name(),
+            controller_error = format_args!("{:#x}", now.fault_error_code),
+            tracking_error_rad_s = f64::from_bits(now.fault_tracking_error),
+            "motor fault: wheels stopped, latched until driver-shim restarts (faults.* in the configuration)"
         );
     }
     let latched = |s: &Snapshot| s.flags & u64::from(drive_flags::ESTOP_LATCHED) != 0;

@@ -411,3 +411,26 @@ fn a_command_conflict_brakes_to_a_stop_counts_the_commands_and_needs_a_fresh_one
     assert!(states.last().unwrap().v_x > 0.25, "{:?}", states.last());
     assert_eq!(c.counters().command_conflicts, 1);
 }
+
+#[test]
+fn a_motor_fault_stops_at_once_and_latches_through_an_estop_release() {
+    use interfaces::msg::DriveFault;
+    let mut c = core();
+    let states = drive(&mut c, T0, T0 + 500 * MS, 0.3, 0.0);
+    assert!(states.last().unwrap().v_x > 0.2);
+    c.latch_fault(DriveFault::TrackingError);
+    // A second cause does not replace the first.
+    c.latch_fault(DriveFault::FeedbackLost);
+    let t = T0 + 500 * MS;
+    c.on_command(&cmd(t - PERIOD, 0.3, 0.0), t).unwrap();
+    let s = c.step(t).state;
+    assert_eq!((s.left_rad_s, s.right_rad_s, s.v_x), (0.0, 0.0, 0.0), "zero at once, no ramp");
+    assert!(has(&s, drive_flags::FAULT));
+    assert_eq!(DriveFault::from_code(s.fault), Some(DriveFault::TrackingError));
+    assert_eq!(c.counters().ignored_while_faulted, 1);
+    // An e-stop and its release do not clear a motor fault.
+    c.on_estop(&engage(true));
+    c.on_estop(&engage(false));
+    let after = drive(&mut c, t + PERIOD, t + 300 * MS, 0.3, 0.0);
+    assert!(after.iter().all(|s| s.v_x == 0.0 && has(s, drive_flags::FAULT) && s.fault == 2), "{after:?}");
+}

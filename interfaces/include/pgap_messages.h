@@ -50,7 +50,7 @@ extern "C" {
 #define PGAP_PLANNER_STATUS_TYPE_NAME "pgap::PlannerStatus.v4"
 #define PGAP_SIM_CLOCK_TYPE_NAME "pgap::SimClock.v1"
 #define PGAP_TRAJECTORY_TYPE_NAME "pgap::Trajectory.v1"
-#define PGAP_DRIVE_STATE_TYPE_NAME "pgap::DriveState.v1"
+#define PGAP_DRIVE_STATE_TYPE_NAME "pgap::DriveState.v2"
 #define PGAP_EMERGENCY_STOP_TYPE_NAME "pgap::EmergencyStop.v1"
 #define PGAP_GAPS_TYPE_NAME "pgap::Gaps.v1"
 #define PGAP_GLOBAL_PATH_TYPE_NAME "pgap::GlobalPath.v1"
@@ -154,6 +154,7 @@ typedef struct pgap_NavGoal {
 #define PGAP_REASON_PREEMPTED 6u
 #define PGAP_REASON_SCAN_STALE 7u
 #define PGAP_REASON_ODOMETRY_STALE 8u
+#define PGAP_REASON_DRIVE_FAULT 9u /* the base latched a motor fault (pgap_DriveState.fault) */
 
 /* PlannerStatus.candidate: what the local planner executed this cycle */
 #define PGAP_CANDIDATE_NOT_PLANNED 0u   /* no local planning (no goal, reached, stale, aborted) */
@@ -279,6 +280,13 @@ typedef struct pgap_GlobalPath {
 #define PGAP_DRIVE_ESTOP_LATCHED (1u << 2)
 #define PGAP_DRIVE_BACKEND_FAULT (1u << 3)
 #define PGAP_DRIVE_COMMAND_CONFLICT (1u << 4)
+#define PGAP_DRIVE_FAULT (1u << 5) /* a motor fault is latched until the shim restarts */
+
+/* DriveState.fault */
+#define PGAP_DRIVE_FAULT_NONE 0u
+#define PGAP_DRIVE_FAULT_CONTROLLER_ERROR 1u /* the motor controller reported an axis error */
+#define PGAP_DRIVE_FAULT_TRACKING_ERROR 2u   /* a wheel did not follow its command */
+#define PGAP_DRIVE_FAULT_FEEDBACK_LOST 3u    /* no wheel feedback within the timeout */
 
 /* pgap/drive_state */
 typedef struct pgap_DriveState {
@@ -289,7 +297,7 @@ typedef struct pgap_DriveState {
     double v_x;
     double omega;
     uint32_t flags;          /* PGAP_DRIVE_* */
-    uint32_t _reserved;
+    uint32_t fault;          /* PGAP_DRIVE_FAULT_*; was _reserved in v1 */
     uint64_t rejected_commands;
     uint64_t backend_failures;
     uint64_t command_age_ns; /* UINT64_MAX: no command yet */
@@ -442,7 +450,7 @@ PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, right_rad_s) == 24, "offset of pgap
 PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, v_x) == 32, "offset of pgap_DriveState.v_x");
 PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, omega) == 40, "offset of pgap_DriveState.omega");
 PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, flags) == 48, "offset of pgap_DriveState.flags");
-PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, _reserved) == 52, "offset of pgap_DriveState._reserved");
+PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, fault) == 52, "offset of pgap_DriveState.fault");
 PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, rejected_commands) == 56, "offset of pgap_DriveState.rejected_commands");
 PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, backend_failures) == 64, "offset of pgap_DriveState.backend_failures");
 PGAP_STATIC_ASSERT(offsetof(pgap_DriveState, command_age_ns) == 72, "offset of pgap_DriveState.command_age_ns");

@@ -345,7 +345,8 @@ pub enum PlannerState {
     Aborted,
     /// Scan or odometry too old; stopped until fresh data returns.
     SensorStale,
-    /// Internal fault (configuration, IPC); stopped.
+    /// A fault stops the robot: internal (configuration, IPC), or the base's motor fault
+    /// ([`StatusReason::DriveFault`]); stopped.
     Fault,
 }
 
@@ -423,11 +424,14 @@ pub enum StatusReason {
     ScanStale,
     /// The odometry is older than the configured maximum age.
     OdometryStale,
+    /// The driver shim latched a motor fault (`pgap/drive_state`): the planner commands zero
+    /// while the base reports it.
+    DriveFault,
 }
 
 impl StatusReason {
     /// Every reason, in code order.
-    pub const ALL: [StatusReason; 9] = [
+    pub const ALL: [StatusReason; 10] = [
         StatusReason::None,
         StatusReason::NoGlobalPath,
         StatusReason::NoProgress,
@@ -437,6 +441,7 @@ impl StatusReason {
         StatusReason::Preempted,
         StatusReason::ScanStale,
         StatusReason::OdometryStale,
+        StatusReason::DriveFault,
     ];
 
     /// Wire code of the reason.
@@ -451,6 +456,7 @@ impl StatusReason {
             StatusReason::Preempted => 6,
             StatusReason::ScanStale => 7,
             StatusReason::OdometryStale => 8,
+            StatusReason::DriveFault => 9,
         }
     }
 
@@ -466,6 +472,7 @@ impl StatusReason {
             6 => Some(StatusReason::Preempted),
             7 => Some(StatusReason::ScanStale),
             8 => Some(StatusReason::OdometryStale),
+            9 => Some(StatusReason::DriveFault),
             _ => None,
         }
     }
@@ -482,6 +489,7 @@ impl StatusReason {
             StatusReason::Preempted => "preempted",
             StatusReason::ScanStale => "scan_stale",
             StatusReason::OdometryStale => "odometry_stale",
+            StatusReason::DriveFault => "drive_fault",
         }
     }
 }
@@ -960,9 +968,63 @@ pub mod drive_flags {
     /// More than one live process publishes the commands (two planners): the shim brakes to a
     /// stop and ignores every command until one publisher is left.
     pub const COMMAND_CONFLICT: u32 = 1 << 4;
+    /// A motor fault is latched ([`DriveState::fault`] says which): the wheels are commanded
+    /// zero until the driver shim restarts.
+    pub const FAULT: u32 = 1 << 5;
 }
 
-message! { "pgap::DriveState.v1" =>
+/// Why the driver shim latched a motor fault, carried in [`DriveState::fault`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum DriveFault {
+    /// No fault.
+    None,
+    /// The motor controller reported an error (a non-zero axis error code).
+    ControllerError,
+    /// A wheel did not follow its command: the measured speed differed from the command by more
+    /// than the configured bound for the configured time.
+    TrackingError,
+    /// No usable wheel feedback for the configured time.
+    FeedbackLost,
+}
+
+impl DriveFault {
+    /// Every fault, in code order.
+    pub const ALL: [DriveFault; 4] =
+        [DriveFault::None, DriveFault::ControllerError, DriveFault::TrackingError, DriveFault::FeedbackLost];
+
+    /// Wire code of the fault.
+    pub const fn code(self) -> u32 {
+        match self {
+            DriveFault::None => 0,
+            DriveFault::ControllerError => 1,
+            DriveFault::TrackingError => 2,
+            DriveFault::FeedbackLost => 3,
+        }
+    }
+
+    /// Checked conversion from the wire code.
+    pub const fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(DriveFault::None),
+            1 => Some(DriveFault::ControllerError),
+            2 => Some(DriveFault::TrackingError),
+            3 => Some(DriveFault::FeedbackLost),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name used in logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            DriveFault::None => "none",
+            DriveFault::ControllerError => "controller_error",
+            DriveFault::TrackingError => "tracking_error",
+            DriveFault::FeedbackLost => "feedback_lost",
+        }
+    }
+}
+
+message! { "pgap::DriveState.v2" =>
     /// The driver shim's own state, published every control cycle on `pgap/drive_state`.
     #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
     #[repr(C)]
@@ -981,8 +1043,9 @@ message! { "pgap::DriveState.v1" =>
         pub omega: f64,
         /// Bit set of [`drive_flags`].
         pub flags: u32,
-        /// Always zero.
-        pub _reserved: u32,
+        /// The latched motor fault, a [`DriveFault`] code (0: none; set with
+        /// [`drive_flags::FAULT`]). Version 1 had `_reserved` (always zero) here.
+        pub fault: u32,
         /// Commands rejected (non-finite, stale, from the future) since start.
         pub rejected_commands: u64,
         /// Failed writes to the motor back end since start.

@@ -111,7 +111,7 @@ pub struct Logs {
     pub status: Vec<(Instant, PlannerStatus)>,
     /// Velocity commands on pgap/cmd_vel (the planner's and any other publisher's).
     pub cmd: Vec<(Instant, VelocityCommand)>,
-    /// Drive states (foreign ones, with non-zero `_reserved`, are left out).
+    /// Drive states (foreign ones, with an unknown `fault` code, are left out).
     pub drive: Vec<(Instant, DriveState)>,
     /// Odometry.
     pub odom: Vec<(Instant, Odometry)>,
@@ -336,7 +336,7 @@ impl Stack {
         p.cmd.drain(|c| l.cmd.push((now, *c))).expect("drain cmd_vel");
         p.drive
             .drain(|d| {
-                if d._reserved == 0 {
+                if interfaces::msg::DriveFault::from_code(d.fault).is_some() {
                     l.drive.push((now, *d));
                 }
             })

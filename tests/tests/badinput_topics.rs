@@ -274,7 +274,7 @@ fn malformed_messages_on_every_topic_are_rejected_counted_and_survived() {
     inj.status
         .publish(&PlannerStatus { state: u32::MAX, cycle: u64::MAX, distance_to_goal: f64::NAN, ..Default::default() })
         .unwrap();
-    inj.drive.publish(&DriveState { _reserved: u32::MAX, v_x: f64::NAN, ..Default::default() }).unwrap();
+    inj.drive.publish(&DriveState { fault: u32::MAX, v_x: f64::NAN, ..Default::default() }).unwrap();
     inj.trajectory
         .publish_with(|t| {
             t.pose_count = u32::MAX;

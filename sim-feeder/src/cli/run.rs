@@ -20,8 +20,8 @@ use interfaces::clock::{CycleTimer, LockstepMaster, Participant, wall_now_ns};
 use interfaces::log::LogHeader;
 use interfaces::map::OccupancyMap;
 use interfaces::msg::{
-    DriveState, Gaps, GlobalPath, GoalCommand, NavGoal, Odometry, PlannerState, PlannerStatus, SimClock,
-    StatusReason, Trajectory, VelocityCommand,
+    DriveState, Gaps, GlobalPath, GoalCommand, NavGoal, Odometry, PlannerState, PlannerStatus, SimClock, StatusReason,
+    Trajectory, VelocityCommand,
 };
 use interfaces::topics::TopicId;
 use interfaces::{Domain, Ipc, Publisher, ShutdownFlag, Subscriber, topics};
