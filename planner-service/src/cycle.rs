@@ -8,7 +8,7 @@
 //! thread does outside iceoryx2 is checked to allocate nothing.
 
 use interfaces::msg::{
-    Candidate, GapEntry, Gaps, LaserScan, MAX_GAPS, MAX_TRAJECTORY_POSES, NO_GAP_CHOSEN, NavGoal, Odometry,
+    Candidate, DriveState, GapEntry, Gaps, LaserScan, MAX_GAPS, MAX_TRAJECTORY_POSES, NO_GAP_CHOSEN, NavGoal, Odometry,
     PlannerStatus, Pose2D, Trajectory, TrajectoryPose, VelocityCommand, gap_flags,
 };
 use interfaces::rt::AllocWindow;
@@ -28,6 +28,9 @@ pub trait CycleInputs {
     fn scans(&mut self, take: &mut dyn FnMut(&LaserScan));
     /// Every odometry message received since the last cycle.
     fn odometry(&mut self, take: &mut dyn FnMut(&Odometry));
+    /// Every driver-shim state received since the last cycle (none by default: a source
+    /// without a base).
+    fn drive_states(&mut self, _take: &mut dyn FnMut(&DriveState)) {}
 }
 
 /// The planning thread's side of the global planner.
@@ -95,6 +98,7 @@ pub struct QueuedInputs {
     goals: Vec<NavGoal>,
     scans: Vec<LaserScan>,
     odometry: Vec<Odometry>,
+    drive: Vec<DriveState>,
     /// Per kind, the subscriber buffer to imitate: beyond it the oldest is lost (safe overflow).
     limits: Option<(usize, usize)>,
 }
@@ -136,6 +140,14 @@ impl QueuedInputs {
     }
 }
 
+impl QueuedInputs {
+    /// A driver-shim state arrived (only the newest matters: the latched fault).
+    pub fn drive_state(&mut self, d: &DriveState) {
+        self.drive.clear();
+        self.drive.push(*d);
+    }
+}
+
 fn trim<T>(v: &mut Vec<T>, keep: usize) {
     if v.len() > keep {
         v.drain(..v.len() - keep);
@@ -153,6 +165,10 @@ impl CycleInputs for QueuedInputs {
 
     fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
         self.odometry.drain(..).for_each(|o| take(&o));
+    }
+
+    fn drive_states(&mut self, take: &mut dyn FnMut(&DriveState)) {
+        self.drive.drain(..).for_each(|d| take(&d));
     }
 }
 
@@ -197,6 +213,7 @@ impl PlannerCycle {
         let latest = &mut *self.scan;
         inputs.scans(&mut |s| have_scan |= take_scan(nav, rec.as_deref_mut(), s, now_ns, latest));
         inputs.odometry(&mut |o| take_odometry(nav, rec.as_deref_mut(), o, now_ns));
+        inputs.drive_states(&mut |d| take_drive_state(nav, rec.as_deref_mut(), d));
         let out = nav.cycle(now_ns, have_scan.then_some(&*self.scan));
         if let Some(req) = nav.take_request() {
             global.request(req);
@@ -240,6 +257,14 @@ pub fn take_odometry(nav: &mut Navigator, rec: Option<&mut CycleRecord>, odom: &
         r.odometry(odom);
     }
     let _ = nav.take_odometry(odom, now_ns);
+}
+
+/// A driver-shim state the cycle received: recorded, then to the navigator.
+pub fn take_drive_state(nav: &mut Navigator, rec: Option<&mut CycleRecord>, d: &DriveState) {
+    if let Some(r) = rec {
+        r.drive_state(d);
+    }
+    nav.take_drive_state(d);
 }
 
 /// The velocity command of a cycle.

@@ -42,6 +42,7 @@ struct Ports {
     scan: Subscriber<interfaces::msg::LaserScan>,
     odom: Subscriber<interfaces::msg::Odometry>,
     goal: Subscriber<interfaces::msg::NavGoal>,
+    drive: Subscriber<interfaces::msg::DriveState>,
     cmd: Publisher<VelocityCommand>,
     status: Publisher<PlannerStatus>,
     trajectory: Publisher<Trajectory>,
@@ -55,6 +56,7 @@ impl Ports {
             scan: ipc.subscriber(&topics::SCAN)?,
             odom: ipc.subscriber(&topics::ODOM)?,
             goal: ipc.subscriber(&topics::GOAL)?,
+            drive: ipc.subscriber(&topics::DRIVE_STATE)?,
             cmd: ipc.publisher(&topics::CMD_VEL)?,
             status: ipc.publisher(&topics::PLANNER_STATUS)?,
             trajectory: ipc.publisher(&topics::TRAJECTORY)?,
@@ -130,6 +132,17 @@ impl CycleInputs for Drain<'_> {
     fn odometry(&mut self, take: &mut dyn FnMut(&interfaces::msg::Odometry)) {
         if self.ports.odom.drain(|o| take(o)).is_err() {
             self.failed = Some("receive pgap/odom");
+        }
+    }
+
+    fn drive_states(&mut self, take: &mut dyn FnMut(&interfaces::msg::DriveState)) {
+        // Only the newest matters (the latched fault): only it is handed on.
+        let mut newest = None;
+        if self.ports.drive.drain(|d| newest = Some(*d)).is_err() {
+            self.failed = Some("receive pgap/drive_state");
+        }
+        if let Some(d) = &newest {
+            take(d);
         }
     }
 }
@@ -635,6 +648,12 @@ fn log(r: Record) {
                 tracing::info!(state = state.name(), reason = reason.name(), "state")
             }
             NavEvent::GlobalFailed(e) => tracing::warn!("global planning failed: {e}"),
+            NavEvent::DriveFault { code } => tracing::error!(
+                fault = interfaces::msg::DriveFault::from_code(code).map_or("unknown", |f| f.name()),
+                code,
+                "the base reports a latched motor fault (pgap/drive_state): commanding zero until it clears"
+            ),
+            NavEvent::DriveFaultCleared => tracing::info!("the base no longer reports a motor fault"),
         },
         Record::IpcFailure { what, failures } => tracing::error!(what, failures, "IPC call failed"),
         Record::HeapAllocation { cycle, allocs } => {

@@ -7,7 +7,7 @@
 //! writer thread and records into a second one meanwhile).
 
 use interfaces::log::{LogError, LogHeader, LogWriter};
-use interfaces::msg::{LaserScan, NavGoal, Odometry, PlannerStatus, VelocityCommand};
+use interfaces::msg::{DriveState, LaserScan, NavGoal, Odometry, PlannerStatus, VelocityCommand};
 use interfaces::topics::TopicId;
 
 /// Scans kept per cycle (a 30 Hz lidar gives at most 2 per 20 Hz cycle).
@@ -63,6 +63,8 @@ pub struct CycleRecord {
     n_odometry: usize,
     goals: [NavGoal; GOALS_PER_CYCLE],
     n_goals: usize,
+    /// The newest driver-shim state of the cycle (what decides a motor fault).
+    drive: Option<DriveState>,
     /// Inputs that did not fit.
     pub dropped: u32,
     command: VelocityCommand,
@@ -79,6 +81,7 @@ impl CycleRecord {
             n_odometry: 0,
             goals: [NavGoal::default(); GOALS_PER_CYCLE],
             n_goals: 0,
+            drive: None,
             dropped: 0,
             command: VelocityCommand::default(),
             status: PlannerStatus::default(),
@@ -105,6 +108,11 @@ impl CycleRecord {
         } else {
             self.dropped += 1;
         }
+    }
+
+    /// Keeps a driver-shim state (the newest of the cycle).
+    pub fn drive_state(&mut self, d: &DriveState) {
+        self.drive = Some(*d);
     }
 
     /// Keeps a goal message.
@@ -148,6 +156,7 @@ impl FlightRecorder {
         r.n_scans = 0;
         r.n_odometry = 0;
         r.n_goals = 0;
+        r.drive = None;
         r.dropped = 0;
         r
     }
@@ -184,7 +193,7 @@ impl FlightRecorder {
         (0..self.len).map(move |k| &self.slots[(first + k) % n])
     }
 
-    /// Writes the records as a log: per cycle its goals, scans and odometry (stamped with the
+    /// Writes the records as a log: per cycle its goals, scans, odometry and drive state (stamped with the
     /// cycle time, in the order the daemon drains them), then its status and command. The
     /// active goal, if the first record has none, is written first so a replay has it.
     pub fn write_log<W: std::io::Write>(
@@ -206,6 +215,9 @@ impl FlightRecorder {
             }
             for o in &r.odometry[..r.n_odometry] {
                 log.write(TopicId::Odom, r.now_ns, o)?;
+            }
+            if let Some(d) = &r.drive {
+                log.write(TopicId::DriveState, r.now_ns, d)?;
             }
             log.write(TopicId::PlannerStatus, r.now_ns, &r.status)?;
             log.write(TopicId::CmdVel, r.now_ns, &r.command)?;

@@ -147,6 +147,7 @@ fn replay_observed(
             LogMessage::Goal(g) => inputs.goal(g),
             LogMessage::Scan(s) => inputs.scan(s),
             LogMessage::Odom(o) => inputs.odom(o),
+            LogMessage::DriveState(d) => inputs.drive_state(d),
             LogMessage::PlannerStatus(status) => {
                 let now = status.stamp_ns;
                 report.first_planner_cycle.get_or_insert(status.cycle);

@@ -47,6 +47,13 @@ pub enum NavEvent {
     },
     /// The global planner failed.
     GlobalFailed(PlanError),
+    /// The base reports a latched motor fault (`pgap/drive_state`, `DriveFault` code).
+    DriveFault {
+        /// The reported fault code.
+        code: u32,
+    },
+    /// The base no longer reports a motor fault (the driver shim restarted).
+    DriveFaultCleared,
 }
 
 /// Why a goal was refused.

@@ -2,7 +2,8 @@
 //! abort, around the local planner.
 
 use interfaces::msg::{
-    Candidate, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
+    Candidate, DriveState, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
+    drive_flags,
 };
 use interfaces::validate::{self, StampPolicy};
 
@@ -106,6 +107,8 @@ pub struct Navigator {
     replans: u32,
     /// The executing trajectory came from the direct-goal candidate (what a kept cycle follows).
     executing_direct: bool,
+    /// The base's latched motor fault, from the newest `pgap/drive_state` (`None`: none).
+    drive_fault: Option<u32>,
     events: FixedVec<NavEvent>,
 }
 
@@ -152,6 +155,7 @@ impl Navigator {
             rejected_goals: 0,
             replans: 0,
             executing_direct: false,
+            drive_fault: None,
             events: FixedVec::with_capacity(64),
         }
     }
@@ -300,6 +304,26 @@ impl Navigator {
         self.odom = Some((odom.stamp_ns, pose));
         self.odom_twist = Command { v_x: odom.twist.v_x, v_y: odom.twist.v_y, omega: odom.twist.omega };
         Ok(())
+    }
+
+    /// Takes the driver shim's state: while it reports a latched motor fault
+    /// (`drive_flags::FAULT`) the navigator commands zero and reports
+    /// [`StatusReason::DriveFault`]; a state without the flag (a restarted shim) clears it. The
+    /// flag decides, whatever the code says: an unknown fault code is still a fault.
+    pub fn take_drive_state(&mut self, d: &DriveState) {
+        let fault = (d.flags & drive_flags::FAULT != 0).then_some(d.fault);
+        if fault != self.drive_fault {
+            self.event(match fault {
+                Some(code) => NavEvent::DriveFault { code },
+                None => NavEvent::DriveFaultCleared,
+            });
+        }
+        self.drive_fault = fault;
+    }
+
+    /// The base's latched motor fault code, if it reports one.
+    pub fn drive_fault(&self) -> Option<u32> {
+        self.drive_fault
     }
 
     /// Handles a goal message (navigate or cancel). Rejections are counted. Re-sent goals (an
@@ -472,6 +496,21 @@ impl Navigator {
             direct_goal_trajectory: false,
         };
 
+        if self.drive_fault.is_some() {
+            // The base cannot follow: stop, keep the goal and freeze its timers (like stale
+            // sensors) until the shim restarts without the fault; perception stays current.
+            if let Some(g) = &mut self.goal {
+                g.last_progress_ns = now_ns;
+            }
+            self.blocked_since = None;
+            self.set_state(PlannerState::Fault, StatusReason::DriveFault);
+            if let (Some((_, pose)), Some(scan)) = (self.odom, scan) {
+                out.invalid_beams = self.planner.observe(Some(scan), pose).invalid_beams;
+            }
+            out.state = self.state;
+            out.reason = self.reason;
+            return out;
+        }
         if odom_stale || scan_stale {
             // Stop until fresh data returns; the goal stays, and its timers do not run.
             if let Some(g) = &mut self.goal {
@@ -493,7 +532,7 @@ impl Navigator {
 
         let Some(goal) = self.goal else {
             // Idle or finished: keep perception current, command zero.
-            if self.state == PlannerState::SensorStale {
+            if self.state == PlannerState::SensorStale || self.reason == StatusReason::DriveFault {
                 self.set_state(PlannerState::Idle, StatusReason::None);
             }
             out.invalid_beams = self.planner.observe(scan, pose).invalid_beams;
@@ -714,6 +753,37 @@ mod tests {
         let scan = empty_scan(t);
         n.check_scan(&scan, t).unwrap();
         assert_eq!(n.cycle(t, Some(&scan)).state, PlannerState::Navigating);
+    }
+
+    #[test]
+    fn a_motor_fault_of_the_base_stops_and_is_reported_until_the_base_clears_it() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        let scan = empty_scan(S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        n.check_scan(&scan, S).unwrap();
+        assert_eq!(n.cycle(S, Some(&scan)).state, PlannerState::Navigating);
+        let faulted = DriveState { flags: drive_flags::FAULT, fault: 2, ..Default::default() };
+        n.take_drive_state(&faulted);
+        let t = S + 50_000_000;
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        let out = n.cycle(t, Some(&scan));
+        assert_eq!((out.state, out.reason), (PlannerState::Fault, StatusReason::DriveFault));
+        assert_eq!(out.command, Command::STOP);
+        // An unknown code with the flag is a fault too; a state without the flag clears it.
+        n.take_drive_state(&DriveState { flags: drive_flags::FAULT, fault: 77, ..Default::default() });
+        assert_eq!(n.drive_fault(), Some(77));
+        n.take_drive_state(&DriveState { fault: 77, ..Default::default() });
+        let t = t + 50_000_000;
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        assert_eq!(n.cycle(t, Some(&scan)).state, PlannerState::Navigating);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        assert!(events.contains(&NavEvent::DriveFault { code: 2 }) && events.contains(&NavEvent::DriveFaultCleared));
     }
 
     #[test]
