@@ -269,7 +269,31 @@ config_section! {
         /// encoders count it, the ground truth does not), so wheel odometry over-estimates
         /// distance and turn. 0 is no slip.
         pub slip: f64 = 0.0, closed(0.0, 0.5);
+        /// A motor fault to inject into the reported wheel states, for tests of the driver
+        /// shim's fault monitor: "none" (the default), "controller-error" (`error` =
+        /// `fault_error_code`), "stall-left" (the left encoder stops: zero velocity, its angle
+        /// frozen, whatever the command) or "lost" (no more wheel states).
+        pub fault: FeedbackFault = FeedbackFault::None, any;
+        /// When the injected fault starts, in simulated time since the start of the run [s].
+        pub fault_at_s: f64 = 0.0, closed(0.0, 1.0e6);
+        /// The controller error code a "controller-error" fault reports (ODrive axis error
+        /// bits; non-zero).
+        pub fault_error_code: u32 = 1, closed(1, u32::MAX);
     }
+}
+
+/// A motor fault the simulated wheel encoders can report (`[wheel_feedback] fault`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeedbackFault {
+    /// Nothing injected.
+    None,
+    /// The wheel states carry `fault_error_code` in `error`.
+    ControllerError,
+    /// The left wheel reports zero velocity and a frozen angle.
+    StallLeft,
+    /// No wheel states are published.
+    Lost,
 }
 
 impl SimConfig {

@@ -14,7 +14,7 @@ use rand_distr::Normal;
 use serde::Serialize;
 
 use crate::base::{Base, Target, integrate};
-use crate::config::{FootprintShape, OdometryConfig, RobotModel, SimConfig, WheelFeedbackConfig};
+use crate::config::{FeedbackFault, FootprintShape, OdometryConfig, RobotModel, SimConfig, WheelFeedbackConfig};
 use crate::error::SimError;
 use crate::lidar::Lidar;
 use crate::world::World;
@@ -185,6 +185,8 @@ pub struct Sim {
     wheel_cfg: WheelFeedbackConfig,
     wheel_rng: ChaCha8Rng,
     wheel_seq: u64,
+    /// The left wheel's angle when an injected stall began.
+    stalled_left: Option<f64>,
     inbox: Vec<Command>,
     active: Option<Command>,
     timed_out: bool,
@@ -245,6 +247,7 @@ impl Sim {
             wheel_cfg: cfg.wheel_feedback.clone(),
             wheel_rng,
             wheel_seq: 0,
+            stalled_left: None,
             inbox: Vec::with_capacity(INBOX_CAPACITY),
             active: None,
             timed_out: false,
@@ -383,9 +386,23 @@ impl Sim {
         if self.base.model() != RobotModel::DiffDrive {
             return None;
         }
+        let fault = if self.now_ns.saturating_sub(self.start_ns) >= (self.wheel_cfg.fault_at_s * 1e9).round() as u64 {
+            self.wheel_cfg.fault
+        } else {
+            FeedbackFault::None
+        };
+        if fault == FeedbackFault::Lost {
+            return None;
+        }
         self.wheel_seq += 1;
         let (p, w) = (self.base.wheel_positions(), self.base.wheel_speeds());
         let mut m = [p[0], w[0], p[1], w[1]];
+        if fault == FeedbackFault::StallLeft {
+            // The left encoder holds the angle it had when the stall began.
+            let held = *self.stalled_left.get_or_insert(p[0]);
+            m[0] = held;
+            m[1] = 0.0;
+        }
         let c = &self.wheel_cfg;
         for (i, x) in m.iter_mut().enumerate() {
             let std = if i % 2 == 0 { c.position_noise_std } else { c.velocity_noise_std };
@@ -403,7 +420,7 @@ impl Sim {
             left_velocity_rad_s: m[1],
             right_position_rad: m[2],
             right_velocity_rad_s: m[3],
-            error: 0,
+            error: if fault == FeedbackFault::ControllerError { self.wheel_cfg.fault_error_code } else { 0 },
             _reserved: 0,
         })
     }
@@ -846,6 +863,36 @@ mod tests {
         assert!((sim.truth().x - 1.0 - 0.035 * 4.0).abs() < 1e-9, "{:?}", sim.truth());
         let mut ideal = Sim::new(room(), &cfg(RobotModel::Unicycle), Pose2D::default(), 0, SIM_START_NS).unwrap();
         assert_eq!(ideal.wheel_state(), None, "no wheels on the ideal models");
+    }
+
+    #[test]
+    fn injected_feedback_faults_start_at_their_time() {
+        let run = |fault: FeedbackFault| {
+            let mut c = cfg(RobotModel::DiffDrive);
+            c.base.dynamics = Dynamics::FirstOrder;
+            c.wheel_feedback.fault = fault;
+            c.wheel_feedback.fault_at_s = 0.2;
+            c.wheel_feedback.fault_error_code = 0x40;
+            let mut sim = Sim::new(room(), &c, Pose2D { x: 1.0, y: 5.0, yaw: 0.0 }, 0, SIM_START_NS).unwrap();
+            let mut states = Vec::new();
+            for _ in 0..40 {
+                sim.push_wheel_command(&wheels(sim.now_ns(), 10.0, 10.0)).unwrap();
+                sim.step();
+                states.push(sim.wheel_state());
+            }
+            states
+        };
+        let before = |s: &[Option<WheelState>]| s[..19].iter().all(|w| w.is_some_and(|w| w.error == 0));
+        let lost = run(FeedbackFault::Lost);
+        assert!(before(&lost) && lost[19..].iter().all(Option::is_none), "{lost:?}");
+        let err = run(FeedbackFault::ControllerError);
+        assert!(before(&err) && err[19..].iter().all(|w| w.unwrap().error == 0x40), "{err:?}");
+        let stall = run(FeedbackFault::StallLeft);
+        assert!(before(&stall));
+        let after: Vec<WheelState> = stall[19..].iter().map(|w| w.unwrap()).collect();
+        assert!(after.iter().all(|w| w.left_velocity_rad_s == 0.0 && w.right_velocity_rad_s == 10.0), "{after:?}");
+        assert!(after.iter().all(|w| w.left_position_rad == after[0].left_position_rad));
+        assert!(after.last().unwrap().right_position_rad > after[0].right_position_rad);
     }
 
     #[test]
