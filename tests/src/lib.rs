@@ -15,6 +15,7 @@ use interfaces::Domain;
 
 pub mod fault;
 pub mod inproc;
+pub mod odrive;
 pub mod shim;
 pub mod sim;
 

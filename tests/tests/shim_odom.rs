@@ -2,7 +2,6 @@
 //! end's `pgap/wheel_state`, or an emulated ODrive answering its feedback queries on a
 //! pseudo-terminal), `pgap/odom` out, and a second live publisher of `pgap/odom` reported.
 
-use std::ffi::CStr;
 use std::fs::File;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
@@ -10,6 +9,7 @@ use std::time::{Duration, Instant};
 use interfaces::clock::wall_now_ns;
 use interfaces::msg::{Odometry, WheelState};
 use interfaces::{Ipc, topics};
+use pgap_tests::odrive::Pty;
 use pgap_tests::{TestDomain, eventually};
 
 const R: f64 = 0.035;
@@ -142,53 +142,6 @@ fn a_second_live_odometry_publisher_is_refused_at_start_and_reported_while_runni
     });
     let _ = std::fs::remove_dir_all(&scratch);
     assert!(reported.is_some(), "no error naming pgap/odom");
-}
-
-/// The master side of a pseudo-terminal (raw) and the path of its slave.
-struct Pty {
-    master: libc::c_int,
-    slave_path: String,
-}
-
-impl Pty {
-    fn open() -> Self {
-        // SAFETY: plain libc calls on a descriptor we own; `name` is a valid buffer of its length.
-        unsafe {
-            let master = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY | libc::O_NONBLOCK);
-            assert!(master >= 0, "posix_openpt");
-            assert_eq!(libc::grantpt(master), 0);
-            assert_eq!(libc::unlockpt(master), 0);
-            let mut name = [0 as libc::c_char; 128];
-            assert_eq!(libc::ptsname_r(master, name.as_mut_ptr(), name.len()), 0);
-            let slave_path = CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned();
-            Self { master, slave_path }
-        }
-    }
-
-    fn read_now(&self, out: &mut Vec<u8>) {
-        let mut buf = [0u8; 4096];
-        loop {
-            // SAFETY: `buf` is valid for writes of its length.
-            let n = unsafe { libc::read(self.master, buf.as_mut_ptr().cast(), buf.len()) };
-            if n <= 0 {
-                return;
-            }
-            out.extend_from_slice(&buf[..n as usize]);
-        }
-    }
-
-    fn write(&self, text: &str) {
-        // SAFETY: the pointer and length describe `text`.
-        let n = unsafe { libc::write(self.master, text.as_ptr().cast(), text.len()) };
-        assert_eq!(n, text.len() as isize);
-    }
-}
-
-impl Drop for Pty {
-    fn drop(&mut self) {
-        // SAFETY: closing our own descriptor once.
-        unsafe { libc::close(self.master) };
-    }
 }
 
 /// An ODrive whose motors turn at `turns_per_s` (left, right): answers "f N" with position and

@@ -528,6 +528,8 @@ struct RunParticipants<'a> {
     /// Recording only: the planner's gaps of each cycle (what the live view and MCAP show).
     gaps: Option<Subscriber<Gaps>>,
     global_path: Option<Subscriber<GlobalPath>>,
+    /// Recording only: the shim's drive state (what the planner reads for motor faults).
+    drive_log: Option<Subscriber<DriveState>>,
     last_tick: u64,
     /// The time of the last tick published.
     tick_ns: u64,
@@ -563,6 +565,9 @@ impl<'a> RunParticipants<'a> {
             odom: (rec.active() && !cfg.sim_publishes_odometry()).then(|| ipc.subscriber(&topics::ODOM)).transpose()?,
             gaps: rec.active().then(|| ipc.subscriber(&topics::GAPS)).transpose()?,
             global_path: rec.active().then(|| ipc.subscriber(&topics::GLOBAL_PATH)).transpose()?,
+            drive_log: (rec.active() && model == RobotModel::DiffDrive)
+                .then(|| ipc.subscriber(&topics::DRIVE_STATE))
+                .transpose()?,
             master: if cfg.clock.mode == interfaces::config::ClockMode::Lockstep {
                 Some(LockstepMaster::new(&ipc, participants, Duration::from_nanos(cfg.step_ns()), ack_timeout)?)
             } else {
@@ -759,6 +764,9 @@ impl Participants for RunParticipants<'_> {
         }
         if let Some(o) = &self.odom {
             o.drain(|m| rec.put(TopicId::Odom, tick_ns, m))?;
+        }
+        if let Some(d) = &self.drive_log {
+            d.drain(|m| rec.put(TopicId::DriveState, tick_ns, m))?;
         }
         self.robot.receive_commands_with(sim, |c| match c {
             Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),
