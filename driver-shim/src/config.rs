@@ -171,6 +171,9 @@ config_section! {
         /// feedback is lost [s]; longer than backend.odrive.feedback_timeout, which counts a
         /// single late answer set, and than two control periods.
         pub feedback_timeout_s: f64 = 0.25, left_open(0.0, 10.0);
+        /// Lost feedback is a fault. Turn it off only where the feedback source restarts on its
+        /// own and that is no motor fault: a simulator a test kills and restarts.
+        pub feedback_lost: bool = true, any;
     }
 }
 
@@ -298,7 +301,7 @@ impl ShimConfig {
         crate::faults::FaultConfig {
             tracking_error: f.tracking_error_rad_s,
             tracking_time_ns: (f.tracking_time_s * 1e9).round() as u64,
-            feedback_lost_ns: (f.feedback_timeout_s * 1e9).round() as u64,
+            feedback_lost_ns: f.feedback_lost.then(|| (f.feedback_timeout_s * 1e9).round() as u64),
         }
     }
 

@@ -2,8 +2,8 @@
 //! and what the motor controller reported, it trips on
 //! - a controller error (any non-zero error code in the feedback),
 //! - a tracking error: a wheel's measured speed differs from its command by more than
-//!   `tracking_error` for at least `tracking_time` (a stalled, blocked or disconnected wheel),
-//! - lost feedback: no usable feedback for `feedback_lost_timeout` once the first has arrived
+//!   `tracking_error_rad_s` for at least `tracking_time_s` (a stalled, blocked or disconnected wheel),
+//! - lost feedback: no usable feedback for `feedback_timeout_s` once the first has arrived
 //!   (a controller that never answered is not monitored: a back end without feedback, such as the
 //!   simulator's ideal bases, must still drive).
 //!
@@ -22,8 +22,8 @@ pub struct FaultConfig {
     pub tracking_error: f64,
     /// How long the difference may exceed `tracking_error` before it is a fault \[ns\].
     pub tracking_time_ns: u64,
-    /// How long without usable feedback is a fault \[ns\].
-    pub feedback_lost_ns: u64,
+    /// How long without usable feedback is a fault \[ns\] (`None`: never).
+    pub feedback_lost_ns: Option<u64>,
 }
 
 /// One cycle's feedback as the monitor sees it.
@@ -124,13 +124,14 @@ impl FaultMonitor {
 
     fn check_lost(&mut self, now_ns: u64) -> Option<Fault> {
         let last = self.last_feedback_ns?;
+        let timeout = self.cfg.feedback_lost_ns?;
         // A clock that went back (a restarted simulation) restarts the wait rather than
         // counting a negative age.
         if now_ns < last {
             self.last_feedback_ns = Some(now_ns);
             return None;
         }
-        (now_ns - last >= self.cfg.feedback_lost_ns).then_some(Fault {
+        (now_ns - last >= timeout).then_some(Fault {
             cause: DriveFault::FeedbackLost,
             at_ns: now_ns,
             error_code: 0,
@@ -146,7 +147,11 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn monitor() -> FaultMonitor {
-        FaultMonitor::new(FaultConfig { tracking_error: 2.0, tracking_time_ns: 300 * MS, feedback_lost_ns: 200 * MS })
+        FaultMonitor::new(FaultConfig {
+            tracking_error: 2.0,
+            tracking_time_ns: 300 * MS,
+            feedback_lost_ns: Some(200 * MS),
+        })
     }
 
     fn w(left: f64, right: f64) -> WheelSpeeds {

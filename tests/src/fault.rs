@@ -220,7 +220,11 @@ impl Stack {
             Role::Planner => {
                 cmd.arg("--set").arg(format!("global.known_map={:?}", self.known.display().to_string()));
             }
-            Role::Shim => {}
+            // A killed simulator takes the wheel feedback with it: that is no motor fault to
+            // latch here, the simulator comes back.
+            Role::Shim => {
+                cmd.args(["--set", "faults.feedback_lost=false"]);
+            }
         }
         cmd.args(&self.extra[role.index()]);
         self.td.spawn(&mut cmd);
