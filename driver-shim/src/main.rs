@@ -335,6 +335,7 @@ fn run(domain: &Domain, config: &ShimConfig) -> Result<()> {
         t.odometry_rejected_out_of_order.store(o.rejected_out_of_order, Relaxed);
         t.odometry_rejected_implausible.store(o.rejected_implausible, Relaxed);
         t.odometry_published.store(odom_seq, Relaxed);
+        t.odometry_clock_steps.store(o.clock_steps_back, Relaxed);
         if let Some(f) = backend.feedback_counts() {
             t.feedback_late.store(f.late, Relaxed);
             t.feedback_missing.store(f.missing, Relaxed);

@@ -87,7 +87,15 @@ pub struct OdometryCounters {
     pub rejected_out_of_order: u64,
     /// Rejected as implausibly fast.
     pub rejected_implausible: u64,
+    /// Readings stamped more than [`CLOCK_STEP_NS`] before the last: the clock stamping them
+    /// stepped back; integrated all the same (counted apart, not rejected).
+    pub clock_steps_back: u64,
 }
+
+/// A reading older than the last by more than this is taken as a step of the clock that stamps
+/// the readings (the wall clock set back), not as a late reading \[ns\]: rejecting it would
+/// stop the odometry until the clock caught up again, an hour after an NTP step of an hour.
+pub const CLOCK_STEP_NS: u64 = 1_000_000_000;
 
 impl OdometryCounters {
     /// All rejected readings.
@@ -180,13 +188,21 @@ impl WheelOdometry {
         if r.stamp_ns == last.stamp_ns {
             return Ok(None);
         }
-        if r.stamp_ns < last.stamp_ns {
+        let stepped_back = last.stamp_ns - r.stamp_ns.min(last.stamp_ns) > CLOCK_STEP_NS;
+        if r.stamp_ns < last.stamp_ns && !stepped_back {
             self.counters.rejected_out_of_order += 1;
             return Err(ReadingRejection::OutOfOrder { stamp_ns: r.stamp_ns, last_ns: last.stamp_ns });
         }
-        let dt = (r.stamp_ns - last.stamp_ns) as f64 * 1e-9;
         let (d_left, d_right) = (r.left_position - last.left_position, r.right_position - last.right_position);
-        let implied = (d_left.abs().max(d_right.abs()) / dt).max(r.velocity.max_abs());
+        let implied = if stepped_back {
+            // No interval to judge the angles by: the measured speeds alone. The angles are
+            // absolute, so the arc needs none.
+            self.counters.clock_steps_back += 1;
+            r.velocity.max_abs()
+        } else {
+            let dt = (r.stamp_ns - last.stamp_ns) as f64 * 1e-9;
+            (d_left.abs().max(d_right.abs()) / dt).max(r.velocity.max_abs())
+        };
         if implied > self.max_wheel_speed {
             // A reset or a glitch: start again from this reading rather than reject every
             // reading after a reset.
@@ -277,6 +293,22 @@ mod tests {
         let c = o.counters();
         assert_eq!((c.rejected_not_finite, c.rejected_out_of_order, c.rejected_implausible, c.accepted), (2, 1, 1, 2));
         assert_eq!(c.rejected(), 4);
+    }
+
+    #[test]
+    fn a_clock_stepping_back_an_hour_does_not_stop_the_odometry() {
+        const H: u64 = 3_600_000_000_000;
+        let mut o = WheelOdometry::new(BASE, 50.0, OdomPose::default());
+        o.update(&reading(10 * H, 0.0, 0.0)).unwrap();
+        o.update(&reading(10 * H + 10_000_000, 0.1, 0.1)).unwrap();
+        // Stamped an hour earlier: integrated, counted as a step, not rejected.
+        let e = o.update(&reading(9 * H + 20_000_000, 0.2, 0.2)).unwrap().unwrap();
+        assert!((e.pose.x - 0.035 * 0.2).abs() < 1e-12, "{:?}", e.pose);
+        assert_eq!(e.stamp_ns, 9 * H + 20_000_000);
+        let e = o.update(&reading(9 * H + 30_000_000, 0.3, 0.3)).unwrap().unwrap();
+        assert!((e.pose.x - 0.035 * 0.3).abs() < 1e-12, "{:?}", e.pose);
+        let c = o.counters();
+        assert_eq!((c.clock_steps_back, c.rejected()), (1, 0));
     }
 
     proptest! {

@@ -66,6 +66,7 @@ telemetry! {
     odometry_rejected_out_of_order: "Wheel readings rejected as older than the last one.",
     odometry_rejected_implausible: "Wheel readings rejected as implying an implausible wheel speed.",
     odometry_published: "Odometry messages published on pgap/odom.",
+    odometry_clock_steps: "Wheel readings stamped more than 1 s before the last (the clock stepped back), integrated.",
     odom_publishers: "Live publishers of pgap/odom at the last check (with odometry.publish).",
     odom_conflict: "1 while more than one live process publishes pgap/odom.",
     fault: "The latched motor fault (DriveFault code; 0: none).",
@@ -216,6 +217,12 @@ pub fn report_changes(prev: &Snapshot, now: &Snapshot) {
             errors = d(prev.ipc_errors, now.ipc_errors),
             total = now.ipc_errors,
             "IPC errors in the control cycle"
+        );
+    }
+    if now.odometry_clock_steps > prev.odometry_clock_steps {
+        tracing::warn!(
+            total = now.odometry_clock_steps,
+            "the wheel readings' clock stepped back: integrated on, the odometry's stamps follow it"
         );
     }
     if now.clock_steps_back > prev.clock_steps_back {
