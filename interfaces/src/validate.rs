@@ -304,9 +304,188 @@ impl StampPolicy {
     }
 }
 
+/// What [`StreamClock::check`] found for an accepted message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StreamStamp {
+    /// The message's stamp carried onto the receiver's clock \[ns\]: what its age is measured
+    /// from (never later than the receive time).
+    pub local_stamp_ns: u64,
+    /// The publisher's clock stepped by this much and the stream was re-anchored on it \[ns\]
+    /// (0: no step).
+    pub clock_step_ns: i64,
+}
+
+/// How much the publisher's clock may drift against the receiver's before its offset estimate
+/// follows [1]: 1000 ppm, ten times a cheap crystal's.
+const DRIFT: i128 = 1000;
+
+/// The timestamps of one input stream, held against the receiver's clock across steps of the
+/// publisher's (or the receiver's) wall clock.
+///
+/// A message is judged by its stamp *relative to the stream's offset* (stamp minus receive time
+/// of the freshest message, which follows a slow drift), not by the raw difference of two
+/// processes' clocks: a stream whose clock steps, forwards or backwards by an hour, would
+/// otherwise be rejected as future or stale (or out of order) until the clocks agree again,
+/// which stops the robot for that hour. A message that jumps by more than the policy allows is
+/// rejected; when the stream keeps to the new offset, in order, for the policy's maximum age of
+/// receive time, the clock stepped: the stream is re-anchored on the new offset and the step
+/// reported (the robot stands for that moment). Old data does not pass that way: a burst of
+/// buffered messages spans a cycle or two, and a single late message is not followed by more.
+/// A publisher lagging steadily by more than the maximum age cannot be told from one whose
+/// clock is off by as much: its data is taken after the same wait, and its freshness is then
+/// judged by arrival. The first message is held against the receiver's clock itself (the same
+/// host).
+/// Ordering is by stamp within the stream, and restarts with a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StreamClock {
+    /// Stamp minus receive time of the freshest message (0 before: the receiver's clock), and
+    /// when it was received; drifting down by [`DRIFT`] \[ns\].
+    offset: Option<(i128, u64)>,
+    last_stamp: Option<u64>,
+    /// A rejected jump not yet confirmed: the newest such message's offset and stamp, and since
+    /// when (receive time) the stream keeps to that offset.
+    candidate: Option<(i128, u64, u64)>,
+    steps: u64,
+}
+
+impl StreamClock {
+    /// Clock steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Checks a message stamped `stamp_ns`, received at `local_ns` on the receiver's clock.
+    pub fn check(&mut self, policy: &StampPolicy, stamp_ns: u64, local_ns: u64) -> Result<StreamStamp, StampError> {
+        let off = i128::from(stamp_ns) - i128::from(local_ns);
+        // The expected offset of a fresh message now: the freshest one's, allowed to drift.
+        // Before the first message: the receiver's clock itself (the same host).
+        let (o, at) = *self.offset.get_or_insert((0, local_ns));
+        let reference = o - (i128::from(local_ns.saturating_sub(at)) / DRIFT);
+        let d = off - reference;
+        let verdict = if d > i128::from(policy.max_future_ns) {
+            Err(StampError::Future { ahead_ns: clamp_u64(d), max_ns: policy.max_future_ns })
+        } else if -d > i128::from(policy.max_age_ns) {
+            Err(StampError::Stale { age_ns: clamp_u64(-d), max_ns: policy.max_age_ns })
+        } else {
+            match self.last_stamp {
+                Some(last_ns) if stamp_ns <= last_ns => return Err(StampError::OutOfOrder { stamp_ns, last_ns }),
+                _ => Ok(()),
+            }
+        };
+        match verdict {
+            Ok(()) => {
+                self.candidate = None;
+                if off > reference {
+                    self.offset = Some((off, local_ns));
+                }
+                self.last_stamp = Some(stamp_ns);
+                // Carried onto the receiver's clock; a message ahead of the reference is "now".
+                let local_stamp_ns = clamp_u64(i128::from(local_ns) + d.min(0));
+                Ok(StreamStamp { local_stamp_ns, clock_step_ns: 0 })
+            }
+            Err(e) => {
+                // A step holds when the stream keeps to the new offset, in order, for the
+                // allowed age of local time: a burst of buffered old messages spans a cycle or
+                // two, and a single late message is not followed by more.
+                let held = self.candidate.and_then(|(c_off, c_stamp, since)| {
+                    ((off - c_off).abs() <= i128::from(policy.max_age_ns) && stamp_ns > c_stamp).then_some(since)
+                });
+                let since = held.unwrap_or(local_ns);
+                if local_ns.saturating_sub(since) < policy.max_age_ns.max(1) {
+                    self.candidate = Some((off, stamp_ns, since));
+                    return Err(e);
+                }
+                self.candidate = None;
+                self.offset = Some((off, local_ns));
+                self.last_stamp = Some(stamp_ns);
+                self.steps += 1;
+                let step = d.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
+                Ok(StreamStamp { local_stamp_ns: local_ns, clock_step_ns: step })
+            }
+        }
+    }
+}
+
+fn clamp_u64(v: i128) -> u64 {
+    v.clamp(0, i128::from(u64::MAX)) as u64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const P: StampPolicy = StampPolicy { max_age_ns: 300_000_000, max_future_ns: 100_000_000 };
+    const H: u64 = 3_600_000_000_000;
+    const MS: u64 = 1_000_000;
+
+    /// A 20 Hz stream received 10 ms after its stamps, from `t0`, `n` messages.
+    fn feed(c: &mut StreamClock, t0: u64, n: u64, offset: i128) -> Vec<Result<StreamStamp, StampError>> {
+        (0..n)
+            .map(|k| {
+                let local = t0 + k * 50 * MS;
+                c.check(&P, (i128::from(local - 10 * MS) + offset) as u64, local)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_stream_on_the_receivers_clock_is_accepted_with_its_age() {
+        let mut c = StreamClock::default();
+        let r = feed(&mut c, 10 * H, 100, 0);
+        assert!(r.iter().all(|x| x.is_ok_and(|s| s.clock_step_ns == 0)));
+        // Held against the receiver's clock (the reference drifting by 1000 ppm meanwhile).
+        assert_eq!(r[0].unwrap().local_stamp_ns, 10 * H - 10 * MS);
+        let age = 10 * H + 250 * MS - r[5].unwrap().local_stamp_ns;
+        assert!((9 * MS..=10 * MS).contains(&age), "{age}");
+        // Stale, from the future, repeated: rejected.
+        let local = 10 * H + 5000 * MS;
+        assert!(matches!(c.check(&P, local - 400 * MS, local), Err(StampError::Stale { .. })));
+        assert!(matches!(c.check(&P, local + 200 * MS, local + MS), Err(StampError::Future { .. })));
+        assert!(c.check(&P, local, local + 2 * MS).is_ok());
+        assert!(matches!(c.check(&P, local, local + 3 * MS), Err(StampError::OutOfOrder { .. })));
+    }
+
+    #[test]
+    fn a_publisher_clock_stepping_an_hour_either_way_is_rejected_once_then_re_anchored() {
+        for jump in [H as i128, -(H as i128), -2 * H as i128] {
+            let mut c = StreamClock::default();
+            assert!(feed(&mut c, 10 * H, 20, 0).iter().all(Result::is_ok));
+            let after = feed(&mut c, 10 * H + 1000 * MS, 20, jump);
+            // Rejected until the new offset held for the maximum age (0.3 s: 6 periods).
+            assert!(after[..6].iter().all(Result::is_err), "{jump}: {after:?}");
+            let step = after[6].unwrap();
+            assert!((i128::from(step.clock_step_ns) - jump).abs() < i128::from(20 * MS), "{jump}: {step:?}");
+            assert_eq!(step.local_stamp_ns, 10 * H + 1300 * MS, "fresh at its receive time");
+            assert!(after[7..].iter().all(|x| x.is_ok_and(|s| s.clock_step_ns == 0)), "{jump}: {after:?}");
+            assert_eq!(c.steps(), 1);
+        }
+    }
+
+    #[test]
+    fn old_messages_are_not_taken_for_a_clock_step() {
+        let mut c = StreamClock::default();
+        assert!(feed(&mut c, 10 * H, 20, 0).iter().all(Result::is_ok));
+        // A burst of buffered messages 2 s old, received over two cycles: none passes.
+        let local = 10 * H + 3000 * MS;
+        for k in 0..6 {
+            assert!(c.check(&P, local - 2000 * MS + k * 50 * MS, local + (k / 3) * 50 * MS).is_err());
+        }
+        // One late message among fresh ones: rejected, and the fresh ones go on.
+        assert!(c.check(&P, local - 1000 * MS, local + 10 * MS).is_err());
+        assert!(c.check(&P, local + 10 * MS, local + 20 * MS).is_ok());
+        assert_eq!(c.steps(), 0);
+    }
+
+    #[test]
+    fn a_slowly_drifting_publisher_clock_stays_accepted() {
+        // 500 ppm slow for an hour: 1.8 s behind at the end.
+        let mut c = StreamClock::default();
+        for k in 0..72_000u64 {
+            let local = 10 * H + k * 50 * MS;
+            let stamp = local - 10 * MS - (k * 50 * MS) / 2000;
+            assert!(c.check(&P, stamp, local).is_ok(), "message {k}");
+        }
+    }
 
     fn good_scan() -> LaserScan {
         let mut s = LaserScan {

@@ -241,6 +241,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             },
             seq: 0,
             odom_watch: PublisherWatch::new(1, ODOM_PUBLISHER_CHECK_NS),
+            nav_clock: NavClock::new(cfg.clock.mode == ClockMode::Lockstep),
             flight: Flight {
                 active,
                 to_writer: ring_out,
@@ -300,6 +301,33 @@ struct Cycle<'a, 'q> {
     flight: Flight<'q>,
     /// One process may publish the odometry (the simulator, the driver shim or the base).
     odom_watch: PublisherWatch,
+    nav_clock: NavClock,
+}
+
+/// The navigator's clock. In lockstep the simulated time; on the wall clock `CLOCK_MONOTONIC`
+/// carried onto the wall clock's epoch at start, so that it reads like the stamps of the inputs
+/// but never steps: a step of the wall clock (NTP syncing late on a board without a real-time
+/// clock) then neither fires the goal's timers nor freezes them, and the inputs' stamps are
+/// re-anchored per stream (`interfaces::validate::StreamClock`).
+struct NavClock {
+    lockstep: bool,
+    wall_at_start: u64,
+    started: Instant,
+}
+
+impl NavClock {
+    fn new(lockstep: bool) -> Self {
+        Self { lockstep, wall_at_start: interfaces::clock::wall_now_ns(), started: Instant::now() }
+    }
+
+    /// The navigator's time for a tick at `tick_ns`.
+    fn now(&self, tick_ns: u64) -> u64 {
+        if self.lockstep {
+            tick_ns
+        } else {
+            self.wall_at_start.saturating_add(self.started.elapsed().as_nanos() as u64)
+        }
+    }
 }
 
 /// Why the flight recorder wrote a log.
@@ -346,7 +374,10 @@ impl Cycle<'_, '_> {
             let window = AllocWindow::start();
             let started = Instant::now();
             let now = tick.now_ns;
-            let out = self.step(now);
+            // The navigator's clock: ages, ordering and its timers on it; the stamps of what
+            // the cycle publishes stay on the tick's clock (the wall clock, as the shim's).
+            let nav_now = self.nav_clock.now(now);
+            let out = self.step(nav_now);
             self.publish(now, &out);
             let compute_ns = started.elapsed().as_nanos() as u64;
             let allocs = AllocCounts::since(&window).plus(std::mem::take(&mut self.stats.carry));
@@ -375,7 +406,7 @@ impl Cycle<'_, '_> {
             self.publish_gaps(now, &out);
             self.publish_global_path(now);
             self.stats.carry = AllocCounts::since(&status_window);
-            self.after_cycle(now, &out);
+            self.after_cycle(nav_now, &out);
             self.timer.done()?;
         }
         Ok(())
@@ -414,9 +445,9 @@ impl Cycle<'_, '_> {
         if self.ports.cmd.publish(&cmd).is_err() {
             self.ipc_failed("publish pgap/cmd_vel");
         }
-        // The inputs' ages as the command leaves: on the wall clock the compute time is in them;
-        // in lockstep they are simulated time, the same in every run.
-        let at = if self.timer.is_lockstep() { now } else { interfaces::clock::wall_now_ns() };
+        // The inputs' ages as the command leaves, on the navigator's clock: on the wall clock
+        // the compute time is in them; in lockstep they are simulated time, the same in every run.
+        let at = self.nav_clock.now(now);
         self.input_ages_ns = glue::input_ages(self.planner.nav(), at);
         glue::fill_trajectory(&mut self.trajectory, now, out, self.planner.nav());
         let t = &*self.trajectory;
@@ -654,6 +685,11 @@ fn log(r: Record) {
                 "the base reports a latched motor fault (pgap/drive_state): commanding zero until it clears"
             ),
             NavEvent::DriveFaultCleared => tracing::info!("the base no longer reports a motor fault"),
+            NavEvent::ClockStep { input, step_ns } => tracing::warn!(
+                input,
+                step_s = step_ns as f64 * 1e-9,
+                "the input's clock stepped (its stamps jumped and stayed): ordering and ages re-anchored on it"
+            ),
         },
         Record::IpcFailure { what, failures } => tracing::error!(what, failures, "IPC call failed"),
         Record::HeapAllocation { cycle, allocs } => {

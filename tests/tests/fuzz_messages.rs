@@ -17,7 +17,7 @@ mod fuzz_support;
 use driver_shim::{CoreConfig, DriveCore, ShimConfig};
 use fuzz_support::{CaseCounter, cases, config};
 use interfaces::msg::*;
-use interfaces::validate::{self, StampError, StampPolicy};
+use interfaces::validate::{self, StampError, StampPolicy, StreamClock};
 use pgap_tests::fault::SplitMix;
 use planner_service::config::ServiceConfig;
 use planner_service::geometry::{Pose, V2};
@@ -130,6 +130,10 @@ fn scan_is_plausible(s: &LaserScan) -> bool {
         && s.mount_yaw.abs() <= turn
         && s.angle_min.abs() <= turn
         && s.beam_count as f32 * s.angle_increment >= 60f32.to_radians() * (1.0 - 1e-4)
+        // At least one beam that carries information: a return in range, or an infinite one.
+        && s.ranges[..s.beam_count as usize]
+            .iter()
+            .any(|&r| r.is_infinite() || (r.is_finite() && r >= s.range_min && r <= s.range_max))
 }
 
 fn stamp_oracle(p: &StampPolicy, stamp: u64, now: u64, last: Option<u64>) -> bool {
@@ -306,6 +310,8 @@ fn the_navigator_counts_every_rejection_and_commands_safely_on_random_message_se
         let (mut scans_bad, mut odom_bad, mut goals_bad) = (0u64, 0u64, 0u64);
         let mut last_scan: Option<u64> = None;
         let mut have_scan = None::<LaserScan>;
+        // Models of the navigator's stream clocks (interfaces::validate::StreamClock).
+        let (mut scan_clock, mut goal_clock) = (StreamClock::default(), StreamClock::default());
         for input in inputs {
             NAV_MSGS.hit();
             match input {
@@ -313,7 +319,14 @@ fn the_navigator_counts_every_rejection_and_commands_safely_on_random_message_se
                     let mut s = header.unwrap_or_else(|| full_turn_scan(0, beams));
                     s.stamp_ns = stamped(now, offset_ms);
                     fill_ranges(&mut s, seed);
-                    let expect_ok = scan_is_plausible(&s) && stamp_oracle(&policy, s.stamp_ns, now, last_scan);
+                    // The stamp on the stream's clock (re-anchored after a step that held, so
+                    // a jump may pass later); without a step, the plain window of one clock.
+                    let plausible = scan_is_plausible(&s);
+                    let stamp_ok = plausible && scan_clock.check(&policy, s.stamp_ns, now).is_ok();
+                    if plausible && scan_clock.steps() == 0 {
+                        prop_assert_eq!(stamp_ok, stamp_oracle(&policy, s.stamp_ns, now, last_scan), "{:?} at {}", s, now);
+                    }
+                    let expect_ok = plausible && stamp_ok;
                     let r = nav.check_scan(&s, now);
                     prop_assert_eq!(r.is_ok(), expect_ok, "{:?} at {} after {:?}: {:?}", s, now, last_scan, r);
                     if r.is_ok() {
@@ -339,11 +352,15 @@ fn the_navigator_counts_every_rejection_and_commands_safely_on_random_message_se
                     // A cancel naming a goal the navigator never had is counted too.
                     let unknown_cancel = g.command == GoalCommand::Cancel.code() && g.goal_id != 0 && !nav.knows_goal(g.goal_id);
                     nav.on_goal(&g, now);
-                    let valid = validate::check_goal(&g).is_ok()
-                        && StampPolicy { max_age_ns: (cfg.navigation.max_goal_age * 1e9) as u64, max_future_ns: policy.max_future_ns }
-                            .check(g.stamp_ns, now, None)
-                            .is_ok()
-                        && !unknown_cancel;
+                    let goal_policy = StampPolicy { max_age_ns: (cfg.navigation.max_goal_age * 1e9) as u64, max_future_ns: policy.max_future_ns };
+                    let well_formed = validate::check_goal(&g).is_ok();
+                    // Goals are ordered by id: a repeated stamp is no rejection.
+                    let stamp_ok = well_formed
+                        && matches!(goal_clock.check(&goal_policy, g.stamp_ns, now), Ok(_) | Err(StampError::OutOfOrder { .. }));
+                    if well_formed && goal_clock.steps() == 0 {
+                        prop_assert_eq!(stamp_ok, goal_policy.check(g.stamp_ns, now, None).is_ok(), "{:?} at {}", g, now);
+                    }
+                    let valid = stamp_ok && !unknown_cancel;
                     prop_assert_eq!(nav.rejected_goals() - before, u64::from(!valid), "{:?}", g);
                     goals_bad += u64::from(!valid);
                 }

@@ -54,6 +54,13 @@ pub enum NavEvent {
     },
     /// The base no longer reports a motor fault (the driver shim restarted).
     DriveFaultCleared,
+    /// An input stream's clock stepped (its stamps jumped and stayed): re-anchored on it.
+    ClockStep {
+        /// "scan", "odometry" or "goal".
+        input: &'static str,
+        /// The step, positive forwards \[ns\].
+        step_ns: i64,
+    },
 }
 
 /// Why a goal was refused.

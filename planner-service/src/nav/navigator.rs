@@ -5,7 +5,7 @@ use interfaces::msg::{
     Candidate, DriveState, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
     drive_flags,
 };
-use interfaces::validate::{self, StampPolicy};
+use interfaces::validate::{self, StampError, StampPolicy, StreamClock};
 
 use super::events::{GoalRejection, NavEvent, OdometryRejection, ScanRejection};
 use super::global_link::{GlobalOutcome, GlobalRequest, GlobalResult};
@@ -85,7 +85,14 @@ pub struct Navigator {
     recent_ids: heapless::Deque<u64, 16>,
     odom: Option<(u64, Pose)>,
     jump_candidate: Option<Pose>,
+    /// The newest accepted scan's stamp carried onto the navigator's clock (its age).
     scan_stamp: Option<u64>,
+    /// The newest accepted odometry's stamp carried onto the navigator's clock.
+    odom_local: Option<u64>,
+    /// Each input stream's stamps against the navigator's clock, across clock steps.
+    scan_clock: StreamClock,
+    odom_clock: StreamClock,
+    goal_clock: StreamClock,
     path: FixedVec<(f64, f64)>,
     /// Path length from the start of `path` to each of its points [m].
     path_length: FixedVec<f64>,
@@ -138,6 +145,10 @@ impl Navigator {
             odom: None,
             jump_candidate: None,
             scan_stamp: None,
+            odom_local: None,
+            scan_clock: StreamClock::default(),
+            odom_clock: StreamClock::default(),
+            goal_clock: StreamClock::default(),
             path: FixedVec::with_capacity(MAX_PATH_POINTS),
             path_length: FixedVec::with_capacity(MAX_PATH_POINTS),
             have_path: false,
@@ -244,9 +255,15 @@ impl Navigator {
         self.odom.map(|(_, p)| p)
     }
 
-    /// Stamps of the newest accepted scan and odometry \[ns\]: what the next plan uses.
+    /// Stamps of the newest accepted scan and odometry \[ns\], carried onto the navigator's
+    /// clock: what the next plan uses, and what its age is measured from.
     pub fn input_stamps(&self) -> (Option<u64>, Option<u64>) {
-        (self.scan_stamp, self.odom.map(|(t, _)| t))
+        (self.scan_stamp, self.odom_local)
+    }
+
+    /// Steps of the input streams' clocks taken so far (scan, odometry and goals).
+    pub fn clock_steps(&self) -> u64 {
+        self.scan_clock.steps() + self.odom_clock.steps() + self.goal_clock.steps()
     }
 
     fn stamp_policy(&self) -> StampPolicy {
@@ -258,30 +275,43 @@ impl Navigator {
 
     /// Checks a received scan; `Ok` if it may be used this cycle. Rejections are counted.
     pub fn check_scan(&mut self, scan: &LaserScan, now_ns: u64) -> Result<(), ScanRejection> {
-        let r = validate::check_scan_bounds(scan).map_err(ScanRejection::Invalid).and_then(|_| {
-            self.stamp_policy().check(scan.stamp_ns, now_ns, self.scan_stamp).map_err(ScanRejection::Stamp)
-        });
+        let policy = self.stamp_policy();
+        let r = validate::check_scan_bounds(scan)
+            .map_err(ScanRejection::Invalid)
+            .and_then(|_| self.scan_clock.check(&policy, scan.stamp_ns, now_ns).map_err(ScanRejection::Stamp));
         match r {
-            Ok(()) => self.scan_stamp = Some(scan.stamp_ns),
+            Ok(t) => {
+                self.scan_stamp = Some(t.local_stamp_ns);
+                self.note_step("scan", t.clock_step_ns);
+                Ok(())
+            }
             Err(e) => {
                 self.rejected_scans += 1;
                 self.event(NavEvent::ScanRejected(e));
+                Err(e)
             }
         }
-        r
     }
 
     /// Checks and takes a received odometry message. Rejections are counted.
     pub fn take_odometry(&mut self, odom: &Odometry, now_ns: u64) -> Result<(), OdometryRejection> {
-        let last = self.odom.map(|(s, _)| s);
-        let checked = validate::check_odometry_bounds(odom)
-            .map_err(OdometryRejection::Invalid)
-            .and_then(|_| self.stamp_policy().check(odom.stamp_ns, now_ns, last).map_err(OdometryRejection::Stamp));
-        if let Err(e) = checked {
+        validate::check_odometry_bounds(odom).map_err(OdometryRejection::Invalid).inspect_err(|&e| {
             self.rejected_odometry += 1;
             self.event(NavEvent::OdometryRejected(e));
-            return Err(e);
-        }
+        })?;
+        // The stamp is checked on a copy of the stream's clock: a jumped pose rejected below
+        // must not move the clock on.
+        let mut clock = self.odom_clock;
+        let stamp = match clock.check(&self.stamp_policy(), odom.stamp_ns, now_ns) {
+            Ok(t) => t,
+            Err(e) => {
+                self.odom_clock = clock;
+                let e = OdometryRejection::Stamp(e);
+                self.rejected_odometry += 1;
+                self.event(NavEvent::OdometryRejected(e));
+                return Err(e);
+            }
+        };
         let pose = Pose::new(odom.pose.x, odom.pose.y, odom.pose.yaw);
         if let Some((_, prev)) = self.odom
             && (pose.pos() - prev.pos()).norm() > self.cfg.max_odom_jump
@@ -301,7 +331,10 @@ impl Navigator {
             self.event(NavEvent::OdometryReset);
         }
         self.jump_candidate = None;
+        self.odom_clock = clock;
+        self.note_step("odometry", stamp.clock_step_ns);
         self.odom = Some((odom.stamp_ns, pose));
+        self.odom_local = Some(stamp.local_stamp_ns);
         self.odom_twist = Command { v_x: odom.twist.v_x, v_y: odom.twist.v_y, omega: odom.twist.omega };
         Ok(())
     }
@@ -341,10 +374,15 @@ impl Navigator {
             max_age_ns: (self.cfg.max_goal_age * 1e9) as u64,
             max_future_ns: (self.cfg.max_future * 1e9) as u64,
         };
-        if let Err(e) = policy.check(goal.stamp_ns, now_ns, None) {
-            self.rejected_goals += 1;
-            self.event(NavEvent::GoalRejected(GoalRejection::Stamp(e)));
-            return;
+        // Goals are ordered by id, not by stamp: a repeated stamp is no rejection.
+        match self.goal_clock.check(&policy, goal.stamp_ns, now_ns) {
+            Ok(t) => self.note_step("goal", t.clock_step_ns),
+            Err(StampError::OutOfOrder { .. }) => {}
+            Err(e) => {
+                self.rejected_goals += 1;
+                self.event(NavEvent::GoalRejected(GoalRejection::Stamp(e)));
+                return;
+            }
         }
         match command {
             GoalCommand::Cancel => {
@@ -391,6 +429,13 @@ impl Navigator {
                 self.set_state(PlannerState::Navigating, StatusReason::None);
                 self.event(NavEvent::GoalAccepted { id: goal.goal_id, x: goal.x, y: goal.y });
             }
+        }
+    }
+
+    /// Reports a step of an input stream's clock (`step_ns` 0: none).
+    fn note_step(&mut self, input: &'static str, step_ns: i64) {
+        if step_ns != 0 {
+            self.event(NavEvent::ClockStep { input, step_ns });
         }
     }
 
@@ -481,7 +526,7 @@ impl Navigator {
     pub fn cycle(&mut self, now_ns: u64, scan: Option<&LaserScan>) -> NavOutput {
         let max_age = (self.cfg.max_sensor_age * 1e9) as u64;
         let stale = |stamp: Option<u64>| stamp.is_none_or(|s| now_ns.saturating_sub(s) > max_age);
-        let odom_stale = stale(self.odom.map(|(s, _)| s));
+        let odom_stale = stale(self.odom_local);
         let scan_stale = stale(self.scan_stamp);
         let mut out = NavOutput {
             command: Command::STOP,

@@ -1,0 +1,154 @@
+//! planner-service on the wall clock while its inputs' clock steps: this test plays lidar and
+//! odometry and steps their stamps by +1 h and then by -2 h (to -1 h) mid-run, as a board
+//! without a real-time clock does when NTP syncs late. The planner rejects the jumped messages
+//! until the new clock held for the maximum age, re-anchors on it and navigates on; stale data
+//! still stops it.
+
+use std::fs::File;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use interfaces::clock::wall_now_ns;
+use interfaces::msg::*;
+use interfaces::{Ipc, Publisher, Subscriber, topics};
+use pgap_tests::TestDomain;
+
+const HOUR: i64 = 3_600_000_000_000;
+
+/// A 360-degree scan of a ring of obstacles 2.5 m away with an opening ahead.
+fn scan(stamp_ns: u64, seq: u64) -> LaserScan {
+    let mut s = LaserScan {
+        stamp_ns,
+        seq,
+        angle_min: -core::f32::consts::PI,
+        angle_increment: core::f32::consts::TAU / 720.0,
+        range_min: 0.05,
+        range_max: 5.0,
+        beam_count: 720,
+        ..LaserScan::EMPTY
+    };
+    for i in 0..720 {
+        let a = s.angle_min + i as f32 * s.angle_increment;
+        s.ranges[i] = if a.abs() < 0.5 { f32::INFINITY } else { 2.5 };
+    }
+    s
+}
+
+struct Feed {
+    scans: Publisher<LaserScan>,
+    odom: Publisher<Odometry>,
+    status: Subscriber<PlannerStatus>,
+    cmds: Subscriber<VelocityCommand>,
+    seq: u64,
+    /// Added to every stamp: the inputs' clock against the planner's [ns].
+    offset: i64,
+    statuses: Vec<PlannerStatus>,
+}
+
+impl Feed {
+    fn stamp(&self) -> u64 {
+        (wall_now_ns() as i64 + self.offset) as u64
+    }
+
+    /// Feeds for `secs` at 20 Hz (scans only `with_scan`); the last status and command.
+    fn run(&mut self, secs: f64, with_scan: bool) -> (PlannerStatus, VelocityCommand) {
+        let (mut status, mut cmd) = (None, None);
+        let started = Instant::now();
+        while started.elapsed() < Duration::from_secs_f64(secs) {
+            self.seq += 1;
+            let t = self.stamp();
+            if with_scan {
+                let s = scan(t, self.seq);
+                self.scans.publish_with(|m| *m = s).unwrap();
+            }
+            self.odom.publish(&Odometry { stamp_ns: t, seq: self.seq, ..Default::default() }).unwrap();
+            std::thread::sleep(Duration::from_millis(50));
+            let statuses = &mut self.statuses;
+            self.status
+                .drain(|s| {
+                    status = Some(*s);
+                    statuses.push(*s);
+                })
+                .unwrap();
+            self.cmds.drain(|c| cmd = Some(*c)).unwrap();
+        }
+        (status.expect("a status"), cmd.expect("a command"))
+    }
+}
+
+fn moving(c: &VelocityCommand) -> bool {
+    c.v_x > 0.0 || c.omega != 0.0
+}
+
+#[test]
+fn a_step_of_the_inputs_clock_by_an_hour_either_way_neither_stops_the_robot_nor_passes_stale_data() {
+    let dir = pgap_tests::sim::Scratch::new("clockstep");
+    let log = dir.0.join("planner.log");
+    let mut td = TestDomain::new("clkstp");
+    td.spawn(
+        td.command("planner-service")
+            .args(["--set", "rate_hz=20"])
+            .env("NO_COLOR", "1")
+            .stdout(Stdio::null())
+            .stderr(File::create(&log).unwrap()),
+    );
+    let ipc = Ipc::open(td.domain(), "clock-step").unwrap();
+    let mut feed = Feed {
+        scans: ipc.publisher(&topics::SCAN).unwrap(),
+        odom: ipc.publisher(&topics::ODOM).unwrap(),
+        status: ipc.subscriber(&topics::PLANNER_STATUS).unwrap(),
+        cmds: ipc.subscriber(&topics::CMD_VEL).unwrap(),
+        seq: 0,
+        offset: 0,
+        statuses: Vec::new(),
+    };
+    let goals = ipc.publisher(&topics::GOAL).unwrap();
+    let started = Instant::now();
+    let goal = NavGoal { goal_id: 7, x: 4.0, y: 0.0, tolerance: 0.3, ..Default::default() };
+    loop {
+        goals.publish(&NavGoal { stamp_ns: feed.stamp(), ..goal }).unwrap();
+        let (s, c) = feed.run(0.3, true);
+        if s.planner_state() == Some(PlannerState::Navigating) && moving(&c) {
+            break;
+        }
+        assert!(started.elapsed() < Duration::from_secs(60), "not navigating: {s:?}");
+    }
+
+    for (step, offset) in [("+1 h", HOUR), ("-2 h", -HOUR)] {
+        // The inputs' clock steps: within a few messages the robot navigates on.
+        let before = feed.statuses.last().unwrap().rejected_scans;
+        feed.offset = offset;
+        let (s, c) = feed.run(1.5, true);
+        assert_eq!(s.planner_state(), Some(PlannerState::Navigating), "{step}: {s:?}");
+        assert!(moving(&c), "{step}: {c:?}");
+        assert_eq!(s.goal_id, 7, "{step}: the goal is kept");
+        let rejected = s.rejected_scans - before;
+        // Rejected until the new clock held for the maximum age (0.3 s at 20 Hz).
+        assert!((1..=10).contains(&rejected), "{step}: {rejected} scans rejected at the step");
+        // The input's ages are on the new anchor, not an hour off.
+        assert!(s.scan_age_ns < 500_000_000, "{step}: {s:?}");
+
+        // Stale data is still stale: scans stop (a burst of old ones arrives instead) and
+        // the robot stops.
+        let old = feed.stamp() - 2_000_000_000;
+        for k in 0..4 {
+            feed.seq += 1;
+            let s = scan(old + k * 50_000_000, feed.seq);
+            feed.scans.publish_with(|m| *m = s).unwrap();
+        }
+        let (s, c) = feed.run(1.0, false);
+        assert_eq!(
+            (s.planner_state(), s.status_reason()),
+            (Some(PlannerState::SensorStale), Some(StatusReason::ScanStale)),
+            "{step}: {s:?}"
+        );
+        assert_eq!((c.v_x, c.omega), (0.0, 0.0), "{step}");
+        // Fresh scans again: navigating.
+        let (s, c) = feed.run(1.0, true);
+        assert_eq!(s.planner_state(), Some(PlannerState::Navigating), "{step}: {s:?}");
+        assert!(moving(&c), "{step}: {c:?}");
+    }
+    let text = std::fs::read_to_string(&log).unwrap();
+    let steps = text.lines().filter(|l| l.contains("clock stepped")).count();
+    assert!(steps >= 4, "scan and odometry steps logged twice each:\n{text}");
+}
