@@ -162,11 +162,13 @@ config_section! {
     #[derive(Debug, Clone, PartialEq)]
     pub struct FaultsConfig {
         /// A wheel whose measured speed differs from its command by more than this is not
-        /// following [rad/s]; allow for the acceleration lag of one control period and for
+        /// following [rad/s]; allow for the motors' lag behind the ramped command and for
         /// encoder noise.
-        pub tracking_error_rad_s: f64 = 3.0, left_open(0.0, INF);
-        /// How long a wheel may not follow before it is a fault [s].
-        pub tracking_time_s: f64 = 0.5, closed(0.0, 10.0);
+        pub tracking_error_rad_s: f64 = 5.0, left_open(0.0, INF);
+        /// How long a wheel may not follow before it is a fault [s]; longer than the base
+        /// takes to brake from full speed when the command drops to zero at once (an e-stop:
+        /// the simulated base, 20 rad/s at 28.6 rad/s^2, is within 5 rad/s after 0.53 s).
+        pub tracking_time_s: f64 = 1.0, closed(0.0, 10.0);
         /// Without usable wheel feedback for this long (after the first sample arrived) the
         /// feedback is lost [s]; longer than backend.odrive.feedback_timeout, which counts a
         /// single late answer set, and than two control periods.

@@ -968,7 +968,7 @@ pub mod drive_flags {
     /// More than one live process publishes the commands (two planners): the shim brakes to a
     /// stop and ignores every command until one publisher is left.
     pub const COMMAND_CONFLICT: u32 = 1 << 4;
-    /// A motor fault is latched ([`DriveState::fault`] says which): the wheels are commanded
+    /// A motor fault is latched ([`super::DriveState::fault`] says which): the wheels are commanded
     /// zero until the driver shim restarts.
     pub const FAULT: u32 = 1 << 5;
 }

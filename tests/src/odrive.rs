@@ -76,7 +76,7 @@ pub struct Odrive {
     last: Option<f64>,
     /// Motor velocities [turns/s].
     pub velocity: [f64; 2],
-    /// Motor positions [turns].
+    /// Motor positions \[turns\].
     pub position: [f64; 2],
     /// The misbehaviour and when it starts [s since creation].
     pub fault: Misbehaviour,

@@ -59,7 +59,8 @@ fn sim_run(fault: &str, expected: DriveFault) {
     let first = drive.iter().find(|d| faulted(d)).unwrap_or_else(|| panic!("{fault}: no fault in the drive states"));
     assert_eq!(DriveFault::from_code(first.fault), Some(expected), "{fault}: {first:?}");
     let tripped_s = (first.stamp_ns - SIM_START_NS) as f64 * 1e-9;
-    assert!((1.5..2.2).contains(&tripped_s), "{fault}: tripped at {tripped_s} s");
+    // At once, after feedback_timeout_s (0.25 s) or after tracking_time_s (1 s).
+    assert!((1.5..2.8).contains(&tripped_s), "{fault}: tripped at {tripped_s} s");
     // Driving before; from the trip on the wheels are commanded zero at once, latched to the end.
     assert!(drive.iter().any(|d| !faulted(d) && d.left_rad_s.abs() > 3.0), "{fault}: the base drove before");
     let after: Vec<&DriveState> = drive.iter().filter(|d| d.stamp_ns >= first.stamp_ns).collect();
