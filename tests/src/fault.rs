@@ -220,10 +220,11 @@ impl Stack {
             Role::Planner => {
                 cmd.arg("--set").arg(format!("global.known_map={:?}", self.known.display().to_string()));
             }
-            // A killed simulator takes the wheel feedback with it: that is no motor fault to
-            // latch here, the simulator comes back.
+            // A killed simulator takes the wheel feedback with it, and a restarted one starts
+            // with its wheels at rest under a moving command: no motor faults to latch here,
+            // the faults injected are the processes'.
             Role::Shim => {
-                cmd.args(["--set", "faults.feedback_lost=false"]);
+                cmd.args(["--set", "faults.feedback_lost=false", "--set", "faults.tracking_time_s=10"]);
             }
         }
         cmd.args(&self.extra[role.index()]);

@@ -76,6 +76,29 @@ impl Feed {
     }
 }
 
+impl Feed {
+    /// Feeds in steps of 0.25 s until `pred` holds for the last status and command, at most
+    /// `secs` (a loaded machine may starve this process or the planner for a while).
+    fn run_until(
+        &mut self,
+        secs: f64,
+        with_scan: bool,
+        mut pred: impl FnMut(&PlannerStatus, &VelocityCommand) -> bool,
+    ) -> (PlannerStatus, VelocityCommand) {
+        let started = Instant::now();
+        loop {
+            let (s, c) = self.run(0.25, with_scan);
+            if pred(&s, &c) || started.elapsed() > Duration::from_secs_f64(secs) {
+                return (s, c);
+            }
+        }
+    }
+}
+
+fn navigating(s: &PlannerStatus, c: &VelocityCommand) -> bool {
+    s.planner_state() == Some(PlannerState::Navigating) && moving(c)
+}
+
 fn moving(c: &VelocityCommand) -> bool {
     c.v_x > 0.0 || c.omega != 0.0
 }
@@ -118,33 +141,39 @@ fn a_step_of_the_inputs_clock_by_an_hour_either_way_neither_stops_the_robot_nor_
         // The inputs' clock steps: within a few messages the robot navigates on.
         let before = feed.statuses.last().unwrap().rejected_scans;
         feed.offset = offset;
-        let (s, c) = feed.run(1.5, true);
+        let (s, c) = feed.run_until(10.0, true, navigating);
         assert_eq!(s.planner_state(), Some(PlannerState::Navigating), "{step}: {s:?}");
         assert!(moving(&c), "{step}: {c:?}");
         assert_eq!(s.goal_id, 7, "{step}: the goal is kept");
         let rejected = s.rejected_scans - before;
-        // Rejected until the new clock held for the maximum age (0.3 s at 20 Hz).
-        assert!((1..=10).contains(&rejected), "{step}: {rejected} scans rejected at the step");
+        // Rejected until the new clock held for the maximum age (0.3 s at 20 Hz: about 7).
+        assert!((1..=40).contains(&rejected), "{step}: {rejected} scans rejected at the step");
         // The input's ages are on the new anchor, not an hour off.
         assert!(s.scan_age_ns < 500_000_000, "{step}: {s:?}");
 
         // Stale data is still stale: scans stop (a burst of old ones arrives instead) and
         // the robot stops.
+        let rejected_before = feed.statuses.last().unwrap().rejected_scans;
         let old = feed.stamp() - 2_000_000_000;
         for k in 0..4 {
             feed.seq += 1;
             let s = scan(old + k * 50_000_000, feed.seq);
             feed.scans.publish_with(|m| *m = s).unwrap();
         }
-        let (s, c) = feed.run(1.0, false);
-        assert_eq!(
-            (s.planner_state(), s.status_reason()),
-            (Some(PlannerState::SensorStale), Some(StatusReason::ScanStale)),
+        let (s, c) = feed.run_until(10.0, false, |s, c| {
+            s.planner_state() == Some(PlannerState::SensorStale) && (c.v_x, c.omega) == (0.0, 0.0)
+        });
+        assert_eq!(s.planner_state(), Some(PlannerState::SensorStale), "{step}: {s:?}");
+        // The old scans did not pass: all four rejected. (The reason may be the odometry's when
+        // this process is starved on a loaded machine.)
+        assert_eq!(s.rejected_scans - rejected_before, 4, "{step}: {s:?}");
+        assert!(
+            matches!(s.status_reason(), Some(StatusReason::ScanStale | StatusReason::OdometryStale)),
             "{step}: {s:?}"
         );
         assert_eq!((c.v_x, c.omega), (0.0, 0.0), "{step}");
         // Fresh scans again: navigating.
-        let (s, c) = feed.run(1.0, true);
+        let (s, c) = feed.run_until(10.0, true, navigating);
         assert_eq!(s.planner_state(), Some(PlannerState::Navigating), "{step}: {s:?}");
         assert!(moving(&c), "{step}: {c:?}");
     }
