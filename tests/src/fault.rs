@@ -111,7 +111,7 @@ pub struct Logs {
     pub status: Vec<(Instant, PlannerStatus)>,
     /// Velocity commands on pgap/cmd_vel (the planner's and any other publisher's).
     pub cmd: Vec<(Instant, VelocityCommand)>,
-    /// Drive states (foreign ones, with non-zero `_reserved`, are left out).
+    /// Drive states (foreign ones, with an unknown `fault` code, are left out).
     pub drive: Vec<(Instant, DriveState)>,
     /// Odometry.
     pub odom: Vec<(Instant, Odometry)>,
@@ -220,7 +220,12 @@ impl Stack {
             Role::Planner => {
                 cmd.arg("--set").arg(format!("global.known_map={:?}", self.known.display().to_string()));
             }
-            Role::Shim => {}
+            // A killed simulator takes the wheel feedback with it, and a restarted one starts
+            // with its wheels at rest under a moving command: no motor faults to latch here,
+            // the faults injected are the processes'.
+            Role::Shim => {
+                cmd.args(["--set", "faults.feedback_lost=false", "--set", "faults.tracking_time_s=10"]);
+            }
         }
         cmd.args(&self.extra[role.index()]);
         self.td.spawn(&mut cmd);
@@ -336,7 +341,7 @@ impl Stack {
         p.cmd.drain(|c| l.cmd.push((now, *c))).expect("drain cmd_vel");
         p.drive
             .drain(|d| {
-                if d._reserved == 0 {
+                if interfaces::msg::DriveFault::from_code(d.fault).is_some() {
                     l.drive.push((now, *d));
                 }
             })

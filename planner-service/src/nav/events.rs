@@ -47,6 +47,20 @@ pub enum NavEvent {
     },
     /// The global planner failed.
     GlobalFailed(PlanError),
+    /// The base reports a latched motor fault (`pgap/drive_state`, `DriveFault` code).
+    DriveFault {
+        /// The reported fault code.
+        code: u32,
+    },
+    /// The base no longer reports a motor fault (the driver shim restarted).
+    DriveFaultCleared,
+    /// An input stream's clock stepped (its stamps jumped and stayed): re-anchored on it.
+    ClockStep {
+        /// "scan", "odometry" or "goal".
+        input: &'static str,
+        /// The step, positive forwards \[ns\].
+        step_ns: i64,
+    },
 }
 
 /// Why a goal was refused.

@@ -2,9 +2,10 @@
 //! abort, around the local planner.
 
 use interfaces::msg::{
-    Candidate, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
+    Candidate, DriveState, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
+    drive_flags,
 };
-use interfaces::validate::{self, StampPolicy};
+use interfaces::validate::{self, StampError, StampPolicy, StreamClock};
 
 use super::events::{GoalRejection, NavEvent, OdometryRejection, ScanRejection};
 use super::global_link::{GlobalOutcome, GlobalRequest, GlobalResult};
@@ -84,7 +85,14 @@ pub struct Navigator {
     recent_ids: heapless::Deque<u64, 16>,
     odom: Option<(u64, Pose)>,
     jump_candidate: Option<Pose>,
+    /// The newest accepted scan's stamp carried onto the navigator's clock (its age).
     scan_stamp: Option<u64>,
+    /// The newest accepted odometry's stamp carried onto the navigator's clock.
+    odom_local: Option<u64>,
+    /// Each input stream's stamps against the navigator's clock, across clock steps.
+    scan_clock: StreamClock,
+    odom_clock: StreamClock,
+    goal_clock: StreamClock,
     path: FixedVec<(f64, f64)>,
     /// Path length from the start of `path` to each of its points [m].
     path_length: FixedVec<f64>,
@@ -106,6 +114,8 @@ pub struct Navigator {
     replans: u32,
     /// The executing trajectory came from the direct-goal candidate (what a kept cycle follows).
     executing_direct: bool,
+    /// The base's latched motor fault, from the newest `pgap/drive_state` (`None`: none).
+    drive_fault: Option<u32>,
     events: FixedVec<NavEvent>,
 }
 
@@ -135,6 +145,10 @@ impl Navigator {
             odom: None,
             jump_candidate: None,
             scan_stamp: None,
+            odom_local: None,
+            scan_clock: StreamClock::default(),
+            odom_clock: StreamClock::default(),
+            goal_clock: StreamClock::default(),
             path: FixedVec::with_capacity(MAX_PATH_POINTS),
             path_length: FixedVec::with_capacity(MAX_PATH_POINTS),
             have_path: false,
@@ -152,6 +166,7 @@ impl Navigator {
             rejected_goals: 0,
             replans: 0,
             executing_direct: false,
+            drive_fault: None,
             events: FixedVec::with_capacity(64),
         }
     }
@@ -240,9 +255,15 @@ impl Navigator {
         self.odom.map(|(_, p)| p)
     }
 
-    /// Stamps of the newest accepted scan and odometry \[ns\]: what the next plan uses.
+    /// Stamps of the newest accepted scan and odometry \[ns\], carried onto the navigator's
+    /// clock: what the next plan uses, and what its age is measured from.
     pub fn input_stamps(&self) -> (Option<u64>, Option<u64>) {
-        (self.scan_stamp, self.odom.map(|(t, _)| t))
+        (self.scan_stamp, self.odom_local)
+    }
+
+    /// Steps of the input streams' clocks taken so far (scan, odometry and goals).
+    pub fn clock_steps(&self) -> u64 {
+        self.scan_clock.steps() + self.odom_clock.steps() + self.goal_clock.steps()
     }
 
     fn stamp_policy(&self) -> StampPolicy {
@@ -254,30 +275,43 @@ impl Navigator {
 
     /// Checks a received scan; `Ok` if it may be used this cycle. Rejections are counted.
     pub fn check_scan(&mut self, scan: &LaserScan, now_ns: u64) -> Result<(), ScanRejection> {
-        let r = validate::check_scan_bounds(scan).map_err(ScanRejection::Invalid).and_then(|_| {
-            self.stamp_policy().check(scan.stamp_ns, now_ns, self.scan_stamp).map_err(ScanRejection::Stamp)
-        });
+        let policy = self.stamp_policy();
+        let r = validate::check_scan_bounds(scan)
+            .map_err(ScanRejection::Invalid)
+            .and_then(|_| self.scan_clock.check(&policy, scan.stamp_ns, now_ns).map_err(ScanRejection::Stamp));
         match r {
-            Ok(()) => self.scan_stamp = Some(scan.stamp_ns),
+            Ok(t) => {
+                self.scan_stamp = Some(t.local_stamp_ns);
+                self.note_step("scan", t.clock_step_ns);
+                Ok(())
+            }
             Err(e) => {
                 self.rejected_scans += 1;
                 self.event(NavEvent::ScanRejected(e));
+                Err(e)
             }
         }
-        r
     }
 
     /// Checks and takes a received odometry message. Rejections are counted.
     pub fn take_odometry(&mut self, odom: &Odometry, now_ns: u64) -> Result<(), OdometryRejection> {
-        let last = self.odom.map(|(s, _)| s);
-        let checked = validate::check_odometry_bounds(odom)
-            .map_err(OdometryRejection::Invalid)
-            .and_then(|_| self.stamp_policy().check(odom.stamp_ns, now_ns, last).map_err(OdometryRejection::Stamp));
-        if let Err(e) = checked {
+        validate::check_odometry_bounds(odom).map_err(OdometryRejection::Invalid).inspect_err(|&e| {
             self.rejected_odometry += 1;
             self.event(NavEvent::OdometryRejected(e));
-            return Err(e);
-        }
+        })?;
+        // The stamp is checked on a copy of the stream's clock: a jumped pose rejected below
+        // must not move the clock on.
+        let mut clock = self.odom_clock;
+        let stamp = match clock.check(&self.stamp_policy(), odom.stamp_ns, now_ns) {
+            Ok(t) => t,
+            Err(e) => {
+                self.odom_clock = clock;
+                let e = OdometryRejection::Stamp(e);
+                self.rejected_odometry += 1;
+                self.event(NavEvent::OdometryRejected(e));
+                return Err(e);
+            }
+        };
         let pose = Pose::new(odom.pose.x, odom.pose.y, odom.pose.yaw);
         if let Some((_, prev)) = self.odom
             && (pose.pos() - prev.pos()).norm() > self.cfg.max_odom_jump
@@ -297,9 +331,32 @@ impl Navigator {
             self.event(NavEvent::OdometryReset);
         }
         self.jump_candidate = None;
+        self.odom_clock = clock;
+        self.note_step("odometry", stamp.clock_step_ns);
         self.odom = Some((odom.stamp_ns, pose));
+        self.odom_local = Some(stamp.local_stamp_ns);
         self.odom_twist = Command { v_x: odom.twist.v_x, v_y: odom.twist.v_y, omega: odom.twist.omega };
         Ok(())
+    }
+
+    /// Takes the driver shim's state: while it reports a latched motor fault
+    /// (`drive_flags::FAULT`) the navigator commands zero and reports
+    /// [`StatusReason::DriveFault`]; a state without the flag (a restarted shim) clears it. The
+    /// flag decides, whatever the code says: an unknown fault code is still a fault.
+    pub fn take_drive_state(&mut self, d: &DriveState) {
+        let fault = (d.flags & drive_flags::FAULT != 0).then_some(d.fault);
+        if fault != self.drive_fault {
+            self.event(match fault {
+                Some(code) => NavEvent::DriveFault { code },
+                None => NavEvent::DriveFaultCleared,
+            });
+        }
+        self.drive_fault = fault;
+    }
+
+    /// The base's latched motor fault code, if it reports one.
+    pub fn drive_fault(&self) -> Option<u32> {
+        self.drive_fault
     }
 
     /// Handles a goal message (navigate or cancel). Rejections are counted. Re-sent goals (an
@@ -317,10 +374,15 @@ impl Navigator {
             max_age_ns: (self.cfg.max_goal_age * 1e9) as u64,
             max_future_ns: (self.cfg.max_future * 1e9) as u64,
         };
-        if let Err(e) = policy.check(goal.stamp_ns, now_ns, None) {
-            self.rejected_goals += 1;
-            self.event(NavEvent::GoalRejected(GoalRejection::Stamp(e)));
-            return;
+        // Goals are ordered by id, not by stamp: a repeated stamp is no rejection.
+        match self.goal_clock.check(&policy, goal.stamp_ns, now_ns) {
+            Ok(t) => self.note_step("goal", t.clock_step_ns),
+            Err(StampError::OutOfOrder { .. }) => {}
+            Err(e) => {
+                self.rejected_goals += 1;
+                self.event(NavEvent::GoalRejected(GoalRejection::Stamp(e)));
+                return;
+            }
         }
         match command {
             GoalCommand::Cancel => {
@@ -367,6 +429,13 @@ impl Navigator {
                 self.set_state(PlannerState::Navigating, StatusReason::None);
                 self.event(NavEvent::GoalAccepted { id: goal.goal_id, x: goal.x, y: goal.y });
             }
+        }
+    }
+
+    /// Reports a step of an input stream's clock (`step_ns` 0: none).
+    fn note_step(&mut self, input: &'static str, step_ns: i64) {
+        if step_ns != 0 {
+            self.event(NavEvent::ClockStep { input, step_ns });
         }
     }
 
@@ -457,7 +526,7 @@ impl Navigator {
     pub fn cycle(&mut self, now_ns: u64, scan: Option<&LaserScan>) -> NavOutput {
         let max_age = (self.cfg.max_sensor_age * 1e9) as u64;
         let stale = |stamp: Option<u64>| stamp.is_none_or(|s| now_ns.saturating_sub(s) > max_age);
-        let odom_stale = stale(self.odom.map(|(s, _)| s));
+        let odom_stale = stale(self.odom_local);
         let scan_stale = stale(self.scan_stamp);
         let mut out = NavOutput {
             command: Command::STOP,
@@ -472,6 +541,21 @@ impl Navigator {
             direct_goal_trajectory: false,
         };
 
+        if self.drive_fault.is_some() {
+            // The base cannot follow: stop, keep the goal and freeze its timers (like stale
+            // sensors) until the shim restarts without the fault; perception stays current.
+            if let Some(g) = &mut self.goal {
+                g.last_progress_ns = now_ns;
+            }
+            self.blocked_since = None;
+            self.set_state(PlannerState::Fault, StatusReason::DriveFault);
+            if let (Some((_, pose)), Some(scan)) = (self.odom, scan) {
+                out.invalid_beams = self.planner.observe(Some(scan), pose).invalid_beams;
+            }
+            out.state = self.state;
+            out.reason = self.reason;
+            return out;
+        }
         if odom_stale || scan_stale {
             // Stop until fresh data returns; the goal stays, and its timers do not run.
             if let Some(g) = &mut self.goal {
@@ -493,7 +577,7 @@ impl Navigator {
 
         let Some(goal) = self.goal else {
             // Idle or finished: keep perception current, command zero.
-            if self.state == PlannerState::SensorStale {
+            if self.state == PlannerState::SensorStale || self.reason == StatusReason::DriveFault {
                 self.set_state(PlannerState::Idle, StatusReason::None);
             }
             out.invalid_beams = self.planner.observe(scan, pose).invalid_beams;
@@ -714,6 +798,37 @@ mod tests {
         let scan = empty_scan(t);
         n.check_scan(&scan, t).unwrap();
         assert_eq!(n.cycle(t, Some(&scan)).state, PlannerState::Navigating);
+    }
+
+    #[test]
+    fn a_motor_fault_of_the_base_stops_and_is_reported_until_the_base_clears_it() {
+        let mut n = nav();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        let scan = empty_scan(S);
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        n.check_scan(&scan, S).unwrap();
+        assert_eq!(n.cycle(S, Some(&scan)).state, PlannerState::Navigating);
+        let faulted = DriveState { flags: drive_flags::FAULT, fault: 2, ..Default::default() };
+        n.take_drive_state(&faulted);
+        let t = S + 50_000_000;
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        let out = n.cycle(t, Some(&scan));
+        assert_eq!((out.state, out.reason), (PlannerState::Fault, StatusReason::DriveFault));
+        assert_eq!(out.command, Command::STOP);
+        // An unknown code with the flag is a fault too; a state without the flag clears it.
+        n.take_drive_state(&DriveState { flags: drive_flags::FAULT, fault: 77, ..Default::default() });
+        assert_eq!(n.drive_fault(), Some(77));
+        n.take_drive_state(&DriveState { fault: 77, ..Default::default() });
+        let t = t + 50_000_000;
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        assert_eq!(n.cycle(t, Some(&scan)).state, PlannerState::Navigating);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        assert!(events.contains(&NavEvent::DriveFault { code: 2 }) && events.contains(&NavEvent::DriveFaultCleared));
     }
 
     #[test]
