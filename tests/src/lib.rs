@@ -204,3 +204,23 @@ pub fn eventually<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Opt
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+/// A 360-degree, 720-beam scan of a ring of obstacles 2.5 m away with an opening of 1 rad ahead
+/// (the way out), for the tests that play the lidar themselves.
+pub fn ring_scan_open_ahead(stamp_ns: u64, seq: u64) -> interfaces::msg::LaserScan {
+    let mut s = interfaces::msg::LaserScan {
+        stamp_ns,
+        seq,
+        angle_min: -core::f32::consts::PI,
+        angle_increment: core::f32::consts::TAU / 720.0,
+        range_min: 0.05,
+        range_max: 5.0,
+        beam_count: 720,
+        ..interfaces::msg::LaserScan::EMPTY
+    };
+    for i in 0..720 {
+        let a = s.angle_min + i as f32 * s.angle_increment;
+        s.ranges[i] = if a.abs() < 0.5 { f32::INFINITY } else { 2.5 };
+    }
+    s
+}

@@ -12,27 +12,9 @@ use interfaces::clock::wall_now_ns;
 use interfaces::msg::*;
 use interfaces::{Ipc, Publisher, Subscriber, topics};
 use pgap_tests::TestDomain;
+use pgap_tests::ring_scan_open_ahead as scan;
 
 const HOUR: i64 = 3_600_000_000_000;
-
-/// A 360-degree scan of a ring of obstacles 2.5 m away with an opening ahead.
-fn scan(stamp_ns: u64, seq: u64) -> LaserScan {
-    let mut s = LaserScan {
-        stamp_ns,
-        seq,
-        angle_min: -core::f32::consts::PI,
-        angle_increment: core::f32::consts::TAU / 720.0,
-        range_min: 0.05,
-        range_max: 5.0,
-        beam_count: 720,
-        ..LaserScan::EMPTY
-    };
-    for i in 0..720 {
-        let a = s.angle_min + i as f32 * s.angle_increment;
-        s.ranges[i] = if a.abs() < 0.5 { f32::INFINITY } else { 2.5 };
-    }
-    s
-}
 
 struct Feed {
     scans: Publisher<LaserScan>,

@@ -1,54 +1,12 @@
 //! The real driver-shim binary with the `odrive` back end on a pseudo-terminal: the test reads
 //! the ASCII frames an ODrive would receive.
 
-use std::ffi::CStr;
 use std::time::{Duration, Instant};
 
 use interfaces::msg::drive_flags;
 use pgap_tests::TestDomain;
+use pgap_tests::odrive::Pty;
 use pgap_tests::shim::ShimProbe;
-
-/// The master side of a pseudo-terminal and the path of its slave.
-struct Pty {
-    master: libc::c_int,
-    slave_path: String,
-}
-
-impl Pty {
-    fn open() -> Self {
-        // SAFETY: plain libc calls on a descriptor we own; `name` is a valid buffer of its length.
-        unsafe {
-            let master = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY | libc::O_NONBLOCK);
-            assert!(master >= 0, "posix_openpt");
-            assert_eq!(libc::grantpt(master), 0);
-            assert_eq!(libc::unlockpt(master), 0);
-            let mut name = [0 as libc::c_char; 128];
-            assert_eq!(libc::ptsname_r(master, name.as_mut_ptr(), name.len()), 0);
-            let slave_path = CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned();
-            Self { master, slave_path }
-        }
-    }
-
-    /// Whatever arrived, without waiting.
-    fn read_now(&self, out: &mut Vec<u8>) {
-        let mut buf = [0u8; 4096];
-        loop {
-            // SAFETY: `buf` is valid for writes of its length.
-            let n = unsafe { libc::read(self.master, buf.as_mut_ptr().cast(), buf.len()) };
-            if n <= 0 {
-                return;
-            }
-            out.extend_from_slice(&buf[..n as usize]);
-        }
-    }
-}
-
-impl Drop for Pty {
-    fn drop(&mut self) {
-        // SAFETY: closing our own descriptor once.
-        unsafe { libc::close(self.master) };
-    }
-}
 
 /// Complete frames (4 lines) in `text`, as (left turns/s, right turns/s).
 fn frames(text: &str) -> Vec<(f64, f64)> {
