@@ -99,8 +99,10 @@ proptest! {
             p.push(c, 0, 0, |s| out.push(s.m));
         }
         let wrong: Vec<_> = out.iter().filter(|m| !is_sent(m)).collect();
-        // A damaged node can pass every check only by luck; never more than one per damage.
-        prop_assert!(wrong.len() <= damage.len(), "{} wrong of {}: {:?}", wrong.len(), out.len(), wrong);
+        // A damaged node can pass every check only by luck. A dropped or inserted byte shifts
+        // the framing of the nodes after it until the parser resynchronises, and two shifted
+        // nodes can both pass (seen: one drop, two wrong; the regression file keeps that case).
+        prop_assert!(wrong.len() <= 2 * damage.len(), "{} wrong of {}: {:?}", wrong.len(), out.len(), wrong);
         // Each damage costs a handful of nodes at most.
         prop_assert!(out.len() + 8 * damage.len() + 2 >= nodes, "{} of {nodes}", out.len());
         // After the last damage, every node comes out, in order, one degree apart.
