@@ -71,18 +71,23 @@ pub fn bin(name: &str) -> PathBuf {
 /// A well-formed 360-beam, 360-degree scan with every beam at `range` \[m\] (a ring of
 /// obstacles), as a lidar driver would publish it.
 pub fn ring_scan(stamp_ns: u64, seq: u64, range: f32) -> interfaces::msg::LaserScan {
-    let mut s = interfaces::msg::LaserScan {
+    let mut s = full_turn_scan(stamp_ns, seq, 360);
+    s.ranges[..360].fill(range);
+    s
+}
+
+/// The header of a well-formed 360-degree scan of `beams` beams (0.05-5 m), every range zero.
+pub fn full_turn_scan(stamp_ns: u64, seq: u64, beams: u32) -> interfaces::msg::LaserScan {
+    interfaces::msg::LaserScan {
         stamp_ns,
         seq,
         angle_min: -core::f32::consts::PI,
-        angle_increment: core::f32::consts::TAU / 360.0,
+        angle_increment: core::f32::consts::TAU / beams as f32,
         range_min: 0.05,
         range_max: 5.0,
-        beam_count: 360,
+        beam_count: beams,
         ..interfaces::msg::LaserScan::EMPTY
-    };
-    s.ranges[..360].fill(range);
-    s
+    }
 }
 
 /// Root of the repository.
@@ -208,16 +213,7 @@ pub fn eventually<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Opt
 /// A 360-degree, 720-beam scan of a ring of obstacles 2.5 m away with an opening of 1 rad ahead
 /// (the way out), for the tests that play the lidar themselves.
 pub fn ring_scan_open_ahead(stamp_ns: u64, seq: u64) -> interfaces::msg::LaserScan {
-    let mut s = interfaces::msg::LaserScan {
-        stamp_ns,
-        seq,
-        angle_min: -core::f32::consts::PI,
-        angle_increment: core::f32::consts::TAU / 720.0,
-        range_min: 0.05,
-        range_max: 5.0,
-        beam_count: 720,
-        ..interfaces::msg::LaserScan::EMPTY
-    };
+    let mut s = full_turn_scan(stamp_ns, seq, 720);
     for i in 0..720 {
         let a = s.angle_min + i as f32 * s.angle_increment;
         s.ranges[i] = if a.abs() < 0.5 { f32::INFINITY } else { 2.5 };

@@ -12,16 +12,7 @@ use pgap_tests::TestDomain;
 
 /// A 360-degree scan of a ring of obstacles 2.5 m away.
 fn scan(stamp_ns: u64, seq: u64) -> LaserScan {
-    let mut s = LaserScan {
-        stamp_ns,
-        seq,
-        angle_min: -core::f32::consts::PI,
-        angle_increment: core::f32::consts::TAU / 720.0,
-        range_min: 0.05,
-        range_max: 5.0,
-        beam_count: 720,
-        ..LaserScan::EMPTY
-    };
+    let mut s = pgap_tests::full_turn_scan(stamp_ns, seq, 720);
     s.ranges[..720].fill(2.5);
     s
 }
