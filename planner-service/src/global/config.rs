@@ -48,6 +48,12 @@ config_section! {
         /// Scan rays clear the obstacles that earlier scans marked along the free space before
         /// each return; the known map's walls are never cleared.
         pub obstacle_clear_by_raytrace: bool = true, any;
+        /// A ray clears a scan obstacle only if it passes within this distance of the return
+        /// that marked the cell [m], not merely through the cell: a ray grazing a post passes
+        /// through the cells of its edge without meeting the post, and clearing them made the
+        /// global path flip between the two sides of a cluster of posts
+        /// (docs/FAILURE-ANALYSIS.md, cause 7). At most half the resolution.
+        pub clear_ray_reach: f64 = 0.01, closed(0.0, 5.0);
         /// Period of the regular replanning [s]; the daemon also replans when the local planner
         /// finds no feasible gap.
         pub replan_period: f64 = 1.0, left_open(0.0, 3600.0);
@@ -74,6 +80,13 @@ impl GlobalConfig {
             out.push(RangeError::rule("global.known_map", "\"\"", "a path: omit it to plan without a known map"));
         }
         let res = self.resolution;
+        if self.clear_ray_reach > 0.5 * res {
+            out.push(RangeError::rule(
+                "global.clear_ray_reach",
+                self.clear_ray_reach,
+                "at most half of global.resolution (a ray through the cell's centre then clears it)",
+            ));
+        }
         if self.window_size < 3.0 * res {
             out.push(RangeError::rule(
                 "global.window_size",

@@ -104,6 +104,11 @@ pub(crate) struct CostGrid {
     origin: (f64, f64),
     flags: Vec<u8>,
     level: Vec<u8>,
+    /// Where in its cell the return that last marked it lay: x and y in 256ths of a cell (low
+    /// and high byte), so that a ray clears the mark only if it passes by that point.
+    hit: Vec<u16>,
+    /// [`GlobalConfig::clear_ray_reach`] in cells.
+    clear_reach: f64,
     kernel: Vec<KernelCell>,
     /// Largest |dx| or |dy| of the kernel [cells].
     reach: usize,
@@ -189,6 +194,8 @@ impl CostGrid {
             origin,
             flags,
             level: filled_vec(n, 0u8)?,
+            hit: filled_vec(n, CELL_CENTRE)?,
+            clear_reach: cfg.clear_ray_reach / res,
             kernel,
             reach,
             dirty: Some(CellRect { x0: 0, y0: 0, x1: width - 1, y1: height - 1 }),
@@ -334,8 +341,26 @@ impl CostGrid {
         }
     }
 
-    /// Marks cell (x, y) as a scan obstacle; true if it was not an obstacle before.
+    /// Marks cell (x, y) as a scan obstacle at its centre; true if it was not an obstacle before.
+    #[cfg(test)]
     pub fn mark(&mut self, x: usize, y: usize) -> bool {
+        let i = self.index(x, y);
+        self.hit[i] = CELL_CENTRE;
+        self.set_dynamic(x, y)
+    }
+
+    /// Marks a scan obstacle at world point `p`, which lies in cell (x, y): as
+    /// [`mark`](Self::mark), remembering where in the cell the return lay.
+    pub fn mark_at(&mut self, x: usize, y: usize, p: (f64, f64)) -> bool {
+        let i = self.index(x, y);
+        let sub = |v: f64, c: usize| (((v - c as f64) * 256.0) as i64).clamp(0, 255) as u16;
+        let (u, v) = ((p.0 - self.origin.0) / self.resolution, (p.1 - self.origin.1) / self.resolution);
+        self.hit[i] = sub(u, x) | (sub(v, y) << 8);
+        self.set_dynamic(x, y)
+    }
+
+    /// Sets the scan-obstacle flag of (x, y); true if it was not set and no known wall is there.
+    fn set_dynamic(&mut self, x: usize, y: usize) -> bool {
         let i = self.index(x, y);
         if self.flags[i] & OBSTACLE_MASK != 0 {
             return false;
@@ -369,8 +394,10 @@ impl CostGrid {
     }
 
     /// Clears scan obstacles on the cells of the ray from `from` to `to`, stopping before the cell
-    /// of `to` when `keep_end` (a return: the end cell is the obstacle). The ray is clipped to the
-    /// grid first, so any finite or infinite input takes at most width + height steps.
+    /// of `to` when `keep_end` (a return: the end cell is the obstacle), and only where the ray
+    /// passes within `global.clear_ray_reach` of the return that marked the cell. The ray is
+    /// clipped to the grid first, so any finite or infinite input takes at most width + height
+    /// steps.
     pub fn clear_ray(&mut self, from: (f64, f64), to: (f64, f64), keep_end: bool) -> u32 {
         let res = self.resolution;
         let a = ((from.0 - self.origin.0) / res, (from.1 - self.origin.1) / res);
@@ -408,12 +435,17 @@ impl CostGrid {
         let (mut t_x, mut t_y) = (boundary_t(a.0, x, dx), boundary_t(a.1, y, dy));
         let (dt_x, dt_y) = (1.0 / dx.abs(), 1.0 / dy.abs());
         let mut cleared = 0;
+        let len = dx.hypot(dy);
         // Each step moves one cell towards the end cell; the bound holds even if rounding makes
         // the walk miss it.
         for _ in 0..=(end.0 - x).abs() + (end.1 - y).abs() {
             let is_end = (x, y) == end;
             let inside = x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height;
-            if inside && !(is_end && keep_end) && self.clear(x as usize, y as usize) {
+            if inside
+                && !(is_end && keep_end)
+                && self.ray_meets_hit(x as usize, y as usize, a, (dx, dy), len)
+                && self.clear(x as usize, y as usize)
+            {
                 cleared += 1;
             }
             if is_end {
@@ -428,6 +460,23 @@ impl CostGrid {
             }
         }
         cleared
+    }
+}
+
+/// [`CostGrid::hit`] of a cell marked without a return's position: its centre.
+const CELL_CENTRE: u16 = 0x8080;
+
+impl CostGrid {
+    /// True if the ray from `a` along `d` (length `len`, grid units) passes within the clearing
+    /// reach of the return recorded in cell (x, y). A zero-length ray meets everything.
+    fn ray_meets_hit(&self, x: usize, y: usize, a: (f64, f64), d: (f64, f64), len: f64) -> bool {
+        if len <= 0.0 {
+            return true;
+        }
+        let h = self.hit[self.index(x, y)];
+        let px = x as f64 + (f64::from(h & 0xff) + 0.5) / 256.0 - a.0;
+        let py = y as f64 + (f64::from(h >> 8) + 0.5) / 256.0 - a.1;
+        (d.0 * py - d.1 * px).abs() / len <= self.clear_reach
     }
 }
 
@@ -653,6 +702,23 @@ mod tests {
         assert_eq!(g.flags(g.index(35, 30)) & DYNAMIC, 0);
         // Without a return the end cell is cleared as well.
         assert_eq!(g.clear_ray((0.05, 0.05), (1.45, 0.05), false), 1);
+    }
+
+    #[test]
+    fn a_ray_clears_a_mark_only_where_it_passes_by_the_return() {
+        // Window grid centred on the origin; the cell holding (1.02, 0.02) has the return there.
+        let mut g = CostGrid::new(&cfg(), None, (0.0, 0.0)).unwrap();
+        let p = (1.02, 0.02);
+        let (x, y) = g.cell_of(p).unwrap();
+        let i = g.index(x, y);
+        assert!(g.mark_at(x, y, p));
+        // A ray to a return 2 m ahead that crosses the cell 3 cm beside the return (a ray
+        // grazing a post's edge) leaves the mark.
+        assert_eq!(g.clear_ray((0.0, 0.05), (2.0, 0.05), true), 0);
+        assert_ne!(g.flags(i) & DYNAMIC, 0, "grazing ray: kept");
+        // One through the return's position clears it.
+        assert_eq!(g.clear_ray((0.0, 0.0), (2.0, 0.0392), true), 1);
+        assert_eq!(g.flags(i) & DYNAMIC, 0, "ray through the return: cleared");
     }
 
     #[test]

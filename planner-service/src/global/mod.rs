@@ -35,8 +35,9 @@ use astar::Search;
 use grid::{CostGrid, LETHAL, empty_vec};
 
 /// Heap memory per planning cell \[bytes\]: layers (2), A* state (g 4, stamp 4, heap position 4,
-/// parent 1, open-list entry 12) and the path buffers (cell 4, world point 16).
-pub const BYTES_PER_CELL: usize = 47;
+/// parent 1, open-list entry 12), where in the cell its last return lay (2) and the path buffers
+/// (cell 4, world point 16).
+pub const BYTES_PER_CELL: usize = 49;
 
 /// The planner could not be built.
 #[derive(Debug, Error)]
@@ -176,7 +177,7 @@ impl GlobalPlanner {
                 continue;
             }
             match self.grid.cell_of(p) {
-                Some((x, y)) => update.marked += u32::from(self.grid.mark(x, y)),
+                Some((x, y)) => update.marked += u32::from(self.grid.mark_at(x, y, p)),
                 None => update.ignored += 1,
             }
         }

@@ -168,10 +168,16 @@ fn a_scan_obstacle_blocks_the_door_and_ray_clearing_reopens_it() {
     let u = p.update_obstacles(sensor, door.iter().copied());
     assert_eq!((u.marked, u.ignored), (10, 0));
     assert_eq!(p.plan((6.5, 2.0), (6.5, 8.0)), Err(PlanError::NoPath));
-    // The obstacle has gone: from closer to the door, rays now pass it to returns on the far wall
-    // of the room above.
-    let through: Vec<((f64, f64), bool)> = (0..=30).map(|i| ((4.0 + i as f64 / 6.0, 9.95), true)).collect();
-    let u = p.update_obstacles((6.5, 4.0), through.iter().copied());
+    // The obstacle has gone: from closer to the door, rays now pass where its returns were to
+    // returns on the far wall of the room above. A ray clears a mark only where it passes by the
+    // return that made it (unit test in grid.rs).
+    let from = (6.5, 4.0);
+    let beyond = |&((x, y), _): &((f64, f64), bool)| {
+        let k = (9.95 - from.1) / (y - from.1);
+        ((from.0 + (x - from.0) * k, 9.95), true)
+    };
+    let through: Vec<((f64, f64), bool)> = door.iter().map(beyond).collect();
+    let u = p.update_obstacles(from, through.iter().copied());
     assert_eq!(u.cleared, 10);
     let path = p.plan((6.5, 2.0), (6.5, 8.0)).unwrap();
     assert!(length(path) < 6.05, "straight through the door: {} m", length(path));

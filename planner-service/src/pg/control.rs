@@ -26,8 +26,15 @@ pub fn nearest_pose(poses: &[Pose]) -> usize {
 /// holonomic output or the nonholonomic conversion v = u1, omega = lambda_y u2 + u3, and finally
 /// the output limits (scaling all components together so the path's curvature is kept).
 pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
+    track_guarded(poses, ego, cfg).0
+}
+
+/// [`track`], also telling whether the arc guard cancelled the translation (the command moved
+/// before the guard and does not after it), as opposed to a controller that turns in place
+/// because the trajectory starts behind or beside the robot.
+pub fn track_guarded(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> (Command, bool) {
     if poses.len() < 2 {
-        return Command::STOP;
+        return (Command::STOP, false);
     }
     let c = &cfg.control;
     let near = nearest_pose(poses);
@@ -49,7 +56,9 @@ pub fn track(poses: &[Pose], ego: &Egocircle, cfg: &PgConfig) -> Command {
         k = k.min(l.max_omega / cmd.omega.abs());
     }
     let cmd = Command { v_x: cmd.v_x * k, v_y: cmd.v_y * k, omega: cmd.omega * k };
-    arc_guard(cmd, ego, cfg)
+    let moved = cmd.v_x != 0.0 || cmd.v_y != 0.0;
+    let out = arc_guard(cmd, ego, cfg);
+    (out, moved && out.v_x == 0.0 && out.v_y == 0.0)
 }
 
 #[cfg(test)]
@@ -130,5 +139,24 @@ mod tests {
         let lim = track(&poses, &e, &cfg);
         assert!(lim.omega.abs() <= 0.2 + 1e-12);
         assert!(((lim.omega / lim.v_x) - (free.omega / free.v_x)).abs() < 1e-9, "curvature kept");
+    }
+
+    #[test]
+    fn a_turn_in_place_is_told_apart_from_a_stop_by_the_arc_guard() {
+        let cfg = PgConfig::default();
+        let open = Egocircle::known_open(512, 3.0);
+        // A trajectory behind the robot: the nonholonomic conversion turns in place (v = 0).
+        let behind = line(-0.05, 0.0, 40);
+        let (c, stopped) = track_guarded(&behind, &open, &cfg);
+        assert!(c.v_x == 0.0 && c.omega != 0.0 && !stopped, "turning towards it: {c:?}");
+        // Straight ahead into a post 0.25 m away: the guard cancels the translation.
+        let mut post = Egocircle::known_open(512, 3.0);
+        for k in -4..=4 {
+            post.set_bin(post.index_of(0.0) as isize + k, 0.25, 0.2);
+        }
+        let mut no_projection = cfg.clone();
+        no_projection.projection.enabled = false;
+        let (c, stopped) = track_guarded(&line(0.05, 0.0, 40), &post, &no_projection);
+        assert!(c.v_x == 0.0 && stopped, "stopped by the guard: {c:?}");
     }
 }

@@ -5,7 +5,7 @@
 use interfaces::msg::LaserScan;
 
 use super::config::PgConfig;
-use super::control::{nearest_pose, track};
+use super::control::{nearest_pose, track, track_guarded};
 use super::field::{GapField, integrate};
 use super::gap::{self, Gap};
 use super::manipulation::{self, PlanGap};
@@ -301,12 +301,12 @@ impl Planner {
                 (track(&self.trajectories[gap], &self.ego, &self.cfg), best_score)
             }
             Decision::Kept => {
-                let command = track(&self.local, &self.ego, &self.cfg);
+                let (command, guard_stopped) = track_guarded(&self.local, &self.ego, &self.cfg);
                 // Store the trimmed trajectory back so it keeps shrinking as the robot advances,
                 // unless the arc guard had to stop the robot on it: then it leads nowhere, and
-                // the next cycle must choose afresh.
+                // the next cycle must choose afresh. A turn in place towards it is progress.
                 self.executing.clear();
-                if !(command.v_x == 0.0 && command.v_y == 0.0 && self.local.len() > min_len) {
+                if !(guard_stopped && self.local.len() > min_len) {
                     for p in self.local.iter() {
                         let _ = self.executing.push(input.pose.compose(p));
                     }
