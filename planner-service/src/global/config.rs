@@ -52,8 +52,10 @@ config_section! {
         /// that marked the cell [m], not merely through the cell: a ray grazing a post passes
         /// through the cells of its edge without meeting the post, and clearing them made the
         /// global path flip between the two sides of a cluster of posts
-        /// (docs/FAILURE-ANALYSIS.md, cause 7). At most half the resolution.
-        pub clear_ray_reach: f64 = 0.01, closed(0.0, 5.0);
+        /// (docs/FAILURE-ANALYSIS.md, cause 7). At most 1.5 times the resolution; from 1.42
+        /// times (a cell's diagonal) every cell the ray crosses is cleared, as before this
+        /// rule.
+        pub clear_ray_reach: f64 = 0.01, closed(0.0, 15.0);
         /// Period of the regular replanning [s]; the daemon also replans when the local planner
         /// finds no feasible gap.
         pub replan_period: f64 = 1.0, left_open(0.0, 3600.0);
@@ -80,11 +82,11 @@ impl GlobalConfig {
             out.push(RangeError::rule("global.known_map", "\"\"", "a path: omit it to plan without a known map"));
         }
         let res = self.resolution;
-        if self.clear_ray_reach > 0.5 * res {
+        if self.clear_ray_reach > 1.5 * res {
             out.push(RangeError::rule(
                 "global.clear_ray_reach",
                 self.clear_ray_reach,
-                "at most half of global.resolution (a ray through the cell's centre then clears it)",
+                "at most 1.5 times global.resolution (from a cell's diagonal on, every cell a ray crosses is cleared)",
             ));
         }
         if self.window_size < 3.0 * res {
