@@ -40,6 +40,7 @@ extern "C" {
 #define PGAP_TOPIC_SIM_ACK "pgap/sim/ack"
 #define PGAP_TOPIC_GAPS "pgap/gaps"
 #define PGAP_TOPIC_GLOBAL_PATH "pgap/global_path"
+#define PGAP_TOPIC_LOCALIZATION "pgap/localization"
 
 /* Versioned iceoryx2 payload type names. */
 #define PGAP_LASER_SCAN_TYPE_NAME "pgap::LaserScan.v1"
@@ -56,6 +57,7 @@ extern "C" {
 #define PGAP_EMERGENCY_STOP_TYPE_NAME "pgap::EmergencyStop.v1"
 #define PGAP_GAPS_TYPE_NAME "pgap::Gaps.v1"
 #define PGAP_GLOBAL_PATH_TYPE_NAME "pgap::GlobalPath.v1"
+#define PGAP_LOCALIZATION_TYPE_NAME "pgap::Localization.v1"
 
 typedef struct pgap_Pose2D {
     double x;   /* [m] */
@@ -125,16 +127,20 @@ typedef struct pgap_WheelState {
 #define PGAP_GOAL_NAVIGATE 0u
 #define PGAP_GOAL_CANCEL 1u
 
+/* NavGoal.frame (REP-105) */
+#define PGAP_FRAME_ODOM 0u /* as before frames existed: the field was _reserved (zero) */
+#define PGAP_FRAME_MAP 1u  /* needs a localiser on pgap/localization */
+
 /* pgap/goal */
 typedef struct pgap_NavGoal {
     uint64_t stamp_ns;
     uint64_t goal_id;   /* non-zero for PGAP_GOAL_NAVIGATE; 0 cancels any goal */
-    double x;           /* odom frame [m] */
-    double y;           /* odom frame [m] */
+    double x;           /* [m], in the frame `frame` names */
+    double y;           /* [m], in the frame `frame` names */
     double yaw;         /* [rad], ignored by the planner */
     double tolerance;   /* [m], 0: planner default */
     uint32_t command;   /* PGAP_GOAL_* */
-    uint32_t _reserved;
+    uint32_t frame;     /* PGAP_FRAME_*; 0 (odom) for senders written before frames */
 } pgap_NavGoal;
 
 /* PlannerStatus.state */
@@ -157,6 +163,7 @@ typedef struct pgap_NavGoal {
 #define PGAP_REASON_SCAN_STALE 7u
 #define PGAP_REASON_ODOMETRY_STALE 8u
 #define PGAP_REASON_DRIVE_FAULT 9u /* the base latched a motor fault (pgap_DriveState.fault) */
+#define PGAP_REASON_NO_LOCALIZATION 10u /* a map-frame goal without any pgap/localization */
 
 /* PlannerStatus.candidate: what the local planner executed this cycle */
 #define PGAP_CANDIDATE_NOT_PLANNED 0u   /* no local planning (no goal, reached, stale, aborted) */
@@ -216,6 +223,17 @@ typedef struct pgap_SimAck {
     uint32_t participant; /* 1 planner, 2 driver shim, 3 tool */
     uint32_t _reserved;
 } pgap_SimAck;
+
+#define PGAP_LOCALIZATION_REINITIALISED (1u << 0) /* the localiser re-initialised: the transform may jump */
+
+/* pgap/localization: map -> odom (REP-105), from an external localiser */
+typedef struct pgap_Localization {
+    uint64_t stamp_ns;          /* time of the estimate [ns] */
+    uint64_t seq;               /* +1 per message */
+    pgap_Pose2D map_from_odom;  /* the odom frame's origin and heading in the map frame */
+    float quality;              /* 0..1, informational (1: certain) */
+    uint32_t flags;             /* PGAP_LOCALIZATION_* */
+} pgap_Localization;
 
 typedef struct pgap_TrajectoryPose {
     float x;   /* [m] */
@@ -402,7 +420,7 @@ PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, y) == 24, "offset of pgap_NavGoal.y");
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, yaw) == 32, "offset of pgap_NavGoal.yaw");
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, tolerance) == 40, "offset of pgap_NavGoal.tolerance");
 PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, command) == 48, "offset of pgap_NavGoal.command");
-PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, _reserved) == 52, "offset of pgap_NavGoal._reserved");
+PGAP_STATIC_ASSERT(offsetof(pgap_NavGoal, frame) == 52, "offset of pgap_NavGoal.frame");
 
 PGAP_STATIC_ASSERT(sizeof(pgap_PlannerStatus) == 152, "size of pgap_PlannerStatus");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_PlannerStatus) == 8, "alignment of pgap_PlannerStatus");
@@ -444,6 +462,14 @@ PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, tick) == 8, "offset of pgap_SimAck.tick
 PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, next_due_ns) == 16, "offset of pgap_SimAck.next_due_ns");
 PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, participant) == 24, "offset of pgap_SimAck.participant");
 PGAP_STATIC_ASSERT(offsetof(pgap_SimAck, _reserved) == 28, "offset of pgap_SimAck._reserved");
+
+PGAP_STATIC_ASSERT(sizeof(pgap_Localization) == 48, "size of pgap_Localization");
+PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_Localization) == 8, "alignment of pgap_Localization");
+PGAP_STATIC_ASSERT(offsetof(pgap_Localization, stamp_ns) == 0, "offset of pgap_Localization.stamp_ns");
+PGAP_STATIC_ASSERT(offsetof(pgap_Localization, seq) == 8, "offset of pgap_Localization.seq");
+PGAP_STATIC_ASSERT(offsetof(pgap_Localization, map_from_odom) == 16, "offset of pgap_Localization.map_from_odom");
+PGAP_STATIC_ASSERT(offsetof(pgap_Localization, quality) == 40, "offset of pgap_Localization.quality");
+PGAP_STATIC_ASSERT(offsetof(pgap_Localization, flags) == 44, "offset of pgap_Localization.flags");
 
 PGAP_STATIC_ASSERT(sizeof(pgap_TrajectoryPose) == 12, "size of pgap_TrajectoryPose");
 PGAP_STATIC_ASSERT(PGAP_ALIGNOF(pgap_TrajectoryPose) == 4, "alignment of pgap_TrajectoryPose");

@@ -440,6 +440,7 @@ mod tests {
             LogMessage::WheelState(WheelState { left_position_rad: 9.0, ..Default::default() }),
             LogMessage::SimClockLate(SimClock { tick: 10, ..Default::default() }),
             LogMessage::SimAck(SimAck { tick: 11, participant: 1, ..Default::default() }),
+            LogMessage::Localization(Localization { seq: 12, quality: 1.0, ..Default::default() }),
         ];
         assert_eq!(messages.len(), TopicId::COUNT);
         for (i, m) in messages.iter().enumerate() {

@@ -315,9 +315,9 @@ message! { "pgap::NavGoal.v1" =>
         pub stamp_ns: u64,
         /// Caller-chosen identifier (non-zero), echoed in [`PlannerStatus::goal_id`].
         pub goal_id: u64,
-        /// Goal position in the odom frame, x \[m\].
+        /// Goal position in the frame `frame` names, x \[m\].
         pub x: f64,
-        /// Goal position in the odom frame, y \[m\].
+        /// Goal position in the frame `frame` names, y \[m\].
         pub y: f64,
         /// Goal heading \[rad\]; the Potential Gap planner ignores it (position goals).
         pub yaw: f64,
@@ -325,8 +325,75 @@ message! { "pgap::NavGoal.v1" =>
         pub tolerance: f64,
         /// [`GoalCommand`] code: 0 navigate, 1 cancel.
         pub command: u32,
-        /// Always zero.
-        pub _reserved: u32,
+        /// [`GoalFrame`] code of `x`, `y`, `yaw`: 0 odom, 1 map. This was `_reserved` (always
+        /// zero) before frames existed, so an older sender's goals are odom-frame goals, as they
+        /// always were; the layout and the type name are unchanged.
+        #[serde(default, alias = "_reserved")]
+        pub frame: u32,
+    }
+}
+
+/// The frame a [`NavGoal`]'s position is given in (REP-105).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum GoalFrame {
+    /// `odom`: the continuous, drifting frame of the odometry.
+    Odom,
+    /// `map`: the frame of the known map, located by `pgap/localization`.
+    Map,
+}
+
+impl GoalFrame {
+    /// Wire code of the frame.
+    pub const fn code(self) -> u32 {
+        match self {
+            GoalFrame::Odom => 0,
+            GoalFrame::Map => 1,
+        }
+    }
+
+    /// Checked conversion from the wire code.
+    pub const fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(GoalFrame::Odom),
+            1 => Some(GoalFrame::Map),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name used in logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            GoalFrame::Odom => "odom",
+            GoalFrame::Map => "map",
+        }
+    }
+}
+
+/// Bits of [`Localization::flags`].
+pub mod localization_flags {
+    /// The localiser re-initialised (a relocalisation, a "kidnapped robot" recovery): the
+    /// transform may jump. Informational; the planner takes the transform either way.
+    pub const REINITIALISED: u32 = 1 << 0;
+}
+
+message! { "pgap::Localization.v1" =>
+    /// Where the odom frame lies in the map frame (REP-105 `map -> odom`), published on
+    /// `pgap/localization` by an external localiser (an AMCL-like process, a fiducial system, or
+    /// the simulator's ground truth). The pose of the base in the map frame is
+    /// `map_from_odom * pose_odom`; the planner plans globally in the map frame with it.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+    #[repr(C)]
+    pub struct Localization {
+        /// Time of the estimate \[ns\] (the odometry stamp it was computed for).
+        pub stamp_ns: u64,
+        /// Sequence number, +1 per message.
+        pub seq: u64,
+        /// The odom frame's origin and heading in the map frame: x, y \[m\], yaw \[rad\].
+        pub map_from_odom: Pose2D,
+        /// Confidence of the estimate in 0..=1 (1: certain; informational, not a covariance).
+        pub quality: f32,
+        /// Bit set of [`localization_flags`].
+        pub flags: u32,
     }
 }
 
@@ -427,11 +494,14 @@ pub enum StatusReason {
     /// The driver shim latched a motor fault (`pgap/drive_state`): the planner commands zero
     /// while the base reports it.
     DriveFault,
+    /// A goal in the map frame, but no localisation (`pgap/localization`) was ever received:
+    /// the planner waits for one (state `SensorStale`), then gives the goal up (`Aborted`).
+    NoLocalization,
 }
 
 impl StatusReason {
     /// Every reason, in code order.
-    pub const ALL: [StatusReason; 10] = [
+    pub const ALL: [StatusReason; 11] = [
         StatusReason::None,
         StatusReason::NoGlobalPath,
         StatusReason::NoProgress,
@@ -442,6 +512,7 @@ impl StatusReason {
         StatusReason::ScanStale,
         StatusReason::OdometryStale,
         StatusReason::DriveFault,
+        StatusReason::NoLocalization,
     ];
 
     /// Wire code of the reason.
@@ -457,6 +528,7 @@ impl StatusReason {
             StatusReason::ScanStale => 7,
             StatusReason::OdometryStale => 8,
             StatusReason::DriveFault => 9,
+            StatusReason::NoLocalization => 10,
         }
     }
 
@@ -473,6 +545,7 @@ impl StatusReason {
             7 => Some(StatusReason::ScanStale),
             8 => Some(StatusReason::OdometryStale),
             9 => Some(StatusReason::DriveFault),
+            10 => Some(StatusReason::NoLocalization),
             _ => None,
         }
     }
@@ -490,6 +563,7 @@ impl StatusReason {
             StatusReason::ScanStale => "scan_stale",
             StatusReason::OdometryStale => "odometry_stale",
             StatusReason::DriveFault => "drive_fault",
+            StatusReason::NoLocalization => "no_localization",
         }
     }
 }
@@ -1148,6 +1222,10 @@ mod tests {
         assert_eq!(PlannerState::from_code(7), None);
         assert_eq!(StatusReason::from_code(u32::MAX), None);
         assert_eq!(GoalCommand::from_code(2), None);
+        for f in [GoalFrame::Odom, GoalFrame::Map] {
+            assert_eq!(GoalFrame::from_code(f.code()), Some(f));
+        }
+        assert_eq!(GoalFrame::from_code(2), None);
     }
 
     #[test]

@@ -146,6 +146,8 @@ macro_rules! topic_table {
             /// Lockstep acknowledgements with each participant's next due time (participants →
             /// simulator); every one must be seen.
             SimAck = 14, SIM_ACK, "pgap/sim/ack", $crate::msg::SimAck, EVENT_QOS, Inline;
+            /// The map -> odom transform (external localiser or simulator → planner).
+            Localization = 15, LOCALIZATION, "pgap/localization", $crate::msg::Localization, SENSOR_QOS, Inline;
         }
     };
 }

@@ -16,7 +16,7 @@ use core::f32::consts::{PI, TAU};
 
 use thiserror::Error;
 
-use crate::msg::{GoalCommand, LaserScan, MAX_BEAMS, NavGoal, Odometry, VelocityCommand};
+use crate::msg::{GoalCommand, GoalFrame, LaserScan, Localization, MAX_BEAMS, NavGoal, Odometry, VelocityCommand};
 
 /// Why a [`LaserScan`] was rejected as a whole.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -224,6 +224,9 @@ pub enum GoalError {
     /// The tolerance is negative, NaN or infinite.
     #[error("the goal tolerance {0} m is not a finite number >= 0")]
     Tolerance(f64),
+    /// The frame code is neither odom (0) nor map (1).
+    #[error("unknown goal frame code {0} (0: odom, 1: map)")]
+    Frame(u32),
 }
 
 /// Checks a goal message and returns what it asks for.
@@ -241,7 +244,40 @@ pub fn check_goal(goal: &NavGoal) -> Result<GoalCommand, GoalError> {
     if !(goal.tolerance.is_finite() && goal.tolerance >= 0.0) {
         return Err(GoalError::Tolerance(goal.tolerance));
     }
+    if GoalFrame::from_code(goal.frame).is_none() {
+        return Err(GoalError::Frame(goal.frame));
+    }
     Ok(command)
+}
+
+/// Why a [`Localization`] message was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum LocalizationError {
+    /// A component of the transform is NaN or infinite.
+    #[error("the map -> odom transform ({0}, {1}, yaw {2}) is not finite")]
+    NotFinite(f64, f64, f64),
+    /// The transform is beyond [`MAX_ODOM_POSITION`] or [`MAX_ODOM_YAW`].
+    #[error("the map -> odom transform ({0}, {1}, yaw {2}) is beyond the physical bounds")]
+    Range(f64, f64, f64),
+    /// The quality is NaN or outside 0..=1.
+    #[error("the localization quality {0} is not within 0..=1")]
+    Quality(f32),
+}
+
+/// Checks a localisation message: a finite transform within the odometry's bounds (the
+/// planner's arithmetic composes the two) and a quality within 0..=1.
+pub fn check_localization(loc: &Localization) -> Result<(), LocalizationError> {
+    let t = &loc.map_from_odom;
+    if !(t.x.is_finite() && t.y.is_finite() && t.yaw.is_finite()) {
+        return Err(LocalizationError::NotFinite(t.x, t.y, t.yaw));
+    }
+    if !(t.x.abs() <= MAX_ODOM_POSITION && t.y.abs() <= MAX_ODOM_POSITION && t.yaw.abs() <= MAX_ODOM_YAW) {
+        return Err(LocalizationError::Range(t.x, t.y, t.yaw));
+    }
+    if !(0.0..=1.0).contains(&loc.quality) {
+        return Err(LocalizationError::Quality(loc.quality));
+    }
+    Ok(())
 }
 
 /// Why a message's timestamp was rejected.
@@ -618,8 +654,30 @@ mod tests {
         assert!(matches!(check_goal(&NavGoal { goal_id: 0, ..g }), Err(GoalError::ZeroId)));
         assert!(matches!(check_goal(&NavGoal { tolerance: -1.0, ..g }), Err(GoalError::Tolerance(_))));
         assert!(matches!(check_goal(&NavGoal { command: 9, ..g }), Err(GoalError::Command(9))));
+        assert_eq!(check_goal(&NavGoal { frame: GoalFrame::Map.code(), ..g }), Ok(GoalCommand::Navigate));
+        let err = check_goal(&NavGoal { frame: 2, ..g }).unwrap_err();
+        assert_eq!(err, GoalError::Frame(2));
+        assert!(err.to_string().contains("frame"), "{err}");
         let cancel = NavGoal { command: GoalCommand::Cancel.code(), x: f64::NAN, ..Default::default() };
         assert_eq!(check_goal(&cancel), Ok(GoalCommand::Cancel));
+    }
+
+    #[test]
+    fn localizations_must_be_finite_bounded_and_of_a_quality_within_0_1() {
+        let mut l = Localization { quality: 1.0, ..Default::default() };
+        l.map_from_odom.x = 3.0;
+        assert_eq!(check_localization(&l), Ok(()));
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut m = l;
+            m.map_from_odom.yaw = bad;
+            assert!(matches!(check_localization(&m), Err(LocalizationError::NotFinite(..))), "{bad}");
+        }
+        let mut m = l;
+        m.map_from_odom.y = 1e300;
+        assert!(matches!(check_localization(&m), Err(LocalizationError::Range(..))));
+        for q in [f32::NAN, -0.1, 1.5] {
+            assert!(matches!(check_localization(&Localization { quality: q, ..l }), Err(LocalizationError::Quality(_))));
+        }
     }
 
     #[test]

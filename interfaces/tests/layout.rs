@@ -69,7 +69,7 @@ fn layouts() -> Vec<Layout> {
                 _reserved
             ]
         ),
-        layout!(NavGoal, "pgap_NavGoal", [stamp_ns, goal_id, x, y, yaw, tolerance, command, _reserved]),
+        layout!(NavGoal, "pgap_NavGoal", [stamp_ns, goal_id, x, y, yaw, tolerance, command, frame]),
         layout!(
             PlannerStatus,
             "pgap_PlannerStatus",
@@ -103,6 +103,7 @@ fn layouts() -> Vec<Layout> {
         ),
         layout!(SimClock, "pgap_SimClock", [stamp_ns, tick, step_ns]),
         layout!(SimAck, "pgap_SimAck", [stamp_ns, tick, next_due_ns, participant, _reserved]),
+        layout!(Localization, "pgap_Localization", [stamp_ns, seq, map_from_odom, quality, flags]),
         layout!(TrajectoryPose, "pgap_TrajectoryPose", [x, y, yaw]),
         layout!(Trajectory, "pgap_Trajectory", [stamp_ns, goal_id, score, pose_count, poses]),
         layout!(
@@ -148,6 +149,7 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
         ("pgap_PlannerStatus", 152, 8),
         ("pgap_SimClock", 24, 8),
         ("pgap_SimAck", 32, 8),
+        ("pgap_Localization", 48, 8),
         ("pgap_TrajectoryPose", 12, 4),
         ("pgap_Trajectory", 1_560, 8),
         ("pgap_DriveState", 80, 8),
@@ -169,6 +171,8 @@ fn message_sizes_and_alignments_are_the_documented_contract() {
     assert_eq!(offset_of!(PlannerStatus, cycle_pool_allocs), 128);
     assert_eq!(offset_of!(PlannerStatus, scan_age_ns), 136);
     assert_eq!(MAX_BEAMS, 3840);
+    // NavGoal.frame took the place of v1's `_reserved`: the layout is unchanged.
+    assert_eq!(offset_of!(NavGoal, frame), 52);
 }
 
 #[test]
@@ -223,6 +227,10 @@ fn c_header_matches_the_rust_layout() {
         ("PGAP_STATE_FAULT", PlannerState::Fault.code()),
         ("PGAP_REASON_ODOMETRY_STALE", StatusReason::OdometryStale.code()),
         ("PGAP_REASON_DRIVE_FAULT", StatusReason::DriveFault.code()),
+        ("PGAP_REASON_NO_LOCALIZATION", StatusReason::NoLocalization.code()),
+        ("PGAP_FRAME_ODOM", GoalFrame::Odom.code()),
+        ("PGAP_FRAME_MAP", GoalFrame::Map.code()),
+        ("PGAP_LOCALIZATION_REINITIALISED", localization_flags::REINITIALISED),
         ("PGAP_DRIVE_FAULT_NONE", DriveFault::None.code()),
         ("PGAP_DRIVE_FAULT_CONTROLLER_ERROR", DriveFault::ControllerError.code()),
         ("PGAP_DRIVE_FAULT_TRACKING_ERROR", DriveFault::TrackingError.code()),
@@ -323,8 +331,16 @@ fn every_message_survives_a_postcard_round_trip() {
         error: 2,
         _reserved: 0,
     });
-    round_trip(NavGoal { stamp_ns: 9, goal_id: 7, x: 8.0, y: 4.6, yaw: 0.0, tolerance: 0.5, command: 0, _reserved: 0 });
+    round_trip(NavGoal { stamp_ns: 9, goal_id: 7, x: 8.0, y: 4.6, yaw: 0.0, tolerance: 0.5, command: 0, frame: 0 });
     round_trip(NavGoal { command: GoalCommand::Cancel.code(), ..Default::default() });
+    round_trip(NavGoal { goal_id: 8, x: 1.0, frame: GoalFrame::Map.code(), ..Default::default() });
+    round_trip(Localization {
+        stamp_ns: 21,
+        seq: 3,
+        map_from_odom: Pose2D { x: 0.25, y: -0.5, yaw: 0.02 },
+        quality: 0.9,
+        flags: localization_flags::REINITIALISED,
+    });
     round_trip(PlannerStatus {
         stamp_ns: 10,
         cycle: 11,
@@ -391,6 +407,15 @@ fn every_message_survives_a_postcard_round_trip() {
     let mut path = GlobalPath { stamp_ns: 18, goal_id: 7, ..GlobalPath::EMPTY };
     path.set_path(&[(0.0, 0.0), (1.0, 0.0), (1.0, 2.0)]);
     round_trip(path);
+}
+
+#[test]
+fn an_old_json_goal_with_reserved_reads_as_an_odom_frame_goal() {
+    let old = r#"{"stamp_ns":0,"goal_id":1,"x":1.0,"y":0.0,"yaw":0.0,"tolerance":0.5,"command":0,"_reserved":0}"#;
+    let g: NavGoal = serde_json::from_str(old).unwrap();
+    assert_eq!((g.goal_id, g.frame), (1, GoalFrame::Odom.code()));
+    let without: NavGoal = serde_json::from_str(r#"{"stamp_ns":0,"goal_id":2,"x":1.0,"y":0.0,"yaw":0.0,"tolerance":0.5,"command":0}"#).unwrap();
+    assert_eq!(without.frame, 0);
 }
 
 #[test]

@@ -97,7 +97,7 @@ pub fn run_with_snapshots(
             yaw: 0.0,
             tolerance: sim_cfg.run.goal_tolerance,
             command: GoalCommand::Navigate.code(),
-            _reserved: 0,
+            frame: 0,
         },
         goal_tolerance: sim_cfg.run.goal_tolerance,
         timeout_s: sim_cfg.run.timeout_s,

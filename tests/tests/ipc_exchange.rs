@@ -72,7 +72,7 @@ fn every_message_type_crosses_from_this_process_to_another() {
         &mut td,
         &ipc,
         &topics::GOAL,
-        NavGoal { stamp_ns: 15, goal_id: 9, x: 8.0, y: -1.5, yaw: 0.0, tolerance: 0.5, command: 0, _reserved: 0 },
+        NavGoal { stamp_ns: 15, goal_id: 9, x: 8.0, y: -1.5, yaw: 0.0, tolerance: 0.5, command: 0, frame: 0 },
     );
     echo_round_trip(
         &mut td,
@@ -121,7 +121,7 @@ fn messages_published_by_another_process_arrive_intact() {
     let scans = ipc.subscriber(&topics::SCAN).unwrap();
 
     let goal =
-        NavGoal { stamp_ns: 5, goal_id: 3, x: -2.0, y: 7.5, yaw: 1.0, tolerance: 0.25, command: 0, _reserved: 0 };
+        NavGoal { stamp_ns: 5, goal_id: 3, x: -2.0, y: 7.5, yaw: 1.0, tolerance: 0.25, command: 0, frame: 0 };
     let mut scan = LaserScan {
         stamp_ns: 6,
         seq: 8,

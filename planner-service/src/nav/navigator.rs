@@ -235,7 +235,7 @@ impl Navigator {
             yaw: 0.0,
             tolerance: g.tolerance,
             command: 0,
-            _reserved: 0,
+            frame: 0,
         })
     }
 
@@ -763,7 +763,7 @@ mod tests {
     }
 
     fn goal(id: u64, x: f64, y: f64, t: u64) -> NavGoal {
-        NavGoal { stamp_ns: t, goal_id: id, x, y, yaw: 0.0, tolerance: 0.0, command: 0, _reserved: 0 }
+        NavGoal { stamp_ns: t, goal_id: id, x, y, yaw: 0.0, tolerance: 0.0, command: 0, frame: 0 }
     }
 
     fn nav() -> Navigator {

@@ -368,6 +368,7 @@ pub fn visit_message<V: MessageVisitor>(m: &LogMessage, visitor: &mut V) {
         LogMessage::WheelState(x) => visitor.visit(TopicId::WheelState, x),
         LogMessage::SimClockLate(x) => visitor.visit(TopicId::SimClockLate, x),
         LogMessage::SimAck(x) => visitor.visit(TopicId::SimAck, x),
+        LogMessage::Localization(x) => visitor.visit(TopicId::Localization, x),
     }
 }
 

@@ -757,7 +757,7 @@ pub unsafe extern "C" fn pgap_goal_publisher_destroy(publisher: *mut pgap_goal_p
 }
 
 /// Sends a goal or a cancellation after the planner's checks (known command, non-zero id for
-/// PGAP_GOAL_NAVIGATE, finite position, tolerance, zero `_reserved`).
+/// PGAP_GOAL_NAVIGATE, finite position, tolerance, a known `frame`).
 ///
 /// # Safety
 /// `publisher` is null or a live goal publisher; `goal` is null or readable; `delivered` is null

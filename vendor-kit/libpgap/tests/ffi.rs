@@ -183,7 +183,7 @@ fn loans_are_checked_and_invalid_messages_stay_on_loan() {
         assert_eq!(pgap_scan_loan(publisher, &mut sample), PGAP_OK);
         assert_eq!(pgap_scan_publisher_destroy(publisher), PGAP_OK);
 
-        // Goals: an unknown command and a zero id are refused; a good goal arrives.
+        // Goals: an unknown command or frame and a zero id are refused; a good goal arrives.
         let mut gp = ptr::null_mut();
         assert_eq!(pgap_goal_publisher_create(node, &mut gp), PGAP_OK);
         let bad = NavGoal { goal_id: 5, x: 1.0, command: 7, ..Default::default() };
@@ -192,6 +192,8 @@ fn loans_are_checked_and_invalid_messages_stay_on_loan() {
         assert_eq!(pgap_goal_send(gp, &zero_id, ptr::null_mut()), PGAP_ERR_INVALID_MESSAGE);
         let nan = NavGoal { goal_id: 5, x: f64::NAN, ..Default::default() };
         assert_eq!(pgap_goal_send(gp, &nan, ptr::null_mut()), PGAP_ERR_INVALID_MESSAGE);
+        let unknown_frame = NavGoal { goal_id: 5, x: 1.0, frame: 2, ..Default::default() };
+        assert_eq!(pgap_goal_send(gp, &unknown_frame, ptr::null_mut()), PGAP_ERR_INVALID_MESSAGE);
         let good = NavGoal { stamp_ns: pgap_now_ns(), goal_id: 5, x: 1.0, y: 2.0, ..Default::default() };
         assert_eq!(pgap_goal_send(gp, &good, ptr::null_mut()), PGAP_OK);
         let mut ids = Vec::new();
