@@ -676,7 +676,10 @@ mod tests {
         m.map_from_odom.y = 1e300;
         assert!(matches!(check_localization(&m), Err(LocalizationError::Range(..))));
         for q in [f32::NAN, -0.1, 1.5] {
-            assert!(matches!(check_localization(&Localization { quality: q, ..l }), Err(LocalizationError::Quality(_))));
+            assert!(matches!(
+                check_localization(&Localization { quality: q, ..l }),
+                Err(LocalizationError::Quality(_))
+            ));
         }
     }
 

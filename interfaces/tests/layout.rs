@@ -414,7 +414,9 @@ fn an_old_json_goal_with_reserved_reads_as_an_odom_frame_goal() {
     let old = r#"{"stamp_ns":0,"goal_id":1,"x":1.0,"y":0.0,"yaw":0.0,"tolerance":0.5,"command":0,"_reserved":0}"#;
     let g: NavGoal = serde_json::from_str(old).unwrap();
     assert_eq!((g.goal_id, g.frame), (1, GoalFrame::Odom.code()));
-    let without: NavGoal = serde_json::from_str(r#"{"stamp_ns":0,"goal_id":2,"x":1.0,"y":0.0,"yaw":0.0,"tolerance":0.5,"command":0}"#).unwrap();
+    let without: NavGoal =
+        serde_json::from_str(r#"{"stamp_ns":0,"goal_id":2,"x":1.0,"y":0.0,"yaw":0.0,"tolerance":0.5,"command":0}"#)
+            .unwrap();
     assert_eq!(without.frame, 0);
 }
 
