@@ -57,6 +57,20 @@ config_section! {
 }
 
 config_section! {
+    /// `[localization]`: the optional map -> odom transform on `pgap/localization`. Without a
+    /// publisher the map is the odom frame, as it always was.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct LocalizationConfig {
+        /// A transform older than this is stale: the last one stays in use, and the staleness is
+        /// counted and logged [s].
+        pub max_age: f64 = 2.0, left_open(0.0, 3600.0);
+        /// A map-frame goal waits this long for a first transform (state sensor stale, reason
+        /// no_localization), then is aborted with that reason [s].
+        pub wait_timeout: f64 = 5.0, left_open(0.0, 3600.0);
+    }
+}
+
+config_section! {
     /// `[clock]`
     #[derive(Debug, Clone, PartialEq)]
     pub struct ClockConfig {
@@ -81,6 +95,8 @@ config_section! {
         pub clock: ClockConfig = ClockConfig::default(), section;
         /// Goal handling and safety rules.
         pub navigation: NavConfig = NavConfig::default(), section;
+        /// The optional localiser's transform (map -> odom).
+        pub localization: LocalizationConfig = LocalizationConfig::default(), section;
         /// The Potential Gap planner core (its robot, egocircle and limits also serve DWA).
         pub planner: PgConfig = PgConfig::default(), section;
         /// The DWA baseline (used when `local_planner = "dwa"`).

@@ -8,8 +8,8 @@
 //! thread does outside iceoryx2 is checked to allocate nothing.
 
 use interfaces::msg::{
-    Candidate, DriveState, GapEntry, Gaps, LaserScan, MAX_GAPS, MAX_TRAJECTORY_POSES, NO_GAP_CHOSEN, NavGoal, Odometry,
-    PlannerStatus, Pose2D, Trajectory, TrajectoryPose, VelocityCommand, gap_flags,
+    Candidate, DriveState, GapEntry, Gaps, LaserScan, Localization, MAX_GAPS, MAX_TRAJECTORY_POSES, NO_GAP_CHOSEN,
+    NavGoal, Odometry, PlannerStatus, Pose2D, Trajectory, TrajectoryPose, VelocityCommand, gap_flags,
 };
 use interfaces::rt::AllocWindow;
 use interfaces::topics::{EVENT_QOS, SENSOR_QOS};
@@ -31,6 +31,9 @@ pub trait CycleInputs {
     /// Every driver-shim state received since the last cycle (none by default: a source
     /// without a base).
     fn drive_states(&mut self, _take: &mut dyn FnMut(&DriveState)) {}
+    /// The localisation received since the last cycle (none by default: no localiser, the map
+    /// is the odom frame).
+    fn localizations(&mut self, _take: &mut dyn FnMut(&Localization)) {}
 }
 
 /// The planning thread's side of the global planner.
@@ -99,6 +102,7 @@ pub struct QueuedInputs {
     scans: Vec<LaserScan>,
     odometry: Vec<Odometry>,
     drive: Vec<DriveState>,
+    localization: Vec<Localization>,
     /// Per kind, the subscriber buffer to imitate: beyond it the oldest is lost (safe overflow).
     limits: Option<(usize, usize)>,
 }
@@ -146,6 +150,12 @@ impl QueuedInputs {
         self.drive.clear();
         self.drive.push(*d);
     }
+
+    /// A localisation arrived (only the newest is handed on, as the daemon does).
+    pub fn localization(&mut self, l: &Localization) {
+        self.localization.clear();
+        self.localization.push(*l);
+    }
 }
 
 fn trim<T>(v: &mut Vec<T>, keep: usize) {
@@ -169,6 +179,10 @@ impl CycleInputs for QueuedInputs {
 
     fn drive_states(&mut self, take: &mut dyn FnMut(&DriveState)) {
         self.drive.drain(..).for_each(|d| take(&d));
+    }
+
+    fn localizations(&mut self, take: &mut dyn FnMut(&Localization)) {
+        self.localization.drain(..).for_each(|l| take(&l));
     }
 }
 
@@ -195,7 +209,7 @@ impl PlannerCycle {
     }
 
     /// One cycle at `now_ns`: the global answer that arrived, then the inputs (goals, scans,
-    /// odometry, each copied to `rec`, the flight recorder's record of the cycle), then the
+    /// odometry, drive state, localisation, each copied to `rec`, the flight recorder's record of the cycle), then the
     /// navigator with the newest accepted scan of this cycle, then the global request it made.
     pub fn step(
         &mut self,
@@ -214,6 +228,7 @@ impl PlannerCycle {
         inputs.scans(&mut |s| have_scan |= take_scan(nav, rec.as_deref_mut(), s, now_ns, latest));
         inputs.odometry(&mut |o| take_odometry(nav, rec.as_deref_mut(), o, now_ns));
         inputs.drive_states(&mut |d| take_drive_state(nav, rec.as_deref_mut(), d));
+        inputs.localizations(&mut |l| take_localization(nav, rec.as_deref_mut(), l, now_ns));
         let out = nav.cycle(now_ns, have_scan.then_some(&*self.scan));
         if let Some(req) = nav.take_request() {
             global.request(req);
@@ -265,6 +280,15 @@ pub fn take_drive_state(nav: &mut Navigator, rec: Option<&mut CycleRecord>, d: &
         r.drive_state(d);
     }
     nav.take_drive_state(d);
+}
+
+/// A localisation the cycle received: recorded, then to the navigator (a rejection is counted
+/// and reported by the navigator itself).
+pub fn take_localization(nav: &mut Navigator, rec: Option<&mut CycleRecord>, l: &Localization, now_ns: u64) {
+    if let Some(r) = rec {
+        r.localization(l);
+    }
+    let _ = nav.take_localization(l, now_ns);
 }
 
 /// The velocity command of a cycle.

@@ -43,6 +43,8 @@ struct Ports {
     odom: Subscriber<interfaces::msg::Odometry>,
     goal: Subscriber<interfaces::msg::NavGoal>,
     drive: Subscriber<interfaces::msg::DriveState>,
+    /// Optional: without a localiser nothing arrives and the map is the odom frame.
+    localization: Subscriber<interfaces::msg::Localization>,
     cmd: Publisher<VelocityCommand>,
     status: Publisher<PlannerStatus>,
     trajectory: Publisher<Trajectory>,
@@ -57,6 +59,7 @@ impl Ports {
             odom: ipc.subscriber(&topics::ODOM)?,
             goal: ipc.subscriber(&topics::GOAL)?,
             drive: ipc.subscriber(&topics::DRIVE_STATE)?,
+            localization: ipc.subscriber(&topics::LOCALIZATION)?,
             cmd: ipc.publisher(&topics::CMD_VEL)?,
             status: ipc.publisher(&topics::PLANNER_STATUS)?,
             trajectory: ipc.publisher(&topics::TRAJECTORY)?,
@@ -143,6 +146,18 @@ impl CycleInputs for Drain<'_> {
         }
         if let Some(d) = &newest {
             take(d);
+        }
+    }
+
+    fn localizations(&mut self, take: &mut dyn FnMut(&interfaces::msg::Localization)) {
+        // Only the newest transform is used; handing on one per cycle is also what the flight
+        // recorder keeps, so that a replay sees the same.
+        let mut newest = None;
+        if self.ports.localization.drain(|l| newest = Some(*l)).is_err() {
+            self.failed = Some("receive pgap/localization");
+        }
+        if let Some(l) = &newest {
+            take(l);
         }
     }
 }
@@ -685,6 +700,19 @@ fn log(r: Record) {
                 "the base reports a latched motor fault (pgap/drive_state): commanding zero until it clears"
             ),
             NavEvent::DriveFaultCleared => tracing::info!("the base no longer reports a motor fault"),
+            NavEvent::LocalizationRejected(why) => tracing::warn!(%why, "localization rejected"),
+            NavEvent::LocalizationStarted { x, y, yaw } => tracing::info!(
+                x,
+                y,
+                yaw,
+                "first map -> odom transform on pgap/localization: global planning in the map frame"
+            ),
+            NavEvent::LocalizationStale { age_ns, spells } => tracing::warn!(
+                age_s = age_ns as f64 * 1e-9,
+                spells,
+                "the map -> odom transform is older than localization.max_age: the last one stays in use"
+            ),
+            NavEvent::LocalizationFresh => tracing::info!("the map -> odom transform is fresh again"),
             NavEvent::ClockStep { input, step_ns } => tracing::warn!(
                 input,
                 step_s = step_ns as f64 * 1e-9,

@@ -7,7 +7,7 @@
 //! writer thread and records into a second one meanwhile).
 
 use interfaces::log::{LogError, LogHeader, LogWriter};
-use interfaces::msg::{DriveState, LaserScan, NavGoal, Odometry, PlannerStatus, VelocityCommand};
+use interfaces::msg::{DriveState, LaserScan, Localization, NavGoal, Odometry, PlannerStatus, VelocityCommand};
 use interfaces::topics::TopicId;
 
 /// Scans kept per cycle (a 30 Hz lidar gives at most 2 per 20 Hz cycle).
@@ -65,6 +65,8 @@ pub struct CycleRecord {
     n_goals: usize,
     /// The newest driver-shim state of the cycle (what decides a motor fault).
     drive: Option<DriveState>,
+    /// The localisation of the cycle (the daemon hands on only the newest).
+    localization: Option<Localization>,
     /// Inputs that did not fit.
     pub dropped: u32,
     command: VelocityCommand,
@@ -82,6 +84,7 @@ impl CycleRecord {
             goals: [NavGoal::default(); GOALS_PER_CYCLE],
             n_goals: 0,
             drive: None,
+            localization: None,
             dropped: 0,
             command: VelocityCommand::default(),
             status: PlannerStatus::default(),
@@ -113,6 +116,11 @@ impl CycleRecord {
     /// Keeps a driver-shim state (the newest of the cycle).
     pub fn drive_state(&mut self, d: &DriveState) {
         self.drive = Some(*d);
+    }
+
+    /// Keeps a localisation message (the newest of the cycle).
+    pub fn localization(&mut self, l: &Localization) {
+        self.localization = Some(*l);
     }
 
     /// Keeps a goal message.
@@ -193,7 +201,7 @@ impl FlightRecorder {
         (0..self.len).map(move |k| &self.slots[(first + k) % n])
     }
 
-    /// Writes the records as a log: per cycle its goals, scans, odometry and drive state (stamped with the
+    /// Writes the records as a log: per cycle its goals, scans, odometry, drive state and localisation (stamped with the
     /// cycle time, in the order the daemon drains them), then its status and command. The
     /// active goal, if the first record has none, is written first so a replay has it.
     pub fn write_log<W: std::io::Write>(
@@ -218,6 +226,9 @@ impl FlightRecorder {
             }
             if let Some(d) = &r.drive {
                 log.write(TopicId::DriveState, r.now_ns, d)?;
+            }
+            if let Some(l) = &r.localization {
+                log.write(TopicId::Localization, r.now_ns, l)?;
             }
             log.write(TopicId::PlannerStatus, r.now_ns, &r.status)?;
             log.write(TopicId::CmdVel, r.now_ns, &r.command)?;

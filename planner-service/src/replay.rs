@@ -148,6 +148,7 @@ fn replay_observed(
             LogMessage::Scan(s) => inputs.scan(s),
             LogMessage::Odom(o) => inputs.odom(o),
             LogMessage::DriveState(d) => inputs.drive_state(d),
+            LogMessage::Localization(l) => inputs.localization(l),
             LogMessage::PlannerStatus(status) => {
                 let now = status.stamp_ns;
                 report.first_planner_cycle.get_or_insert(status.cycle);

@@ -2,7 +2,7 @@
 //! it refuses an input.
 
 use interfaces::msg::{PlannerState, StatusReason};
-use interfaces::validate::{GoalError, OdometryError, ScanError, StampError};
+use interfaces::validate::{GoalError, LocalizationError, OdometryError, ScanError, StampError};
 
 use crate::global::PlanError;
 
@@ -54,9 +54,29 @@ pub enum NavEvent {
     },
     /// The base no longer reports a motor fault (the driver shim restarted).
     DriveFaultCleared,
+    /// A localisation message (`pgap/localization`) was refused.
+    LocalizationRejected(LocalizationRejection),
+    /// The map -> odom transform held is older than `localization.max_age`: it stays in use.
+    LocalizationStale {
+        /// Its age \[ns\].
+        age_ns: u64,
+        /// Times it went stale since start, this one included.
+        spells: u64,
+    },
+    /// A fresh transform arrived after a stale spell.
+    LocalizationFresh,
+    /// The first transform arrived: global planning moves from the odom frame to the map frame.
+    LocalizationStarted {
+        /// map_from_odom: x \[m\].
+        x: f64,
+        /// y \[m\].
+        y: f64,
+        /// yaw \[rad\].
+        yaw: f64,
+    },
     /// An input stream's clock stepped (its stamps jumped and stayed): re-anchored on it.
     ClockStep {
-        /// "scan", "odometry" or "goal".
+        /// "scan", "odometry", "goal" or "localization".
         input: &'static str,
         /// The step, positive forwards \[ns\].
         step_ns: i64,
@@ -125,6 +145,24 @@ impl core::fmt::Display for OdometryRejection {
             Self::Invalid(e) => write!(f, "{e}"),
             Self::Stamp(e) => write!(f, "{e}"),
             Self::Jump => write!(f, "the pose jumped farther than navigation.max_odom_jump"),
+        }
+    }
+}
+
+/// Why a localisation message was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LocalizationRejection {
+    /// Not finite, out of bounds, or a quality outside 0..=1.
+    Invalid(LocalizationError),
+    /// Older than `localization.max_age`, from the future, or not newer than the last.
+    Stamp(StampError),
+}
+
+impl core::fmt::Display for LocalizationRejection {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Invalid(e) => write!(f, "{e}"),
+            Self::Stamp(e) => write!(f, "{e}"),
         }
     }
 }

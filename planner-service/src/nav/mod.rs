@@ -4,15 +4,18 @@
 //! thread in the daemon, in-line in replay and tests).
 //!
 //! One file per job: `local_planner` ([`LocalPlanner`], the enum over both planners),
+//! `alignment` ([`Alignment`], the optional map -> odom transform),
 //! `global_link` (request, result, [`run_global`]), `events` ([`NavEvent`] and the rejections) and
 //! `navigator` ([`Navigator`]).
 
+mod alignment;
 mod events;
 mod global_link;
 mod local_planner;
 mod navigator;
 
-pub use events::{GoalRejection, NavEvent, OdometryRejection, ScanRejection};
+pub use alignment::{Alignment, Freshness};
+pub use events::{GoalRejection, LocalizationRejection, NavEvent, OdometryRejection, ScanRejection};
 pub use global_link::{GlobalOutcome, GlobalRequest, GlobalResult, ScanPoint, run_global};
 pub use local_planner::LocalPlanner;
 pub use navigator::{MAX_PATH_POINTS, NavOutput, Navigator};

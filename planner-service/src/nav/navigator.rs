@@ -2,12 +2,13 @@
 //! abort, around the local planner.
 
 use interfaces::msg::{
-    Candidate, DriveState, GoalCommand, LaserScan, NavGoal, Odometry, PlannerState, StatusReason, candidate_flags,
-    drive_flags,
+    Candidate, DriveState, GoalCommand, GoalFrame, LaserScan, Localization, NavGoal, Odometry, PlannerState,
+    StatusReason, candidate_flags, drive_flags,
 };
 use interfaces::validate::{self, StampError, StampPolicy, StreamClock};
 
-use super::events::{GoalRejection, NavEvent, OdometryRejection, ScanRejection};
+use super::alignment::{Alignment, Freshness};
+use super::events::{GoalRejection, LocalizationRejection, NavEvent, OdometryRejection, ScanRejection};
 use super::global_link::{GlobalOutcome, GlobalRequest, GlobalResult};
 use super::local_planner::LocalPlanner;
 use crate::config::ServiceConfig;
@@ -20,8 +21,12 @@ use crate::safety::Command;
 #[derive(Debug, Clone, Copy)]
 struct ActiveGoal {
     id: u64,
+    /// Position in `frame` \[m\].
     x: f64,
     y: f64,
+    frame: GoalFrame,
+    /// When the goal was accepted (a map-frame goal waits for a localisation from then).
+    accepted_ns: u64,
     tolerance: f64,
     /// Smallest distance still to go seen so far (along the global path when there is one).
     best_to_go: f64,
@@ -93,7 +98,17 @@ pub struct Navigator {
     scan_clock: StreamClock,
     odom_clock: StreamClock,
     goal_clock: StreamClock,
+    /// The global path in the odom frame (what the local planner follows), converted from
+    /// `path_planned` with the transform of `path_alignment`.
     path: FixedVec<(f64, f64)>,
+    /// The global path as planned: in the map frame when a transform is held, else odom.
+    path_planned: FixedVec<(f64, f64)>,
+    /// The [`Alignment::version`] `path` was converted with.
+    path_alignment: u64,
+    /// The map -> odom transform from `pgap/localization` (identity without one).
+    alignment: Alignment,
+    /// How long a map-frame goal waits for a first transform \[ns\].
+    localization_wait_ns: u64,
     /// Path length from the start of `path` to each of its points [m].
     path_length: FixedVec<f64>,
     have_path: bool,
@@ -150,6 +165,10 @@ impl Navigator {
             odom_clock: StreamClock::default(),
             goal_clock: StreamClock::default(),
             path: FixedVec::with_capacity(MAX_PATH_POINTS),
+            path_planned: FixedVec::with_capacity(MAX_PATH_POINTS),
+            path_alignment: 0,
+            alignment: Alignment::new(cfg),
+            localization_wait_ns: (cfg.localization.wait_timeout * 1e9) as u64,
             path_length: FixedVec::with_capacity(MAX_PATH_POINTS),
             have_path: false,
             path_changed: false,
@@ -235,8 +254,60 @@ impl Navigator {
             yaw: 0.0,
             tolerance: g.tolerance,
             command: 0,
-            frame: 0,
+            frame: g.frame.code(),
         })
+    }
+
+    /// The map -> odom transform held (identity, `None`, without a localiser).
+    pub fn alignment(&self) -> &Alignment {
+        &self.alignment
+    }
+
+    /// Localisation messages rejected since start.
+    pub fn rejected_localizations(&self) -> u64 {
+        self.alignment.rejected()
+    }
+
+    /// Checks and takes a localisation message (`pgap/localization`). Rejections are counted and
+    /// reported; the transform is used from this cycle on.
+    pub fn take_localization(&mut self, loc: &Localization, now_ns: u64) -> Result<(), LocalizationRejection> {
+        let first = !self.alignment.is_known();
+        match self.alignment.take(loc, now_ns) {
+            Ok(t) => {
+                self.note_step("localization", t.clock_step_ns);
+                if first {
+                    let m = &loc.map_from_odom;
+                    self.event(NavEvent::LocalizationStarted { x: m.x, y: m.y, yaw: m.yaw });
+                }
+                Ok(())
+            }
+            Err(e) => {
+                self.event(NavEvent::LocalizationRejected(e));
+                Err(e)
+            }
+        }
+    }
+
+    /// The goal's position in the odom frame with the transform held; `None` for a map-frame
+    /// goal before any transform arrived.
+    fn goal_in_odom(&self, g: &ActiveGoal) -> Option<V2> {
+        let p = V2::new(g.x, g.y);
+        match g.frame {
+            GoalFrame::Odom => Some(p),
+            GoalFrame::Map => self.alignment.is_known().then(|| self.alignment.to_odom(p)),
+        }
+    }
+
+    /// Re-derives the odom-frame path from the planned one when the transform changed.
+    fn convert_path(&mut self) {
+        self.path_alignment = self.alignment.version();
+        let _ = self.path.copy_from(self.path_planned.as_slice());
+        if self.alignment.is_known() {
+            for p in self.path.as_mut_slice() {
+                let q = self.alignment.to_odom(V2::new(p.0, p.1));
+                *p = (q.x, q.y);
+            }
+        }
     }
 
     /// True if `id` is the active goal or one of the recently received ones (a cancel naming it
@@ -263,7 +334,7 @@ impl Navigator {
 
     /// Steps of the input streams' clocks taken so far (scan, odometry and goals).
     pub fn clock_steps(&self) -> u64 {
-        self.scan_clock.steps() + self.odom_clock.steps() + self.goal_clock.steps()
+        self.scan_clock.steps() + self.odom_clock.steps() + self.goal_clock.steps() + self.alignment.clock_steps()
     }
 
     fn stamp_policy(&self) -> StampPolicy {
@@ -409,10 +480,14 @@ impl Navigator {
                     self.end_goal(StatusReason::Preempted, PlannerState::Idle);
                 }
                 let tolerance = if goal.tolerance > 0.0 { goal.tolerance } else { self.cfg.goal_tolerance };
+                // check_goal accepted the frame code.
+                let frame = GoalFrame::from_code(goal.frame).unwrap_or(GoalFrame::Odom);
                 self.goal = Some(ActiveGoal {
                     id: goal.goal_id,
                     x: goal.x,
                     y: goal.y,
+                    frame,
+                    accepted_ns: now_ns,
                     tolerance,
                     best_to_go: f64::INFINITY,
                     last_progress_ns: now_ns,
@@ -472,7 +547,10 @@ impl Navigator {
         }
         match result.outcome {
             GlobalOutcome::Planned => {
-                let _ = self.path.copy_from(result.path.as_slice());
+                // Planned in the map frame when a transform is held: into odom for the local
+                // planner (a rigid motion: the lengths below are the same in both frames).
+                let _ = self.path_planned.copy_from(result.path.as_slice());
+                self.convert_path();
                 self.path_length.clear();
                 let mut total = 0.0;
                 let mut prev: Option<(f64, f64)> = None;
@@ -528,6 +606,18 @@ impl Navigator {
         let stale = |stamp: Option<u64>| stamp.is_none_or(|s| now_ns.saturating_sub(s) > max_age);
         let odom_stale = stale(self.odom_local);
         let scan_stale = stale(self.scan_stamp);
+        match self.alignment.check_age(now_ns) {
+            Some(Freshness::BecameStale { age_ns }) => {
+                let spells = self.alignment.stale_spells();
+                self.event(NavEvent::LocalizationStale { age_ns, spells });
+            }
+            Some(Freshness::Fresh) => self.event(NavEvent::LocalizationFresh),
+            None => {}
+        }
+        if self.have_path && self.path_alignment != self.alignment.version() {
+            // The correction moved: the path keeps its place in the map, so its odom one moves.
+            self.convert_path();
+        }
         let mut out = NavOutput {
             command: Command::STOP,
             state: self.state,
@@ -585,7 +675,25 @@ impl Navigator {
             out.reason = self.reason;
             return out;
         };
-        let goal_p = V2::new(goal.x, goal.y);
+        let Some(goal_p) = self.goal_in_odom(&goal) else {
+            // A map-frame goal and no localisation yet: no guess (odom is not the map); stop,
+            // keep perception current, and give the goal up if none arrives in time.
+            if now_ns.saturating_sub(goal.accepted_ns) > self.localization_wait_ns {
+                self.end_goal(StatusReason::NoLocalization, PlannerState::Aborted);
+            } else {
+                if let Some(g) = &mut self.goal {
+                    g.last_progress_ns = now_ns;
+                }
+                self.set_state(PlannerState::SensorStale, StatusReason::NoLocalization);
+            }
+            out.invalid_beams = self.planner.observe(scan, pose).invalid_beams;
+            out.state = self.state;
+            out.reason = self.reason;
+            return out;
+        };
+        // The goal in odom, converted with the newest transform every cycle, so that it follows
+        // the correction; distances are the same in both frames, so "reached" is judged in the
+        // goal's own frame.
         let distance = (goal_p - pose.pos()).norm();
         out.distance_to_goal = distance;
         if !distance.is_finite() {
@@ -711,21 +819,26 @@ impl Navigator {
         Some(total - lengths[at] + best)
     }
 
+    /// The request in the planning frame: the map frame when a transform is held (where the
+    /// known map is, and where what the sensor sees goes into the grid), else odom.
     fn fill_request(&mut self, goal_id: u64, pose: Pose, goal: V2, now_ns: u64) {
         let ego = self.planner.egocircle();
+        let a = &self.alignment;
         let r = &mut self.request;
         r.seq += 1;
         r.goal_id = goal_id;
-        r.start = (pose.x, pose.y);
+        let start = a.to_map(pose.pos());
+        let goal = a.to_map(goal);
+        r.start = (start.x, start.y);
         r.goal = (goal.x, goal.y);
-        r.sensor_origin = (pose.x, pose.y);
+        r.sensor_origin = (start.x, start.y);
         r.points.clear();
         for k in 0..ego.bins() as isize {
             let (local, hit) = match ego.point(k) {
                 Some(p) => (p, true),
                 None => (dir(ego.angle(k)) * ego.max_depth(), false),
             };
-            let w = pose.apply(local);
+            let w = a.to_map(pose.apply(local));
             let _ = r.points.push(((w.x, w.y), hit));
         }
         self.awaiting = r.seq;
