@@ -42,6 +42,8 @@ config_section! {
         pub footprint: FootprintConfig = FootprintConfig::default(), section;
         /// Scenario outcome rules (`sim-feeder run`).
         pub run: RunConfig = RunConfig::default(), section;
+        /// The simulated localiser on `pgap/localization` (`sim-feeder run`; off by default).
+        pub localizer: LocalizerConfig = LocalizerConfig::default(), section;
     }
 }
 
@@ -234,6 +236,39 @@ impl OdometryConfig {
             && self.angular_noise_std == 0.0
             && self.linear_scale_error == 0.0
             && self.angular_bias == 0.0
+    }
+}
+
+config_section! {
+    /// `[localizer]`: a perfect localiser fed by the ground truth (`sim-feeder run`).
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct LocalizerConfig {
+        /// "none" (the default: no `pgap/localization`, the planner's map is its odom frame) or
+        /// "ground-truth" (the map -> odom transform that puts the odometry the planner receives
+        /// on the ground truth; the goal is then sent in the map frame).
+        pub source: LocalizerSource = LocalizerSource::None, any;
+        /// Publication rate of the transform, in simulated time [Hz].
+        pub rate_hz: f64 = 10.0, left_open(0.0, 1000.0);
+    }
+}
+
+/// What publishes `pgap/localization` in a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LocalizerSource {
+    /// Nothing: no localiser.
+    None,
+    /// The simulator, from the ground truth.
+    GroundTruth,
+}
+
+impl LocalizerSource {
+    /// Name as written in the configuration and on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            LocalizerSource::None => "none",
+            LocalizerSource::GroundTruth => "ground-truth",
+        }
     }
 }
 

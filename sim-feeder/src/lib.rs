@@ -23,6 +23,7 @@ pub mod bench;
 pub mod config;
 pub mod error;
 pub mod lidar;
+pub mod localizer;
 pub mod lockstep;
 pub mod report;
 pub mod scenario;

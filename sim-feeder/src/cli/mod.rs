@@ -153,6 +153,11 @@ struct BenchArgs {
     /// --set
     #[arg(long, value_enum, default_value = "none")]
     noise: Noise,
+    /// A localiser on pgap/localization: "ground-truth" publishes the map -> odom transform that
+    /// corrects the odometry's drift, and the goal is sent in the map frame [config:
+    /// localizer.source; default none]
+    #[arg(long, value_enum, value_name = "SOURCE")]
+    localizer: Option<Localizer>,
     /// Runs in parallel, each with its own three processes and domain [default: one per core]
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -211,6 +216,26 @@ impl Noise {
             Noise::None => sim_feeder::config::NoisePreset::None,
             Noise::Realistic => sim_feeder::config::NoisePreset::Realistic,
         }
+    }
+}
+
+/// Localiser on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Localizer {
+    /// No localiser: the planner's map is its odom frame
+    None,
+    /// A perfect localiser fed by the simulator's ground truth, 10 Hz of simulated time
+    GroundTruth,
+}
+
+impl Localizer {
+    /// As a configuration override.
+    fn setting(self) -> String {
+        let source = match self {
+            Localizer::None => sim_feeder::config::LocalizerSource::None,
+            Localizer::GroundTruth => sim_feeder::config::LocalizerSource::GroundTruth,
+        };
+        format!("localizer.source=\"{}\"", source.name())
     }
 }
 
@@ -283,6 +308,11 @@ struct RunArgs {
     /// Timeout in simulated seconds [config: run.timeout_s; default 600]
     #[arg(long, value_name = "S")]
     timeout: Option<f64>,
+    /// A localiser on pgap/localization: "ground-truth" publishes the map -> odom transform that
+    /// corrects the odometry's drift, and the goal is sent in the map frame [config:
+    /// localizer.source; default none]
+    #[arg(long, value_enum, value_name = "SOURCE")]
+    localizer: Option<Localizer>,
     /// Output directory for result.json, run.svg and the children's logs [default: runs/<family>-<seed>]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -389,6 +419,9 @@ pub fn main(cli: Cli) -> Result<u8> {
             if let Some(t) = args.timeout {
                 extra.push(format!("run.timeout_s={t:?}"));
             }
+            if let Some(l) = args.localizer {
+                extra.push(l.setting());
+            }
             if !args.realtime {
                 extra.push(LOCKSTEP.into());
             }
@@ -407,7 +440,9 @@ pub fn main(cli: Cli) -> Result<u8> {
             }
             // The runs load and validate the configuration themselves; this catches a mistake
             // once, before anything starts. The noise preset comes first, as in the runs.
-            let preset: Vec<String> = args.noise.preset().overrides().iter().map(|s| (*s).to_owned()).collect();
+            let mut preset: Vec<String> = args.noise.preset().overrides().iter().map(|s| (*s).to_owned()).collect();
+            // The localiser too: every run gets it as a --set, after the preset.
+            preset.extend(args.localizer.map(Localizer::setting));
             let config = DaemonArgs { set: [preset, cli.config.set.clone()].concat(), ..cli.config };
             load_config(&config, &[LOCKSTEP.to_owned()])?;
             bench::bench(&args, &config)

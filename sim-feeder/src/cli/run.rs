@@ -20,12 +20,13 @@ use interfaces::clock::{CycleTimer, LockstepMaster, Participant, wall_now_ns};
 use interfaces::log::LogHeader;
 use interfaces::map::OccupancyMap;
 use interfaces::msg::{
-    DriveState, Gaps, GlobalPath, GoalCommand, NavGoal, Odometry, PlannerState, PlannerStatus, SimClock, StatusReason,
-    Trajectory, VelocityCommand,
+    DriveState, Gaps, GlobalPath, GoalCommand, GoalFrame, Localization, NavGoal, Odometry, PlannerState, PlannerStatus,
+    SimClock, StatusReason, Trajectory, VelocityCommand,
 };
 use interfaces::topics::TopicId;
 use interfaces::{Domain, Ipc, Publisher, ShutdownFlag, Subscriber, topics};
-use sim_feeder::config::RobotModel;
+use sim_feeder::config::{LocalizerSource, RobotModel};
+use sim_feeder::localizer::GroundTruthLocalizer;
 use sim_feeder::lockstep::{LockstepDriver, Participants, Pipeline, SensorFrame};
 use sim_feeder::report::{self, CollisionReport, Outcome, Picture, Point, RecordReport, RunResult};
 use sim_feeder::scenario::{self, Scenario};
@@ -523,6 +524,9 @@ struct RunParticipants<'a> {
     global_path: Option<Subscriber<GlobalPath>>,
     /// Recording only: the shim's drive state (what the planner reads for motor faults).
     drive_log: Option<Subscriber<DriveState>>,
+    /// `[localizer] source = "ground-truth"`: the odometry the planner receives, the
+    /// localiser, its publisher, and the transform to publish with the next tick's sensor data.
+    localizer: Option<RunLocalizer>,
     last_tick: u64,
     /// The time of the last tick published.
     tick_ns: u64,
@@ -569,6 +573,15 @@ impl<'a> RunParticipants<'a> {
             drive_states: (cfg.clock.mode == interfaces::config::ClockMode::Wall && model == RobotModel::DiffDrive)
                 .then(|| ipc.subscriber(&topics::DRIVE_STATE))
                 .transpose()?,
+            localizer: match cfg.localizer.source {
+                LocalizerSource::None => None,
+                LocalizerSource::GroundTruth => Some(RunLocalizer {
+                    odom: ipc.subscriber(&topics::ODOM)?,
+                    publisher: ipc.publisher(&topics::LOCALIZATION)?,
+                    localizer: GroundTruthLocalizer::new(cfg.localizer.rate_hz),
+                    pending: None,
+                }),
+            },
             last_tick: 0,
             tick_ns: SIM_START_NS,
             cfg,
@@ -665,6 +678,9 @@ impl<'a> RunParticipants<'a> {
     }
 
     fn goal(&self, stamp_ns: u64) -> NavGoal {
+        // The scenario's goal is in the world's (the map's) frame; without a localiser the
+        // planner takes it as an odom-frame goal (the two frames agree at the start).
+        let frame = if self.localizer.is_some() { GoalFrame::Map } else { GoalFrame::Odom };
         NavGoal {
             stamp_ns,
             goal_id: self.view.goal_id,
@@ -673,7 +689,7 @@ impl<'a> RunParticipants<'a> {
             yaw: 0.0,
             tolerance: self.cfg.run.goal_tolerance,
             command: GoalCommand::Navigate.code(),
-            _reserved: 0,
+            frame: frame.code(),
         }
     }
 }
@@ -684,6 +700,14 @@ impl Participants for RunParticipants<'_> {
 
     fn publish(&mut self, tick_ns: u64, sensors: &SensorFrame) -> Result<()> {
         self.robot.publish(sensors);
+        // The transform computed from the last tick's odometry: published before this tick
+        // starts, so the planner has it in this tick in every run.
+        if let Some(l) = self.localizer.as_mut()
+            && let Some(m) = l.pending.take()
+        {
+            l.publisher.publish(&m)?;
+            self.rec.put(TopicId::Localization, tick_ns, &m);
+        }
         if let Some(scan) = sensors.scan() {
             self.rec.put(TopicId::Scan, tick_ns, scan);
         }
@@ -761,6 +785,9 @@ impl Participants for RunParticipants<'_> {
         if let Some(d) = &self.drive_log {
             d.drain(|m| rec.put(TopicId::DriveState, tick_ns, m))?;
         }
+        if let Some(l) = self.localizer.as_mut() {
+            l.collect(sim)?;
+        }
         self.robot.receive_commands_with(sim, |c| match c {
             Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),
             Received::Velocity(m) => rec.put(TopicId::CmdVel, tick_ns, m),
@@ -797,6 +824,31 @@ impl Participants for RunParticipants<'_> {
             return Err(stopped(self.stop));
         }
         Ok(ControlFlow::Continue(()))
+    }
+}
+
+/// The ground-truth localiser of a run and its ports.
+struct RunLocalizer {
+    /// The odometry the planner receives (the shim's, or the simulator's own).
+    odom: Subscriber<Odometry>,
+    publisher: Publisher<Localization>,
+    localizer: GroundTruthLocalizer,
+    pending: Option<Localization>,
+}
+
+impl RunLocalizer {
+    /// Every participant finished the tick: the ground truth of the simulation's time, and the
+    /// transform for the newest odometry of the tick, if one is due.
+    fn collect(&mut self, sim: &Sim) -> Result<()> {
+        self.localizer.truth(sim.now_ns(), sim.truth());
+        let mut newest = None;
+        self.odom.drain(|o| newest = Some(*o))?;
+        if let Some(o) = newest
+            && let Some(m) = self.localizer.localize(&o)
+        {
+            self.pending = Some(m);
+        }
+        Ok(())
     }
 }
 
