@@ -3,7 +3,8 @@
 //! and odometry, the navigator with the Potential Gap planner; building the command, trajectory,
 //! status and gaps messages), the flight recorder, the global request/answer exchange through the triple buffers and the event queue,
 //! closed-loop on a benchmark world for many cycles, goals, preemption and rejected input
-//! included.
+//! included, and the localisation path (a map -> odom transform taken, a map-frame goal
+//! converted, the transform going stale).
 //!
 //! The thread never enables the reserved pool, so every allocation, however small, reaches the
 //! heap and is counted: in the daemon the pool would serve a small one unseen (the daemon's own
@@ -14,10 +15,12 @@ mod common;
 
 use common::world_scans::{BENCH_WORLDS, OneEach, worlds_dir};
 use heapless::spsc::Queue;
-use interfaces::msg::{Gaps, LaserScan, NavGoal, Odometry, Pose2D, Trajectory, Twist2D, gap_flags};
+use interfaces::msg::{
+    Gaps, GoalFrame, LaserScan, Localization, NavGoal, Odometry, Pose2D, Trajectory, Twist2D, gap_flags,
+};
 use interfaces::rt::{AllocWindow, RtAllocator, thread_pool_allocs};
 use planner_service::config::ServiceConfig;
-use planner_service::cycle::{self, AllocCounts, CycleFigures, PlannerCycle, ThreadGlobal};
+use planner_service::cycle::{self, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
 use planner_service::flight::FlightRecorder;
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, run_global};
@@ -38,7 +41,10 @@ const CYCLES: u64 = 800;
 fn the_navigator_and_the_daemon_glue_allocate_nothing_after_warm_up() {
     // A fresh thread: nothing of the test harness runs on it, and it never uses the pool.
     let report = std::thread::spawn(run).join().unwrap();
-    let Report { heap_after_warmup, worst_cycle, pool, cycles_planned, moved_m, statuses, gaps } = report;
+    let Report { localization_events, heap_after_warmup, worst_cycle, pool, cycles_planned, moved_m, statuses, gaps } =
+        report;
+    assert_eq!(localization_events, 2, "the localisation path ran: a first transform, then stale");
+    assert!(statuses.iter().any(|s| s.goal_id == 2 && s.state == interfaces::msg::PlannerState::Navigating.code()));
     assert_eq!(pool, 0, "the pool is disabled on this thread");
     assert_eq!(heap_after_warmup, 0, "allocations after warm-up; the first in cycle {worst_cycle:?}");
     // The loop really drove: the planner planned most cycles and the robot went somewhere.
@@ -67,7 +73,33 @@ fn the_navigator_and_the_daemon_glue_allocate_nothing_after_warm_up() {
     assert_eq!(late, [(500, 50_000_000, 0), (600, 0, 50_000_000)]);
 }
 
+/// [`OneEach`] and a localisation message.
+struct WithLocalization<'a> {
+    each: OneEach<'a>,
+    loc: Option<&'a Localization>,
+}
+
+impl CycleInputs for WithLocalization<'_> {
+    fn goals(&mut self, take: &mut dyn FnMut(&NavGoal)) {
+        self.each.goals(take);
+    }
+
+    fn scans(&mut self, take: &mut dyn FnMut(&LaserScan)) {
+        self.each.scans(take);
+    }
+
+    fn odometry(&mut self, take: &mut dyn FnMut(&Odometry)) {
+        self.each.odometry(take);
+    }
+
+    fn localizations(&mut self, take: &mut dyn FnMut(&Localization)) {
+        self.loc.into_iter().for_each(take);
+    }
+}
+
 struct Report {
+    /// The first transform taken, and it going stale.
+    localization_events: u32,
     heap_after_warmup: u64,
     worst_cycle: Option<(u64, u64)>,
     pool: u64,
@@ -110,6 +142,7 @@ fn run() -> Report {
     let mut worst_cycle = None;
     let mut cycles_planned = 0;
     let mut carry = AllocCounts::default();
+    let mut localization_events = 0;
     for k in 1..=CYCLES {
         let now = 1_000_000_000 + k * period_ns;
         lidar.fill(&world, &pose, now, k, &mut scan_in);
@@ -121,15 +154,29 @@ fn run() -> Report {
         let odom = Odometry { stamp_ns: now, seq: k, pose: Pose2D { x: pose.x + jump, ..pose }, twist };
         let goal_msg = match k {
             1 => Some(NavGoal { stamp_ns: now, goal_id: 1, x: goal.0, y: goal.1, ..Default::default() }),
-            // A new goal preempts the first one after warm-up.
-            300 => Some(NavGoal { stamp_ns: now, goal_id: 2, x: goal.0, y: goal.1 - 1.0, ..Default::default() }),
+            // A new goal, in the map frame, preempts the first one after warm-up.
+            300 => Some(NavGoal {
+                stamp_ns: now,
+                goal_id: 2,
+                x: goal.0,
+                y: goal.1 - 1.0,
+                frame: GoalFrame::Map.code(),
+                ..Default::default()
+            }),
             _ => None,
         };
 
         // --- the daemon's cycle, without its subscribers and publishers ---------------------
         let window = AllocWindow::start();
         let rec = Some(flight.begin(now));
-        let mut inputs = OneEach { goal: goal_msg.as_ref(), scan: &scan_in, odom: &odom };
+        // A localiser from cycle 250 to 700 (the identity: the odom frame is the map here, so the
+        // drive is as without one); then its transform goes stale, 2 s later, after warm-up.
+        let loc =
+            (250..700).contains(&k).then(|| Localization { stamp_ns: now, seq: k, quality: 1.0, ..Default::default() });
+        let mut inputs = WithLocalization {
+            each: OneEach { goal: goal_msg.as_ref(), scan: &scan_in, odom: &odom },
+            loc: loc.as_ref(),
+        };
         let out = planner.step(now, &mut inputs, &mut link, rec);
         let cmd = cycle::command_message(now, k, &out);
         cycle::fill_trajectory(&mut trajectory, now, &out, planner.nav());
@@ -165,7 +212,10 @@ fn run() -> Report {
 
         statuses.push(status);
         gaps.push(*gaps_msg);
-        while events_out.dequeue().is_some() {}
+        while let Some(e) = events_out.dequeue() {
+            localization_events +=
+                u32::from(matches!(e, NavEvent::LocalizationStarted { .. } | NavEvent::LocalizationStale { .. }));
+        }
         cycles_planned += u64::from(out.planned);
         // Move the simulated base by the command (body-frame velocities).
         let (s, c) = pose.yaw.sin_cos();
@@ -175,6 +225,7 @@ fn run() -> Report {
         moved_m += dx.hypot(dy);
     }
     Report {
+        localization_events,
         heap_after_warmup: heap_after_warmup + carry.heap,
         worst_cycle,
         pool: thread_pool_allocs() - pool_at_start,

@@ -1144,6 +1144,122 @@ mod tests {
         assert_eq!(out.command, Command::STOP);
     }
 
+    fn loc(t: u64, x: f64, y: f64, yaw: f64) -> Localization {
+        Localization { stamp_ns: t, seq: 0, map_from_odom: Pose2D { x, y, yaw }, quality: 1.0, flags: 0 }
+    }
+
+    fn map_goal(id: u64, x: f64, y: f64, t: u64) -> NavGoal {
+        NavGoal { frame: GoalFrame::Map.code(), ..goal(id, x, y, t) }
+    }
+
+    /// Fresh odometry at the odom origin and an empty scan at `t`, then a cycle.
+    fn step(n: &mut Navigator, t: u64) -> NavOutput {
+        n.take_odometry(&odom(t, 0.0, 0.0), t).unwrap();
+        let scan = empty_scan(t);
+        n.check_scan(&scan, t).unwrap();
+        n.cycle(t, Some(&scan))
+    }
+
+    #[test]
+    fn a_map_frame_goal_without_localization_waits_then_aborts_with_the_reason() {
+        let mut n = nav();
+        n.on_goal(&map_goal(1, 3.0, 0.0, S), S);
+        let out = step(&mut n, S);
+        assert_eq!((out.state, out.reason), (PlannerState::SensorStale, StatusReason::NoLocalization));
+        assert_eq!(out.command, Command::STOP);
+        assert!(n.take_request().is_none(), "no global plan on a guess");
+        // The default wait is 5 s.
+        let out = step(&mut n, S + 5 * S + 1);
+        assert_eq!((out.state, out.reason, out.goal_id), (PlannerState::Aborted, StatusReason::NoLocalization, 1));
+        // An unknown frame code is rejected and counted.
+        n.on_goal(&NavGoal { frame: 7, ..goal(2, 1.0, 0.0, 6 * S) }, 6 * S);
+        assert_eq!(n.rejected_goals(), 1);
+    }
+
+    #[test]
+    fn a_map_frame_goal_is_followed_in_odom_through_the_latest_transform() {
+        let mut n = nav();
+        // The odom frame lies 1 m ahead of the map's origin: the map goal (1.3, 0) is 0.3 m
+        // ahead of the robot at the odom origin; as an odom goal it would be 1.3 m away.
+        n.take_localization(&loc(S, 1.0, 0.0, 0.0), S).unwrap();
+        n.on_goal(&map_goal(1, 1.3, 0.0, S), S);
+        let out = step(&mut n, S);
+        assert_eq!(out.state, PlannerState::GoalReached, "{out:?}");
+        assert!((out.distance_to_goal - 0.3).abs() < 1e-12);
+        let mut n = nav();
+        n.take_localization(&loc(S, 1.0, 0.0, 0.0), S).unwrap();
+        n.on_goal(&goal(2, 1.3, 0.0, S), S);
+        let out = step(&mut n, S);
+        assert_eq!(out.state, PlannerState::Navigating, "an odom goal stays where it was given");
+        assert!((out.distance_to_goal - 1.3).abs() < 1e-12);
+        // A map goal 3 m ahead of the map origin; the correction then turns the odom frame a
+        // quarter left about the map origin: the goal is now 3 m to the robot's right in odom.
+        let mut n = nav();
+        n.take_localization(&loc(S, 0.0, 0.0, 0.0), S).unwrap();
+        n.on_goal(&map_goal(3, 3.0, 0.0, S), S);
+        assert!((step(&mut n, S).distance_to_goal - 3.0).abs() < 1e-12);
+        let t = S + 50_000_000;
+        n.take_localization(&loc(t, 0.0, 0.0, core::f64::consts::FRAC_PI_2), t).unwrap();
+        step(&mut n, t);
+        let lg = n.local_goal().unwrap();
+        assert!(lg.y < -1.0 && lg.x.abs() < 1e-9, "the local goal follows the corrected goal: {lg:?}");
+    }
+
+    #[test]
+    fn with_a_transform_the_global_planner_works_in_the_map_frame_and_the_path_comes_back_in_odom() {
+        let mut n = nav();
+        // The odom frame at (2, 1) in the map, turned a quarter left.
+        n.take_localization(&loc(S, 2.0, 1.0, core::f64::consts::FRAC_PI_2), S).unwrap();
+        n.on_goal(&goal(1, 3.0, 0.0, S), S);
+        step(&mut n, S);
+        let req = n.take_request().expect("a request").clone();
+        assert!((req.start.0 - 2.0).abs() < 1e-12 && (req.start.1 - 1.0).abs() < 1e-12, "{:?}", req.start);
+        assert!((req.goal.0 - 2.0).abs() < 1e-12 && (req.goal.1 - 4.0).abs() < 1e-12, "{:?}", req.goal);
+        assert_eq!(req.sensor_origin, req.start);
+        // In open space the egocircle's free rays end at its depth around the robot's map position.
+        let depth = n.planner().egocircle().max_depth();
+        assert!(req.points.as_slice().iter().all(|((x, y), _)| ((x - 2.0).hypot(y - 1.0) - depth).abs() < 1e-9));
+        // The planner answers in the map frame; the navigator follows the path in odom.
+        let mut r = GlobalResult::new(16);
+        r.request_seq = req.seq;
+        r.goal_id = 1;
+        r.outcome = GlobalOutcome::Planned;
+        let _ = r.path.copy_from(&[(2.0, 1.0), (2.0, 2.5), (2.0, 4.0)]);
+        n.accept_global(&r);
+        let odom_path: Vec<(f64, f64)> = n.path().to_vec();
+        for (p, want) in odom_path.iter().zip([(0.0, 0.0), (1.5, 0.0), (3.0, 0.0)]) {
+            assert!((p.0 - want.0).abs() < 1e-12 && (p.1 - want.1).abs() < 1e-12, "{odom_path:?}");
+        }
+        // A correction of 0.5 m along map x (odom -y) moves the path in odom, not in the map.
+        let t = S + 50_000_000;
+        n.take_localization(&loc(t, 2.5, 1.0, core::f64::consts::FRAC_PI_2), t).unwrap();
+        step(&mut n, t);
+        let moved = n.path()[2];
+        assert!((moved.0 - 3.0).abs() < 1e-12 && (moved.1 - 0.5).abs() < 1e-12, "{moved:?}");
+    }
+
+    #[test]
+    fn a_stale_transform_stays_in_use_and_is_reported_and_bad_ones_are_counted() {
+        let mut n = nav();
+        n.take_localization(&loc(S, 1.0, 0.0, 0.0), S).unwrap();
+        assert!(n.take_localization(&loc(S + 1, f64::NAN, 0.0, 0.0), S + 1).is_err());
+        assert!(n.take_localization(&loc(S, 1.0, 0.0, 0.0), S + 2).is_err(), "repeated stamp");
+        assert_eq!(n.rejected_localizations(), 2);
+        n.on_goal(&map_goal(1, 4.0, 0.0, S), S);
+        step(&mut n, S);
+        // 3 s later (max_age 2 s): still the last transform, reported stale once.
+        let t = 4 * S;
+        let out = step(&mut n, t);
+        assert_eq!(out.state, PlannerState::Navigating);
+        assert!((out.distance_to_goal - 3.0).abs() < 1e-12, "{}", out.distance_to_goal);
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        assert_eq!(events.iter().filter(|e| matches!(e, NavEvent::LocalizationStale { .. })).count(), 1);
+        assert!(events.iter().any(|e| matches!(e, NavEvent::LocalizationStarted { .. })));
+        assert_eq!(events.iter().filter(|e| matches!(e, NavEvent::LocalizationRejected(_))).count(), 2);
+        assert_eq!(n.alignment().stale_spells(), 1);
+    }
+
     #[test]
     fn implausible_scan_headers_are_rejected_counted_and_named() {
         let mut n = nav();
