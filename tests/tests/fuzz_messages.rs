@@ -169,8 +169,16 @@ fn validation_of_random_bit_patterns_of_every_message_type_follows_the_rules() {
         prop_assert_eq!(validate::check_velocity_command(&c).is_ok(), c.v_x.is_finite() && c.v_y.is_finite() && c.omega.is_finite());
         let mut g: NavGoal = from_bits(seed ^ 3);
         g.command %= 3; // reach both valid codes as well as an invalid one
+        g.frame %= 3; // the same for the frame (odom, map, unknown)
         let expect = match g.command {
-            0 => g.goal_id != 0 && g.x.is_finite() && g.y.is_finite() && g.tolerance.is_finite() && g.tolerance >= 0.0,
+            0 => {
+                g.goal_id != 0
+                    && g.x.is_finite()
+                    && g.y.is_finite()
+                    && g.tolerance.is_finite()
+                    && g.tolerance >= 0.0
+                    && g.frame < 2
+            }
             1 => true,
             _ => false,
         };
@@ -179,7 +187,11 @@ fn validation_of_random_bit_patterns_of_every_message_type_follows_the_rules() {
         prop_assert_eq!(e.engages(), e.engage != 0);
         let st: PlannerStatus = from_bits(seed ^ 5);
         prop_assert_eq!(st.planner_state().is_some(), st.state < 7);
-        prop_assert_eq!(st.status_reason().is_some(), st.reason < 9);
+        prop_assert_eq!(st.status_reason().is_some(), st.reason < 11);
+        let l: Localization = from_bits(seed ^ 10);
+        let t = &l.map_from_odom;
+        let bounded = [t.x, t.y, t.yaw].iter().all(|v| v.is_finite() && v.abs() <= 1e6);
+        prop_assert_eq!(validate::check_localization(&l).is_ok(), bounded && (0.0..=1.0).contains(&l.quality), "{:?}", l);
         let t: Trajectory = from_bits(seed ^ 6);
         prop_assert!(t.valid_poses().len() <= MAX_TRAJECTORY_POSES);
         let _: (WheelCommand, DriveState, SimClock) = (from_bits(seed ^ 7), from_bits(seed ^ 8), from_bits(seed ^ 9));
