@@ -208,7 +208,10 @@ mod tests {
     fn malformed_stale_and_out_of_order_transforms_are_rejected_and_counted() {
         let mut a = Alignment::new(&ServiceConfig::default());
         assert!(matches!(a.take(&loc(S, f64::NAN, 0.0, 0.0), S), Err(LocalizationRejection::Invalid(_))));
-        assert!(matches!(a.take(&Localization { quality: 2.0, ..loc(S, 0.0, 0.0, 0.0) }, S), Err(_)));
+        assert!(matches!(
+            a.take(&Localization { quality: 2.0, ..loc(S, 0.0, 0.0, 0.0) }, S),
+            Err(LocalizationRejection::Invalid(_))
+        ));
         a.take(&loc(S, 1.0, 0.0, 0.0), S).unwrap();
         assert!(matches!(a.take(&loc(S, 2.0, 0.0, 0.0), S + 1), Err(LocalizationRejection::Stamp(_))), "repeated");
         // 3 s old against the default max_age of 2 s.
