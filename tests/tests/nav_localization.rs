@@ -2,7 +2,8 @@
 //! domain): with wheel slip the shim's odometry drifts, so a planner that takes the odom frame
 //! for the map stops where its odometry says the goal is, away from it; with the simulator's
 //! ground-truth localiser on `pgap/localization` (and the goal sent in the map frame) it
-//! reaches the goal.
+//! reaches the goal. The run with the localiser is recorded and replayed: the planner takes the
+//! transforms at the same cycles in the replay, command for command.
 
 use pgap_tests::repo_root;
 use pgap_tests::sim::Scratch;
@@ -18,6 +19,8 @@ fn run(dir: &std::path::Path, localizer: &str) -> serde_json::Value {
     let o = std::process::Command::new(pgap_tests::bin("sim-feeder"))
         .args(["--set", SLIP, "run", "--family", "sector", "--seed", "0", "--robot", "diff-drive"])
         .args(["--timeout", TIMEOUT_S, "--localizer", localizer])
+        .arg("--record")
+        .arg(dir.join(format!("{localizer}.pgaplog")))
         .arg("--scenarios")
         .arg(repo_root().join("worlds/scenarios.csv"))
         .arg("--out")
@@ -46,4 +49,12 @@ fn with_drifting_odometry_the_goal_is_missed_without_a_localiser_and_reached_wit
     assert!(with["final_distance_to_goal_m"].as_f64().unwrap() <= tolerance, "{with}");
     let log = std::fs::read_to_string(dir.0.join("ground-truth/planner-service.log")).unwrap();
     assert!(log.contains("global planning in the map frame"), "the planner took the transform:\n{log}");
+
+    let o = std::process::Command::new(pgap_tests::bin("planner-service"))
+        .arg("replay")
+        .arg(dir.0.join("ground-truth.pgaplog"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("reproduced exactly"), "{text}{}", String::from_utf8_lossy(&o.stderr));
 }
