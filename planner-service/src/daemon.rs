@@ -676,7 +676,9 @@ fn log_thread(mut records: heapless::spsc::Consumer<'_, Record>, stop: &AtomicBo
 fn log(r: Record) {
     match r {
         Record::Nav(e) => match e {
-            NavEvent::GoalAccepted { id, x, y } => tracing::info!(goal = id, x, y, "goal accepted"),
+            NavEvent::GoalAccepted { id, x, y, frame } => {
+                tracing::info!(goal = id, x, y, frame = frame.name(), "goal accepted")
+            }
             NavEvent::GoalRejected(why) => tracing::warn!(%why, "goal rejected"),
             NavEvent::GoalReached { id } => tracing::info!(goal = id, "goal reached"),
             NavEvent::GoalEnded { id, reason } => match reason {

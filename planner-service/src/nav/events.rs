@@ -1,7 +1,7 @@
 //! What the navigator reports: events recorded in the cycle (logged outside it) and the reasons
 //! it refuses an input.
 
-use interfaces::msg::{PlannerState, StatusReason};
+use interfaces::msg::{GoalFrame, PlannerState, StatusReason};
 use interfaces::validate::{GoalError, LocalizationError, OdometryError, ScanError, StampError};
 
 use crate::global::PlanError;
@@ -17,6 +17,8 @@ pub enum NavEvent {
         x: f64,
         /// \[m\]
         y: f64,
+        /// The frame of `x`, `y`.
+        frame: GoalFrame,
     },
     /// A goal message was refused.
     GoalRejected(GoalRejection),

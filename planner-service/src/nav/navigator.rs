@@ -502,7 +502,7 @@ impl Navigator {
                 // An answer still outstanding for an older goal must not delay this one's plan.
                 self.awaiting = 0;
                 self.set_state(PlannerState::Navigating, StatusReason::None);
-                self.event(NavEvent::GoalAccepted { id: goal.goal_id, x: goal.x, y: goal.y });
+                self.event(NavEvent::GoalAccepted { id: goal.goal_id, x: goal.x, y: goal.y, frame });
             }
         }
     }
