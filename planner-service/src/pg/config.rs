@@ -197,7 +197,7 @@ config_section! {
         pub k_x: f64 = 2.0, closed(0.0, 50.0);
         /// k_y: gain on the lateral error [1/s].
         pub k_y: f64 = 3.5, closed(0.0, 50.0);
-        /// k_turn: gain on the heading error [1/s].
+        /// k_turn: gain on the heading error [1/s] (the holonomic preset: 3.0).
         pub k_turn: f64 = 0.5, closed(0.0, 50.0);
         /// lambda_y: lateral error to yaw rate in the nonholonomic conversion [rad/m].
         pub lambda_y: f64 = 1.0, closed(0.0, 50.0);
@@ -286,6 +286,10 @@ impl PgConfig {
         c.scoring.r_max = 0.5;
         // The paper's idealised setting; 4 poses did not help the holonomic robot (measured).
         c.control.lookahead_poses = 2;
+        // The reference's 0.5 lets the heading lag the motion, and with a narrow lidar the robot
+        // then translates into space it never saw; chosen on the development scenarios at every
+        // field of view (README, "Holonomic heading gain").
+        c.control.k_turn = 3.0;
         c
     }
 
