@@ -120,8 +120,7 @@ fn messages_published_by_another_process_arrive_intact() {
     let goals = ipc.subscriber(&topics::GOAL).unwrap();
     let scans = ipc.subscriber(&topics::SCAN).unwrap();
 
-    let goal =
-        NavGoal { stamp_ns: 5, goal_id: 3, x: -2.0, y: 7.5, yaw: 1.0, tolerance: 0.25, command: 0, frame: 0 };
+    let goal = NavGoal { stamp_ns: 5, goal_id: 3, x: -2.0, y: 7.5, yaw: 1.0, tolerance: 0.25, command: 0, frame: 0 };
     let mut scan = LaserScan {
         stamp_ns: 6,
         seq: 8,
