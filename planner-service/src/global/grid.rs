@@ -461,12 +461,7 @@ impl CostGrid {
         }
         cleared
     }
-}
 
-/// [`CostGrid::hit`] of a cell marked without a return's position: its centre.
-const CELL_CENTRE: u16 = 0x8080;
-
-impl CostGrid {
     /// True if the ray from `a` along `d` (length `len`, grid units) passes within the clearing
     /// reach of the return recorded in cell (x, y). A zero-length ray meets everything.
     fn ray_meets_hit(&self, x: usize, y: usize, a: (f64, f64), d: (f64, f64), len: f64) -> bool {
@@ -479,6 +474,9 @@ impl CostGrid {
         (d.0 * py - d.1 * px).abs() / len <= self.clear_reach
     }
 }
+
+/// [`CostGrid::hit`] of a cell marked without a return's position: its centre.
+const CELL_CENTRE: u16 = 0x8080;
 
 /// Or-combines the known map's cells into planning cells: occupied if any overlapping map cell
 /// is, unknown if all of them are.
