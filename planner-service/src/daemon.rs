@@ -715,6 +715,9 @@ fn log(r: Record) {
                 "the map -> odom transform is older than localization.max_age: the last one stays in use"
             ),
             NavEvent::LocalizationFresh => tracing::info!("the map -> odom transform is fresh again"),
+            NavEvent::LocalizationDropped => tracing::warn!(
+                "odometry reset: the map -> odom transform was dropped until the localiser sends one for the new frame"
+            ),
             NavEvent::ClockStep { input, step_ns } => tracing::warn!(
                 input,
                 step_s = step_ns as f64 * 1e-9,

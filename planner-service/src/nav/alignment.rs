@@ -4,7 +4,8 @@
 //! Without any transform the map is the odom frame (identity), exactly as before localisation
 //! existed: every conversion then returns its input unchanged, bit for bit. A stale transform
 //! stays in use (the last estimate is better than none; odometry drifts slowly), with its
-//! staleness counted and reported.
+//! staleness counted and reported. An odometry reset starts a new odom frame: the transform
+//! held, and any computed before the reset, no longer fit it and are dropped.
 
 use interfaces::msg::Localization;
 use interfaces::validate::{self, StampPolicy, StreamClock};
@@ -45,6 +46,9 @@ pub struct Alignment {
     stale: bool,
     rejected: u64,
     stale_spells: u64,
+    /// Stamp (navigator's clock) of the last odometry reset: transforms stamped before it
+    /// belong to the old odom frame.
+    reset_ns: u64,
 }
 
 impl Alignment {
@@ -61,6 +65,7 @@ impl Alignment {
             stale: false,
             rejected: 0,
             stale_spells: 0,
+            reset_ns: 0,
         }
     }
 
@@ -69,7 +74,14 @@ impl Alignment {
     pub fn take(&mut self, loc: &Localization, now_ns: u64) -> Result<Taken, LocalizationRejection> {
         let r = validate::check_localization(loc)
             .map_err(LocalizationRejection::Invalid)
-            .and_then(|()| self.clock.check(&self.policy, loc.stamp_ns, now_ns).map_err(LocalizationRejection::Stamp));
+            .and_then(|()| self.clock.check(&self.policy, loc.stamp_ns, now_ns).map_err(LocalizationRejection::Stamp))
+            .and_then(|stamp| {
+                if stamp.local_stamp_ns < self.reset_ns {
+                    Err(LocalizationRejection::BeforeOdometryReset)
+                } else {
+                    Ok(stamp)
+                }
+            });
         match r {
             Ok(stamp) => {
                 let t = &loc.map_from_odom;
@@ -83,6 +95,18 @@ impl Alignment {
                 Err(e)
             }
         }
+    }
+
+    /// The odometry was reset at `reset_ns` (navigator's clock): drops the transform held and
+    /// refuses those stamped before the reset. True if a transform was held.
+    pub fn forget(&mut self, reset_ns: u64) -> bool {
+        self.reset_ns = reset_ns;
+        self.stale = false;
+        let held = self.latest.take().is_some();
+        if held {
+            self.version += 1;
+        }
+        held
     }
 
     /// Ages the held transform at `now_ns`: reports when it became stale or fresh again.
@@ -218,6 +242,23 @@ mod tests {
         assert!(matches!(a.take(&loc(2 * S, 2.0, 0.0, 0.0), 5 * S), Err(LocalizationRejection::Stamp(_))));
         assert_eq!(a.rejected(), 4);
         assert_eq!(a.map_from_odom(), Some(Pose::new(1.0, 0.0, 0.0)), "the last good one is kept");
+    }
+
+    #[test]
+    fn an_odometry_reset_drops_the_transform_and_refuses_those_of_the_old_frame() {
+        let mut a = Alignment::new(&ServiceConfig::default());
+        a.take(&loc(S, 1.0, 0.0, 0.0), S).unwrap();
+        let v = a.version();
+        assert!(a.forget(S + 500));
+        assert!(!a.is_known() && a.version() > v);
+        assert_eq!(a.to_odom(V2::new(2.0, 3.0)), V2::new(2.0, 3.0), "no transform: identity");
+        // Computed before the reset (for the old frame), delivered after it.
+        assert_eq!(a.take(&loc(S + 400, 1.0, 0.0, 0.0), S + 600), Err(LocalizationRejection::BeforeOdometryReset));
+        assert_eq!(a.rejected(), 1);
+        a.take(&loc(S + 700, -3.0, 0.0, 0.0), S + 700).unwrap();
+        assert_eq!(a.map_from_odom(), Some(Pose::new(-3.0, 0.0, 0.0)));
+        assert!(a.forget(2 * S), "a held transform is reported dropped");
+        assert!(!a.forget(2 * S + 1), "nothing held: nothing dropped");
     }
 
     #[test]

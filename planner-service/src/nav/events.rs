@@ -67,6 +67,9 @@ pub enum NavEvent {
     },
     /// A fresh transform arrived after a stale spell.
     LocalizationFresh,
+    /// The odometry was reset: the map -> odom transform held was dropped until the localiser
+    /// sends one for the new odom frame.
+    LocalizationDropped,
     /// The first transform arrived: global planning moves from the odom frame to the map frame.
     LocalizationStarted {
         /// map_from_odom: x \[m\].
@@ -158,6 +161,8 @@ pub enum LocalizationRejection {
     Invalid(LocalizationError),
     /// Older than `localization.max_age`, from the future, or not newer than the last.
     Stamp(StampError),
+    /// Stamped before the last odometry reset: it maps the old odom frame.
+    BeforeOdometryReset,
 }
 
 impl core::fmt::Display for LocalizationRejection {
@@ -165,6 +170,9 @@ impl core::fmt::Display for LocalizationRejection {
         match self {
             Self::Invalid(e) => write!(f, "{e}"),
             Self::Stamp(e) => write!(f, "{e}"),
+            Self::BeforeOdometryReset => {
+                f.write_str("stamped before the last odometry reset (it maps the old odom frame)")
+            }
         }
     }
 }

@@ -400,6 +400,9 @@ impl Navigator {
             self.drop_path();
             self.request_due = self.goal.is_some();
             self.event(NavEvent::OdometryReset);
+            if self.alignment.forget(stamp.local_stamp_ns) {
+                self.event(NavEvent::LocalizationDropped);
+            }
         }
         self.jump_candidate = None;
         self.odom_clock = clock;
@@ -1236,6 +1239,27 @@ mod tests {
         step(&mut n, t);
         let moved = n.path()[2];
         assert!((moved.0 - 3.0).abs() < 1e-12 && (moved.1 - 0.5).abs() < 1e-12, "{moved:?}");
+    }
+
+    #[test]
+    fn an_odometry_reset_drops_the_transform_of_the_old_frame() {
+        let mut n = nav();
+        n.take_odometry(&odom(S, 0.0, 0.0), S).unwrap();
+        n.take_localization(&loc(S, 1.0, 0.0, 0.0), S).unwrap();
+        // The base restarts its odometry at the origin while standing 30 m away.
+        assert!(n.take_odometry(&odom(S + 10, 30.0, 0.0), S + 10).is_err());
+        n.take_odometry(&odom(S + 20, 30.0, 0.0), S + 20).unwrap();
+        assert!(!n.alignment().is_known());
+        // A transform the localiser computed before the reset arrives late and is refused.
+        assert_eq!(
+            n.take_localization(&loc(S + 15, 1.0, 0.0, 0.0), S + 30),
+            Err(LocalizationRejection::BeforeOdometryReset)
+        );
+        let mut events = Vec::new();
+        n.drain_events(|e| events.push(e));
+        assert!(events.iter().any(|e| matches!(e, NavEvent::LocalizationDropped)), "{events:?}");
+        n.take_localization(&loc(S + 40, -29.0, 0.0, 0.0), S + 40).unwrap();
+        assert!(n.alignment().is_known());
     }
 
     #[test]
