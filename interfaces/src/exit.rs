@@ -9,6 +9,7 @@
 //! | 10 | [`RUN_COLLISION`] | the robot touched an obstacle | `sim-feeder run` |
 //! | 11 | [`RUN_ABORT`] | the planner aborted the goal | `sim-feeder run` |
 //! | 12 | [`RUN_TIMEOUT`] | the run's simulated time limit passed | `sim-feeder run` |
+//! | 13 | [`RUN_OFF_GOAL`] | the planner reported the goal reached, but the robot is outside its tolerance (ground truth) | `sim-feeder run` |
 //! | 20 | [`REPLAY_DIVERGED`] | a replayed command differs from the recorded one | `planner-service replay` |
 //! | 21 | [`REPLAY_UNREPRODUCIBLE`] | the log starts mid-run and its start cannot be reproduced | `planner-service replay` |
 //! | 130 | [`INTERRUPTED`] | stopped by SIGINT or SIGTERM before it was done (128 + SIGINT, as a shell reports it) | `pgap-topic pub` |
@@ -33,6 +34,8 @@ pub const RUN_COLLISION: u8 = 10;
 pub const RUN_ABORT: u8 = 11;
 /// `sim-feeder run`: timeout.
 pub const RUN_TIMEOUT: u8 = 12;
+/// `sim-feeder run`: the planner stopped at the goal by its odometry, away from it in truth.
+pub const RUN_OFF_GOAL: u8 = 13;
 /// `planner-service replay`: the commands diverged.
 pub const REPLAY_DIVERGED: u8 = 20;
 /// `planner-service replay`: the log's start (mid-run) cannot be reproduced.
@@ -41,7 +44,7 @@ pub const REPLAY_UNREPRODUCIBLE: u8 = 21;
 pub const INTERRUPTED: u8 = 130;
 
 /// Every code with its name, in table order (for the documentation test).
-pub const ALL: [(u8, &str); 10] = [
+pub const ALL: [(u8, &str); 11] = [
     (SUCCESS, "SUCCESS"),
     (FAILURE, "FAILURE"),
     (USAGE, "USAGE"),
@@ -49,6 +52,7 @@ pub const ALL: [(u8, &str); 10] = [
     (RUN_COLLISION, "RUN_COLLISION"),
     (RUN_ABORT, "RUN_ABORT"),
     (RUN_TIMEOUT, "RUN_TIMEOUT"),
+    (RUN_OFF_GOAL, "RUN_OFF_GOAL"),
     (REPLAY_DIVERGED, "REPLAY_DIVERGED"),
     (REPLAY_UNREPRODUCIBLE, "REPLAY_UNREPRODUCIBLE"),
     (INTERRUPTED, "INTERRUPTED"),

@@ -384,6 +384,9 @@ config_section! {
         pub goal_tolerance: f64 = 0.5, left_open(0.0, INF);
         /// Timeout in simulated time [s].
         pub timeout_s: f64 = 600.0, left_open(0.0, 1.0e7);
+        /// How long after the planner reports the goal reached the robot may still come to rest
+        /// inside the tolerance [s]; a robot still outside it then ends the run as `off_goal`.
+        pub settle_s: f64 = 2.0, left_open(0.0, INF);
     }
 }
 

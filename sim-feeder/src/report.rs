@@ -20,6 +20,10 @@ pub enum Outcome {
     Abort,
     /// The simulated time limit passed.
     Timeout,
+    /// The planner reported the goal reached and stopped there, but by ground truth the robot
+    /// stayed outside the goal tolerance (its odometry drifted and nothing corrected it): it
+    /// would wait for the timeout, so the run ends once the robot had time to come to rest.
+    OffGoal,
     /// The run could not be completed (a process failed, or it was interrupted).
     Error,
 }
@@ -34,12 +38,25 @@ impl Outcome {
             Outcome::Collision => exit::RUN_COLLISION,
             Outcome::Abort => exit::RUN_ABORT,
             Outcome::Timeout => exit::RUN_TIMEOUT,
+            Outcome::OffGoal => exit::RUN_OFF_GOAL,
         }
     }
 
     /// Every outcome, in report order.
-    pub const ALL: [Outcome; 5] =
-        [Outcome::Success, Outcome::Collision, Outcome::Abort, Outcome::Timeout, Outcome::Error];
+    pub const ALL: [Outcome; 6] =
+        [Outcome::Success, Outcome::Collision, Outcome::Abort, Outcome::Timeout, Outcome::OffGoal, Outcome::Error];
+
+    /// Position in [`Outcome::ALL`].
+    pub const fn index(self) -> usize {
+        match self {
+            Outcome::Success => 0,
+            Outcome::Collision => 1,
+            Outcome::Abort => 2,
+            Outcome::Timeout => 3,
+            Outcome::OffGoal => 4,
+            Outcome::Error => 5,
+        }
+    }
 
     /// Lower-case name.
     pub const fn name(self) -> &'static str {
@@ -48,18 +65,62 @@ impl Outcome {
             Outcome::Collision => "collision",
             Outcome::Abort => "abort",
             Outcome::Timeout => "timeout",
+            Outcome::OffGoal => "off_goal",
             Outcome::Error => "error",
         }
     }
 }
 
+/// What the planner reported for the run's goal, as [`judge`] needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerVerdict {
+    /// Still driving (or nothing reported yet).
+    Driving,
+    /// It aborted the goal.
+    Aborted,
+    /// It reported the goal reached at least the run's settle time ago and has stopped.
+    ReachedAndSettled,
+}
+
+/// Follows the planner's state for the run's goal and tells [`judge`] what it amounts to.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GoalWatch {
+    aborted: bool,
+    /// Simulated time \[s\] at which the planner started reporting the goal reached, while it does.
+    reached_since_s: Option<f64>,
+}
+
+impl GoalWatch {
+    /// Takes the planner's state for the goal at simulated time `elapsed_s`.
+    pub fn observe(&mut self, state: interfaces::msg::PlannerState, elapsed_s: f64) {
+        use interfaces::msg::PlannerState;
+        self.aborted |= state == PlannerState::Aborted;
+        if state == PlannerState::GoalReached {
+            self.reached_since_s.get_or_insert(elapsed_s);
+        } else {
+            self.reached_since_s = None;
+        }
+    }
+
+    /// The verdict at `elapsed_s`, the goal reached counting once `settle_s` has passed.
+    pub fn verdict(&self, elapsed_s: f64, settle_s: f64) -> PlannerVerdict {
+        if self.aborted {
+            PlannerVerdict::Aborted
+        } else if self.reached_since_s.is_some_and(|t| elapsed_s - t >= settle_s) {
+            PlannerVerdict::ReachedAndSettled
+        } else {
+            PlannerVerdict::Driving
+        }
+    }
+}
+
 /// Decides the outcome at one tick from the ground truth and the planner's state; `None` while
-/// the run goes on. A collision wins over everything, then success, abort and timeout.
+/// the run goes on. A collision wins over everything, then success, abort, off goal and timeout.
 pub fn judge(
     collided: bool,
     distance_to_goal: f64,
     tolerance: f64,
-    aborted: bool,
+    planner: PlannerVerdict,
     elapsed_s: f64,
     timeout_s: f64,
 ) -> Option<Outcome> {
@@ -67,8 +128,10 @@ pub fn judge(
         Some(Outcome::Collision)
     } else if distance_to_goal <= tolerance {
         Some(Outcome::Success)
-    } else if aborted {
+    } else if planner == PlannerVerdict::Aborted {
         Some(Outcome::Abort)
+    } else if planner == PlannerVerdict::ReachedAndSettled {
+        Some(Outcome::OffGoal)
     } else if elapsed_s >= timeout_s {
         Some(Outcome::Timeout)
     } else {
@@ -412,15 +475,39 @@ mod tests {
 
     #[test]
     fn outcomes_have_the_documented_exit_codes_and_precedence() {
-        let codes: Vec<u8> = [Outcome::Success, Outcome::Error, Outcome::Collision, Outcome::Abort, Outcome::Timeout]
-            .map(Outcome::exit_code)
-            .into();
-        assert_eq!(codes, [0, 1, 10, 11, 12]);
-        assert_eq!(judge(true, 0.1, 0.5, true, 700.0, 600.0), Some(Outcome::Collision));
-        assert_eq!(judge(false, 0.5, 0.5, true, 700.0, 600.0), Some(Outcome::Success));
-        assert_eq!(judge(false, 0.6, 0.5, true, 700.0, 600.0), Some(Outcome::Abort));
-        assert_eq!(judge(false, 0.6, 0.5, false, 600.0, 600.0), Some(Outcome::Timeout));
-        assert_eq!(judge(false, 0.6, 0.5, false, 599.99, 600.0), None);
+        let codes: Vec<u8> = Outcome::ALL.map(Outcome::exit_code).into();
+        assert_eq!(codes, [0, 10, 11, 12, 13, 1]);
+        assert!(Outcome::ALL.iter().enumerate().all(|(i, o)| o.index() == i));
+        let (driving, aborted, settled) =
+            (PlannerVerdict::Driving, PlannerVerdict::Aborted, PlannerVerdict::ReachedAndSettled);
+        assert_eq!(judge(true, 0.1, 0.5, aborted, 700.0, 600.0), Some(Outcome::Collision));
+        assert_eq!(judge(false, 0.5, 0.5, aborted, 700.0, 600.0), Some(Outcome::Success));
+        // A robot that coasted into the tolerance after the planner stopped it succeeded.
+        assert_eq!(judge(false, 0.5, 0.5, settled, 700.0, 600.0), Some(Outcome::Success));
+        assert_eq!(judge(false, 0.6, 0.5, aborted, 700.0, 600.0), Some(Outcome::Abort));
+        assert_eq!(judge(false, 0.6, 0.5, settled, 700.0, 600.0), Some(Outcome::OffGoal));
+        assert_eq!(judge(false, 0.6, 0.5, settled, 10.0, 600.0), Some(Outcome::OffGoal));
+        assert_eq!(judge(false, 0.6, 0.5, driving, 600.0, 600.0), Some(Outcome::Timeout));
+        assert_eq!(judge(false, 0.6, 0.5, driving, 599.99, 600.0), None);
+    }
+
+    #[test]
+    fn the_goal_counts_as_reached_only_once_the_robot_had_time_to_settle() {
+        use interfaces::msg::PlannerState;
+        let mut w = GoalWatch::default();
+        w.observe(PlannerState::Navigating, 1.0);
+        assert_eq!(w.verdict(1.0, 2.0), PlannerVerdict::Driving);
+        w.observe(PlannerState::GoalReached, 10.0);
+        w.observe(PlannerState::GoalReached, 11.0);
+        assert_eq!(w.verdict(11.9, 2.0), PlannerVerdict::Driving);
+        assert_eq!(w.verdict(12.0, 2.0), PlannerVerdict::ReachedAndSettled);
+        // A goal the planner takes up again (its odometry moved) starts the wait afresh.
+        w.observe(PlannerState::Navigating, 12.5);
+        w.observe(PlannerState::GoalReached, 13.0);
+        assert_eq!(w.verdict(14.0, 2.0), PlannerVerdict::Driving);
+        w.observe(PlannerState::Aborted, 14.0);
+        w.observe(PlannerState::GoalReached, 14.1);
+        assert_eq!(w.verdict(20.0, 2.0), PlannerVerdict::Aborted);
     }
 
     #[test]

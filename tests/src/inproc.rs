@@ -20,7 +20,7 @@ use planner_service::global::GlobalPlanner;
 use planner_service::nav::Navigator;
 use sim_feeder::config::{RobotModel, SimConfig};
 use sim_feeder::lockstep::{LockstepDriver, Participants, Pipeline, SensorFrame};
-use sim_feeder::report::{self, Outcome, Picture, Point};
+use sim_feeder::report::{self, GoalWatch, Outcome, Picture, Point};
 use sim_feeder::scenario::Scenario;
 use sim_feeder::sim::SIM_START_NS;
 use sim_feeder::{Sim, World};
@@ -101,7 +101,8 @@ pub fn run_with_snapshots(
         },
         goal_tolerance: sim_cfg.run.goal_tolerance,
         timeout_s: sim_cfg.run.timeout_s,
-        aborted: false,
+        settle_s: sim_cfg.run.settle_s,
+        watch: GoalWatch::default(),
         planner_state: String::new(),
         last_path: Vec::new(),
         planned: false,
@@ -171,7 +172,8 @@ struct Stack<'a> {
     goal: NavGoal,
     goal_tolerance: f64,
     timeout_s: f64,
-    aborted: bool,
+    settle_s: f64,
+    watch: GoalWatch,
     planner_state: String,
     last_path: Vec<(f64, f64)>,
     /// The tick's outputs, handed to the simulation in `collect`.
@@ -228,7 +230,7 @@ impl Participants for Stack<'_> {
                 omega: out.command.omega,
             };
             self.planner_state = format!("{}/{}", out.state.name(), out.reason.name());
-            self.aborted = out.state == interfaces::msg::PlannerState::Aborted;
+            self.watch.observe(out.state, (now - SIM_START_NS) as f64 * 1e-9);
             match self.model {
                 RobotModel::DiffDrive => {
                     let _ = self.shim.on_command(&cmd, now);
@@ -268,7 +270,7 @@ impl Participants for Stack<'_> {
             sim.collision().is_some(),
             to_goal,
             self.goal_tolerance,
-            self.aborted,
+            self.watch.verdict(sim.elapsed_s(), self.settle_s),
             sim.elapsed_s(),
             self.timeout_s,
         );

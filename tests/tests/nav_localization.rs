@@ -1,6 +1,7 @@
 //! Map alignment with the real stack (planner-service, driver-shim, sim-feeder in a private
 //! domain): with wheel slip the shim's odometry drifts, so a planner that takes the odom frame
-//! for the map stops where its odometry says the goal is, away from it; with the simulator's
+//! for the map stops where its odometry says the goal is, away from it (the run's outcome
+//! `off_goal`); with the simulator's
 //! ground-truth localiser on `pgap/localization` (and the goal sent in the map frame) it
 //! reaches the goal. The run with the localiser is recorded and replayed: the planner takes the
 //! transforms at the same cycles in the replay, command for command.
@@ -39,10 +40,12 @@ fn with_drifting_odometry_the_goal_is_missed_without_a_localiser_and_reached_wit
     let without = run(&dir.0, "none");
     let tolerance = without["goal_tolerance_m"].as_f64().unwrap();
     let missed_by = without["final_distance_to_goal_m"].as_f64().unwrap();
-    assert_ne!(without["outcome"], "success", "{without}");
     assert!(missed_by > tolerance, "the drift should leave the robot off the goal: {without}");
-    // The planner believes it arrived: its odometry says so.
+    // The planner believes it arrived: its odometry says so. The run ends as such once the robot
+    // had time to settle, not by the timeout.
     assert_eq!(without["planner_state"], "goal_reached", "{without}");
+    assert_eq!(without["outcome"], "off_goal", "{without}");
+    assert!(without["sim_time_s"].as_f64().unwrap() < TIMEOUT_S.parse::<f64>().unwrap() - 10.0, "{without}");
 
     let with = run(&dir.0, "ground-truth");
     assert_eq!(with["outcome"], "success", "{with}");

@@ -25,11 +25,11 @@ fn a_bench_runs_both_planners_aggregates_them_and_keeps_a_replayable_log_of_each
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("runs=2 success=0 collision=0 abort=0 timeout=2 error=0"), "{stdout}");
+    assert!(stdout.contains("runs=2 success=0 collision=0 abort=0 timeout=2 off_goal=0 error=0"), "{stdout}");
 
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    for key in ["runs", "success", "collision", "abort", "timeout"] {
+    for key in ["runs", "success", "collision", "abort", "timeout", "off_goal"] {
         assert!(summary[key].is_u64(), "{key}: {summary}");
     }
     assert_eq!(summary["runs"], 2);

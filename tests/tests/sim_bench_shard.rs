@@ -81,9 +81,18 @@ fn two_slices_merged_give_the_unsharded_benchs_runs_and_figures() {
         assert!(merged.join(run_dir).join("result.json").is_file(), "{run_dir} copied into the merged campaign");
     }
     let (a, b) = (json(&merged.join("summary.json")), json(&whole.join("summary.json")));
-    for key in
-        ["runs", "success", "collision", "abort", "timeout", "error", "sim_s", "success_ci95", "candidate_cycles"]
-    {
+    for key in [
+        "runs",
+        "success",
+        "collision",
+        "abort",
+        "timeout",
+        "off_goal",
+        "error",
+        "sim_s",
+        "success_ci95",
+        "candidate_cycles",
+    ] {
         assert_eq!(a[key], b[key], "summary {key}");
     }
     for group in ["per_fov", "per_family", "per_robot", "per_variant"] {

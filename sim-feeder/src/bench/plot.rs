@@ -1,5 +1,5 @@
 //! Outcome-share bar charts in the style of the paper's figures: one stacked bar per group
-//! (success, collision, abort, timeout as shares of the executed runs) with the success
+//! (success, collision, abort, timeout, off goal as shares of the executed runs) with the success
 //! percentage above it, and one bar per configuration (planner, variant) within a group when
 //! several ran.
 
@@ -10,11 +10,12 @@ use super::{PlannerKind, RunRow};
 use crate::report::Outcome;
 
 /// The stacked segments, bottom to top, with their colours.
-const SEGMENTS: [(Outcome, &str); 4] = [
+const SEGMENTS: [(Outcome, &str); 5] = [
     (Outcome::Success, "#2e7d32"),
     (Outcome::Collision, "#c62828"),
     (Outcome::Abort, "#ef6c00"),
     (Outcome::Timeout, "#78909c"),
+    (Outcome::OffGoal, "#8e24aa"),
 ];
 
 /// One bar: the runs of one configuration in one group.

@@ -143,18 +143,19 @@ fn rate_ci(rate: Option<f64>, ci: Option<[f64; 2]>) -> String {
     }
 }
 
-const TABLE_COLUMNS: usize = 22;
-const TABLE_HEAD: &str = "| runs | success | collision | abort | timeout | error | success % | success 95 % CI | collision % | collision 95 % CI | time to goal s | sim s | realtime factor | cycle p50 µs | cycle p99 µs | cycle max µs | allocs/cycle max | cycles gap % | direct % | kept % | none % | on direct-goal trajectory % |";
+const TABLE_COLUMNS: usize = 23;
+const TABLE_HEAD: &str = "| runs | success | collision | abort | timeout | off goal | error | success % | success 95 % CI | collision % | collision 95 % CI | time to goal s | sim s | realtime factor | cycle p50 µs | cycle p99 µs | cycle max µs | allocs/cycle max | cycles gap % | direct % | kept % | none % | on direct-goal trajectory % |";
 
 fn counts_cells(c: &Counts) -> String {
     let sh = &c.candidate_shares;
     format!(
-        "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+        "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
         c.runs,
         c.success,
         c.collision,
         c.abort,
         c.timeout,
+        c.off_goal,
         c.error,
         pct(c.success_rate),
         interval(c.success_ci95),
@@ -456,7 +457,7 @@ mod tests {
         assert!(md.contains("Error: `child failed`"));
         // Overall row: 6 runs, 2 successes of 5 executed, with the Wilson intervals of 2 of 5
         // (11.8-76.9 %) and 1 of 5 collisions (3.6-62.4 %).
-        assert!(md.contains("| 6 | 2 | 1 | 1 | 1 | 1 | 40.0 | 11.8–76.9 | 20.0 | 3.6–62.4 |"), "{md}");
+        assert!(md.contains("| 6 | 2 | 1 | 1 | 1 | 0 | 1 | 40.0 | 11.8–76.9 | 20.0 | 3.6–62.4 |"), "{md}");
         assert!(
             md.contains("## Per variant") && md.contains("### Variant default: the planner's configuration as it is")
         );

@@ -15,7 +15,7 @@ use crate::stats::{CandidateCounts, CycleHistogram, Z_95, wilson_interval};
 pub const DEFINITIONS: [(&str, &str); 13] = [
     (
         "runs",
-        "runs that ended (each with exactly one outcome: success, collision, abort, timeout, or error when it could not be executed or gave no usable result); runs stopped by an interruption are not counted",
+        "runs that ended (each with exactly one outcome: success, collision, abort, timeout, off_goal (the planner stopped reporting the goal reached, outside its tolerance by ground truth), or error when it could not be executed or gave no usable result); runs stopped by an interruption are not counted",
     ),
     ("success_rate", "success / (runs - error): the share of the executed runs that reached the goal"),
     ("collision_rate", "collision / (runs - error)"),
@@ -55,7 +55,7 @@ pub const DEFINITIONS: [(&str, &str); 13] = [
 /// Accumulates the figures of a set of runs.
 #[derive(Debug, Clone, Default)]
 pub struct Tally {
-    counts: [u64; 5],
+    counts: [u64; Outcome::ALL.len()],
     sim_s: f64,
     success_sim_s: f64,
     run_wall_s: f64,
@@ -68,8 +68,7 @@ pub struct Tally {
 impl Tally {
     /// Adds one run.
     pub fn add(&mut self, row: &RunRow) {
-        let i = Outcome::ALL.iter().position(|o| *o == row.outcome).unwrap_or(4);
-        self.counts[i] += 1;
+        self.counts[row.outcome.index()] += 1;
         // Runs that gave a result count with their time, also when they ended in an error.
         self.sim_s += row.sim_time_s.unwrap_or(0.0);
         self.run_wall_s += row.wall_time_s.unwrap_or(0.0);
@@ -88,7 +87,7 @@ impl Tally {
 
     /// Runs that ended with `outcome`.
     pub fn count(&self, outcome: Outcome) -> u64 {
-        self.counts[Outcome::ALL.iter().position(|o| *o == outcome).unwrap_or(4)]
+        self.counts[outcome.index()]
     }
 
     /// The figures.
@@ -106,6 +105,7 @@ impl Tally {
             collision: self.count(Outcome::Collision),
             abort: self.count(Outcome::Abort),
             timeout: self.count(Outcome::Timeout),
+            off_goal: self.count(Outcome::OffGoal),
             error: self.count(Outcome::Error),
             success_rate: rate(self.count(Outcome::Success)),
             success_ci95: ci(self.count(Outcome::Success)),
@@ -177,6 +177,8 @@ pub struct Counts {
     pub abort: u64,
     /// Timeouts.
     pub timeout: u64,
+    /// Runs the planner ended at the goal by its odometry, away from it by ground truth.
+    pub off_goal: u64,
     /// Runs that could not be executed or gave no usable result.
     pub error: u64,
     /// success / (runs - error).
@@ -585,6 +587,7 @@ pub(crate) mod tests {
             "collision",
             "abort",
             "timeout",
+            "off_goal",
             "error",
             "sim_s",
             "wall_s",

@@ -191,13 +191,14 @@ fn write_outputs(out: &Path, rows: &[RunRow], info: BenchInfo, record: &ShardRec
 fn print_summary(summary: &Summary, out: &Path) -> u8 {
     let o = &summary.overall;
     println!(
-        "runs={} success={} collision={} abort={} timeout={} error={} sim_s={:.0} wall_s={:.1} \
+        "runs={} success={} collision={} abort={} timeout={} off_goal={} error={} sim_s={:.0} wall_s={:.1} \
          realtime_factor={} planner_cycle_us_p50={} p99={} max={} allocs_per_cycle_max={} report={}",
         o.runs,
         o.success,
         o.collision,
         o.abort,
         o.timeout,
+        o.off_goal,
         o.error,
         o.sim_s,
         summary.wall_s,

@@ -28,7 +28,7 @@ use interfaces::{Domain, Ipc, Publisher, ShutdownFlag, Subscriber, topics};
 use sim_feeder::config::{LocalizerSource, RobotModel};
 use sim_feeder::localizer::GroundTruthLocalizer;
 use sim_feeder::lockstep::{LockstepDriver, Participants, Pipeline, SensorFrame};
-use sim_feeder::report::{self, CollisionReport, Outcome, Picture, Point, RecordReport, RunResult};
+use sim_feeder::report::{self, CollisionReport, GoalWatch, Outcome, Picture, Point, RecordReport, RunResult};
 use sim_feeder::scenario::{self, Scenario};
 use sim_feeder::sim::SIM_START_NS;
 use sim_feeder::stats::{LatencyFigures, LatencyTally, PlannerFigures, PlannerTally};
@@ -397,7 +397,7 @@ struct PlannerView {
     acknowledged: bool,
     /// A status of any goal arrived: the planner is up.
     alive: bool,
-    aborted: bool,
+    watch: GoalWatch,
     state: Option<PlannerState>,
     reason: Option<StatusReason>,
     trajectories: Vec<Vec<Point>>,
@@ -409,7 +409,8 @@ struct PlannerView {
 }
 
 impl PlannerView {
-    fn status(&mut self, s: &PlannerStatus) {
+    /// Takes a status of the planner, arrived at simulated time `elapsed_s`.
+    fn status(&mut self, s: &PlannerStatus, elapsed_s: f64) {
         self.alive = true;
         self.tally.status(s);
         self.latency.status(s);
@@ -419,8 +420,8 @@ impl PlannerView {
         self.acknowledged = true;
         self.state = s.planner_state();
         self.reason = s.status_reason();
-        if self.state == Some(PlannerState::Aborted) {
-            self.aborted = true;
+        if let Some(state) = self.state {
+            self.watch.observe(state, elapsed_s);
         }
     }
 
@@ -620,7 +621,7 @@ impl<'a> RunParticipants<'a> {
                 bail!("the daemons did not start within {} s", self.cfg.clock.start_timeout_s);
             }
             let view = &mut *self.view;
-            self.status.drain(|s| view.status(s))?;
+            self.status.drain(|s| view.status(s, 0.0))?;
             if let Some(d) = &self.drive_states {
                 d.drain(|_| shim_seen = true)?;
             }
@@ -792,9 +793,10 @@ impl Participants for RunParticipants<'_> {
             Received::Wheels(m) => rec.put(TopicId::WheelCmd, tick_ns, m),
             Received::Velocity(m) => rec.put(TopicId::CmdVel, tick_ns, m),
         });
+        let elapsed_s = sim.elapsed_s();
         self.status.drain(|s| {
             rec.put(TopicId::PlannerStatus, tick_ns, s);
-            view.status(s);
+            view.status(s, elapsed_s);
         })?;
         self.trajectories.drain(|t| {
             rec.put(TopicId::Trajectory, tick_ns, t);
@@ -813,7 +815,7 @@ impl Participants for RunParticipants<'_> {
             sim.collision().is_some(),
             to_goal,
             run.goal_tolerance,
-            view.aborted,
+            view.watch.verdict(sim.elapsed_s(), run.settle_s),
             sim.elapsed_s(),
             run.timeout_s,
         );

@@ -70,7 +70,7 @@ fn main() -> Result<()> {
         std::fs::create_dir_all(dir)?;
     }
     let queue = Mutex::new(todo.into_iter());
-    let tally = Mutex::new((0usize, 0usize, 0usize, 0usize, 0usize));
+    let tally = Mutex::new((0usize, 0usize, 0usize, 0usize, 0usize, 0usize));
     std::thread::scope(|s| {
         for _ in 0..cli.jobs.max(1) {
             s.spawn(|| loop {
@@ -92,6 +92,7 @@ fn main() -> Result<()> {
                             "collision" => t.1 += 1,
                             "abort" => t.2 += 1,
                             "timeout" => t.3 += 1,
+                            "off_goal" => t.5 += 1,
                             _ => t.4 += 1,
                         }
                         if let Some(dir) = &cli.svg {
@@ -104,6 +105,6 @@ fn main() -> Result<()> {
         }
     });
     let t = tally.into_inner().unwrap();
-    println!("success {} collision {} abort {} timeout {} error {}", t.0, t.1, t.2, t.3, t.4);
+    println!("success {} collision {} abort {} timeout {} off_goal {} error {}", t.0, t.1, t.2, t.3, t.5, t.4);
     Ok(())
 }
