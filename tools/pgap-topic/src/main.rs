@@ -202,6 +202,10 @@ enum Command {
         /// Pixels per metre.
         #[arg(long, default_value_t = 40.0, value_parser = pixels_per_metre)]
         scale: f64,
+        /// Draw only a square of this half-width [m] around the robot at the moment drawn (a
+        /// close-up); by default the whole map.
+        #[arg(long, value_name = "METRES", value_parser = half_width)]
+        around: Option<f64>,
     },
     /// Remove what a domain leaves behind once every process of it has exited (or was killed):
     /// the resources of dead processes, iceoryx2's management segment in /dev/shm and the empty
@@ -228,6 +232,13 @@ fn pixels_per_metre(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && (1.0..=400.0).contains(&v) => Ok(v),
         _ => Err(format!("'{s}' is not a scale from 1 to 400 pixels per metre")),
+    }
+}
+
+fn half_width(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.1..=1000.0).contains(&v) => Ok(v),
+        _ => Err(format!("'{s}' is not a half-width from 0.1 to 1000 m")),
     }
 }
 
@@ -360,8 +371,8 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Render { input, output, at, map, scale } => {
-            let opts = pgap_topic::render::RenderOptions { at_s: at, map, pixels_per_m: scale };
+        Command::Render { input, output, at, map, scale, around } => {
+            let opts = pgap_topic::render::RenderOptions { at_s: at, map, pixels_per_m: scale, around_m: around };
             let r = pgap_topic::render::render_file(&input, &output, &opts)?;
             println!(
                 "{}: {} x {} pixels at {:.2} s into the log, {}",

@@ -50,6 +50,9 @@ pub struct RenderOptions {
     pub map: Option<PathBuf>,
     /// Pixels per metre.
     pub pixels_per_m: f64,
+    /// Draw only a square of this half-width \[m\] centred on the robot at the moment drawn
+    /// (`None`: the whole map).
+    pub around_m: Option<f64>,
 }
 
 /// What was drawn.
@@ -193,12 +196,13 @@ pub fn render_file(input: &Path, output: &Path, opts: &RenderOptions) -> Result<
     });
 
     // Bounds: the map, else what is drawn, with a margin.
-    let (x0, y0, x1, y1) = match &map {
-        Some(m) => {
+    let (x0, y0, x1, y1) = match (&map, opts.around_m) {
+        (_, Some(r)) => (pose.x - r, pose.y - r, pose.x + r, pose.y + r),
+        (Some(m), None) => {
             let (ox, oy) = m.origin();
             (ox, oy, ox + m.width() as f64 * m.resolution(), oy + m.height() as f64 * m.resolution())
         }
-        None => {
+        (None, None) => {
             let pts = path.iter().map(|(_, p)| (p.x, p.y)).chain(goal.map(|g| (g.x, g.y)));
             let (mut a, mut b, mut c, mut d) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
             for (x, y) in pts {
