@@ -112,7 +112,7 @@ impl DwaPlanner {
     pub fn new(pg: PgConfig, cfg: DwaConfig, period: f64) -> Self {
         let steps = (cfg.sim_time / cfg.sim_step).ceil() as usize + 2;
         let mut ego = Egocircle::new(pg.egocircle.bins, pg.egocircle.max_depth);
-        ego.set_self_radius(pg.robot.footprint.inscribed_radius() + pg.egocircle.unknown_free);
+        ego.set_self_radius(pg.robot.footprint.inscribed_radius(), pg.egocircle.unknown_free);
         Self {
             ego,
             rollout: FixedVec::with_capacity(steps),
@@ -168,6 +168,8 @@ impl DwaPlanner {
         let steps = (self.cfg.sim_time / self.cfg.sim_step).round() as usize;
         let dt = self.cfg.sim_step;
         let margin = self.pg.scoring.collision_margin;
+        let known_horizon = self.pg.egocircle.known_horizon;
+        let mut along = 0.0;
         for _ in 0..steps {
             // Exact arc for the unicycle part, the lateral velocity rotated along.
             let v = V2::new(c.v_x, c.v_y);
@@ -180,7 +182,9 @@ impl DwaPlanner {
             };
             let d = rotate(step, p.yaw);
             p = Pose::new(p.x + d.x, p.y + d.y, wrap(p.yaw + dth));
-            if self.ego.footprint_collides(&p, &self.pg.robot.footprint, margin) {
+            along += d.norm();
+            let (_, hit) = self.ego.check_pose_along(&p, &self.pg.robot.footprint, margin, 0.0, along, known_horizon);
+            if hit {
                 return false;
             }
             let _ = self.rollout.push(p);

@@ -85,6 +85,36 @@ impl Egocircle {
     /// One pass for a trajectory pose: the distance from its position to the nearest obstacle
     /// point (capped at `cap`), and the perception-space collision check of the footprint.
     pub fn check_pose(&self, pose: &Pose, footprint: &Footprint, margin: f64, cap: f64) -> (f64, bool) {
+        self.check_pose_against(pose, footprint, margin, cap, &self.limit)
+    }
+
+    /// The check of a pose `along` metres of path into a candidate trajectory: within
+    /// `known_horizon` \[m\] the footprint must lie in the known free space
+    /// ([`Egocircle::check_pose`]); beyond it, as in the paper, space never observed counts as
+    /// free and only the obstacles bound the footprint.
+    pub fn check_pose_along(
+        &self,
+        pose: &Pose,
+        footprint: &Footprint,
+        margin: f64,
+        cap: f64,
+        along: f64,
+        known_horizon: f64,
+    ) -> (f64, bool) {
+        let free = if along <= known_horizon { &self.limit } else { &self.reach };
+        self.check_pose_against(pose, footprint, margin, cap, free)
+    }
+
+    /// The check against `free`, how far each bin's ray may reach (at most its range, and at
+    /// least the known-free limit the bin visit is pruned by).
+    fn check_pose_against(
+        &self,
+        pose: &Pose,
+        footprint: &Footprint,
+        margin: f64,
+        cap: f64,
+        free: &[f64],
+    ) -> (f64, bool) {
         let q = pose.pos();
         let rho = q.norm();
         let mut best2 = cap * cap;
@@ -113,7 +143,7 @@ impl Egocircle {
                     let disc = r2 - across * across;
                     if disc >= 0.0 {
                         let t_far = along + disc.sqrt();
-                        if t_far > 0.0 && t_far > self.limit[k] {
+                        if t_far > 0.0 && t_far > free[k] {
                             hit = true;
                         }
                     }
@@ -142,7 +172,7 @@ impl Egocircle {
                     let (c, s) = (self.cos[k], self.sin[k]);
                     let d = V2::new(cy * c + sy * s, -sy * c + cy * s);
                     if let Some(t_far) = ray_box_far(o, d, f, b, h)
-                        && t_far > self.limit[k]
+                        && t_far > free[k]
                     {
                         hit = true;
                     }

@@ -10,9 +10,12 @@
 //! that says nothing (NaN, negative, below range_min) leaves its bin as it was.
 //!
 //! Besides the obstacles the egocircle tracks how far each bearing is *known* to be free: up to
-//! the nearest return, or up to the sensor's range where it saw nothing, carried along with the
-//! odometry like the obstacles. A bearing never observed (behind a narrow field of view) is not
-//! free, only unknown, and the perception-space collision check keeps the footprint out of it.
+//! the nearest return, or up to the sensor's range where it saw nothing. That is a star-shaped
+//! region around the robot; when the robot moves, the region is carried as a polygon and each
+//! new bearing keeps only what lies inside it (a ray from the new position may cross space no
+//! ray from the old one saw, e.g. the far side of a post the robot drives past). A bearing never
+//! observed (behind a narrow field of view) is not free, only unknown, and the perception-space
+//! collision check keeps the footprint out of it.
 //!
 //! This file holds the storage and its queries; a scan comes in through `ingest.rs`
 //! ([`Egocircle::update`]), and the footprint check is in `collision.rs`.
@@ -38,6 +41,9 @@ pub struct Egocircle {
     pub(super) py: Vec<f64>,
     /// Range per bin (max_depth when empty).
     pub(super) range: Vec<f64>,
+    /// Range per bin up to its obstacle, unbounded where the bin holds none: how far the
+    /// footprint may reach along it where space never observed counts as free.
+    pub(super) reach: Vec<f64>,
     /// Range per bin reduced by the footprint (local-goal visibility only).
     pub(super) inflated: Vec<f64>,
     pub(super) min_range: f64,
@@ -50,20 +56,31 @@ pub struct Egocircle {
     pub(super) scan_r: Vec<f64>,
     pub(super) observed: Vec<bool>,
     pub(super) beams: BeamTable,
-    /// Boundary of the space known to be free along each bin (robot frame): the nearest return,
-    /// or where the sensor's range ended; NaN where the bin was never observed.
-    pub(super) fx: Vec<f64>,
-    pub(super) fy: Vec<f64>,
-    pub(super) next_fx: Vec<f64>,
-    pub(super) next_fy: Vec<f64>,
+    /// How far along each bin's centre ray space is known to be free [m]: up to the nearest
+    /// return, or where the sensor's range ended; NaN where the bin was never observed. The
+    /// known free space is the star-shaped region these ranges bound.
+    pub(super) fr: Vec<f64>,
+    /// Exact bearing of each bin's free-space boundary point (a beam's own bearing, within the
+    /// bin), so that carrying it along with the odometry loses nothing.
+    pub(super) fa: Vec<f64>,
     pub(super) next_fr: Vec<f64>,
-    pub(super) scan_fx: Vec<f64>,
-    pub(super) scan_fy: Vec<f64>,
+    pub(super) next_fa: Vec<f64>,
     pub(super) scan_fr: Vec<f64>,
+    pub(super) scan_fa: Vec<f64>,
+    /// Scratch for carrying the free region: its boundary vertices in the new frame, their
+    /// bins, and per new bin the distance at which its ray leaves the old region.
+    pub(super) vx: Vec<f64>,
+    pub(super) vy: Vec<f64>,
+    pub(super) vbin: Vec<u32>,
+    pub(super) exit: Vec<f64>,
     /// Range up to which each bin is known free (an obstacle, the end of the free space, or
     /// the robot's own radius for a bin never observed) [m].
     pub(super) limit: Vec<f64>,
-    /// Radius of the robot's own body: space it occupies is free even if never observed [m].
+    /// Radius of the robot's body: the space it occupies was free, and stays known free when
+    /// the free region is carried along [m].
+    pub(super) body_radius: f64,
+    /// The body radius plus the margin of unobserved space trusted around the robot [m]; only
+    /// ever around the current pose, never carried.
     pub(super) self_radius: f64,
     /// Bins whose `limit` is within [`NEAR_RANGE`], for queries close to the robot.
     pub(super) near: FixedVec<u32>,
@@ -100,6 +117,7 @@ impl Egocircle {
             px: nan.clone(),
             py: nan.clone(),
             range: vec![max_depth; bins],
+            reach: vec![f64::INFINITY; bins],
             inflated: vec![max_depth; bins],
             min_range: max_depth,
             next_px: nan.clone(),
@@ -115,15 +133,18 @@ impl Egocircle {
                 sin: FixedVec::with_capacity(MAX_BEAMS),
                 bin: FixedVec::with_capacity(MAX_BEAMS),
             },
-            fx: vec![f64::NAN; bins],
-            fy: vec![f64::NAN; bins],
-            next_fx: vec![f64::NAN; bins],
-            next_fy: vec![f64::NAN; bins],
+            fr: vec![f64::NAN; bins],
+            fa: (0..bins).map(angle).collect(),
             next_fr: vec![f64::INFINITY; bins],
-            scan_fx: vec![f64::NAN; bins],
-            scan_fy: vec![f64::NAN; bins],
+            next_fa: (0..bins).map(angle).collect(),
             scan_fr: vec![f64::INFINITY; bins],
+            scan_fa: (0..bins).map(angle).collect(),
+            vx: vec![0.0; bins],
+            vy: vec![0.0; bins],
+            vbin: vec![0; bins],
+            exit: vec![f64::INFINITY; bins],
             limit: vec![0.0; bins],
+            body_radius: 0.0,
             self_radius: 0.0,
             near: FixedVec::with_capacity(bins),
         }
@@ -219,10 +240,12 @@ impl Egocircle {
         (!self.px[k].is_nan()).then(|| V2::new(self.px[k], self.py[k]))
     }
 
-    /// Sets how far around the robot space counts as free even where never observed \[m\]: the
-    /// robot's own body plus whatever margin the caller trusts.
-    pub fn set_self_radius(&mut self, radius: f64) {
-        self.self_radius = radius.max(0.0);
+    /// Sets the radius of the robot's body \[m\] (known free wherever the robot has been) and
+    /// the margin beyond it \[m\] that counts as free around the current pose even where never
+    /// observed.
+    pub fn set_self_radius(&mut self, body_radius: f64, unobserved_margin: f64) {
+        self.body_radius = body_radius.max(0.0);
+        self.self_radius = self.body_radius + unobserved_margin.max(0.0);
         self.refresh_ranges(0.0);
     }
 
@@ -232,10 +255,12 @@ impl Egocircle {
         self.limit[self.wrap_index(i)]
     }
 
-    /// True if bin `i` was never observed (or not since the robot moved away from what it saw).
+    /// True if nothing beyond the robot's body is known free along bin `i` (never observed, or
+    /// not visible from where the robot is now).
     #[inline]
     pub fn is_unknown(&self, i: isize) -> bool {
-        self.fx[self.wrap_index(i)].is_nan()
+        let free = self.fr[self.wrap_index(i)];
+        free.is_nan() || free <= self.body_radius
     }
 
     /// Smallest range of the whole egocircle (the radius of the free disc around the robot) \[m\].
@@ -261,8 +286,7 @@ impl Egocircle {
     pub fn clear(&mut self) {
         self.px.fill(f64::NAN);
         self.py.fill(f64::NAN);
-        self.fx.fill(f64::NAN);
-        self.fy.fill(f64::NAN);
+        self.fr.fill(f64::NAN);
         self.refresh_ranges(0.0);
     }
 
@@ -275,12 +299,9 @@ impl Egocircle {
             let (x, y) = (self.px[k], self.py[k]);
             let r = if x.is_nan() { self.max_depth } else { (x * x + y * y).sqrt() };
             self.range[k] = r;
+            self.reach[k] = if x.is_nan() { f64::INFINITY } else { r };
             min_range = min_range.min(r);
-            let free = if self.fx[k].is_nan() {
-                self.self_radius
-            } else {
-                (self.fx[k] * self.fx[k] + self.fy[k] * self.fy[k]).sqrt().max(self.self_radius)
-            };
+            let free = if self.fr[k].is_nan() { self.self_radius } else { self.fr[k].max(self.self_radius) };
             let limit = if x.is_nan() { free } else { r.min(free) };
             self.limit[k] = limit;
             if limit <= NEAR_RANGE {
@@ -288,15 +309,15 @@ impl Egocircle {
             }
         }
         self.min_range = min_range;
-        // The inflated copy shrinks around obstacles and around the edge of the known space.
-        for k in 0..self.n {
-            self.inflated[k] = self.range[k].min(self.limit[k]);
-        }
+        // The inflated copy (local-goal and gap visibility) shrinks around obstacles only, as in
+        // the paper: whether a trajectory may enter space never observed is the collision
+        // check's to say (within the known horizon), not visibility's.
+        self.inflated.copy_from_slice(&self.range);
         if inflation <= 0.0 {
             return;
         }
         for k in 0..self.n {
-            let r = self.limit[k];
+            let r = self.range[k];
             if self.px[k].is_nan() && r >= self.max_depth {
                 continue;
             }
@@ -335,8 +356,8 @@ impl Egocircle {
             self.px[k] = self.cos[k] * range;
             self.py[k] = self.sin[k] * range;
             // The free space of the bin ends at its obstacle.
-            self.fx[k] = self.px[k];
-            self.fy[k] = self.py[k];
+            self.fr[k] = range;
+            self.fa[k] = self.angle(k as isize);
         } else {
             self.px[k] = f64::NAN;
             self.py[k] = f64::NAN;
@@ -344,15 +365,23 @@ impl Egocircle {
         self.refresh_ranges(inflation);
     }
 
+    /// Test helper and tools: forgets what bin `i` held (never observed).
+    pub fn forget_bin(&mut self, i: isize) {
+        let k = self.wrap_index(i);
+        self.px[k] = f64::NAN;
+        self.py[k] = f64::NAN;
+        self.fr[k] = f64::NAN;
+        self.refresh_ranges(0.0);
+    }
+
     /// Test helper and tools: marks every bin known free up to `range` (obstacles stay).
     pub fn set_known_free(&mut self, range: f64, inflation: f64) {
         for k in 0..self.n {
-            self.fx[k] = self.cos[k] * range;
-            self.fy[k] = self.sin[k] * range;
-            if !self.px[k].is_nan() {
-                self.fx[k] = self.px[k];
-                self.fy[k] = self.py[k];
-            }
+            (self.fr[k], self.fa[k]) = if self.px[k].is_nan() {
+                (range, self.angle(k as isize))
+            } else {
+                (self.px[k].hypot(self.py[k]), self.py[k].atan2(self.px[k]))
+            };
         }
         self.refresh_ranges(inflation);
     }
@@ -391,10 +420,10 @@ mod tests {
                 e.set_bin(k as isize, r.unwrap_or(f64::INFINITY), 0.0);
             }
             e.refresh_ranges(inflation);
-            let mut expected: Vec<f64> = (0..n).map(|k| e.range[k].min(e.limit[k])).collect();
+            let mut expected: Vec<f64> = e.range.clone();
             if inflation > 0.0 {
                 for k in 0..n {
-                    let r = e.limit[k];
+                    let r = e.range[k];
                     if e.px[k].is_nan() && r >= e.max_depth {
                         continue;
                     }

@@ -22,47 +22,15 @@ impl Egocircle {
     /// the bins covered by `scan` with its readings. `inflation` \[m\] is the footprint radius of
     /// the inflated copy.
     pub fn update(&mut self, delta: &Pose, scan: Option<&LaserScan>, inflation: f64) -> ScanStats {
-        // Carry the kept points, and the boundaries of the known free space, into the new robot
-        // frame.
         let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
-        let inv = delta.inverse();
-        let (s, c) = inv.yaw.sin_cos();
-        let mv = |x: f64, y: f64| {
-            if moved { (inv.x + c * x - s * y, inv.y + s * x + c * y) } else { (x, y) }
-        };
-        self.next_px.fill(f64::NAN);
-        self.next_py.fill(f64::NAN);
-        self.next_r.fill(f64::INFINITY);
-        self.next_fx.fill(f64::NAN);
-        self.next_fy.fill(f64::NAN);
-        self.next_fr.fill(f64::INFINITY);
-        let free_depth = FREE_DEPTH_FACTOR * self.max_depth;
-        for k in 0..self.n {
-            if !self.px[k].is_nan() {
-                let (qx, qy) = mv(self.px[k], self.py[k]);
-                let r = (qx * qx + qy * qy).sqrt();
-                if r < self.max_depth {
-                    let j = self.index_of(fast_atan2(qy, qx));
-                    if r < self.next_r[j] {
-                        self.next_px[j] = qx;
-                        self.next_py[j] = qy;
-                        self.next_r[j] = r;
-                    }
-                }
-            }
-            if !self.fx[k].is_nan() {
-                let (qx, qy) = mv(self.fx[k], self.fy[k]);
-                let r = (qx * qx + qy * qy).sqrt();
-                if r < free_depth {
-                    // The nearest boundary landing in a bin is the conservative one.
-                    let j = self.index_of(fast_atan2(qy, qx));
-                    if r < self.next_fr[j] {
-                        self.next_fx[j] = qx;
-                        self.next_fy[j] = qy;
-                        self.next_fr[j] = r;
-                    }
-                }
-            }
+        if moved {
+            self.carry_points(delta);
+            self.carry_free_region(delta);
+        } else {
+            self.next_px.copy_from_slice(&self.px);
+            self.next_py.copy_from_slice(&self.py);
+            self.next_fr.copy_from_slice(&self.fr);
+            self.next_fa.copy_from_slice(&self.fa);
         }
         let mut stats = ScanStats::default();
         if let Some(scan) = scan {
@@ -71,17 +39,145 @@ impl Egocircle {
                 if self.observed[k] {
                     self.next_px[k] = self.scan_px[k];
                     self.next_py[k] = self.scan_py[k];
-                    self.next_fx[k] = self.scan_fx[k];
-                    self.next_fy[k] = self.scan_fy[k];
+                    self.next_fr[k] = self.scan_fr[k];
+                    self.next_fa[k] = self.scan_fa[k];
                 }
             }
         }
         core::mem::swap(&mut self.px, &mut self.next_px);
         core::mem::swap(&mut self.py, &mut self.next_py);
-        core::mem::swap(&mut self.fx, &mut self.next_fx);
-        core::mem::swap(&mut self.fy, &mut self.next_fy);
+        core::mem::swap(&mut self.fr, &mut self.next_fr);
+        core::mem::swap(&mut self.fa, &mut self.next_fa);
         self.refresh_ranges(inflation);
         stats
+    }
+
+    /// Moves the kept obstacle points into the new robot frame (`delta`: the new pose in the
+    /// previous frame), each bin keeping the nearest that lands in it.
+    fn carry_points(&mut self, delta: &Pose) {
+        let inv = delta.inverse();
+        let (s, c) = inv.yaw.sin_cos();
+        self.next_px.fill(f64::NAN);
+        self.next_py.fill(f64::NAN);
+        self.next_r.fill(f64::INFINITY);
+        for k in 0..self.n {
+            if self.px[k].is_nan() {
+                continue;
+            }
+            let (x, y) = (self.px[k], self.py[k]);
+            let (qx, qy) = (inv.x + c * x - s * y, inv.y + s * x + c * y);
+            let r = (qx * qx + qy * qy).sqrt();
+            if r < self.max_depth {
+                let j = self.index_of(fast_atan2(qy, qx));
+                if r < self.next_r[j] {
+                    self.next_px[j] = qx;
+                    self.next_py[j] = qy;
+                    self.next_r[j] = r;
+                }
+            }
+        }
+    }
+
+    /// Carries the known free region into the new robot frame. The region is the polygon
+    /// through each bin's boundary point (at least the body's radius out: the robot stood
+    /// there). Each new bin keeps the carried boundary point that lands in it if its ray reaches
+    /// that point inside the region (exact, so that turning on the spot loses nothing), else the
+    /// point where its ray leaves the region. Carrying the boundary points alone would be wrong
+    /// after a translation: the ray from the new position to a carried point may cross space no
+    /// ray saw, such as the hidden side of a post the robot passes outside its field of view.
+    fn carry_free_region(&mut self, delta: &Pose) {
+        let inv = delta.inverse();
+        let (s, c) = inv.yaw.sin_cos();
+        let free_depth = FREE_DEPTH_FACTOR * self.max_depth;
+        let body = self.body_radius;
+        // The new position must lie inside the old region (a step shorter than the body's
+        // radius always does); otherwise nothing of it is known to be visible from there.
+        let at = self.index_of(fast_atan2(delta.y, delta.x));
+        let reach_at = if self.fr[at].is_nan() { body } else { self.fr[at].max(body) };
+        if delta.x.hypot(delta.y) >= reach_at {
+            self.next_fr.fill(f64::NAN);
+            return;
+        }
+        for k in 0..self.n {
+            // The boundary point: the free space's end, or a nearer obstacle point, never inside
+            // the body.
+            let (mut x, mut y) = if self.fr[k].is_nan() {
+                (0.0, 0.0)
+            } else {
+                let (sa, ca) = self.fa[k].sin_cos();
+                (ca * self.fr[k], sa * self.fr[k])
+            };
+            if !self.px[k].is_nan() && self.px[k].hypot(self.py[k]) < x.hypot(y) {
+                (x, y) = (self.px[k], self.py[k]);
+            }
+            let r = x.hypot(y);
+            if r < body {
+                (x, y) = if r > 1e-9 { (x * body / r, y * body / r) } else { (self.cos[k] * body, self.sin[k] * body) };
+            }
+            let (qx, qy) = (inv.x + c * x - s * y, inv.y + s * x + c * y);
+            self.vx[k] = qx;
+            self.vy[k] = qy;
+            self.vbin[k] = self.index_of(fast_atan2(qy, qx)) as u32;
+        }
+        self.exit.fill(f64::INFINITY);
+        let n = self.n as isize;
+        for k in 0..self.n {
+            let l = if k + 1 == self.n { 0 } else { k + 1 };
+            let (px, py, qx, qy) = (self.vx[k], self.vy[k], self.vx[l], self.vy[l]);
+            let (ex, ey) = (qx - px, qy - py);
+            // The edge's nearest and farthest distance from the new origin bound every crossing.
+            let len2 = ex * ex + ey * ey;
+            let t = if len2 > 0.0 { (-(px * ex + py * ey) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let near = (px + t * ex).hypot(py + t * ey);
+            let far = px.hypot(py).max(qx.hypot(qy));
+            if !(near.is_finite() && far.is_finite()) {
+                // Only a pose delta far beyond any real motion gets here; the bins it would
+                // have bounded stay unknown.
+                continue;
+            }
+            let cross_pe = px * ey - py * ex;
+            // The bins between the edge's ends, the shorter way round (an edge not through the
+            // origin subtends less than half a turn).
+            let (a, b) = (self.vbin[k] as isize, self.vbin[l] as isize);
+            let mut span = b - a;
+            if span > n / 2 {
+                span -= n;
+            } else if span < -n / 2 {
+                span += n;
+            }
+            let step = if span >= 0 { 1 } else { -1 };
+            for i in 0..=span.abs() {
+                let j = self.wrap_index(a + i * step);
+                let den = self.cos[j] * ey - self.sin[j] * ex;
+                let hit = if den.abs() > 1e-12 { cross_pe / den } else { near };
+                let hit = hit.max(near).min(far);
+                if hit < self.exit[j] {
+                    self.exit[j] = hit;
+                }
+            }
+        }
+        // Each new bin: the nearest carried point landing in it, kept if it is where the ray
+        // leaves the region (within a hair: the ray runs along the bin's centre, the point a
+        // little beside it), else the exit point on the bin's centre ray.
+        self.next_fr.fill(f64::INFINITY);
+        for k in 0..self.n {
+            let j = self.vbin[k] as usize;
+            let r = self.vx[k].hypot(self.vy[k]);
+            if r < self.next_fr[j] && r <= self.exit[j] * 1.02 + 0.01 {
+                self.next_fr[j] = r;
+                self.next_fa[j] = fast_atan2(self.vy[k], self.vx[k]);
+            }
+        }
+        for j in 0..self.n {
+            if !self.next_fr[j].is_finite() {
+                let exit = self.exit[j];
+                self.next_fr[j] = if exit.is_finite() { exit } else { f64::NAN };
+                self.next_fa[j] = self.angle(j as isize);
+            }
+            if self.next_fr[j] > free_depth {
+                self.next_fr[j] = free_depth;
+            }
+        }
     }
 
     /// Rebuilds the beam table if the scan's geometry differs from the cached one.
@@ -113,11 +209,10 @@ impl Egocircle {
         }
     }
 
-    fn mark_free_boundary(&mut self, k: usize, x: f64, y: f64, range: f64) {
+    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: f64) {
         if range < self.scan_fr[k] {
-            self.scan_fx[k] = x;
-            self.scan_fy[k] = y;
             self.scan_fr[k] = range;
+            self.scan_fa[k] = bearing;
         }
     }
 
@@ -126,8 +221,6 @@ impl Egocircle {
         self.scan_px.fill(f64::NAN);
         self.scan_py.fill(f64::NAN);
         self.scan_r.fill(f64::INFINITY);
-        self.scan_fx.fill(f64::NAN);
-        self.scan_fy.fill(f64::NAN);
         self.scan_fr.fill(f64::INFINITY);
         self.observed.fill(false);
         let mut stats = ScanStats::default();
@@ -179,10 +272,10 @@ impl Egocircle {
                 self.mark_scan_point(k, ex, ey, range);
             }
             if point {
-                self.mark_free_boundary(k, ex, ey, range);
+                self.mark_free_boundary(k, range, fast_atan2(ey, ex));
             } else {
                 let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
-                self.mark_free_boundary(k, fx, fy, (fx * fx + fy * fy).sqrt());
+                self.mark_free_boundary(k, (fx * fx + fy * fy).sqrt(), fast_atan2(fy, fx));
             }
             self.observed[k] = true;
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
@@ -203,8 +296,7 @@ impl Egocircle {
                         // Free space between two beams: as far as the nearer free boundary.
                         let free = self.scan_fr[pk].min(self.scan_fr[k]);
                         if free.is_finite() {
-                            let (x, y) = (self.cos[j] * free, self.sin[j] * free);
-                            self.mark_free_boundary(j, x, y, free);
+                            self.mark_free_boundary(j, free, self.angle(j as isize));
                         }
                     }
                 }
@@ -220,6 +312,7 @@ mod tests {
     use core::f64::consts::PI;
 
     use super::*;
+    use crate::geometry::V2;
     use crate::perception::test_scans::full_scan;
     use proptest::prelude::*;
 
@@ -312,6 +405,77 @@ mod tests {
         // Driving 2.5 m away puts the post beyond max depth: it is dropped.
         e.update(&Pose::new(0.0, 2.5, 0.0), None, 0.0);
         assert_eq!(e.min_range(), 3.0);
+    }
+
+    #[test]
+    fn the_free_region_carried_by_a_step_is_what_the_old_one_holds_from_the_new_position() {
+        // Inside a ring of radius 2 m, seen all round, the robot steps 0.1 m ahead (no scan):
+        // along every bearing the ring is where the known free space ends.
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_self_radius(0.2, 0.0);
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| 2.0)), 0.0);
+        e.update(&Pose::new(0.1, 0.0, 0.3), None, 0.0);
+        for k in 0..512 {
+            let a = e.angle(k as isize) + 0.3;
+            // Distance from (0.1, 0) along bearing a (old frame) to the circle of radius 2.
+            let (c, s) = (a.cos(), a.sin());
+            let b = 0.1 * c;
+            let want = -b + (b * b + 4.0 - 0.01).sqrt();
+            let got = e.known_free(k as isize);
+            assert!((got - want).abs() < 0.02, "bin {k}: known free {got}, ring at {want} ({s})");
+        }
+    }
+
+    #[test]
+    fn turning_on_the_spot_with_a_narrow_lidar_leaves_the_whole_circle_known_free() {
+        // Inside a ring of radius 2 m, a 60-degree lidar turning 10 degrees per scan.
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_self_radius(0.2, 0.0);
+        let mut scan = full_scan(640, 5.0, |_| 2.0);
+        scan.angle_min = -(30f32.to_radians());
+        scan.angle_increment = 60f32.to_radians() / 639.0;
+        e.update(&Pose::default(), Some(&scan), 0.0);
+        for _ in 0..36 {
+            e.update(&Pose::new(0.0, 0.0, 10f64.to_radians()), Some(&scan), 0.0);
+        }
+        for k in 0..512 {
+            let got = e.known_free(k as isize);
+            assert!((got - 2.0).abs() < 0.01, "bin {k}: known free {got}");
+        }
+    }
+
+    #[test]
+    fn the_hidden_side_of_a_post_driven_past_is_not_known_free() {
+        // A square post 0.2 m wide, 1 m ahead, seen from the front by a 90-degree lidar; then
+        // the robot slides 1.4 m to the right without looking (a holonomic base).
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_self_radius(0.2, 0.0);
+        let mut scan = full_scan(960, 5.0, |_| f32::INFINITY);
+        scan.angle_min = -(45f32.to_radians());
+        scan.angle_increment = 90f32.to_radians() / 959.0;
+        for (i, r) in scan.ranges.iter_mut().take(960).enumerate() {
+            let a = scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+            // The post's front face: x = 1, |y| <= 0.1.
+            *r = if a.tan().abs() <= 0.1 { (1.0 / a.cos()) as f32 } else { f32::INFINITY };
+        }
+        e.update(&Pose::default(), Some(&scan), 0.0);
+        for _ in 0..28 {
+            e.update(&Pose::new(0.0, -0.05, 0.0), None, 0.0);
+        }
+        // The robot is at (0, -1.4) of the first frame; the post's right side, x in [1, 1.2] at
+        // y = -0.1 of that frame, is never seen: the bearing to its far corner must not be
+        // known free as far as the corner.
+        let corner = V2::new(1.2, 1.3);
+        let k = e.index_of(corner.y.atan2(corner.x)) as isize;
+        assert!(e.known_free(k) < corner.norm() - 0.05, "known free {} past the hidden corner", e.known_free(k));
+        // What the robot's body swept is known free: back along the slide, and on into the
+        // space the first scan saw.
+        let back = e.index_of(PI / 2.0) as isize;
+        assert!(e.known_free(back) > 1.5, "known free back along the slide {}", e.known_free(back));
+        // Ahead of the new position lies space the first scan's cone never covered (|y| > x of
+        // the first frame up to x = 1.4): not known beyond the body.
+        let ahead = e.index_of(0.0) as isize;
+        assert!(e.known_free(ahead) < 0.5, "ahead known free {}", e.known_free(ahead));
     }
 
     #[test]

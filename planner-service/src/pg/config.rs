@@ -83,9 +83,15 @@ config_section! {
         pub bins: usize = 512, closed(16, 8192);
         /// Depth beyond which nothing is kept [m]; empty bins read this.
         pub max_depth: f64 = 3.0, left_open(0.5, 30.0);
-        /// Space never observed (outside a narrow field of view) counts as free only this far
-        /// beyond the footprint's inscribed radius [m], for the collision check.
-        pub unknown_free: f64 = 0.5, closed(0.0, 30.0);
+        /// Space never observed (outside a narrow field of view) counts as free this far beyond
+        /// the footprint's inscribed radius around the robot's current position [m], for the
+        /// collision check: a centred narrow lidar never sees the flanks of the next few
+        /// decimetres of its own path.
+        pub unknown_free: f64 = 0.2, closed(0.0, 30.0);
+        /// Path length along a candidate trajectory within which its footprint must lie in
+        /// space known to be free [m]; beyond it space never observed counts as free, as in the
+        /// paper (the robot observes it on the way, or re-plans before it gets there).
+        pub known_horizon: f64 = 0.3, closed(0.0, 1000.0);
     }
 }
 

@@ -121,7 +121,7 @@ impl Planner {
         let max_gaps = cfg.gaps.max_gaps;
         let max_poses = cfg.trajectory.max_poses;
         let mut ego = Egocircle::new(n, cfg.egocircle.max_depth);
-        ego.set_self_radius(cfg.robot.footprint.inscribed_radius() + cfg.egocircle.unknown_free);
+        ego.set_self_radius(cfg.robot.footprint.inscribed_radius(), cfg.egocircle.unknown_free);
         Self {
             ego,
             // A raw gap needs at least one bin on each side: at most N of them.

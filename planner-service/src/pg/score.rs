@@ -56,15 +56,17 @@ pub fn score_with(poses: &[Pose], ego: &Egocircle, local_goal: V2, cfg: &PgConfi
     let footprint = &cfg.robot.footprint;
     let (d0, start_collides) = ego.check_pose(first, footprint, s.collision_margin, cap);
     let mut escaping = start_collides || d0 < r_infl;
-    let (mut prev_d, mut travelled) = (d0, 0.0);
+    let mut prev_d = d0;
     let infeasible = |i| Score { value: f64::NEG_INFINITY, feasible: false, collision_at: Some(i) };
     let mut value = obstacle_cost(d0, cfg);
+    let mut along = 0.0;
     for i in 1..poses.len() {
         let p = &poses[i];
-        let (d, collides) = ego.check_pose(p, footprint, s.collision_margin, cap);
+        along += (p.pos() - poses[i - 1].pos()).norm();
+        let (d, collides) =
+            ego.check_pose_along(p, footprint, s.collision_margin, cap, along, cfg.egocircle.known_horizon);
         if escaping {
-            travelled += (p.pos() - poses[i - 1].pos()).norm();
-            if d < prev_d - 1e-6 || travelled > ESCAPE_LENGTH {
+            if d < prev_d - 1e-6 || along > ESCAPE_LENGTH {
                 return infeasible(i);
             }
             escaping = collides || d < r_infl;
@@ -147,5 +149,32 @@ mod tests {
         assert!(!score(&along, &wall, V2::new(2.0, 0.0), &cfg).feasible);
         let off = straight(V2::zeros(), V2::new(0.5, -1.5), 40);
         assert!(score(&off, &wall, V2::new(0.5, -1.5), &cfg).feasible);
+    }
+
+    #[test]
+    fn space_never_observed_blocks_a_trajectory_only_within_the_known_horizon() {
+        let mut cfg = PgConfig::default();
+        cfg.egocircle.known_horizon = 0.3;
+        // Only the half-plane ahead (x > 0) was ever observed, free to 5 m.
+        let mut e = Egocircle::new(512, 3.0);
+        e.set_self_radius(0.2, 0.05);
+        e.set_known_free(5.0, 0.2);
+        for k in 0..512 {
+            if e.angle(k).cos() < 0.0 {
+                e.forget_bin(k);
+            }
+        }
+        // Ahead, then turning into the unobserved half-plane 1 m on: feasible (the robot will
+        // have observed it, or re-planned, before it gets there).
+        let mut turn = straight(V2::zeros(), V2::new(1.0, 0.0), 20);
+        turn.extend(straight(V2::new(1.0, 0.0), V2::new(-0.5, 1.5), 30).into_iter().skip(1));
+        assert!(score(&turn, &e, V2::new(-0.5, 1.5), &cfg).feasible);
+        // Straight back into it: the first 0.3 m leave the known free space.
+        let back = straight(V2::zeros(), V2::new(-1.0, 0.0), 20);
+        let s = score(&back, &e, V2::new(-1.0, 0.0), &cfg);
+        assert!(!s.feasible && s.collision_at.is_some_and(|i| i <= 6), "{s:?}");
+        // With the horizon covering the whole trajectory the turn is infeasible too.
+        cfg.egocircle.known_horizon = 1000.0;
+        assert!(!score(&turn, &e, V2::new(-0.5, 1.5), &cfg).feasible);
     }
 }
