@@ -105,8 +105,8 @@ impl Egocircle {
         self.check_pose_against(pose, footprint, margin, cap, free)
     }
 
-    /// The check against `free`, how far each bin's ray may reach (at most its range, and at
-    /// least the known-free limit the bin visit is pruned by).
+    /// The check against `free`, how far the footprint may reach along each bin's ray (never
+    /// less than the bin's known-free limit, by which the bins visited are pruned).
     fn check_pose_against(
         &self,
         pose: &Pose,
