@@ -150,6 +150,7 @@ impl DwaPlanner {
         self.reset_trajectory();
         self.ego.clear();
         self.last_pose = None;
+        self.look.end();
     }
 
     /// Moves the egocircle by the odometry and ingests `scan` without planning.
@@ -285,6 +286,7 @@ impl DwaPlanner {
         self.executing.clear();
         let (command, decision, score) = match best {
             Some((cost, c)) => {
+                self.look.end();
                 for p in self.best.iter() {
                     let _ = self.executing.push(input.pose.compose(p));
                 }

@@ -270,10 +270,6 @@ fn a_holonomic_robot_crosses_a_field_of_posts_without_touching_one() {
 }
 
 #[test]
-#[ignore = "open regression of FAILURE-ANALYSIS.md cause 8: with 0.2 m of trusted unobserved space \
-            this ideal robot gets wedged between two posts (every trajectory within r_infl of one) \
-            and turns on the spot; it passes with planner.egocircle.unknown_free = 0.3, which costs \
-            8 collisions in 280 benchmark runs at 60 degrees"]
 fn a_nonholonomic_robot_with_a_narrow_field_of_view_crosses_the_posts() {
     let (reached, clear) = drive(
         &posts(),

@@ -155,6 +155,7 @@ impl Planner {
         self.executing.clear();
         self.ego.clear();
         self.last_pose = None;
+        self.look.end();
     }
 
     /// The egocircle after the last cycle.
@@ -294,6 +295,7 @@ impl Planner {
 
         let (command, executing_score) = match decision {
             Decision::Switched { gap } => {
+                self.look.end();
                 self.executing.clear();
                 for p in self.trajectories[gap].iter() {
                     let _ = self.executing.push(input.pose.compose(p));
@@ -301,6 +303,7 @@ impl Planner {
                 (track(&self.trajectories[gap], &self.ego, &self.cfg), best_score)
             }
             Decision::Kept => {
+                self.look.end();
                 let (command, guard_stopped) = track_guarded(&self.local, &self.ego, &self.cfg);
                 // Store the trimmed trajectory back so it keeps shrinking as the robot advances,
                 // unless the arc guard had to stop the robot on it: then it leads nowhere, and
