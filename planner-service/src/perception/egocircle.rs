@@ -55,6 +55,10 @@ pub struct Egocircle {
     pub(super) scan_py: Vec<f64>,
     pub(super) scan_r: Vec<f64>,
     pub(super) observed: Vec<bool>,
+    /// The bearings the scan's beams covered in each bin, relative to the bin's centre (lowest,
+    /// highest) \[rad\]: a bin at the edge of the field of view is covered only in part.
+    pub(super) scan_alo: Vec<f64>,
+    pub(super) scan_ahi: Vec<f64>,
     pub(super) beams: BeamTable,
     /// How far along each bin's centre ray space is known to be free [m]: up to the nearest
     /// return, or where the sensor's range ended; NaN where the bin was never observed. The
@@ -99,6 +103,8 @@ pub(super) struct BeamTable {
     pub(super) key: (u32, u32, u32, u32),
     pub(super) cos: FixedVec<f64>,
     pub(super) sin: FixedVec<f64>,
+    /// Bearing of each beam relative to the centre of its bin [rad].
+    pub(super) offset: FixedVec<f64>,
     pub(super) bin: FixedVec<u32>,
 }
 
@@ -127,10 +133,13 @@ impl Egocircle {
             scan_py: nan,
             scan_r: vec![f64::INFINITY; bins],
             observed: vec![false; bins],
+            scan_alo: vec![0.0; bins],
+            scan_ahi: vec![0.0; bins],
             beams: BeamTable {
                 key: (u32::MAX, 0, 0, 0),
                 cos: FixedVec::with_capacity(MAX_BEAMS),
                 sin: FixedVec::with_capacity(MAX_BEAMS),
+                offset: FixedVec::with_capacity(MAX_BEAMS),
                 bin: FixedVec::with_capacity(MAX_BEAMS),
             },
             fr: vec![f64::NAN; bins],
@@ -280,6 +289,19 @@ impl Egocircle {
     pub fn is_visible(&self, p: V2) -> bool {
         let r = p.norm();
         r < self.inflated_range(self.index_of(bearing(p)) as isize)
+    }
+
+    /// Bearing `angle` relative to the centre of bin `k`, within (-pi, pi] \[rad\].
+    #[inline]
+    pub(super) fn offset_in_bin(&self, k: usize, angle: f64) -> f64 {
+        let d = angle - self.angle(k as isize);
+        if d > PI {
+            d - TAU
+        } else if d <= -PI {
+            d + TAU
+        } else {
+            d
+        }
     }
 
     /// Removes every point and all knowledge of free space (as after start-up).

@@ -8,6 +8,11 @@ use interfaces::validate;
 use super::egocircle::{Egocircle, FREE_DEPTH_FACTOR};
 use crate::geometry::Pose;
 
+/// A scan's point (free boundary) in a bin at the edge of the field of view replaces the one
+/// carried into the bin's uncovered part only if it is nearer by more than this \[m\]: a
+/// separate object, not the same surface a fraction of a degree on.
+const EDGE_NEARER: f64 = 0.05;
+
 /// What one update did with the scan.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ScanStats {
@@ -37,10 +42,14 @@ impl Egocircle {
             stats = self.ingest_scan(scan);
             for k in 0..self.n {
                 if self.observed[k] {
-                    self.next_px[k] = self.scan_px[k];
-                    self.next_py[k] = self.scan_py[k];
-                    self.next_fr[k] = self.scan_fr[k];
-                    self.next_fa[k] = self.scan_fa[k];
+                    if !self.keeps_carried_point(k) {
+                        self.next_px[k] = self.scan_px[k];
+                        self.next_py[k] = self.scan_py[k];
+                    }
+                    if !self.keeps_carried_free(k) {
+                        self.next_fr[k] = self.scan_fr[k];
+                        self.next_fa[k] = self.scan_fa[k];
+                    }
                 }
             }
         }
@@ -50,6 +59,40 @@ impl Egocircle {
         core::mem::swap(&mut self.fa, &mut self.next_fa);
         self.refresh_ranges(inflation);
         stats
+    }
+
+    /// Whether bearing `angle` lies in observed bin `k` beyond the scan's outermost beam in it,
+    /// on the side of a bin the scan did not cover: in the sliver of an edge bin of the field
+    /// of view that the scan says nothing about.
+    ///
+    /// Replacing the whole of such a bin with each scan would erase, every cycle, what is about
+    /// to leave the field of view (obstacle points and the free region's boundary alike): a robot
+    /// whose view drifts by less than that sliver per cycle would remember nothing beside its
+    /// field of view at all.
+    fn beyond_coverage(&self, k: usize, angle: f64) -> bool {
+        let d = self.offset_in_bin(k, angle);
+        if d > self.scan_ahi[k] {
+            !self.observed[self.wrap_index(k as isize + 1)]
+        } else if d < self.scan_alo[k] {
+            !self.observed[self.wrap_index(k as isize - 1)]
+        } else {
+            false
+        }
+    }
+
+    /// Whether observed bin `k` keeps the point carried into it rather than the scan's: the
+    /// carried point lies beyond the scan's coverage ([`Egocircle::beyond_coverage`]) and the
+    /// scan saw nothing clearly nearer.
+    fn keeps_carried_point(&self, k: usize) -> bool {
+        let (x, y) = (self.next_px[k], self.next_py[k]);
+        !x.is_nan() && self.beyond_coverage(k, fast_atan2(y, x)) && !(self.scan_r[k] < x.hypot(y) - EDGE_NEARER)
+    }
+
+    /// Whether observed bin `k` keeps the free boundary carried into it rather than the
+    /// scan's: as for a point, unless the scan found the bin's free space clearly shorter.
+    fn keeps_carried_free(&self, k: usize) -> bool {
+        let r = self.next_fr[k];
+        !r.is_nan() && self.beyond_coverage(k, self.next_fa[k]) && !(self.scan_fr[k] < r - EDGE_NEARER)
     }
 
     /// Moves the kept obstacle points into the new robot frame (`delta`: the new pose in the
@@ -189,6 +232,7 @@ impl Egocircle {
         self.beams.key = key;
         self.beams.cos.clear();
         self.beams.sin.clear();
+        self.beams.offset.clear();
         self.beams.bin.clear();
         for i in 0..(scan.beam_count as usize).min(MAX_BEAMS) {
             let a = scan.mount_yaw as f64 + scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
@@ -197,6 +241,7 @@ impl Egocircle {
             let _ = self.beams.cos.push(c);
             let _ = self.beams.sin.push(s);
             let bin = self.index_of(a) as u32;
+            let _ = self.beams.offset.push(self.offset_in_bin(bin as usize, a));
             let _ = self.beams.bin.push(bin);
         }
     }
@@ -223,6 +268,8 @@ impl Egocircle {
         self.scan_r.fill(f64::INFINITY);
         self.scan_fr.fill(f64::INFINITY);
         self.observed.fill(false);
+        self.scan_alo.fill(f64::INFINITY);
+        self.scan_ahi.fill(f64::NEG_INFINITY);
         let mut stats = ScanStats::default();
         if validate::check_scan(scan).is_err() {
             return stats;
@@ -262,12 +309,16 @@ impl Egocircle {
                 reach
             };
             let point = valid || too_close;
-            let (k, range, ex, ey) = if centred {
-                (self.beams.bin[i] as usize, t, dc * t, ds * t)
+            let (k, range, ex, ey, offset) = if centred {
+                (self.beams.bin[i] as usize, t, dc * t, ds * t, self.beams.offset[i])
             } else {
                 let (ex, ey) = (mx + dc * t, my + ds * t);
-                (self.index_of(fast_atan2(ey, ex)), (ex * ex + ey * ey).sqrt(), ex, ey)
+                let a = fast_atan2(ey, ex);
+                let k = self.index_of(a);
+                (k, (ex * ex + ey * ey).sqrt(), ex, ey, self.offset_in_bin(k, a))
             };
+            self.scan_alo[k] = self.scan_alo[k].min(offset);
+            self.scan_ahi[k] = self.scan_ahi[k].max(offset);
             if point && range < self.max_depth {
                 self.mark_scan_point(k, ex, ey, range);
             }
@@ -289,6 +340,9 @@ impl Egocircle {
                     for s in 1..gap {
                         let j = self.wrap_index(pk as isize + s as isize);
                         self.observed[j] = true;
+                        // Covered across, between two beams.
+                        self.scan_alo[j] = -0.5 * self.bin_width;
+                        self.scan_ahi[j] = 0.5 * self.bin_width;
                         if near < self.max_depth {
                             let (x, y) = (self.cos[j] * near, self.sin[j] * near);
                             self.mark_scan_point(j, x, y, near);
@@ -476,6 +530,66 @@ mod tests {
         // the first frame up to x = 1.4): not known beyond the body.
         let ahead = e.index_of(0.0) as isize;
         assert!(e.known_free(ahead) < 0.5, "ahead known free {}", e.known_free(ahead));
+    }
+
+    /// A 60-degree scan of 640 beams from `pose` (world frame) of the wall segment `a`-`b`.
+    fn narrow_scan_of_wall(pose: &Pose, a: V2, b: V2) -> LaserScan {
+        let mut scan = full_scan(640, 5.0, |_| f32::INFINITY);
+        scan.angle_min = -(30f32.to_radians());
+        scan.angle_increment = 60f32.to_radians() / 639.0;
+        let e = b - a;
+        for (i, r) in scan.ranges.iter_mut().take(640).enumerate() {
+            let ang = pose.yaw + scan.angle_min as f64 + i as f64 * scan.angle_increment as f64;
+            let d = V2::new(ang.cos(), ang.sin());
+            let den = d.x * e.y - d.y * e.x;
+            let w = a - pose.pos();
+            let t = (w.x * e.y - w.y * e.x) / den;
+            let u = (w.x * d.y - w.y * d.x) / den;
+            *r = if den.abs() > 1e-12 && t > 0.0 && (0.0..=1.0).contains(&u) { t as f32 } else { f32::INFINITY };
+        }
+        scan
+    }
+
+    #[test]
+    fn a_surface_leaving_a_narrow_field_of_view_slowly_is_remembered() {
+        // A wall face ahead on the left, passed at 0.2 m/s with 20 updates a second (1 cm per
+        // update): the points of the face drift out of the field of view by far less than a
+        // bin per update. Replacing a whole bin at the field of view's edge with each scan
+        // erased every one of them as it left.
+        let (a, b) = (V2::new(1.0, -0.25), V2::new(1.0, 0.25));
+        let yaw = -1.0f64;
+        // From here the whole face is within 3 degrees of the heading.
+        let start = V2::new(-0.4, 2.2);
+        let heading = V2::new((-1.1f64).cos(), (-1.1f64).sin());
+        let mut e = Egocircle::new(512, 3.0);
+        let mut last = Pose::new(start.x, start.y, yaw);
+        for step in 0..=240 {
+            let p = start + heading * (0.01 * step as f64);
+            let pose = Pose::new(p.x, p.y, yaw);
+            e.update(&last.relative(&pose), Some(&narrow_scan_of_wall(&pose, a, b)), 0.0);
+            last = pose;
+        }
+        // Every point is on the face, and the face is remembered beyond the left edge of the
+        // field of view out to its far end (82 degrees off the heading now).
+        let far_end = {
+            let q = last.inverse().apply(b);
+            q.y.atan2(q.x)
+        };
+        assert!(far_end > 80f64.to_radians(), "the far end at {far_end} rad");
+        let (mut outside, mut widest) = (0, 0.0f64);
+        for k in 0..512 {
+            if let Some(q) = e.point(k) {
+                let w = last.apply(q);
+                assert!((w.x - 1.0).abs() < 1e-6 && w.y.abs() <= 0.25 + 1e-6, "a point off the face: {w:?}");
+                let bearing = q.y.atan2(q.x);
+                if bearing > 31f64.to_radians() {
+                    outside += 1;
+                    widest = widest.max(bearing);
+                }
+            }
+        }
+        assert!(outside >= 20, "{outside} points beyond the field of view");
+        assert!(widest > far_end - 3f64.to_radians(), "remembered out to {widest} rad, the face to {far_end}");
     }
 
     #[test]
