@@ -2,37 +2,48 @@
 //! to look. The reference implementation's stuck rule stops and rotates; with a narrow field of
 //! view the turn is what uncovers the space the robot never saw (nothing is known free there).
 
+use core::f64::consts::PI;
+
 use interfaces::geometry::Footprint;
 
 use super::Command;
 use crate::geometry::{Pose, V2};
 use crate::perception::Egocircle;
 
-/// Turning in place to look: one direction for a whole episode of infeasible cycles.
+/// Turning in place to look: a sweep about the goal's bearing that widens until it covers the
+/// whole circle.
 ///
-/// Re-choosing the direction every cycle (towards the goal whenever it drifts off the heading)
-/// locks a narrow lidar into a limit cycle: the robot swings a few tenths of a radian either side
-/// of the goal bearing and never sees the flank a trajectory needs, so it turns there until the
-/// navigator gives up. Keeping the direction makes it sweep the whole circle, as the reference
-/// implementation's stuck rule does.
+/// A swing of fixed width (the earlier rule: turn back towards the goal whenever it is more than
+/// 0.3 rad off) locks a narrow lidar into a limit cycle that never shows the flank a trajectory
+/// needs, so the robot turns there until the navigator gives up. One direction for the whole
+/// episode (the reference implementation's stuck rule, rotate until something is feasible) shows
+/// everything but turns the robot away from a goal that a glance to the other side would have
+/// opened. The widening sweep tries the near bearings first and still ends in full turns.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LookAround {
     /// Direction of the turn (+1 counter-clockwise).
     sign: f64,
     /// A look-around episode is under way (the last cycle turned).
     turning: bool,
+    /// The turn reverses once the goal lies this far behind it [rad]; doubled at every reversal,
+    /// and no reversal once it reaches pi.
+    amplitude: f64,
 }
+
+/// The first swing's amplitude [rad]: the goal 0.3 rad off the heading on the other side.
+const FIRST_AMPLITUDE: f64 = 0.3;
 
 impl Default for LookAround {
     fn default() -> Self {
-        Self { sign: 1.0, turning: false }
+        Self { sign: 1.0, turning: false, amplitude: FIRST_AMPLITUDE }
     }
 }
 
 impl LookAround {
     /// The turn at `omega` [rad/s] for a local goal at `goal` (robot frame). An episode starts
     /// towards the goal if it lies more than 0.3 rad off the heading, else in the last
-    /// direction, and keeps that direction until [`LookAround::end`]. A turn that would bring
+    /// direction; it reverses when the goal lies the amplitude behind the turn, and the
+    /// amplitude doubles, until the sweep goes round for good. A turn that would bring
     /// `footprint` into contact with what the egocircle holds (checked in perception space over
     /// 0.4 s; a robot already in contact may turn only where the contact does not deepen) gives
     /// way to the opposite turn, and to a stop if that is blocked too. Stop as well if `omega`
@@ -41,12 +52,16 @@ impl LookAround {
         if omega <= 0.0 {
             return Command::STOP;
         }
+        let bearing = goal.y.atan2(goal.x);
         if !self.turning {
-            let bearing = goal.y.atan2(goal.x);
-            if bearing.abs() > 0.3 {
+            if bearing.abs() > FIRST_AMPLITUDE {
                 self.sign = bearing.signum();
             }
+            self.amplitude = FIRST_AMPLITUDE;
             self.turning = true;
+        } else if self.amplitude < PI && self.sign * bearing < -self.amplitude {
+            self.sign = -self.sign;
+            self.amplitude *= 2.0;
         }
         let (d0, hit0) = ego.check_pose(&Pose::default(), footprint, 0.0, 1.0);
         let turns_clear = |omega: f64| {
@@ -77,38 +92,43 @@ mod tests {
 
     const FP: Footprint = Footprint::Circle { radius: 0.2 };
 
+    /// Turns the robot in place under the look-around for `steps` cycles of 0.05 s, with the
+    /// goal fixed in the world at `goal_bearing`; the headings' lowest and highest (unwrapped).
+    fn sweep(look: &mut LookAround, goal_bearing: f64, steps: usize) -> (f64, f64) {
+        let ego = Egocircle::known_open(512, 3.0);
+        let goal_world = V2::new(3.0 * goal_bearing.cos(), 3.0 * goal_bearing.sin());
+        let (mut yaw, mut lo, mut hi) = (0.0f64, 0.0f64, 0.0f64);
+        for _ in 0..steps {
+            let goal = crate::geometry::rotate(goal_world, -yaw);
+            yaw += look.command(&ego, &FP, goal, 0.6).omega * 0.05;
+            (lo, hi) = (lo.min(yaw), hi.max(yaw));
+        }
+        (lo, hi)
+    }
+
     #[test]
-    fn an_episode_starts_towards_the_goal_and_keeps_its_direction() {
+    fn an_episode_starts_towards_the_goal_and_swings_wider_each_time() {
         let ego = Egocircle::known_open(512, 3.0);
         let mut look = LookAround::default();
         assert_eq!(look.command(&ego, &FP, V2::new(0.0, -2.0), 0.6).omega, -0.6, "goal on the right");
         assert_eq!(look.command(&ego, &FP, V2::new(2.0, 0.0), 0.6).omega, -0.6, "goal ahead: on round");
-        assert_eq!(
-            look.command(&ego, &FP, V2::new(-1.0, 1.0), 0.6).omega,
-            -0.6,
-            "goal now on the left, but the episode keeps sweeping the same way"
-        );
+        assert_eq!(look.command(&ego, &FP, V2::new(2.0, 0.5), 0.6).omega, -0.6, "0.24 rad behind the turn: on");
+        assert_eq!(look.command(&ego, &FP, V2::new(2.0, 0.7), 0.6).omega, 0.6, "0.34 rad behind: back");
+        assert_eq!(look.command(&ego, &FP, V2::new(2.0, -0.7), 0.6).omega, 0.6, "the next swing is wider");
+        assert_eq!(look.command(&ego, &FP, V2::new(1.0, -1.0), 0.6).omega, -0.6, "0.79 rad behind: back");
         look.end();
         assert_eq!(look.command(&ego, &FP, V2::new(-1.0, 1.0), 0.6).omega, 0.6, "a new episode: towards the goal");
         assert_eq!(look.command(&ego, &FP, V2::new(2.0, 0.0), 0.0), Command::STOP, "recovery off");
     }
 
     #[test]
-    fn an_episode_sweeps_the_whole_circle_when_the_goal_is_nearly_ahead() {
-        // The limit cycle this rule prevents: a goal 0.2 rad to the left of the heading; a
-        // per-cycle choice turns back towards it each time it passes 0.3 rad.
-        let ego = Egocircle::known_open(512, 3.0);
+    fn an_episode_ends_in_full_turns_and_looks_near_the_goal_first() {
+        // The limit cycle the fixed swing had: a goal 0.2 rad to the left of the heading.
         let mut look = LookAround::default();
-        let goal_world = V2::new(3.0 * 0.2f64.cos(), 3.0 * 0.2f64.sin());
-        let mut yaw: f64 = 0.0;
-        let mut swept: f64 = 0.0;
-        for _ in 0..400 {
-            let goal = crate::geometry::rotate(goal_world, -yaw);
-            let w = look.command(&ego, &FP, goal, 0.6).omega;
-            yaw += w * 0.05;
-            swept = swept.max(yaw.abs());
-        }
-        assert!(swept > 2.0 * core::f64::consts::PI, "swept only {swept} rad");
+        let (lo, hi) = sweep(&mut look, 0.2, 30);
+        assert!(lo > -0.1 - 1e-9 && hi < 0.5 + 0.05, "the first swing stays near the goal: {lo} .. {hi}");
+        let (lo, hi) = sweep(&mut LookAround::default(), 0.2, 1500);
+        assert!(hi - lo > 2.0 * core::f64::consts::PI, "the sweep covers every heading: {lo} .. {hi}");
     }
     #[test]
     fn a_turn_that_would_bring_the_body_into_contact_gives_way_to_the_other_turn_or_a_stop() {
