@@ -7,7 +7,9 @@
 //! With a limited field of view, points seen earlier are moved by the odometry delta every update
 //! and kept while within `max_depth`; bins inside the current field of view take the new
 //! readings, including "no return" (free) and "too close" (an obstacle at the sensor); a beam
-//! that says nothing (NaN, negative, below range_min) leaves its bin as it was.
+//! that says nothing (NaN, negative, below range_min) leaves its bin as it was. A bin at the
+//! edge of the field of view keeps what was carried into the part of it no beam covered: that
+//! is where everything leaving the view passes.
 //!
 //! Besides the obstacles the egocircle tracks how far each bearing is *known* to be free: up to
 //! the nearest return, or up to the sensor's range where it saw nothing. That is a star-shaped

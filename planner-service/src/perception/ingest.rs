@@ -82,17 +82,18 @@ impl Egocircle {
 
     /// Whether observed bin `k` keeps the point carried into it rather than the scan's: the
     /// carried point lies beyond the scan's coverage ([`Egocircle::beyond_coverage`]) and the
-    /// scan saw nothing clearly nearer.
+    /// scan saw nothing clearly nearer (`scan_r` and `scan_fr` are never NaN: infinite where
+    /// the scan saw nothing).
     fn keeps_carried_point(&self, k: usize) -> bool {
         let (x, y) = (self.next_px[k], self.next_py[k]);
-        !x.is_nan() && self.beyond_coverage(k, fast_atan2(y, x)) && !(self.scan_r[k] < x.hypot(y) - EDGE_NEARER)
+        !x.is_nan() && self.beyond_coverage(k, fast_atan2(y, x)) && self.scan_r[k] >= x.hypot(y) - EDGE_NEARER
     }
 
     /// Whether observed bin `k` keeps the free boundary carried into it rather than the
     /// scan's: as for a point, unless the scan found the bin's free space clearly shorter.
     fn keeps_carried_free(&self, k: usize) -> bool {
         let r = self.next_fr[k];
-        !r.is_nan() && self.beyond_coverage(k, self.next_fa[k]) && !(self.scan_fr[k] < r - EDGE_NEARER)
+        !r.is_nan() && self.beyond_coverage(k, self.next_fa[k]) && self.scan_fr[k] >= r - EDGE_NEARER
     }
 
     /// Moves the kept obstacle points into the new robot frame (`delta`: the new pose in the
