@@ -24,6 +24,7 @@
 
 use core::f64::consts::{PI, TAU};
 
+use interfaces::geometry::wrap_left_open;
 use interfaces::msg::MAX_BEAMS;
 
 use crate::fixed::FixedVec;
@@ -296,14 +297,7 @@ impl Egocircle {
     /// Bearing `angle` relative to the centre of bin `k`, within (-pi, pi] \[rad\].
     #[inline]
     pub(super) fn offset_in_bin(&self, k: usize, angle: f64) -> f64 {
-        let d = angle - self.angle(k as isize);
-        if d > PI {
-            d - TAU
-        } else if d <= -PI {
-            d + TAU
-        } else {
-            d
-        }
+        wrap_left_open(angle - self.angle(k as isize))
     }
 
     /// Removes every point and all knowledge of free space (as after start-up).

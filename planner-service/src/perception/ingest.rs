@@ -42,11 +42,12 @@ impl Egocircle {
             stats = self.ingest_scan(scan);
             for k in 0..self.n {
                 if self.observed[k] {
-                    if !self.keeps_carried_point(k) {
+                    let edge = self.at_coverage_edge(k);
+                    if !(edge && self.keeps_carried_point(k)) {
                         self.next_px[k] = self.scan_px[k];
                         self.next_py[k] = self.scan_py[k];
                     }
-                    if !self.keeps_carried_free(k) {
+                    if !(edge && self.keeps_carried_free(k)) {
                         self.next_fr[k] = self.scan_fr[k];
                         self.next_fa[k] = self.scan_fa[k];
                     }
@@ -80,17 +81,25 @@ impl Egocircle {
         }
     }
 
-    /// Whether observed bin `k` keeps the point carried into it rather than the scan's: the
-    /// carried point lies beyond the scan's coverage ([`Egocircle::beyond_coverage`]) and the
-    /// scan saw nothing clearly nearer (`scan_r` and `scan_fr` are never NaN: infinite where
-    /// the scan saw nothing).
+    /// Whether observed bin `k` lies at the edge of what the scan covered: a neighbour was not
+    /// observed. Only such a bin can keep anything carried ([`Egocircle::beyond_coverage`]), and
+    /// this cheap test spares the bearing of every other bin.
+    fn at_coverage_edge(&self, k: usize) -> bool {
+        !self.observed[self.wrap_index(k as isize - 1)] || !self.observed[self.wrap_index(k as isize + 1)]
+    }
+
+    /// Whether observed bin `k` at the edge of the coverage keeps the point carried into it
+    /// rather than the scan's: the carried point lies beyond the scan's coverage
+    /// ([`Egocircle::beyond_coverage`]) and the scan saw nothing clearly nearer (`scan_r` and
+    /// `scan_fr` are never NaN: infinite where the scan saw nothing).
     fn keeps_carried_point(&self, k: usize) -> bool {
         let (x, y) = (self.next_px[k], self.next_py[k]);
         !x.is_nan() && self.beyond_coverage(k, fast_atan2(y, x)) && self.scan_r[k] >= x.hypot(y) - EDGE_NEARER
     }
 
-    /// Whether observed bin `k` keeps the free boundary carried into it rather than the
-    /// scan's: as for a point, unless the scan found the bin's free space clearly shorter.
+    /// Whether observed bin `k` at the edge of the coverage keeps the free boundary carried into
+    /// it rather than the scan's: as for a point, unless the scan found the bin's free space
+    /// clearly shorter.
     fn keeps_carried_free(&self, k: usize) -> bool {
         let r = self.next_fr[k];
         !r.is_nan() && self.beyond_coverage(k, self.next_fa[k]) && self.scan_fr[k] >= r - EDGE_NEARER
