@@ -139,10 +139,11 @@ impl DwaPlanner {
         &self.executing
     }
 
-    /// Forgets the chosen rollout.
+    /// Forgets the chosen rollout and ends a look-around (a new goal, a cancel).
     pub fn reset_trajectory(&mut self) {
         self.executing.clear();
         self.last_command = Command::STOP;
+        self.look.end();
     }
 
     /// Forgets everything, the egocircle included.
@@ -150,7 +151,6 @@ impl DwaPlanner {
         self.reset_trajectory();
         self.ego.clear();
         self.last_pose = None;
-        self.look.end();
     }
 
     /// Moves the egocircle by the odometry and ingests `scan` without planning.

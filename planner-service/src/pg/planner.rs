@@ -145,17 +145,18 @@ impl Planner {
         &self.cfg
     }
 
-    /// Forgets the executing trajectory (a new goal, a cancel).
+    /// Forgets the executing trajectory and ends a look-around (a new goal, a cancel): the next
+    /// sweep starts towards the new goal.
     pub fn reset_trajectory(&mut self) {
         self.executing.clear();
+        self.look.end();
     }
 
     /// Forgets everything, the egocircle included (after a sensor outage or an odometry jump).
     pub fn reset(&mut self) {
-        self.executing.clear();
+        self.reset_trajectory();
         self.ego.clear();
         self.last_pose = None;
-        self.look.end();
     }
 
     /// The egocircle after the last cycle.
@@ -426,5 +427,23 @@ mod tests {
         assert!(expected.feasible > 0 && !original.executing().is_empty(), "{expected:?}");
         assert_eq!(got, expected);
         assert_eq!(copy.executing(), original.executing());
+    }
+
+    #[test]
+    fn a_new_goal_ends_the_look_around() {
+        // Walled in 0.3 m all round: nothing is feasible, so the planner turns to look.
+        let mut planner = Planner::new(PgConfig::default());
+        let scan = full_scan(720, 10.0, |_| 0.3);
+        let input = PlanInput {
+            scan: Some(&scan),
+            pose: Pose::default(),
+            local_goal: V2::new(0.0, -5.0),
+            velocity: Command::STOP,
+            path: &[],
+        };
+        assert_eq!(planner.plan(&input).decision, Decision::NoFeasibleGap);
+        assert!(planner.look.in_episode());
+        planner.reset_trajectory();
+        assert!(!planner.look.in_episode(), "the next sweep starts towards the new goal");
     }
 }

@@ -84,6 +84,11 @@ impl LookAround {
     pub fn end(&mut self) {
         self.turning = false;
     }
+
+    /// An episode is under way: the last command was a turn to look.
+    pub fn in_episode(&self) -> bool {
+        self.turning
+    }
 }
 
 #[cfg(test)]
