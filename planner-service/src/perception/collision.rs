@@ -56,7 +56,7 @@ impl Egocircle {
     pub fn nearest(&self, q: V2, cap: f64) -> (f64, Option<V2>) {
         let mut best2 = cap * cap;
         let mut best = None;
-        self.for_bins_near(q, q.norm(), cap, |k| {
+        let mut visit = |k: usize| {
             if self.px[k].is_nan() {
                 return;
             }
@@ -66,7 +66,18 @@ impl Egocircle {
                 best2 = d2;
                 best = Some(k);
             }
-        });
+        };
+        let rho = q.norm();
+        if rho <= cap && rho + cap <= NEAR_RANGE {
+            // The disc holds the robot, so every bearing: only the bins with a point near enough.
+            for &k in &self.near_points {
+                if self.range[k as usize] - rho <= cap {
+                    visit(k as usize);
+                }
+            }
+        } else {
+            self.for_bins_near(q, rho, cap, visit);
+        }
         match best {
             Some(k) => (best2.sqrt(), Some(V2::new(self.px[k], self.py[k]))),
             None => (cap, None),
@@ -260,6 +271,29 @@ mod tests {
             // Inside the ring with margin for the bins' polygonal approximation: free.
             if far < wall - 0.01 { prop_assert!(!collides); }
             if far > wall + 0.01 { prop_assert!(collides); }
+        }
+
+        /// The nearest-point query, pruned by bearing and range (and near the robot by the list
+        /// of near points), finds what a search through every stored point finds.
+        #[test]
+        fn the_nearest_point_is_the_nearest_of_all_stored_points(
+            ranges in proptest::collection::vec(0.3f64..4.0, 24),
+            fov in 0.5f64..6.3, x in -2.0f64..2.0, y in -2.0f64..2.0, cap in 0.05f64..2.0,
+        ) {
+            let mut e = Egocircle::new(512, 3.0);
+            // Posts at 24 bearings, seen only within the field of view.
+            let scan = full_scan(3840, 5.0, |a| {
+                let k = ((a + PI) / (2.0 * PI) * 24.0) as usize % 24;
+                if a.abs() <= 0.5 * fov && (a + PI) * 24.0 / (2.0 * PI) % 1.0 < 0.3 { ranges[k] as f32 } else { f32::INFINITY }
+            });
+            e.update(&Pose::default(), Some(&scan), 0.0);
+            let q = V2::new(x, y);
+            let brute = (0..e.bins())
+                .filter(|&k| !e.px[k].is_nan())
+                .map(|k| (e.px[k] - q.x).hypot(e.py[k] - q.y))
+                .fold(cap, f64::min);
+            let (d, _) = e.nearest(q, cap);
+            prop_assert!((d - brute).abs() < 1e-9, "{d} against {brute}");
         }
     }
 }

@@ -91,6 +91,10 @@ pub struct Egocircle {
     pub(super) self_radius: f64,
     /// Bins whose `limit` is within [`NEAR_RANGE`], for queries close to the robot.
     pub(super) near: FixedVec<u32>,
+    /// Bins holding a point within [`NEAR_RANGE`]: the nearest-point query from a position
+    /// close to the robot needs these alone (with a narrow field of view most near bins are
+    /// unobserved and hold none).
+    pub(super) near_points: FixedVec<u32>,
 }
 
 /// Queries whose disc lies within this range of the robot visit only the bins listed as near.
@@ -159,6 +163,7 @@ impl Egocircle {
             body_radius: 0.0,
             self_radius: 0.0,
             near: FixedVec::with_capacity(bins),
+            near_points: FixedVec::with_capacity(bins),
         }
     }
 
@@ -308,11 +313,12 @@ impl Egocircle {
         self.refresh_ranges(0.0);
     }
 
-    /// Recomputes the derived per-bin values (ranges, known-free limits, the near list and the
+    /// Recomputes the derived per-bin values (ranges, known-free limits, the near lists and the
     /// inflated copy) from the points and free boundaries.
     pub(super) fn refresh_ranges(&mut self, inflation: f64) {
         let mut min_range = self.max_depth;
         self.near.clear();
+        self.near_points.clear();
         for k in 0..self.n {
             let (x, y) = (self.px[k], self.py[k]);
             let r = if x.is_nan() { self.max_depth } else { (x * x + y * y).sqrt() };
@@ -324,6 +330,9 @@ impl Egocircle {
             self.limit[k] = limit;
             if limit <= NEAR_RANGE {
                 let _ = self.near.push(k as u32);
+            }
+            if !x.is_nan() && r <= NEAR_RANGE {
+                let _ = self.near_points.push(k as u32);
             }
         }
         self.min_range = min_range;
