@@ -1,8 +1,9 @@
 //! The dynamic window approach (DWA), the baseline local planner users would otherwise pick, in
 //! the style of Nav2's DWB: velocity samples within the dynamic window reachable in one control
 //! period, forward rollouts of each, critics on obstacles, goal distance, goal alignment, distance
-//! to the global path and speed, lowest total cost wins. With no collision-free sample it turns in
-//! place to look, the same recovery as Potential Gap ([`LookAround`]).
+//! to the global path and speed, lowest total cost wins. A sample must move the robot and pass the
+//! arc guard unchanged; with none left it turns in place to look, the same recovery as Potential
+//! Gap ([`LookAround`]).
 //!
 //! It sees the world through the same egocircle as Potential Gap (same field of view handling,
 //! same perception-space collision check), and sits behind the same navigator, global planner and
@@ -18,7 +19,7 @@ use crate::geometry::{Pose, V2, bearing, rotate, wrap};
 use crate::perception::{Egocircle, ScanStats};
 use crate::pg::config::{Kinematics, PgConfig};
 use crate::pg::{Decision, PlanInput, PlanOutput};
-use crate::safety::{Command, LookAround, guard_command};
+use crate::safety::{Command, LookAround, arc_guard, guard_command};
 
 config_section! {
     /// `[dwa]`: the DWA baseline's parameters.
@@ -270,13 +271,21 @@ impl DwaPlanner {
                         v_y: samples(vy.0, vy.1, nvy, j),
                         omega: samples(om.0, om.1, self.cfg.omega_samples, k),
                     };
+                    // Turning in place is the look-around's, as with Potential Gap, whose
+                    // trajectories all move the robot.
+                    if c.v_x == 0.0 && c.v_y == 0.0 {
+                        continue;
+                    }
                     evaluated += 1;
                     if !self.roll(c) {
                         continue;
                     }
                     feasible += 1;
                     let cost = self.cost(c, goal);
-                    if best.is_none_or(|(b, _)| cost < b) {
+                    // A sample the arc guard would slow down is not the motion it costs: beside
+                    // an obstacle the guard stopped the winner every cycle and the robot stood
+                    // still facing its goal. Checked only for a new best, which is rare.
+                    if best.is_none_or(|(b, _)| cost < b) && arc_guard(c, &self.ego, &self.pg) == c {
                         best = Some((cost, c));
                         self.best.copy_from(&self.rollout);
                     }
@@ -421,6 +430,21 @@ mod tests {
         off.ego.set_known_free(5.0, 0.2);
         wall_ahead(&mut off, 0.3);
         assert_eq!(off.plan(&input(V2::new(0.0, 3.0), cruising)).command, Command::STOP, "recovery off");
+    }
+
+    #[test]
+    fn beside_an_obstacle_it_moves_as_it_planned_or_turns_to_look_but_never_stands_still() {
+        // Standing still, a post just clear of the body behind on the right: every forward
+        // sample closes on it at first, so the arc guard would stop each of them. Before, the
+        // winner was stopped every cycle and the robot stood facing its goal for good.
+        let mut p = planner();
+        let i = p.ego.index_of(-71f64.to_radians()) as isize;
+        p.ego.set_bin(i, 0.22, 0.2);
+        let out = *p.plan(&input(V2::new(0.7, 0.0), Command::STOP));
+        let c = out.command;
+        assert_eq!(arc_guard(c, &p.ego, &p.pg), c, "the command is what the planner chose: {out:?}");
+        let turning_to_look = out.decision == Decision::NoFeasibleGap && c.omega.abs() == p.pg.control.look_omega;
+        assert!(turning_to_look || (c.v_x > 0.0 && out.decision == Decision::Switched { gap: 0 }), "{out:?}");
     }
 
     #[test]
