@@ -193,6 +193,7 @@ mod tests {
             th2: th1 + ext,
             goal: c + outward * goal_beyond,
             direct: false,
+            through: c + outward * goal_beyond,
             closed: false,
             converted: false,
             extended: false,

@@ -27,6 +27,10 @@ pub struct PlanGap {
     pub goal: V2,
     /// The local goal is visible inside the gap: flow straight to it.
     pub direct: bool,
+    /// The gap's goal through its curve: the local goal's bearing clamped into the inset gap,
+    /// just beyond the curve. Equal to `goal` unless `direct`; the planner falls back to it when
+    /// the straight way to a direct goal is infeasible.
+    pub through: V2,
     /// Closed to tau_GA around the goal bearing.
     pub closed: bool,
     /// Converted from a radial gap.
@@ -82,6 +86,7 @@ pub fn direct_goal(ego: &Egocircle, local_goal: V2) -> Option<PlanGap> {
         th2: th + half,
         goal: local_goal,
         direct: true,
+        through: local_goal,
         closed: false,
         converted: false,
         extended: false,
@@ -212,8 +217,9 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
     let len = chord.norm();
     let u = unit(chord);
     let outward = perp_cw(u);
-    let (goal, direct) = if len < 4.0 * r_ins {
-        ((p1 + p2) * 0.5 + outward * g.eps2, false)
+    let (goal, direct, through) = if len < 4.0 * r_ins {
+        let mid = (p1 + p2) * 0.5 + outward * g.eps2;
+        (mid, false, mid)
     } else {
         let inset = cfg.scoring.inflation_ratio * r_ins;
         let a = p1 + u * inset;
@@ -224,18 +230,19 @@ pub fn build(ego: &Egocircle, gap: &Gap, local_goal: V2, cfg: &PgConfig) -> Opti
         let m = 0.5 * (ta + tb);
         let phi = m + wrap(bearing(local_goal) - m);
         let inside = phi >= ta && phi <= tb && ego.is_visible(local_goal);
+        let c = phi.clamp(ta, tb);
+        let through = match ray_line(V2::zeros(), dir(c), p1, p2) {
+            Some((q, _)) => q + outward * g.eps2,
+            None => (p1 + p2) * 0.5 + outward * g.eps2,
+        };
         if inside || (g.visible_goal && goal_visible(ego, local_goal, cfg)) {
-            (local_goal, true)
+            (local_goal, true, through)
         } else {
-            let c = phi.clamp(ta, tb);
-            match ray_line(V2::zeros(), dir(c), p1, p2) {
-                Some((q, _)) => (q + outward * g.eps2, false),
-                None => ((p1 + p2) * 0.5 + outward * g.eps2, false),
-            }
+            (through, false, through)
         }
     };
 
-    Some(PlanGap { source: *gap, p1, p2, origin, th1, th2, goal, direct, closed, converted, extended })
+    Some(PlanGap { source: *gap, p1, p2, origin, th1, th2, goal, direct, through, closed, converted, extended })
 }
 
 #[cfg(test)]

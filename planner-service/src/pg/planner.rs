@@ -226,11 +226,21 @@ impl Planner {
         self.scores.clear();
         let mut best: Option<usize> = None;
         let mut feasible = 0u32;
-        for (k, g) in self.gaps.iter().enumerate() {
-            let field = GapField::new(g, traj_cfg.sigma);
+        for k in 0..self.gaps.len() {
+            let g = &self.gaps[k];
             let out = &mut self.trajectories[k];
-            integrate(&field, V2::zeros(), traj_cfg, out);
-            let s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
+            integrate(&GapField::new(g, traj_cfg.sigma), V2::zeros(), traj_cfg, out);
+            let mut s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
+            if !s.feasible && g.direct && g.through != g.goal && direct_at != Some(k) {
+                // The straight way to the goal, visible at its own bearing, passes an obstacle
+                // beside it within the clearance (a wall's end): go through the gap's curve
+                // instead, as for a goal outside the gap (FAILURE-ANALYSIS.md cause 12).
+                let g = &mut self.gaps[k];
+                g.goal = g.through;
+                g.direct = false;
+                integrate(&GapField::new(g, traj_cfg.sigma), V2::zeros(), traj_cfg, out);
+                s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
+            }
             let _ = self.scores.push(s);
             if s.feasible {
                 feasible += 1;
@@ -405,7 +415,9 @@ pub fn build_gaps(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::bearing;
     use crate::perception::test_scans::full_scan;
+    use core::f64::consts::PI;
 
     #[test]
     fn a_cloned_planner_plans_like_the_original() {
@@ -427,6 +439,47 @@ mod tests {
         assert!(expected.feasible > 0 && !original.executing().is_empty(), "{expected:?}");
         assert_eq!(got, expected);
         assert_eq!(copy.executing(), original.executing());
+    }
+
+    #[test]
+    fn a_blocked_straight_way_to_a_goal_inside_a_gap_falls_back_to_the_gaps_curve() {
+        // A gap from a wall 1 m away (bearings -2 to -1) to a wall's end 0.4 m away at bearing
+        // 0.5. The goal, 2 m away at bearing -0.12, is inside the inset gap and visible at its
+        // own bearing (the end's inflation reaches down to -0.02), but the straight way passes
+        // the end at 0.233 m, within the 0.24 m clearance of the trajectory check.
+        let mut cfg = PgConfig::holonomic();
+        cfg.gaps.direct_goal = false;
+        cfg.gaps.close_angle = PI;
+        let mut planner = Planner::new(cfg);
+        let scan = full_scan(3840, 5.0, |a| {
+            if (0.5..2.0).contains(&a) {
+                0.4
+            } else if (-2.0..-1.0).contains(&a) {
+                1.0
+            } else {
+                f32::INFINITY
+            }
+        });
+        let goal = V2::new(2.0 * (-0.12f64).cos(), 2.0 * (-0.12f64).sin());
+        let input = PlanInput {
+            scan: Some(&scan),
+            pose: Pose::default(),
+            local_goal: goal,
+            velocity: Command::STOP,
+            path: &[],
+        };
+        planner.plan(&input);
+        let k = planner
+            .gaps()
+            .iter()
+            .position(|g| g.p2.norm() < 0.41 && (bearing(g.p2) - 0.5).abs() < 0.02)
+            .expect("the gap ending at the wall's end");
+        let g = planner.gaps()[k];
+        assert!(!g.direct && g.goal == g.through && g.goal != goal, "through the curve: {g:?}");
+        // Where the straight way keeps its clearance, the goal is taken directly.
+        let clear = V2::new(2.0 * (-0.4f64).cos(), 2.0 * (-0.4f64).sin());
+        planner.plan(&PlanInput { local_goal: clear, ..input });
+        assert!(planner.gaps().iter().any(|g| g.direct && g.goal == clear), "{:?}", planner.gaps());
     }
 
     #[test]
