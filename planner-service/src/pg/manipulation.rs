@@ -28,8 +28,9 @@ pub struct PlanGap {
     /// The local goal is visible inside the gap: flow straight to it.
     pub direct: bool,
     /// The gap's goal through its curve: the local goal's bearing clamped into the inset gap,
-    /// just beyond the curve. Equal to `goal` unless `direct`; the planner falls back to it when
-    /// the straight way to a direct goal is infeasible.
+    /// just beyond the curve. Equal to `goal` unless `direct`, and for the direct-goal candidate,
+    /// which has no curve; the planner falls back to it when the straight way to a direct goal is
+    /// infeasible.
     pub through: V2,
     /// Closed to tau_GA around the goal bearing.
     pub closed: bool,

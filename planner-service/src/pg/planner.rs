@@ -231,7 +231,7 @@ impl Planner {
             let out = &mut self.trajectories[k];
             integrate(&GapField::new(g, traj_cfg.sigma), V2::zeros(), traj_cfg, out);
             let mut s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
-            if !s.feasible && g.direct && g.through != g.goal && direct_at != Some(k) {
+            if !s.feasible && g.direct && g.through != g.goal {
                 // The straight way to the goal, visible at its own bearing, passes an obstacle
                 // beside it within the clearance (a wall's end): go through the gap's curve
                 // instead, as for a goal outside the gap (FAILURE-ANALYSIS.md cause 12).
