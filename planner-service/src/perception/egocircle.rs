@@ -74,10 +74,13 @@ pub struct Egocircle {
     pub(super) next_fa: Vec<f64>,
     pub(super) scan_fr: Vec<f64>,
     pub(super) scan_fa: Vec<f64>,
-    /// Scratch for carrying the free region: its boundary vertices in the new frame, their
-    /// bins, and per new bin the distance at which its ray leaves the old region.
+    /// Scratch for carrying the free region: its boundary vertices in the new frame with their
+    /// ranges, bearings and bins, and per new bin the distance at which its ray leaves the old
+    /// region.
     pub(super) vx: Vec<f64>,
     pub(super) vy: Vec<f64>,
+    pub(super) vr: Vec<f64>,
+    pub(super) va: Vec<f64>,
     pub(super) vbin: Vec<u32>,
     pub(super) exit: Vec<f64>,
     /// Range up to which each bin is known free (an obstacle, the end of the free space, or
@@ -157,6 +160,8 @@ impl Egocircle {
             scan_fa: (0..bins).map(angle).collect(),
             vx: vec![0.0; bins],
             vy: vec![0.0; bins],
+            vr: vec![0.0; bins],
+            va: vec![0.0; bins],
             vbin: vec![0; bins],
             exit: vec![f64::INFINITY; bins],
             limit: vec![0.0; bins],

@@ -160,17 +160,23 @@ impl Egocircle {
                 let (sa, ca) = self.fa[k].sin_cos();
                 (ca * self.fr[k], sa * self.fr[k])
             };
-            if !self.px[k].is_nan() && self.px[k].hypot(self.py[k]) < x.hypot(y) {
-                (x, y) = (self.px[k], self.py[k]);
+            let mut r = x.hypot(y);
+            if !self.px[k].is_nan() {
+                let rp = self.px[k].hypot(self.py[k]);
+                if rp < r {
+                    (x, y, r) = (self.px[k], self.py[k], rp);
+                }
             }
-            let r = x.hypot(y);
             if r < body {
                 (x, y) = if r > 1e-9 { (x * body / r, y * body / r) } else { (self.cos[k] * body, self.sin[k] * body) };
             }
             let (qx, qy) = (inv.x + c * x - s * y, inv.y + s * x + c * y);
+            let a = fast_atan2(qy, qx);
             self.vx[k] = qx;
             self.vy[k] = qy;
-            self.vbin[k] = self.index_of(fast_atan2(qy, qx)) as u32;
+            self.vr[k] = qx.hypot(qy);
+            self.va[k] = a;
+            self.vbin[k] = self.index_of(a) as u32;
         }
         self.exit.fill(f64::INFINITY);
         let n = self.n as isize;
@@ -182,7 +188,7 @@ impl Egocircle {
             let len2 = ex * ex + ey * ey;
             let t = if len2 > 0.0 { (-(px * ex + py * ey) / len2).clamp(0.0, 1.0) } else { 0.0 };
             let near = (px + t * ex).hypot(py + t * ey);
-            let far = px.hypot(py).max(qx.hypot(qy));
+            let far = self.vr[k].max(self.vr[l]);
             if !(near.is_finite() && far.is_finite()) {
                 // Only a pose delta far beyond any real motion gets here; the bins it would
                 // have bounded stay unknown.
@@ -215,10 +221,10 @@ impl Egocircle {
         self.next_fr.fill(f64::INFINITY);
         for k in 0..self.n {
             let j = self.vbin[k] as usize;
-            let r = self.vx[k].hypot(self.vy[k]);
+            let r = self.vr[k];
             if r < self.next_fr[j] && r <= self.exit[j] * 1.02 + 0.01 {
                 self.next_fr[j] = r;
-                self.next_fa[j] = fast_atan2(self.vy[k], self.vx[k]);
+                self.next_fa[j] = self.va[k];
             }
         }
         for j in 0..self.n {
