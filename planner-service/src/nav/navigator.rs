@@ -618,8 +618,15 @@ impl Navigator {
             None => {}
         }
         if self.have_path && self.path_alignment != self.alignment.version() {
-            // The correction moved: the path keeps its place in the map, so its odom one moves.
+            // A new correction: the path keeps its place in the map, so its odom one moves. It is
+            // published again if it did (a rigid motion that keeps both ends in place moves
+            // nothing; a localiser resending the same transform changes nothing).
+            let ends = |p: &[(f64, f64)]| (p.first().copied(), p.last().copied());
+            let before = ends(self.path.as_slice());
             self.convert_path();
+            if ends(self.path.as_slice()) != before {
+                self.path_version += 1;
+            }
         }
         let mut out = NavOutput {
             command: Command::STOP,
@@ -1229,6 +1236,7 @@ mod tests {
         r.outcome = GlobalOutcome::Planned;
         let _ = r.path.copy_from(&[(2.0, 1.0), (2.0, 2.5), (2.0, 4.0)]);
         n.accept_global(&r);
+        let planned = n.path_version();
         let odom_path: Vec<(f64, f64)> = n.path().to_vec();
         for (p, want) in odom_path.iter().zip([(0.0, 0.0), (1.5, 0.0), (3.0, 0.0)]) {
             assert!((p.0 - want.0).abs() < 1e-12 && (p.1 - want.1).abs() < 1e-12, "{odom_path:?}");
@@ -1239,6 +1247,13 @@ mod tests {
         step(&mut n, t);
         let moved = n.path()[2];
         assert!((moved.0 - 3.0).abs() < 1e-12 && (moved.1 - 0.5).abs() < 1e-12, "{moved:?}");
+        assert_ne!(n.path_version(), planned, "the moved path is published again");
+        // The same correction again moves nothing: no new version.
+        let moved_version = n.path_version();
+        let t = t + 50_000_000;
+        n.take_localization(&loc(t, 2.5, 1.0, core::f64::consts::FRAC_PI_2), t).unwrap();
+        step(&mut n, t);
+        assert_eq!(n.path_version(), moved_version);
     }
 
     #[test]
