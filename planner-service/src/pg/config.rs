@@ -166,9 +166,11 @@ config_section! {
         /// infeasible.
         pub inflation_ratio: f64 = 1.2, closed(1.0, 3.0);
         /// When no trajectory is feasible at `inflation_ratio` (clutter), they are scored again
-        /// at this smaller ratio before giving up; equal to `inflation_ratio` disables it. At
-        /// most inflation_ratio.
-        pub relaxed_inflation_ratio: f64 = 1.1, closed(1.0, 3.0);
+        /// at this smaller ratio before giving up. At most inflation_ratio; equal to it disables
+        /// the re-scoring (the default, 1.2 = the default inflation_ratio: set both when raising
+        /// the clearance). Off by default: the 280-scenario ablation shows no gain from it
+        /// (docs/DEPARTURES.md); 1.1 is the value measured.
+        pub relaxed_inflation_ratio: f64 = 1.2, closed(1.0, 3.0);
         /// c_obs: obstacle cost weight (negative).
         pub c_obs: f64 = -1.0, closed(-100.0, 0.0);
         /// w1: weight of the final pose's distance to the local goal [1/m].
