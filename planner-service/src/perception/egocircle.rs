@@ -98,6 +98,10 @@ pub struct Egocircle {
     /// close to the robot needs these alone (with a narrow field of view most near bins are
     /// unobserved and hold none).
     pub(super) near_points: FixedVec<u32>,
+    /// The last valid scan's field of view in the robot frame: its centre bearing and half
+    /// width \[rad\] (pi: all round, and before any scan).
+    pub(super) view_centre: f64,
+    pub(super) view_half: f64,
 }
 
 /// Queries whose disc lies within this range of the robot visit only the bins listed as near.
@@ -169,6 +173,8 @@ impl Egocircle {
             self_radius: 0.0,
             near: FixedVec::with_capacity(bins),
             near_points: FixedVec::with_capacity(bins),
+            view_centre: 0.0,
+            view_half: PI,
         }
     }
 
@@ -283,6 +289,18 @@ impl Egocircle {
     pub fn is_unknown(&self, i: isize) -> bool {
         let free = self.fr[self.wrap_index(i)];
         free.is_nan() || free <= self.body_radius
+    }
+
+    /// The last valid scan's field of view in the robot frame: (centre bearing, half width)
+    /// \[rad\]; half width pi all round and before any scan.
+    pub fn view(&self) -> (f64, f64) {
+        (self.view_centre, self.view_half)
+    }
+
+    /// Sets the field of view [`Egocircle::view`] reports (tools and tests; a scan sets it).
+    pub fn set_view(&mut self, centre: f64, half: f64) {
+        self.view_centre = centre;
+        self.view_half = half.clamp(0.0, PI);
     }
 
     /// Smallest range of the whole egocircle (the radius of the free disc around the robot) \[m\].

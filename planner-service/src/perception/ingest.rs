@@ -291,6 +291,10 @@ impl Egocircle {
             return stats;
         }
         self.prepare_beams(scan);
+        let (inc, beams) = (scan.angle_increment as f64, scan.beam_count as f64);
+        self.view_half = (0.5 * inc * beams).min(core::f64::consts::PI);
+        self.view_centre =
+            crate::geometry::wrap(scan.mount_yaw as f64 + scan.angle_min as f64 + 0.5 * inc * (beams - 1.0));
         let (mx, my) = (scan.mount_x as f64, scan.mount_y as f64);
         // A sensor at the base origin sees each beam in a fixed bin at its range.
         let centred = mx == 0.0 && my == 0.0;
@@ -546,6 +550,24 @@ mod tests {
         // the first frame up to x = 1.4): not known beyond the body.
         let ahead = e.index_of(0.0) as isize;
         assert!(e.known_free(ahead) < 0.5, "ahead known free {}", e.known_free(ahead));
+    }
+
+    #[test]
+    fn the_field_of_view_of_the_last_valid_scan_is_kept() {
+        let mut e = Egocircle::new(512, 3.0);
+        assert_eq!(e.view().1, PI, "all round before any scan");
+        let mut scan = narrow_scan_of_wall(&Pose::default(), V2::new(1.0, -0.25), V2::new(1.0, 0.25));
+        scan.mount_yaw = 0.5;
+        e.update(&Pose::default(), Some(&scan), 0.0);
+        let (centre, half) = e.view();
+        assert!((centre - 0.5).abs() < 1e-6 && (half - 30f64.to_radians()).abs() < 1e-3, "{centre} {half}");
+        // A malformed scan changes nothing; a scan all round gives pi.
+        let mut bad = scan.clone();
+        bad.beam_count = 0;
+        e.update(&Pose::default(), Some(&bad), 0.0);
+        assert_eq!(e.view(), (centre, half));
+        e.update(&Pose::default(), Some(&full_scan(3840, 5.0, |_| 2.0)), 0.0);
+        assert!(e.view().1 > PI - 1e-3, "{:?}", e.view());
     }
 
     /// A 60-degree scan of 640 beams from `pose` (world frame) of the wall segment `a`-`b`.

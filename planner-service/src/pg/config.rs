@@ -217,6 +217,14 @@ config_section! {
         /// With no feasible trajectory the robot turns in place at this rate to look around (a
         /// narrow field of view uncovers unknown space) [rad/s]; 0 stops instead.
         pub look_omega: f64 = 0.6, closed(0.0, 5.0);
+        /// Holonomic base: translate only in directions inside the last scan's field of view,
+        /// shrunk by `view_margin` on each side (the translation outside is projected onto the
+        /// nearer edge of the view; the heading turns meanwhile), so that the body never moves
+        /// into space the sensor cannot see (docs/DEPARTURES.md). No effect with a view all
+        /// round, nor on a nonholonomic base, which always moves along its heading.
+        pub translate_in_view: bool = true, any;
+        /// Margin inside each edge of the field of view for `translate_in_view` [rad].
+        pub view_margin: f64 = 0.1, closed(0.0, 3.2);
     }
 }
 
@@ -290,7 +298,9 @@ impl PgConfig {
         c.robot.kinematics = Kinematics::Holonomic;
         c.gaps.merge_angle = PI;
         c.gaps.close_angle = PI / 2.0;
-        c.gaps.radial_extension = false;
+        // Radial extension (the paper's PG+RE for narrow fields of view) stays on: with the
+        // translation kept in view it removes the Dense aborts at 60 degrees (README,
+        // "Holonomic robot with a narrow field of view").
         c.scoring.r_max = 0.5;
         // The paper's idealised setting; 4 poses did not help the holonomic robot (measured).
         c.control.lookahead_poses = 2;

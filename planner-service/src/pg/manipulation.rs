@@ -261,6 +261,8 @@ mod tests {
         let e = ego_from(|a| if a.abs() < 1.2 { f32::INFINITY } else { 1.0 });
         let mut cfg = PgConfig::holonomic();
         cfg.gaps.close_angle = PI / 2.0;
+        // Closing alone: radial extension would halve the angle afterwards.
+        cfg.gaps.radial_extension = false;
         let gap = Gap { l: e.index_of(-1.2), r: e.index_of(1.2), l_range: 1.0, r_range: 1.0, radial: false };
         let goal = dir(0.9) * 2.5;
         let pg = build(&e, &gap, goal, &cfg).unwrap();

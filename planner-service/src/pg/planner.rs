@@ -450,6 +450,8 @@ mod tests {
         let mut cfg = PgConfig::holonomic();
         cfg.gaps.direct_goal = false;
         cfg.gaps.close_angle = PI;
+        // The gap as detected: radial extension would move its origin behind the robot.
+        cfg.gaps.radial_extension = false;
         let mut planner = Planner::new(cfg);
         let scan = full_scan(3840, 5.0, |a| {
             if (0.5..2.0).contains(&a) {

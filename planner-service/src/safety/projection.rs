@@ -36,7 +36,15 @@ fn barrier(ego: &Egocircle, cfg: &PgConfig) -> Option<(f64, V2)> {
 pub(crate) fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgConfig) -> Command {
     let projected = project(u, ego, cfg);
     match cfg.robot.kinematics {
-        Kinematics::Holonomic => Command { v_x: projected.x, v_y: projected.y, omega },
+        Kinematics::Holonomic => {
+            let v = if cfg.control.translate_in_view {
+                let (centre, half) = ego.view();
+                into_view(projected, centre, half, cfg.control.view_margin)
+            } else {
+                projected
+            };
+            Command { v_x: v.x, v_y: v.y, omega }
+        }
         Kinematics::Nonholonomic => {
             let mut v = projected.x.min(u.x).max(0.0);
             // The base realises (v, 0), not u: the part of u that the projection removed may
@@ -54,6 +62,24 @@ pub(crate) fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgCo
             Command { v_x: v, v_y: 0.0, omega: omega + cfg.control.lambda_y * projected.y }
         }
     }
+}
+
+/// `v` if its direction lies within `half - margin` of bearing `centre`, else its projection
+/// onto the nearer edge of that cone (zero if it points away from the edge). A view within a
+/// hundredth of a radian of all round restricts nothing.
+fn into_view(v: V2, centre: f64, half: f64, margin: f64) -> V2 {
+    if half >= core::f64::consts::PI - 0.01 || (v.x == 0.0 && v.y == 0.0) {
+        return v;
+    }
+    let h = (half - margin).max(0.0);
+    let off = crate::geometry::wrap(v.y.atan2(v.x) - centre);
+    if off.abs() <= h {
+        return v;
+    }
+    let edge = centre + h.copysign(off);
+    let e = V2::new(edge.cos(), edge.sin());
+    let along = v.dot(&e);
+    if along > 0.0 { e * along } else { V2::zeros() }
 }
 
 #[cfg(test)]
@@ -80,5 +106,40 @@ mod tests {
         let mut e = Egocircle::known_open(512, 3.0);
         e.set_bin(e.index_of(0.0) as isize, 1.2, 0.2);
         assert_eq!(project(towards, &e, &cfg), towards);
+    }
+
+    #[test]
+    fn a_holonomic_translation_is_kept_inside_the_field_of_view() {
+        use core::f64::consts::PI;
+        let (centre, half, margin) = (0.0, 30f64.to_radians(), 0.1);
+        let edge = half - margin;
+        let inside = V2::new(0.4, 0.1);
+        assert_eq!(into_view(inside, centre, half, margin), inside);
+        // 90 degrees to the left: onto the left edge, shortened by the cosine between them.
+        let p = into_view(V2::new(0.0, 0.4), centre, half, margin);
+        assert!((p.y.atan2(p.x) - edge).abs() < 1e-12, "{p:?}");
+        assert!((p.norm() - 0.4 * (PI / 2.0 - edge).cos()).abs() < 1e-12, "{p:?}");
+        // To the right, and a sensor mounted facing left: the nearer edge each time.
+        let p = into_view(V2::new(0.1, -0.4), centre, half, margin);
+        assert!((p.y.atan2(p.x) + edge).abs() < 1e-12, "{p:?}");
+        let p = into_view(V2::new(0.4, 0.0), PI / 2.0, half, margin);
+        assert!((p.y.atan2(p.x) - (PI / 2.0 - edge)).abs() < 1e-12, "{p:?}");
+        // Away from both edges: no translation; a view all round restricts nothing.
+        assert_eq!(into_view(V2::new(-0.4, -0.01), centre, half, margin), V2::zeros());
+        assert_eq!(into_view(V2::new(-0.4, 0.0), 0.0, PI, margin), V2::new(-0.4, 0.0));
+    }
+
+    #[test]
+    fn only_a_holonomic_base_with_the_rule_on_is_kept_in_view() {
+        let mut e = Egocircle::known_open(512, 3.0);
+        e.set_view(0.0, 30f64.to_radians());
+        let sideways = V2::new(0.0, 0.4);
+        let mut cfg = PgConfig::holonomic();
+        cfg.projection.enabled = false;
+        cfg.control.translate_in_view = false;
+        assert_eq!(project_and_convert(sideways, 0.0, &e, &cfg).v_y, 0.4);
+        cfg.control.translate_in_view = true;
+        let c = project_and_convert(sideways, 0.0, &e, &cfg);
+        assert!(c.v_y > 0.0 && c.v_y < 0.4 && c.v_x > 0.0, "{c:?}");
     }
 }
