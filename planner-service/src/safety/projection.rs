@@ -30,22 +30,25 @@ fn barrier(ego: &Egocircle, cfg: &PgConfig) -> Option<(f64, V2)> {
     Some((psi, unit(-obstacle)))
 }
 
-/// The projection operator on the planar velocity `u`, then the holonomic output or the
-/// nonholonomic conversion v = u1, omega = omega + lambda_y u2 (the correction may slow the
+/// The projection operator on the planar velocity `u` (for a holonomic base, `u` kept inside the
+/// field of view first), then the holonomic output or the nonholonomic conversion v = u1, omega = omega + lambda_y u2 (the correction may slow the
 /// robot down, never speed it up; no reversing).
 pub(crate) fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgConfig) -> Command {
-    let projected = project(u, ego, cfg);
     match cfg.robot.kinematics {
         Kinematics::Holonomic => {
-            let v = if cfg.control.translate_in_view {
+            // The view shapes the control; the projection comes after it, so that what it
+            // removed is never turned back towards the obstacle.
+            let u = if cfg.control.translate_in_view {
                 let (centre, half) = ego.view();
-                into_view(projected, centre, half, cfg.control.view_margin)
+                into_view(u, centre, half, cfg.control.view_margin)
             } else {
-                projected
+                u
             };
+            let v = project(u, ego, cfg);
             Command { v_x: v.x, v_y: v.y, omega }
         }
         Kinematics::Nonholonomic => {
+            let projected = project(u, ego, cfg);
             let mut v = projected.x.min(u.x).max(0.0);
             // The base realises (v, 0), not u: the part of u that the projection removed may
             // have been lateral, leaving a forward speed that still approaches the obstacle.
@@ -141,5 +144,23 @@ mod tests {
         cfg.control.translate_in_view = true;
         let c = project_and_convert(sideways, 0.0, &e, &cfg);
         assert!(c.v_y > 0.0 && c.v_y < 0.4 && c.v_x > 0.0, "{c:?}");
+    }
+
+    #[test]
+    fn keeping_the_translation_in_view_never_undoes_the_projection() {
+        // An obstacle at r_min, 60 degrees to the right, outside a 60-degree view, and a command
+        // 45 degrees to the right: kept in view it points 24 degrees right, still towards the
+        // obstacle, and the projection after it cancels that approach. Projecting first leaves
+        // (0.127, 0.073), 30 degrees left, which the view turns to its left edge, 24 degrees:
+        // towards the obstacle again at 0.015 m/s.
+        let mut e = Egocircle::known_open(512, 3.0);
+        let bearing = -60f64.to_radians();
+        e.set_bin(e.index_of(bearing) as isize, 0.36, 0.2);
+        e.set_view(0.0, 30f64.to_radians());
+        let cfg = PgConfig::holonomic();
+        let c = project_and_convert(V2::new(0.4, -0.4), 0.0, &e, &cfg);
+        let towards = V2::new(bearing.cos(), bearing.sin());
+        assert!(c.v_x > 0.0, "{c:?}");
+        assert!(V2::new(c.v_x, c.v_y).dot(&towards) < 1e-3, "approaches the obstacle: {c:?}");
     }
 }
