@@ -562,7 +562,7 @@ mod tests {
         let (centre, half) = e.view();
         assert!((centre - 0.5).abs() < 1e-6 && (half - 30f64.to_radians()).abs() < 1e-3, "{centre} {half}");
         // A malformed scan changes nothing; a scan all round gives pi.
-        let mut bad = scan.clone();
+        let mut bad = scan;
         bad.beam_count = 0;
         e.update(&Pose::default(), Some(&bad), 0.0);
         assert_eq!(e.view(), (centre, half));
