@@ -31,8 +31,9 @@ fn barrier(ego: &Egocircle, cfg: &PgConfig) -> Option<(f64, V2)> {
 }
 
 /// The projection operator on the planar velocity `u` (for a holonomic base, `u` kept inside the
-/// field of view first), then the holonomic output or the nonholonomic conversion v = u1, omega = omega + lambda_y u2 (the correction may slow the
-/// robot down, never speed it up; no reversing).
+/// field of view first), then the holonomic output or the nonholonomic conversion v = u1,
+/// omega = omega + lambda_y u2 (the correction may slow the robot down, never speed it up; no
+/// reversing).
 pub(crate) fn project_and_convert(u: V2, omega: f64, ego: &Egocircle, cfg: &PgConfig) -> Command {
     match cfg.robot.kinematics {
         Kinematics::Holonomic => {
