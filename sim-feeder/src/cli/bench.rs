@@ -67,6 +67,7 @@ pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
     fs::create_dir_all(&runs_dir).with_context(|| format!("cannot create '{}'", runs_dir.display()))?;
     let exe = std::env::current_exe().context("cannot find the sim-feeder executable")?;
     let stop = ShutdownFlag::install()?;
+    let cpus = slot_cpus(parallel);
 
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
@@ -79,14 +80,16 @@ pub fn bench(args: &BenchArgs, config: &DaemonArgs) -> Result<u8> {
     let rows: Mutex<Vec<(usize, RunRow)>> = Mutex::new(Vec::with_capacity(jobs.len()));
     let started = Instant::now();
     std::thread::scope(|s| {
-        for _ in 0..parallel.min(jobs.len()) {
-            s.spawn(|| {
+        for slot in 0..parallel.min(jobs.len()) {
+            let cpu = cpus.get(slot % cpus.len().max(1)).copied();
+            let (spec, jobs, next, rows, bar, stop) = (&spec, &jobs, &next, &rows, &bar, &stop);
+            s.spawn(move || {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     if i >= jobs.len() || stop.is_set() {
                         break;
                     }
-                    let Some(row) = execute(&spec, &jobs[i], &stop) else { break };
+                    let Some(row) = execute(spec, &jobs[i], cpu, stop) else { break };
                     if row.outcome != Outcome::Success {
                         bar.println(format!("{:<8} {}", row.outcome.name(), row.job.title()));
                     }
@@ -293,7 +296,7 @@ fn run_command(spec: &RunSpec<'_>, job: &Job, dir: &Path, log: Option<&Path>) ->
 
 /// Runs one job to its end; `None` when the bench was interrupted before the run ended (the run
 /// is then not counted).
-fn execute(spec: &RunSpec<'_>, job: &Job, stop: &ShutdownFlag) -> Option<RunRow> {
+fn execute(spec: &RunSpec<'_>, job: &Job, cpu: Option<usize>, stop: &ShutdownFlag) -> Option<RunRow> {
     let run_dir = format!("runs/{}", job.dir_name());
     let dir = spec.out.join(&run_dir);
     let log_file = spec.args.keep_failed_logs.then(|| dir.join("run.pgaplog"));
@@ -310,13 +313,12 @@ fn execute(spec: &RunSpec<'_>, job: &Job, stop: &ShutdownFlag) -> Option<RunRow>
         Err(e) => return failed(format!("cannot create the run's log: {e}")),
     };
     let child = output.try_clone().map_err(|e| e.to_string()).and_then(|err| {
-        Command::new(spec.exe)
-            .args(&argv)
-            .stdin(Stdio::null())
-            .stdout(output)
-            .stderr(err)
-            .spawn()
-            .map_err(|e| e.to_string())
+        let mut cmd = Command::new(spec.exe);
+        cmd.args(&argv).stdin(Stdio::null()).stdout(output).stderr(err);
+        if let Some(cpu) = cpu {
+            pin_to(&mut cmd, cpu);
+        }
+        cmd.spawn().map_err(|e| e.to_string())
     });
     let mut child = match child {
         Ok(c) => c,
@@ -346,6 +348,46 @@ fn execute(spec: &RunSpec<'_>, job: &Job, stop: &ShutdownFlag) -> Option<RunRow>
     Some(row)
 }
 
+/// The CPU each of `parallel` job slots pins its runs to, from the CPUs this process may use
+/// (its affinity mask, which a cgroup's cpuset or a cluster's task binding narrows); empty (no
+/// pinning) for a single slot or a single CPU.
+///
+/// Why pin: a lockstep run is a chain of three processes handing each tick to one another, so
+/// it never keeps more than one CPU busy. Left to the scheduler, the parallel runs' processes
+/// migrate between the CPUs, and every hand-over that crosses to another CPU costs a wake-up
+/// there. Pinned, each run's hand-overs stay on its own CPU. Outcomes do not depend on it (the
+/// lockstep order is fixed); only the wall time does.
+fn slot_cpus(parallel: usize) -> Vec<usize> {
+    if parallel < 2 {
+        return Vec::new();
+    }
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity only writes it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `set` is a valid, writable cpu_set_t of the size passed.
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
+        return Vec::new();
+    }
+    // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect();
+    if cpus.len() < 2 { Vec::new() } else { cpus }
+}
+
+/// Makes the child `cmd` starts (and so its daemons, which inherit the mask) run on `cpu` only.
+fn pin_to(cmd: &mut Command, cpu: usize) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the forked child before exec and only builds a cpu_set_t on
+    // the stack and makes one system call, both async-signal-safe. A failure to pin is not an
+    // error: the run is the same, only slower.
+    unsafe {
+        cmd.pre_exec(move || {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            Ok(())
+        });
+    }
+}
+
 /// Waits for the run; on a bench interruption stops it (SIGTERM, then SIGKILL) and gives `None`.
 fn wait(child: &mut Child, stop: &ShutdownFlag) -> Option<std::process::ExitStatus> {
     loop {
@@ -360,5 +402,36 @@ fn wait(child: &mut Child, stop: &ShutdownFlag) -> Option<std::process::ExitStat
             return None;
         }
         std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn job_slots_are_pinned_to_the_cpus_this_process_may_use() {
+        assert!(slot_cpus(1).is_empty(), "a single slot keeps every CPU");
+        let cpus = slot_cpus(2);
+        let allowed = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if allowed < 2 {
+            assert!(cpus.is_empty(), "one CPU: nothing to spread the slots over");
+        } else {
+            assert_eq!(cpus.len(), allowed, "one entry per CPU of the affinity mask");
+            assert!(cpus.windows(2).all(|w| w[0] < w[1]), "in order, each once: {cpus:?}");
+        }
+    }
+
+    #[test]
+    fn a_pinned_child_runs_on_its_cpu_only() {
+        let Some(&cpu) = slot_cpus(2).last() else {
+            return; // a single CPU: nothing to pin to
+        };
+        let mut cmd = Command::new("sh");
+        cmd.args(["-c", "grep Cpus_allowed_list /proc/self/status"]).stdout(Stdio::piped());
+        pin_to(&mut cmd, cpu);
+        let out = cmd.output().expect("sh runs");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(text.split_whitespace().last(), Some(cpu.to_string().as_str()), "{text}");
     }
 }
