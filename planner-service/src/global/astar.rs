@@ -1,8 +1,9 @@
 //! A* over the cost grid with buffers sized once for the whole grid.
 //!
 //! Per-cell state is valid only when the cell's stamp equals the current search generation, so a
-//! new search never clears the arrays. The open list is a binary heap indexed by cell (decrease-key
-//! in place), so it never holds more entries than there are cells. Heap order is (f, h, cell): on
+//! new search never clears the arrays. The open list is a 4-ary heap indexed by cell (decrease-key
+//! in place; half the levels of a binary heap, and a node's children share a cache line), so it
+//! never holds more entries than there are cells. Heap order is (f, h, cell): on
 //! equal f the cell nearer the goal goes first (fewer expansions on open floors), and the cell
 //! index settles exact ties, so the same inputs always give the same path.
 
@@ -27,13 +28,22 @@ const STEPS: [(i32, i32, f32); 8] = [
     (1, -1, SQRT_2),
 ];
 
+/// Children per node of the open list's heap.
+const ARITY: usize = 4;
+
 /// Open-list entry; the derived order compares f, then h, then the cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 struct Entry {
-    /// f = g + h as the bits of a non-negative f32, which order like the values.
-    f: u32,
-    h: u32,
+    /// f = g + h above h, each as the bits of a non-negative f32 (which order like the values):
+    /// one comparison orders by f, then h.
+    fh: u64,
     cell: u32,
+}
+
+impl Entry {
+    fn new(f: f32, h: f32, cell: usize) -> Self {
+        Self { fh: (u64::from(f.to_bits()) << 32) | u64::from(h.to_bits()), cell: cell as u32 }
+    }
 }
 
 /// A* state for one grid.
@@ -100,7 +110,7 @@ impl Search {
         self.g[start] = 0.0;
         self.parent_step[start] = NO_PARENT;
         let (sx, sy) = grid.coords(start);
-        self.push(Entry { f: 0, h: heuristic(sx as i64, sy as i64).to_bits(), cell: start as u32 });
+        self.push(Entry::new(0.0, heuristic(sx as i64, sy as i64), start));
 
         while let Some(entry) = self.pop() {
             let cur = entry.cell as usize;
@@ -147,7 +157,7 @@ impl Search {
                 self.g[next] = g_new;
                 self.parent_step[next] = step as u8;
                 let hn = heuristic(nx, ny);
-                let e = Entry { f: (g_new + hn).to_bits(), h: hn.to_bits(), cell: next as u32 };
+                let e = Entry::new(g_new + hn, hn, next);
                 if fresh {
                     self.push(e);
                 } else {
@@ -202,7 +212,7 @@ impl Search {
     fn sift_up(&mut self, mut pos: usize) {
         let e = self.heap[pos];
         while pos > 0 {
-            let parent = (pos - 1) / 2;
+            let parent = (pos - 1) / ARITY;
             let p = self.heap[parent];
             if p <= e {
                 break;
@@ -219,12 +229,16 @@ impl Search {
         let n = self.heap.len();
         let e = self.heap[pos];
         loop {
-            let left = 2 * pos + 1;
-            if left >= n {
+            let first = ARITY * pos + 1;
+            if first >= n {
                 break;
             }
-            let right = left + 1;
-            let child = if right < n && self.heap[right] < self.heap[left] { right } else { left };
+            let mut child = first;
+            for k in first + 1..(first + ARITY).min(n) {
+                if self.heap[k] < self.heap[child] {
+                    child = k;
+                }
+            }
             let c = self.heap[child];
             if c >= e {
                 break;

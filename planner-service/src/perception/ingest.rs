@@ -270,10 +270,12 @@ impl Egocircle {
         }
     }
 
-    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: f64) {
+    /// `bearing` is computed only if the range is kept: most beams of a bin are not its nearest,
+    /// and the bearing's atan2 is the dearest part of binning a beam.
+    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: impl FnOnce() -> f64) {
         if range < self.scan_fr[k] {
             self.scan_fr[k] = range;
-            self.scan_fa[k] = bearing;
+            self.scan_fa[k] = bearing();
         }
     }
 
@@ -343,10 +345,10 @@ impl Egocircle {
                 self.mark_scan_point(k, ex, ey, range);
             }
             if point {
-                self.mark_free_boundary(k, range, fast_atan2(ey, ex));
+                self.mark_free_boundary(k, range, || fast_atan2(ey, ex));
             } else {
                 let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
-                self.mark_free_boundary(k, (fx * fx + fy * fy).sqrt(), fast_atan2(fy, fx));
+                self.mark_free_boundary(k, (fx * fx + fy * fy).sqrt(), || fast_atan2(fy, fx));
             }
             self.observed[k] = true;
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
@@ -370,7 +372,8 @@ impl Egocircle {
                         // Free space between two beams: as far as the nearer free boundary.
                         let free = self.scan_fr[pk].min(self.scan_fr[k]);
                         if free.is_finite() {
-                            self.mark_free_boundary(j, free, self.angle(j as isize));
+                            let bearing = self.angle(j as isize);
+                            self.mark_free_boundary(j, free, || bearing);
                         }
                     }
                 }
