@@ -348,9 +348,11 @@ fn execute(spec: &RunSpec<'_>, job: &Job, cpu: Option<usize>, stop: &ShutdownFla
     Some(row)
 }
 
-/// The CPU each of `parallel` job slots pins its runs to, from the CPUs this process may use
-/// (its affinity mask, which a cgroup's cpuset or a cluster's task binding narrows); empty (no
-/// pinning) for a single slot or a single CPU.
+/// The CPUs the `parallel` job slots pin their runs to (slot `k` to entry `k` modulo the
+/// length), from the CPUs this process may use (its affinity mask, which a cgroup's cpuset or a
+/// cluster's task binding narrows). Empty, so nothing is pinned, unless the slots fill every one
+/// of at least two CPUs: a bench that leaves CPUs free shares the machine, and pinning could put
+/// it on the CPUs of another bench that sees the same mask.
 ///
 /// Why pin: a lockstep run is a chain of three processes handing each tick to one another, so
 /// it never keeps more than one CPU busy. Left to the scheduler, the parallel runs' processes
@@ -358,9 +360,6 @@ fn execute(spec: &RunSpec<'_>, job: &Job, cpu: Option<usize>, stop: &ShutdownFla
 /// there. Pinned, each run's hand-overs stay on its own CPU. Outcomes do not depend on it (the
 /// lockstep order is fixed); only the wall time does.
 fn slot_cpus(parallel: usize) -> Vec<usize> {
-    if parallel < 2 {
-        return Vec::new();
-    }
     // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity only writes it.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     // SAFETY: `set` is a valid, writable cpu_set_t of the size passed.
@@ -369,7 +368,7 @@ fn slot_cpus(parallel: usize) -> Vec<usize> {
     }
     // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
     let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect();
-    if cpus.len() < 2 { Vec::new() } else { cpus }
+    if cpus.len() < 2 || parallel < cpus.len() { Vec::new() } else { cpus }
 }
 
 /// Makes the child `cmd` starts (and so its daemons, which inherit the mask) run on `cpu` only.
@@ -410,21 +409,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn job_slots_are_pinned_to_the_cpus_this_process_may_use() {
+    fn job_slots_are_pinned_only_when_they_fill_every_cpu_this_process_may_use() {
         assert!(slot_cpus(1).is_empty(), "a single slot keeps every CPU");
-        let cpus = slot_cpus(2);
-        let allowed = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if allowed < 2 {
-            assert!(cpus.is_empty(), "one CPU: nothing to spread the slots over");
-        } else {
-            assert_eq!(cpus.len(), allowed, "one entry per CPU of the affinity mask");
-            assert!(cpus.windows(2).all(|w| w[0] < w[1]), "in order, each once: {cpus:?}");
+        // As many slots as anyone could ask for fill the mask, whatever it holds.
+        let mask = slot_cpus(usize::MAX);
+        if mask.is_empty() {
+            return; // a single CPU: nothing to spread the slots over
         }
+        assert!(mask.windows(2).all(|w| w[0] < w[1]), "in order, each once: {mask:?}");
+        assert_eq!(slot_cpus(mask.len()), mask, "slots filling the mask pin one per CPU");
+        assert!(slot_cpus(mask.len() - 1).is_empty(), "slots that leave a CPU free are not pinned");
     }
 
     #[test]
     fn a_pinned_child_runs_on_its_cpu_only() {
-        let Some(&cpu) = slot_cpus(2).last() else {
+        let Some(&cpu) = slot_cpus(usize::MAX).last() else {
             return; // a single CPU: nothing to pin to
         };
         let mut cmd = Command::new("sh");

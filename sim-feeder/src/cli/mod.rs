@@ -158,7 +158,10 @@ struct BenchArgs {
     /// localizer.source; default none]
     #[arg(long, value_enum, value_name = "SOURCE")]
     localizer: Option<Localizer>,
-    /// Runs in parallel, each with its own three processes and domain [default: one per core]
+    /// Runs in parallel, each with its own three processes and domain [default: one per core].
+    /// When the jobs fill every CPU of this process's affinity mask (at least two), each job
+    /// slot's runs are pinned to one of them: a lockstep run keeps only one CPU busy, and pinned,
+    /// its hand-overs between processes stay on that CPU
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
     /// Output directory: runs.csv, summary.json, report.md, the plots and runs/<run>/ with each
