@@ -92,7 +92,9 @@ impl Reporter {
                 let mut prev = telemetry.snapshot();
                 let mut ticks = 0u32;
                 while !stop.load(Relaxed) {
-                    std::thread::sleep(Duration::from_millis(100));
+                    // Parked rather than asleep, so that a stopping shim wakes it at once instead
+                    // of waiting out the tenth of a second (the exit of every simulated run).
+                    std::thread::park_timeout(Duration::from_millis(100));
                     ticks += 1;
                     if ticks.is_multiple_of(10) {
                         let now = telemetry.snapshot();
@@ -111,6 +113,7 @@ impl Drop for Reporter {
     fn drop(&mut self) {
         self.stop.store(true, Relaxed);
         if let Some(h) = self.handle.take() {
+            h.thread().unpark();
             let _ = h.join();
         }
     }

@@ -498,6 +498,9 @@ pub struct LockstepMaster {
     heartbeat: Option<Heartbeat>,
 }
 
+/// How often [`LockstepMaster::start`] publishes the first tick again while participants join.
+const JOIN_ROUND: Duration = Duration::from_millis(10);
+
 /// Slots of [`LockstepMaster`]'s per-participant table, indexed by [`Participant::code`].
 const PARTICIPANT_SLOTS: usize = 4;
 
@@ -586,10 +589,13 @@ impl LockstepMaster {
                 if shutdown.is_set() || started.elapsed() > timeout {
                     return Ok(self.expected.minus(self.acked));
                 }
+                // A participant that subscribes after a publication misses it (the clock keeps
+                // no history), so the tick is published again every round: a short round lets a
+                // participant that starts just after one join at once, which every run waits for.
                 self.publish(stamp_ns, late)?;
                 let round = std::time::Instant::now();
-                while round.elapsed() < Duration::from_millis(100) && !self.acked.contains_all(phase) {
-                    self.ack_wake.wait(Duration::from_millis(20), |_| {})?;
+                while round.elapsed() < JOIN_ROUND && !self.acked.contains_all(phase) {
+                    self.ack_wake.wait(JOIN_ROUND, |_| {})?;
                     self.collect_acks()?;
                 }
             }
