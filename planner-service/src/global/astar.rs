@@ -2,8 +2,8 @@
 //!
 //! Per-cell state is valid only when the cell's stamp equals the current search generation, so a
 //! new search never clears the arrays. The open list is a 4-ary heap indexed by cell (decrease-key
-//! in place; half the levels of a binary heap, and a node's children share a cache line), so it
-//! never holds more entries than there are cells. Heap order is (f, h, cell): on
+//! in place; half the levels of a binary heap, and a node's four children lie side by side in
+//! memory), so it never holds more entries than there are cells. Heap order is (f, h, cell): on
 //! equal f the cell nearer the goal goes first (fewer expansions on open floors), and the cell
 //! index settles exact ties, so the same inputs always give the same path.
 
