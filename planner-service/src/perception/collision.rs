@@ -4,7 +4,7 @@
 
 use interfaces::geometry::fast_atan2;
 
-use super::egocircle::{Egocircle, NEAR_RANGE};
+use super::egocircle::{Egocircle, LIMIT_BLOCK, NEAR_RANGE};
 use crate::geometry::{Pose, V2};
 use crate::pg::config::Footprint;
 
@@ -15,22 +15,34 @@ impl Egocircle {
     #[inline]
     fn for_bins_near(&self, q: V2, rho: f64, radius: f64, mut f: impl FnMut(usize)) {
         // A bin whose known-free range (at most its obstacle's range) lies beyond the disc can
-        // neither hold a point in the disc nor be crossed by it beyond what is known.
-        let mut visit = |k: usize| {
-            if self.limit[k] - rho <= radius {
-                f(k);
+        // neither hold a point in the disc nor be crossed by it beyond what is known; a block of
+        // bins whose least such range does is passed over whole.
+        let mut visit = |lo: usize, hi: usize| {
+            let mut k = lo;
+            while k < hi {
+                let block = k / LIMIT_BLOCK;
+                let end = ((block + 1) * LIMIT_BLOCK).min(hi);
+                if self.limit_min[block] - rho <= radius {
+                    for j in k..end {
+                        if self.limit[j] - rho <= radius {
+                            f(j);
+                        }
+                    }
+                }
+                k = end;
             }
         };
         if rho <= radius + 1e-9 {
             // The disc contains the robot: every bearing, but only points up to rho + radius.
             if rho + radius <= NEAR_RANGE {
                 for &k in &self.near {
-                    visit(k as usize);
+                    let k = k as usize;
+                    if self.limit[k] - rho <= radius {
+                        f(k);
+                    }
                 }
             } else {
-                for k in 0..self.n {
-                    visit(k);
-                }
+                visit(0, self.n);
             }
             return;
         }
@@ -39,15 +51,22 @@ impl Egocircle {
         let half = if x < 0.7 { x * (1.0 + x * x * (1.0 / 6.0 + 0.1 * x * x)) } else { x.asin() };
         // Rounded up, plus one bin: stored points lie up to half a bin off their bin's centre.
         let w = (half / self.bin_width) as isize + 2;
-        if 2 * w + 1 >= self.n as isize {
-            for k in 0..self.n {
-                visit(k);
-            }
+        let n = self.n as isize;
+        if 2 * w + 1 >= n {
+            visit(0, self.n);
             return;
         }
+        // The bins c - w ..= c + w, in that order, wrapped: at most two runs.
         let c = self.index_of(fast_atan2(q.y, q.x)) as isize;
-        for s in -w..=w {
-            visit(self.wrap_index(c + s));
+        let (lo, hi) = (c - w, c + w + 1);
+        if lo < 0 {
+            visit((lo + n) as usize, self.n);
+            visit(0, hi as usize);
+        } else if hi > n {
+            visit(lo as usize, self.n);
+            visit(0, (hi - n) as usize);
+        } else {
+            visit(lo as usize, hi as usize);
         }
     }
 

@@ -74,6 +74,11 @@ pub struct Egocircle {
     pub(super) next_fa: Vec<f64>,
     pub(super) scan_fr: Vec<f64>,
     pub(super) scan_fa: Vec<f64>,
+    /// The scan's free-space boundary point per bin whose bearing is still to be computed
+    /// (`scan_fpend`): the bearing is computed once per bin, for the point that ends nearest.
+    pub(super) scan_fx: Vec<f64>,
+    pub(super) scan_fy: Vec<f64>,
+    pub(super) scan_fpend: Vec<bool>,
     /// Scratch for carrying the free region: its boundary vertices in the new frame with their
     /// ranges, bearings and bins, and per new bin the distance at which its ray leaves the old
     /// region.
@@ -86,6 +91,9 @@ pub struct Egocircle {
     /// Range up to which each bin is known free (an obstacle, the end of the free space, or
     /// the robot's own radius for a bin never observed) [m].
     pub(super) limit: Vec<f64>,
+    /// The least `limit` of each block of [`LIMIT_BLOCK`] bins (the last block may be shorter):
+    /// the collision check passes over a block none of whose bins its disc reaches.
+    pub(super) limit_min: Vec<f64>,
     /// Radius of the robot's body: the space it occupies was free, and stays known free when
     /// the free region is carried along [m].
     pub(super) body_radius: f64,
@@ -106,6 +114,9 @@ pub struct Egocircle {
 
 /// Queries whose disc lies within this range of the robot visit only the bins listed as near.
 pub(super) const NEAR_RANGE: f64 = 1.5;
+
+/// Bins per block of [`Egocircle::limit_min`].
+pub(super) const LIMIT_BLOCK: usize = 8;
 
 /// Free space is remembered up to this multiple of the egocircle depth.
 pub(super) const FREE_DEPTH_FACTOR: f64 = 2.0;
@@ -162,6 +173,9 @@ impl Egocircle {
             next_fa: (0..bins).map(angle).collect(),
             scan_fr: vec![f64::INFINITY; bins],
             scan_fa: (0..bins).map(angle).collect(),
+            scan_fx: vec![0.0; bins],
+            scan_fy: vec![0.0; bins],
+            scan_fpend: vec![false; bins],
             vx: vec![0.0; bins],
             vy: vec![0.0; bins],
             vr: vec![0.0; bins],
@@ -169,6 +183,7 @@ impl Egocircle {
             vbin: vec![0; bins],
             exit: vec![f64::INFINITY; bins],
             limit: vec![0.0; bins],
+            limit_min: vec![0.0; bins.div_ceil(LIMIT_BLOCK)],
             body_radius: 0.0,
             self_radius: 0.0,
             near: FixedVec::with_capacity(bins),
@@ -359,6 +374,9 @@ impl Egocircle {
             }
         }
         self.min_range = min_range;
+        for (m, block) in self.limit_min.iter_mut().zip(self.limit.chunks(LIMIT_BLOCK)) {
+            *m = block.iter().copied().fold(f64::INFINITY, f64::min);
+        }
         // The inflated copy (local-goal and gap visibility) shrinks around obstacles only, as in
         // the paper: whether a trajectory may enter space never observed is the collision
         // check's to say (within the known horizon), not visibility's.

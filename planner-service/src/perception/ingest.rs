@@ -27,8 +27,14 @@ impl Egocircle {
     /// the bins covered by `scan` with its readings. `inflation` \[m\] is the footprint radius of
     /// the inflated copy.
     pub fn update(&mut self, delta: &Pose, scan: Option<&LaserScan>, inflation: f64) -> ScanStats {
+        // The scan is binned first (into its own buffers): a scan that covers every bin
+        // replaces everything carried, so carrying (most of an update) is skipped then.
+        let stats = scan.map(|scan| self.ingest_scan(scan)).unwrap_or_default();
+        let covers_all = scan.is_some() && self.observed.iter().all(|&o| o);
         let moved = delta.x != 0.0 || delta.y != 0.0 || delta.yaw != 0.0;
-        if moved {
+        if covers_all {
+            // Every bin observed, none at the edge of the coverage: nothing carried is kept.
+        } else if moved {
             self.carry_points(delta);
             self.carry_free_region(delta);
         } else {
@@ -37,9 +43,7 @@ impl Egocircle {
             self.next_fr.copy_from_slice(&self.fr);
             self.next_fa.copy_from_slice(&self.fa);
         }
-        let mut stats = ScanStats::default();
-        if let Some(scan) = scan {
-            stats = self.ingest_scan(scan);
+        if scan.is_some() {
             for k in 0..self.n {
                 if self.observed[k] {
                     let edge = self.at_coverage_edge(k);
@@ -270,12 +274,33 @@ impl Egocircle {
         }
     }
 
-    /// `bearing` is computed only if the range is kept: most beams of a bin are not its nearest,
-    /// and the bearing's atan2 is the dearest part of binning a beam.
-    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: impl FnOnce() -> f64) {
+    /// A free-space boundary at `range` along `bearing`.
+    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: f64) {
         if range < self.scan_fr[k] {
             self.scan_fr[k] = range;
-            self.scan_fa[k] = bearing();
+            self.scan_fa[k] = bearing;
+            self.scan_fpend[k] = false;
+        }
+    }
+
+    /// A free-space boundary at the beam's point (`x`, `y`), `range` from the origin. Its
+    /// bearing is left to [`Egocircle::resolve_free_bearings`]: most beams of a bin are not its
+    /// nearest, and the bearing's atan2 is the dearest part of binning a beam.
+    fn mark_free_boundary_at(&mut self, k: usize, range: f64, x: f64, y: f64) {
+        if range < self.scan_fr[k] {
+            self.scan_fr[k] = range;
+            self.scan_fx[k] = x;
+            self.scan_fy[k] = y;
+            self.scan_fpend[k] = true;
+        }
+    }
+
+    /// The bearings of the boundary points [`Egocircle::mark_free_boundary_at`] kept.
+    fn resolve_free_bearings(&mut self) {
+        for k in 0..self.n {
+            if self.scan_fpend[k] {
+                self.scan_fa[k] = fast_atan2(self.scan_fy[k], self.scan_fx[k]);
+            }
         }
     }
 
@@ -285,6 +310,7 @@ impl Egocircle {
         self.scan_py.fill(f64::NAN);
         self.scan_r.fill(f64::INFINITY);
         self.scan_fr.fill(f64::INFINITY);
+        self.scan_fpend.fill(false);
         self.observed.fill(false);
         self.scan_alo.fill(f64::INFINITY);
         self.scan_ahi.fill(f64::NEG_INFINITY);
@@ -345,10 +371,10 @@ impl Egocircle {
                 self.mark_scan_point(k, ex, ey, range);
             }
             if point {
-                self.mark_free_boundary(k, range, || fast_atan2(ey, ex));
+                self.mark_free_boundary_at(k, range, ex, ey);
             } else {
                 let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
-                self.mark_free_boundary(k, (fx * fx + fy * fy).sqrt(), || fast_atan2(fy, fx));
+                self.mark_free_boundary_at(k, (fx * fx + fy * fy).sqrt(), fx, fy);
             }
             self.observed[k] = true;
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
@@ -372,14 +398,14 @@ impl Egocircle {
                         // Free space between two beams: as far as the nearer free boundary.
                         let free = self.scan_fr[pk].min(self.scan_fr[k]);
                         if free.is_finite() {
-                            let bearing = self.angle(j as isize);
-                            self.mark_free_boundary(j, free, || bearing);
+                            self.mark_free_boundary(j, free, self.angle(j as isize));
                         }
                     }
                 }
             }
             prev = Some((k, this_range));
         }
+        self.resolve_free_bearings();
         stats
     }
 }
