@@ -4,7 +4,7 @@
 use interfaces::geometry::fast_atan2;
 
 use super::World;
-use super::traversal::{floor_i64, step_of};
+use super::traversal::floor_i64;
 
 /// log2 of the tile size of the sweep caster's cell lists [cells].
 pub(super) const EDGE_TILE_SHIFT: u32 = 4;
@@ -111,19 +111,23 @@ impl World {
             return;
         }
         let ScanScratch { inv_dx, inv_dy, best, tiles } = scratch;
-        inv_dx.clear();
-        inv_dy.clear();
+        inv_dx.resize(n, 0.0);
+        inv_dy.resize(n, 0.0);
         best.clear();
-        for &(dx, dy) in &dirs[..n] {
+        // Branch-free, so that the divisions vectorise.
+        for ((&(dx, dy), ix), iy) in dirs[..n].iter().zip(inv_dx.iter_mut()).zip(inv_dy.iter_mut()) {
             // As the traversal: a non-finite or zero direction hits nothing (both inverses 0
-            // make every cell but the origin's unreachable below).
+            // make every cell but the origin's unreachable below); otherwise each inverse is
+            // the traversal's (`step_of`), 0 for a zero component.
             let ok = dx.is_finite() && dy.is_finite() && !(dx == 0.0 && dy == 0.0);
-            inv_dx.push(if ok { step_of(dx).1 } else { 0.0 });
-            inv_dy.push(if ok { step_of(dy).1 } else { 0.0 });
+            let (rx, ry) = (1.0 / dx, 1.0 / dy);
+            *ix = if ok && dx != 0.0 { rx } else { 0.0 };
+            *iy = if ok && dy != 0.0 { ry } else { 0.0 };
         }
         best.resize(n, f64::INFINITY);
         let (inv_dx, inv_dy, best) = (&inv_dx[..n], &inv_dy[..n], &mut best[..n]);
         let inv_inc = 1.0 / increment;
+        let turn_beams = std::f64::consts::TAU * inv_inc;
         let a0 = angle0.rem_euclid(std::f64::consts::TAU);
         // A cell entered at t <= t_max has a point within t_max of the origin (the margin covers
         // the rounding of the crossing times).
@@ -193,7 +197,26 @@ impl World {
                 // face at column index k is (k as f64 - u0) * inv_dx.
                 let (xa, xb) = (fx - u0, (cx + 1) as f64 - u0);
                 let (ya, yb) = (fy - v0, (cy + 1) as f64 - v0);
+                // Off the origin's row and column, `crossings` is a sign test and two products
+                // per axis: that loop, without branches, vectorises.
+                let off_axes = mx != std::cmp::Ordering::Equal && my != std::cmp::Ordering::Equal;
+                let axis = |rel: std::cmp::Ordering, lower: f64, upper: f64| {
+                    if rel == std::cmp::Ordering::Greater { (lower, upper, 1.0) } else { (upper, lower, -1.0) }
+                };
+                let ((ax, bx, sx), (ay, by, sy)) = (axis(mx, xa, xb), axis(my, ya, yb));
                 let sweep = |lo: usize, hi: usize, best: &mut [f64]| {
+                    if off_axes {
+                        let beams = best[lo..hi].iter_mut().zip(&inv_dx[lo..hi]).zip(&inv_dy[lo..hi]);
+                        for ((b, &ix), &iy) in beams {
+                            let (nx, ex, ny, ey) = (ax * ix, bx * ix, ay * iy, by * iy);
+                            let t_enter = nx.max(ny);
+                            let enters = (ix * sx > 0.0) & (iy * sy > 0.0) & (nx < ey) & (ny <= ex);
+                            if enters & (t_enter < *b) {
+                                *b = t_enter;
+                            }
+                        }
+                        return;
+                    }
                     for i in lo..hi {
                         let Some((nx, ex)) = crossings(mx, xa, xb, inv_dx[i]) else {
                             continue;
@@ -217,25 +240,34 @@ impl World {
                     continue;
                 }
                 // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
-                // <= r / sqrt(d^2 - r^2) of the centre's direction.
-                let half = CELL_RADIUS / (d2 - CELL_RADIUS * CELL_RADIUS).sqrt() + SWEEP_ANGLE_MARGIN;
-                // No beam enters the cell sooner than its disc's distance from the origin: as for
-                // the tiles, the cell is skipped where every beam of its extent hits nearer.
-                let below = (d2.sqrt() - CELL_RADIUS) * (1.0 - 1e-6) - 1e-6;
+                // <= r / q of the centre's direction, q = sqrt(d^2 - r^2).
+                let q = (d2 - CELL_RADIUS * CELL_RADIUS).sqrt();
+                let half = CELL_RADIUS / q + SWEEP_ANGLE_MARGIN;
+                // No beam enters the cell sooner than its disc's distance from the origin,
+                // d - r >= q - r: as for the tiles, the cell is skipped where every beam of its
+                // extent hits nearer.
+                let below = (q - CELL_RADIUS) * (1.0 - 1e-6) - 1e-6;
                 let mut rel = fast_atan2(py, px) - a0;
                 while rel < 0.0 {
                     rel += std::f64::consts::TAU;
                 }
-                // The extent may wrap around: try it a turn lower and higher too.
-                for turn in [-std::f64::consts::TAU, 0.0, std::f64::consts::TAU] {
-                    let lo = floor_i64((rel + turn - half) * inv_inc).max(0);
-                    let hi = (floor_i64((rel + turn + half) * inv_inc) + 2).min(n as i64);
-                    if lo < hi {
-                        let (lo, hi) = (lo as usize, hi as usize);
-                        if best[lo..hi].iter().any(|&b| b >= below) {
-                            sweep(lo, hi, best);
-                        }
+                // The extent in beam indices, and the beams to try: from one below to one
+                // above (`beam_range`).
+                let (x0, x1) = ((rel - half) * inv_inc, (rel + half) * inv_inc);
+                let mut try_beams = |x0: f64, x1: f64| {
+                    let (lo, hi) = beam_range(x0, x1, n);
+                    if lo < hi && best[lo..hi].iter().any(|&b| b >= below) {
+                        sweep(lo, hi, best);
                     }
+                };
+                try_beams(x0, x1);
+                // The extent may wrap around: a turn lower and higher too, where that range
+                // holds a beam (the others are empty).
+                if x1 - turn_beams > -2.0 {
+                    try_beams(x0 - turn_beams, x1 - turn_beams);
+                }
+                if x0 + turn_beams < n as f64 {
+                    try_beams(x0 + turn_beams, x1 + turn_beams);
                 }
             }
         }
@@ -292,6 +324,17 @@ fn tile_beams(u0: f64, v0: f64, bx: f64, by: f64, a0: f64, inv_inc: f64, n: usiz
         }
     }
     any.then_some(out)
+}
+
+/// The beams to try for an angular extent of beam indices [`x0`, `x1`] in a scan of `n` beams:
+/// from the beam below the extent to the one above it (ends exclusive, clamped to the scan).
+/// Truncation, not floor: both agree for x >= 0, and below 0 the start is clamped to 0 either
+/// way while the end grows by at most one beam, which only tries one more.
+#[inline(always)]
+fn beam_range(x0: f64, x1: f64, n: usize) -> (usize, usize) {
+    let lo = (x0 as i64).max(0);
+    let hi = (x1 as i64 + 2).min(n as i64);
+    (lo as usize, hi.max(lo) as usize)
 }
 
 /// Radius [cells] of a disc about a tile's centre that holds the tile (more than
