@@ -33,24 +33,20 @@ pub fn wrap_left_open(a: f64) -> f64 {
 /// `fast_atan2(0, 0)` is 0.
 #[inline]
 pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    // Selects rather than branches, so that loops calling it vectorise.
     let (ax, ay) = (x.abs(), y.abs());
-    let (num, den, swap) = if ay > ax { (ax, ay, true) } else { (ay, ax, false) };
-    if den == 0.0 {
-        return 0.0;
-    }
-    let z = num / den;
+    let swap = ay > ax;
+    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+    let z = num / if den == 0.0 { 1.0 } else { den };
     let z2 = z * z;
-    let mut a = z
+    let a = z
         * (0.999_977_26
             + z2 * (-0.332_623_47
                 + z2 * (0.193_543_46 + z2 * (-0.116_432_87 + z2 * (0.052_653_32 - 0.011_721_20 * z2)))));
-    if swap {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    if y < 0.0 { -a } else { a }
+    let a = if swap { FRAC_PI_2 - a } else { a };
+    let a = if x < 0.0 { PI - a } else { a };
+    let a = if y < 0.0 { -a } else { a };
+    if den == 0.0 { 0.0 } else { a }
 }
 
 /// Shape of the robot about its base origin (x forward, y left): what the planner keeps clear in

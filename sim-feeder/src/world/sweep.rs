@@ -34,6 +34,11 @@ pub struct ScanScratch {
     inv_dy: Vec<f64>,
     best: Vec<f64>,
     tiles: Vec<TileVisit>,
+    /// The visiting order of `tiles`: the bits of a tile's distance from the origin (a
+    /// non-negative `f32`) above its position in `tiles` (which follows the tile index), so that
+    /// sorting is by distance and deterministic; sorting these keys moves 8 bytes, not a visit.
+    order: Vec<u64>,
+    cells: Box<TileCells>,
 }
 
 impl ScanScratch {
@@ -44,16 +49,82 @@ impl ScanScratch {
             inv_dy: Vec::with_capacity(beams),
             best: Vec::with_capacity(beams),
             tiles: Vec::new(),
+            order: Vec::new(),
+            cells: Box::default(),
         }
     }
 }
 
-/// A tile the sweep caster visits: its sort key (the bits of its distance from the origin, a
-/// non-negative `f32`, above the tile index, so that sorting is by distance and deterministic),
-/// its distance from the origin [cells] and the beam ranges that may reach its cells.
+/// Cells of one tile per tile (2^EDGE_TILE_SHIFT squared).
+const TILE_CELLS: usize = 1 << (2 * EDGE_TILE_SHIFT);
+
+/// The cells of one tile that a beam may enter, as the sweep caster visits them: their indices,
+/// their centres relative to the origin [cells], and from those ([`TileCells::extents`]) their
+/// angular extents in beam indices and the nearest a beam may enter them.
+#[derive(Debug, Clone)]
+struct TileCells {
+    cx: [i64; TILE_CELLS],
+    cy: [i64; TILE_CELLS],
+    px: [f64; TILE_CELLS],
+    py: [f64; TILE_CELLS],
+    x0: [f64; TILE_CELLS],
+    x1: [f64; TILE_CELLS],
+    below: [f64; TILE_CELLS],
+    /// Within two cells of the origin: every beam is tried.
+    near: [bool; TILE_CELLS],
+}
+
+impl Default for TileCells {
+    fn default() -> Self {
+        Self {
+            cx: [0; TILE_CELLS],
+            cy: [0; TILE_CELLS],
+            px: [0.0; TILE_CELLS],
+            py: [0.0; TILE_CELLS],
+            x0: [0.0; TILE_CELLS],
+            x1: [0.0; TILE_CELLS],
+            below: [0.0; TILE_CELLS],
+            near: [false; TILE_CELLS],
+        }
+    }
+}
+
+impl TileCells {
+    /// For the first `count` cells: the angular extent [`x0`, `x1`] in beam indices of a scan
+    /// starting at `a0` (in [0, 2 pi)) with `1 / inv_inc` between beams, and the nearest a beam
+    /// may enter the cell (`below`, with the rounding margin).
+    ///
+    /// The cell lies within CELL_RADIUS of its centre, at distance d from the origin, so within
+    /// asin(r / d) <= r / q of the centre's direction, q = sqrt(d^2 - r^2), and no nearer than
+    /// d - r >= q - r. Without branches, so that the loop vectorises; a near cell's values are
+    /// not used.
+    #[inline(always)]
+    fn extents(&mut self, count: usize, a0: f64, inv_inc: f64) {
+        let cells = self.px[..count]
+            .iter()
+            .zip(&self.py[..count])
+            .zip(self.x0[..count].iter_mut().zip(&mut self.x1[..count]))
+            .zip(self.below[..count].iter_mut().zip(&mut self.near[..count]));
+        for (((&px, &py), (x0, x1)), (below, near)) in cells {
+            let d2 = px * px + py * py;
+            *near = d2 <= 4.0;
+            let q = (d2 - CELL_RADIUS * CELL_RADIUS).max(1.0).sqrt();
+            let half = CELL_RADIUS / q + SWEEP_ANGLE_MARGIN;
+            *below = (q - CELL_RADIUS) * (1.0 - 1e-6) - 1e-6;
+            let mut rel = fast_atan2(py, px) - a0;
+            rel += if rel < 0.0 { std::f64::consts::TAU } else { 0.0 };
+            rel += if rel < 0.0 { std::f64::consts::TAU } else { 0.0 };
+            *x0 = (rel - half) * inv_inc;
+            *x1 = (rel + half) * inv_inc;
+        }
+    }
+}
+
+/// A tile the sweep caster visits: its index, its distance from the origin [cells] and the beam
+/// ranges that may reach its cells.
 #[derive(Debug, Clone, Copy)]
 struct TileVisit {
-    key: u64,
+    tile: u32,
     dist: f64,
     beams: [(u32, u32); 3],
 }
@@ -110,7 +181,7 @@ impl World {
             self.cast_fan(ox, oy, &dirs[..n], max_range, out);
             return;
         }
-        let ScanScratch { inv_dx, inv_dy, best, tiles } = scratch;
+        let ScanScratch { inv_dx, inv_dy, best, tiles, order, cells } = scratch;
         inv_dx.resize(n, 0.0);
         inv_dy.resize(n, 0.0);
         best.clear();
@@ -140,6 +211,7 @@ impl World {
         // The tiles in range that hold cells and that some beam may reach, nearest first: a tile
         // whose beams all hit something nearer than the tile is then skipped.
         tiles.clear();
+        order.clear();
         for ty in ty0..=ty1 {
             for tx in tx0..=tx1 {
                 let t = (ty * self.edge_tiles_w + tx) as usize;
@@ -158,11 +230,13 @@ impl World {
                     continue;
                 };
                 let dist = d2.sqrt();
-                tiles.push(TileVisit { key: (u64::from((dist as f32).to_bits()) << 32) | t as u64, dist, beams });
+                order.push((u64::from((dist as f32).to_bits()) << 32) | tiles.len() as u64);
+                tiles.push(TileVisit { tile: t as u32, dist, beams });
             }
         }
-        tiles.sort_unstable_by_key(|v| v.key);
-        for visit in tiles.iter() {
+        order.sort_unstable();
+        for &key in order.iter() {
+            let visit = &tiles[(key & 0xffff_ffff) as usize];
             // Every cell of the tile is at least `dist` from the origin, so a beam enters it no
             // sooner (the crossing times are exact to a few ulps, the directions unit to 1e-15):
             // when every beam that may reach the tile already hits something nearer, none of its
@@ -171,7 +245,11 @@ impl World {
             if visit.beams.iter().all(|&(lo, hi)| best[lo as usize..hi as usize].iter().all(|&b| b < below)) {
                 continue;
             }
-            let t = (visit.key & 0xffff_ffff) as usize;
+            let t = visit.tile as usize;
+            // First the tile's cells a beam may enter (cheap tests), then their angular extents
+            // in one loop without branches (it vectorises: a square root, two divisions and a
+            // polynomial per cell), then the beams.
+            let mut count = 0;
             for e in &self.edges[self.edge_start[t] as usize..self.edge_start[t + 1] as usize] {
                 let (cx, cy) = (e.ix as i64, e.iy as i64);
                 let (mx, my) = (cx.cmp(&ix0), cy.cmp(&iy0));
@@ -193,6 +271,18 @@ impl World {
                 if box_beyond(u0, v0, fx, fy, fx + 1.0, fy + 1.0, reach2) {
                     continue;
                 }
+                // A tile holds at most TILE_CELLS cells.
+                cells.cx[count] = cx;
+                cells.cy[count] = cy;
+                cells.px[count] = fx + 0.5 - u0;
+                cells.py[count] = fy + 0.5 - v0;
+                count += 1;
+            }
+            cells.extents(count, a0, inv_inc);
+            for c in 0..count {
+                let (cx, cy) = (cells.cx[c], cells.cy[c]);
+                let (mx, my) = (cx.cmp(&ix0), cy.cmp(&iy0));
+                let (fx, fy) = (cx as f64, cy as f64);
                 // Face offsets as the traversal computes them: its crossing time of the
                 // face at column index k is (k as f64 - u0) * inv_dx.
                 let (xa, xb) = (fx - u0, (cx + 1) as f64 - u0);
@@ -232,28 +322,12 @@ impl World {
                         }
                     }
                 };
-                let (px, py) = (fx + 0.5 - u0, fy + 0.5 - v0);
-                let d2 = px * px + py * py;
-                if d2 <= 4.0 {
+                if cells.near[c] {
                     // Next to the origin the angular extent is wide: try every beam.
                     sweep(0, n, best);
                     continue;
                 }
-                // The cell lies within CELL_RADIUS of its centre, so within asin(r / d)
-                // <= r / q of the centre's direction, q = sqrt(d^2 - r^2).
-                let q = (d2 - CELL_RADIUS * CELL_RADIUS).sqrt();
-                let half = CELL_RADIUS / q + SWEEP_ANGLE_MARGIN;
-                // No beam enters the cell sooner than its disc's distance from the origin,
-                // d - r >= q - r: as for the tiles, the cell is skipped where every beam of its
-                // extent hits nearer.
-                let below = (q - CELL_RADIUS) * (1.0 - 1e-6) - 1e-6;
-                let mut rel = fast_atan2(py, px) - a0;
-                while rel < 0.0 {
-                    rel += std::f64::consts::TAU;
-                }
-                // The extent in beam indices, and the beams to try: from one below to one
-                // above (`beam_range`).
-                let (x0, x1) = ((rel - half) * inv_inc, (rel + half) * inv_inc);
+                let (x0, x1, below) = (cells.x0[c], cells.x1[c], cells.below[c]);
                 let mut try_beams = |x0: f64, x1: f64| {
                     let (lo, hi) = beam_range(x0, x1, n);
                     if lo < hi && best[lo..hi].iter().any(|&b| b >= below) {
