@@ -90,21 +90,34 @@ impl World {
         let (ix1, iy1) = self.map.cell_of(pose.x + reach, pose.y + reach);
         let (ix0, iy0) = (ix0.max(0), iy0.max(0));
         let (ix1, iy1) = (ix1.min(self.width - 1), iy1.min(self.height - 1));
+        if ix0 > ix1 {
+            return;
+        }
         for iy in iy0..=iy1 {
             let row = &self.occ[(iy * self.width) as usize..((iy + 1) * self.width) as usize];
             let y0 = self.origin_y + iy as f64 * self.res;
-            for ix in ix0..=ix1 {
-                if row[ix as usize] == 0 {
+            // Mostly free cells: a run of them is passed over with one vectorised test.
+            for (run, cells) in row[ix0 as usize..=ix1 as usize].chunks(FREE_RUN).enumerate() {
+                if cells.iter().fold(0, |acc, &c| acc | c) == 0 {
                     continue;
                 }
-                let x0 = self.origin_x + ix as f64 * self.res;
-                if visit(fp.distance_to_box(pose, x0, y0, x0 + self.res, y0 + self.res)) {
-                    return;
+                for (j, &c) in cells.iter().enumerate() {
+                    if c == 0 {
+                        continue;
+                    }
+                    let ix = ix0 + (run * FREE_RUN + j) as i64;
+                    let x0 = self.origin_x + ix as f64 * self.res;
+                    if visit(fp.distance_to_box(pose, x0, y0, x0 + self.res, y0 + self.res)) {
+                        return;
+                    }
                 }
             }
         }
     }
 }
+
+/// Cells tested at once for being all free by [`World::scan_reach`].
+const FREE_RUN: usize = 32;
 
 /// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher): distance from each cell
 /// centre to the nearest occupied cell centre, in cells.
