@@ -51,6 +51,8 @@ pub struct ThreadGlobal {
     pub requests: triple_buffer::Input<GlobalRequest>,
     /// Its answers.
     pub results: triple_buffer::Output<GlobalResult>,
+    /// The global thread, woken by each request (it sleeps until then).
+    pub worker: std::thread::Thread,
 }
 
 impl GlobalLink for ThreadGlobal {
@@ -61,6 +63,8 @@ impl GlobalLink for ThreadGlobal {
     fn request(&mut self, req: &GlobalRequest) {
         self.requests.input_buffer_mut().assign_from(req);
         self.requests.publish();
+        // No system call unless the thread is asleep; a few requests per second.
+        self.worker.unpark();
     }
 }
 

@@ -226,9 +226,11 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
     let domain_name = domain.name().to_owned();
 
     std::thread::scope(|s| {
-        std::thread::Builder::new()
+        let worker = std::thread::Builder::new()
             .name("pgap-global".into())
-            .spawn_scoped(s, || global_thread(global, req_out, res_in, &threads_stop, &global_answered))?;
+            .spawn_scoped(s, || global_thread(global, req_out, res_in, &threads_stop, &global_answered))?
+            .thread()
+            .clone();
         std::thread::Builder::new().name("pgap-log".into()).spawn_scoped(s, || log_thread(consumer, &threads_stop))?;
         std::thread::Builder::new().name("pgap-recorder".into()).spawn_scoped(s, || {
             recorder_thread(ring_in, spare_out, &threads_stop, &incident_dir, &planner_args, &domain_name)
@@ -238,7 +240,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             ports: &ports,
             timer,
             planner,
-            global: ThreadGlobal { requests: req_in, results: res_out },
+            global: ThreadGlobal { requests: req_in, results: res_out, worker: worker.clone() },
             log: producer,
             global_answered: &global_answered,
             trajectory: Box::new(Trajectory::EMPTY),
@@ -274,6 +276,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
         let _ =
             ports.cmd.publish(&VelocityCommand { stamp_ns: interfaces::clock::wall_now_ns(), ..Default::default() });
         threads_stop.store(true, Ordering::Relaxed);
+        worker.unpark();
         tracing::info!(
             cycles = cycle.stats.cycle.cycles,
             worst_us = cycle.stats.cycle.worst_ns / 1000,
@@ -614,10 +617,15 @@ fn global_thread(
             results.publish();
             answered.store(last, Ordering::Release);
         } else {
-            std::thread::sleep(Duration::from_micros(500));
+            // Until the next request (which wakes it) or, at the latest, a look at `stop`.
+            std::thread::park_timeout(GLOBAL_IDLE_CHECK);
         }
     }
 }
+
+/// How long the idle global thread sleeps before it looks at the stop flag again; requests and
+/// the stop itself wake it at once.
+const GLOBAL_IDLE_CHECK: Duration = Duration::from_millis(100);
 
 /// Writes the rings the planning thread hands over as incident logs, and hands them back.
 fn recorder_thread(

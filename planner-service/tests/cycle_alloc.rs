@@ -123,7 +123,8 @@ fn run() -> Report {
     let mut global = GlobalPlanner::new(&cfg.global, None, (0.0, 0.0)).unwrap();
     let (req_in, mut req_out) = triple_buffer(&GlobalRequest::new(cfg.planner.egocircle.bins));
     let (mut res_in, res_out) = triple_buffer(&GlobalResult::new(MAX_PATH_POINTS));
-    let mut link = ThreadGlobal { requests: req_in, results: res_out };
+    // The global side is served in-line below; waking this thread is harmless.
+    let mut link = ThreadGlobal { requests: req_in, results: res_out, worker: std::thread::current() };
     let mut events: Box<Queue<NavEvent, 512>> = Box::new(Queue::new());
     let (mut events_in, mut events_out) = events.split();
     let mut flight = FlightRecorder::new(100);
