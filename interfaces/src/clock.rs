@@ -216,6 +216,8 @@ struct LockstepPort {
     ack_msg: Publisher<SimAck>,
     last_tick: Option<u64>,
     last_stamp_ns: u64,
+    /// Simulated time per tick, from the last tick (0 before the first).
+    last_step_ns: u64,
     pending_ack: bool,
     next_due_ns: Option<u64>,
 }
@@ -316,6 +318,7 @@ impl CycleTimer {
             ack_msg: ipc.publisher(&topics::SIM_ACK)?,
             last_tick: None,
             last_stamp_ns: 0,
+            last_step_ns: 0,
             pending_ack: false,
             next_due_ns: None,
         };
@@ -404,6 +407,14 @@ impl CycleTimer {
 }
 
 impl LockstepPort {
+    /// Whether this participant's next cycle is due at the simulator's next tick (or it has not
+    /// run one yet). Only then is the tick worth polling for: the simulator wakes a participant
+    /// only at the ticks it is due, and a participant polling through the ticks between (the
+    /// planner, due at one in five) takes turns on the CPU from the processes that have work.
+    fn due_next_tick(&self) -> bool {
+        self.next_due_ns.is_none_or(|due| due <= self.last_stamp_ns.saturating_add(self.last_step_ns))
+    }
+
     fn acknowledge(&mut self) -> Result<(), IpcError> {
         if self.pending_ack {
             self.pending_ack = false;
@@ -445,6 +456,7 @@ impl LockstepPort {
             if let Some(c) = newest.filter(|c| self.last_tick.is_none_or(|t| c.tick > t)) {
                 self.last_tick = Some(c.tick);
                 self.last_stamp_ns = c.stamp_ns;
+                self.last_step_ns = c.step_ns;
                 self.pending_ack = true;
                 let due = *self.next_due_ns.get_or_insert(c.stamp_ns);
                 if c.stamp_ns >= due {
@@ -462,7 +474,7 @@ impl LockstepPort {
                 spun = false;
                 continue;
             }
-            if !spun {
+            if !spun && self.due_next_tick() {
                 spun = true;
                 // The tick's sample is published before its notification: poll the sample.
                 let clock = &self.clock;
