@@ -226,9 +226,10 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
     let domain_name = domain.name().to_owned();
 
     std::thread::scope(|s| {
+        let cycle_thread = std::thread::current();
         let worker = std::thread::Builder::new()
             .name("pgap-global".into())
-            .spawn_scoped(s, || global_thread(global, req_out, res_in, &threads_stop, &global_answered))?
+            .spawn_scoped(s, || global_thread(global, req_out, res_in, &threads_stop, &global_answered, cycle_thread))?
             .thread()
             .clone();
         std::thread::Builder::new().name("pgap-log".into()).spawn_scoped(s, || log_thread(consumer, &threads_stop))?;
@@ -594,7 +595,8 @@ impl Cycle<'_, '_> {
                     self.queue(Record::GlobalLate { seq: awaiting });
                     break;
                 }
-                std::thread::sleep(Duration::from_micros(50));
+                // The global thread wakes this one when it answers.
+                std::thread::park_timeout(Duration::from_millis(1));
             }
         }
     }
@@ -606,6 +608,7 @@ fn global_thread(
     mut results: triple_buffer::Input<GlobalResult>,
     stop: &AtomicBool,
     answered: &AtomicU64,
+    cycle_thread: std::thread::Thread,
 ) {
     let mut last = 0;
     while !stop.load(Ordering::Relaxed) {
@@ -616,6 +619,8 @@ fn global_thread(
             run_global(&mut planner, req, results.input_buffer_mut());
             results.publish();
             answered.store(last, Ordering::Release);
+            // In lockstep the planning thread may be waiting for this answer.
+            cycle_thread.unpark();
         } else {
             // Until the next request (which wakes it) or, at the latest, a look at `stop`.
             std::thread::park_timeout(GLOBAL_IDLE_CHECK);
