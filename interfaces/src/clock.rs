@@ -117,6 +117,11 @@ impl ParticipantSet {
         Self(self.0 & !other.0)
     }
 
+    /// Number of members.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
     /// True for the empty set.
     pub fn is_empty(self) -> bool {
         self.0 == 0
@@ -613,6 +618,29 @@ impl LockstepMaster {
             }
         }
         Ok(ParticipantSet::EMPTY)
+    }
+
+    /// Waits (up to `timeout`) until as many processes subscribe to the tick topics as
+    /// participants are expected, early and late; false if they did not. A participant opens
+    /// its data topics before its tick topic, so once it is counted here, sensor data published
+    /// from then on, and the last sample a publisher hands to new subscribers
+    /// (`Publisher::deliver_history`), reach it: its first cycle sees the first tick's data in
+    /// every run. Without this wait a participant that started after the early ones had run the
+    /// first tick (the planner, after the shim published its first odometry) could miss that
+    /// data in one run and not in the next.
+    pub fn await_subscribers(&self, timeout: Duration, shutdown: &ShutdownFlag) -> bool {
+        let (early, late) = (self.phase(self.expected, false).len(), self.phase(self.expected, true).len());
+        let started = std::time::Instant::now();
+        loop {
+            if self.clock.registered_subscribers() >= early && self.clock_late.registered_subscribers() >= late {
+                return true;
+            }
+            if shutdown.is_set() || started.elapsed() > timeout {
+                return false;
+            }
+            self.beat();
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 
     /// The members of `set` in the early or the late phase.

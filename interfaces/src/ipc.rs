@@ -463,6 +463,12 @@ impl<T: Message> Publisher<T> {
         registered_publishers(&self.service)
     }
 
+    /// Subscribers registered on the topic, dead processes' included (one counter in shared
+    /// memory).
+    pub fn registered_subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
     /// Publishers of live processes on the topic, this one included. Lists the topic's nodes
     /// (allocates, reads the file system): not for a real-time cycle.
     pub fn live_publishers(&self) -> Result<usize, IpcError> {

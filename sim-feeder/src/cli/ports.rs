@@ -80,6 +80,19 @@ impl RobotPorts {
         }
     }
 
+    /// Hands the last sensor samples to subscribers that appeared since they were published
+    /// (the sensor topics keep one), without publishing anew.
+    pub fn deliver_history(&self) -> Result<()> {
+        self.scan.deliver_history()?;
+        if let Some(p) = &self.odom {
+            p.deliver_history()?;
+        }
+        if let Some(p) = &self.wheels {
+            p.deliver_history()?;
+        }
+        Ok(())
+    }
+
     /// Publishes the sensor data of `sensors` that is due.
     pub fn publish(&mut self, sensors: &SensorFrame) {
         if let Some(scan) = sensors.scan()

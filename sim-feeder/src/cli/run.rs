@@ -726,7 +726,15 @@ impl Participants for RunParticipants<'_> {
     fn start(&mut self, tick_ns: u64) -> Result<()> {
         let c = &self.cfg.clock;
         let (timeout, abort) = (Duration::from_secs_f64(c.start_timeout_s), self.abort);
-        let missing = self.master()?.start(tick_ns, timeout, abort)?;
+        // Every participant subscribed before any runs the first tick, with the first tick's
+        // sensor data (published before they may have subscribed) handed to them.
+        let joining = Instant::now();
+        self.master()?.await_subscribers(timeout, abort);
+        self.robot.deliver_history()?;
+        if let Some(l) = &self.localizer {
+            l.publisher.deliver_history()?;
+        }
+        let missing = self.master()?.start(tick_ns, timeout.saturating_sub(joining.elapsed()), abort)?;
         self.record_ticks(tick_ns)?;
         if self.abort.is_set() {
             return Err(stopped(self.stop));

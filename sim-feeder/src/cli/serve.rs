@@ -200,7 +200,12 @@ impl Participants for Daemons<'_> {
 
     fn start(&mut self, tick_ns: u64) -> Result<()> {
         let timeout = Duration::from_secs_f64(self.cfg.clock.start_timeout_s);
-        let missing = match self.master.start(tick_ns, timeout, self.stop) {
+        // As `run`: every participant subscribed, with the first tick's sensor data, before any
+        // runs the first tick.
+        let joining = std::time::Instant::now();
+        self.master.await_subscribers(timeout, self.stop);
+        self.robot.deliver_history()?;
+        let missing = match self.master.start(tick_ns, timeout.saturating_sub(joining.elapsed()), self.stop) {
             // A signal interrupts the wait, which the IPC layer reports as an error.
             Err(_) if self.stop.is_set() => ParticipantSet::EMPTY,
             r => r?,
