@@ -449,7 +449,7 @@ pub fn status_message(now_ns: u64, out: &NavOutput, nav: &Navigator, f: &CycleFi
         rejected_scans: nav.rejected_scans(),
         rejected_odometry: nav.rejected_odometry(),
         rejected_goals: nav.rejected_goals(),
-        invalid_beams: out.invalid_beams,
+        invalid_beams: nav.scan_invalid_beams(),
         replans: nav.replans(),
         distance_to_goal: out.distance_to_goal,
         candidate: out.candidate.code(),

@@ -121,6 +121,8 @@ pub struct Navigator {
     request_due: bool,
     last_request_ns: u64,
     awaiting: u64,
+    /// See [`Navigator::scan_invalid_beams`].
+    scan_invalid_beams: u32,
     blocked_since: Option<u64>,
     local_goal: Option<V2>,
     rejected_scans: u64,
@@ -178,6 +180,7 @@ impl Navigator {
             request_due: false,
             last_request_ns: 0,
             awaiting: 0,
+            scan_invalid_beams: 0,
             blocked_since: None,
             local_goal: None,
             rejected_scans: 0,
@@ -605,6 +608,20 @@ impl Navigator {
 
     /// Runs one cycle at `now_ns` with the newest accepted scan (if a new one arrived).
     pub fn cycle(&mut self, now_ns: u64, scan: Option<&LaserScan>) -> NavOutput {
+        let out = self.cycle_with(now_ns, scan);
+        if scan.is_some() {
+            self.scan_invalid_beams = out.invalid_beams;
+        }
+        out
+    }
+
+    /// Beams read as "no return" in the last scan a cycle took in (`PlannerStatus`: the count
+    /// stays until the next scan, so that a cycle without a new scan does not read 0).
+    pub fn scan_invalid_beams(&self) -> u32 {
+        self.scan_invalid_beams
+    }
+
+    fn cycle_with(&mut self, now_ns: u64, scan: Option<&LaserScan>) -> NavOutput {
         let max_age = (self.cfg.max_sensor_age * 1e9) as u64;
         let stale = |stamp: Option<u64>| stamp.is_none_or(|s| now_ns.saturating_sub(s) > max_age);
         let odom_stale = stale(self.odom_local);
