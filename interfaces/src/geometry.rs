@@ -49,6 +49,37 @@ pub fn fast_atan2(y: f64, x: f64) -> f64 {
     if den == 0.0 { 0.0 } else { a }
 }
 
+/// sqrt(x^2 + y^2) to within one unit in the last place, without over- or underflow: Borges's
+/// corrected algorithm ("An improved algorithm for hypot(a, b)", 2019, its variant without a
+/// fused multiply-add), computed inline for every pair whose squares neither over- nor
+/// underflow and left to `f64::hypot` for the rest. The planner's perception takes several per
+/// bin and per cycle; the call into the C library cost more than the arithmetic. The operations
+/// are glibc's own (2.35 and later, x86-64), so its results are the same there bit for bit
+/// (test), and on any other C library the planner's results do not depend on its hypot.
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    // 2^511, 2^-459, 2^-54: within them the squares and their sum are exact enough and finite.
+    const LARGE: f64 = f64::from_bits(0x5FE0_0000_0000_0000);
+    const TINY: f64 = f64::from_bits(0x2340_0000_0000_0000);
+    const EPS: f64 = f64::from_bits(0x3C90_0000_0000_0000);
+    let (x, y) = (x.abs(), y.abs());
+    let (ax, ay) = if x < y { (y, x) } else { (x, y) };
+    // Every comparison is false for a NaN, and an infinity exceeds LARGE.
+    if !(ax <= LARGE && ay >= TINY && ay > ax * EPS) {
+        return x.hypot(y);
+    }
+    let h = (ax * ax + ay * ay).sqrt();
+    // The square root of the rounded sum, corrected by the rounding errors of the squares.
+    let (t1, t2) = if h <= 2.0 * ay {
+        let delta = h - ay;
+        (ax * (2.0 * delta - ax), (delta - 2.0 * (ax - ay)) * delta)
+    } else {
+        let delta = h - ax;
+        (2.0 * delta * (ax - 2.0 * ay), (4.0 * delta - ay) * ay + delta * delta)
+    };
+    h - (t1 + t2) / (2.0 * h)
+}
+
 /// Shape of the robot about its base origin (x forward, y left): what the planner keeps clear in
 /// perception space and what the simulator's bumper touches.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -177,6 +208,69 @@ mod tests {
             }
         }
         assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+    }
+
+    /// The C library's hypot where it is glibc's on x86-64 (the same operations), else a
+    /// reference in higher precision.
+    fn reference_hypot_matches(x: f64, y: f64) -> bool {
+        let h = hypot(x, y);
+        if cfg!(all(target_os = "linux", target_env = "gnu", target_arch = "x86_64")) {
+            return h.to_bits() == x.hypot(y).to_bits() || (h.is_nan() && x.hypot(y).is_nan());
+        }
+        let r = x.hypot(y);
+        h == r || (h - r).abs() <= 2.0 * f64::EPSILON * r
+    }
+
+    #[test]
+    fn hypot_handles_the_edges_as_the_c_library() {
+        let edges = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            5e-324,
+            1e-300,
+            1e-150,
+            1e-140,
+            0.5,
+            1.0,
+            3.0,
+            1e150,
+            1e154,
+            1e300,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for &x in &edges {
+            for &y in &edges {
+                for (x, y) in [(x, y), (-x, y), (x, -y)] {
+                    assert!(reference_hypot_matches(x, y), "hypot({x:e}, {y:e}) = {:e}", hypot(x, y));
+                }
+            }
+        }
+        assert_eq!(hypot(3.0, 4.0), 5.0);
+        assert_eq!(hypot(f64::NAN, f64::INFINITY), f64::INFINITY);
+        assert!(hypot(f64::NAN, 1.0).is_nan());
+    }
+
+    #[test]
+    fn hypot_matches_the_c_library_on_a_million_pairs() {
+        // Metric magnitudes of every scale the planner sees, and ratios near the branch.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..1_000_000 {
+            let (a, b) = (next(), next());
+            let x = (a >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((a % 13) as i32 - 6);
+            let y = (b >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((b % 13) as i32 - 6);
+            let y = if b & 1 == 0 { y } else { x * (0.5 + (b >> 40) as f64 / (1u64 << 24) as f64) };
+            assert!(reference_hypot_matches(x, -y), "hypot({x:e}, {y:e})");
+        }
     }
 
     proptest! {

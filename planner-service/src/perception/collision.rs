@@ -2,7 +2,7 @@
 //! the footprint at a pose lies inside the space the egocircle knows to be free. Scoring, the
 //! arc guard and the DWA baseline all judge poses with it.
 
-use interfaces::geometry::fast_atan2;
+use interfaces::geometry::{fast_atan2, hypot};
 
 use super::egocircle::{Egocircle, LIMIT_BLOCK, NEAR_RANGE};
 use crate::geometry::{Pose, V2};
@@ -181,7 +181,7 @@ impl Egocircle {
             }
             Footprint::Rectangle { front, rear, half_width } => {
                 let (f, b, h) = (front + margin, rear + margin, half_width + margin);
-                let reach = f.max(b).hypot(h);
+                let reach = hypot(f.max(b), h);
                 let (sy, cy) = pose.yaw.sin_cos();
                 // The robot's origin in the footprint's frame.
                 let o = V2::new(-(cy * q.x + sy * q.y), sy * q.x - cy * q.y);
@@ -309,7 +309,7 @@ mod tests {
             let q = V2::new(x, y);
             let brute = (0..e.bins())
                 .filter(|&k| !e.px[k].is_nan())
-                .map(|k| (e.px[k] - q.x).hypot(e.py[k] - q.y))
+                .map(|k| hypot(e.px[k] - q.x, e.py[k] - q.y))
                 .fold(cap, f64::min);
             let (d, _) = e.nearest(q, cap);
             prop_assert!((d - brute).abs() < 1e-9, "{d} against {brute}");

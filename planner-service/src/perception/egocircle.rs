@@ -24,7 +24,7 @@
 
 use core::f64::consts::{PI, TAU};
 
-use interfaces::geometry::wrap_left_open;
+use interfaces::geometry::{hypot, wrap_left_open};
 use interfaces::msg::MAX_BEAMS;
 
 use crate::fixed::FixedVec;
@@ -448,7 +448,7 @@ impl Egocircle {
             (self.fr[k], self.fa[k]) = if self.px[k].is_nan() {
                 (range, self.angle(k as isize))
             } else {
-                (self.px[k].hypot(self.py[k]), self.py[k].atan2(self.px[k]))
+                (hypot(self.px[k], self.py[k]), self.py[k].atan2(self.px[k]))
             };
         }
         self.refresh_ranges(inflation);

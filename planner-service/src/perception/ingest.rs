@@ -1,7 +1,7 @@
 //! Ingesting a scan into the egocircle: carrying what it holds along with the odometry, binning
 //! the beams (with the sensor's mount offset), and covering the bins between coarse beams.
 
-use interfaces::geometry::fast_atan2;
+use interfaces::geometry::{fast_atan2, hypot};
 use interfaces::msg::{LaserScan, MAX_BEAMS};
 use interfaces::validate;
 
@@ -98,7 +98,7 @@ impl Egocircle {
     /// `scan_fr` are never NaN: infinite where the scan saw nothing).
     fn keeps_carried_point(&self, k: usize) -> bool {
         let (x, y) = (self.next_px[k], self.next_py[k]);
-        !x.is_nan() && self.beyond_coverage(k, fast_atan2(y, x)) && self.scan_r[k] >= x.hypot(y) - EDGE_NEARER
+        !x.is_nan() && self.beyond_coverage(k, fast_atan2(y, x)) && self.scan_r[k] >= hypot(x, y) - EDGE_NEARER
     }
 
     /// Whether observed bin `k` at the edge of the coverage keeps the free boundary carried into
@@ -151,7 +151,7 @@ impl Egocircle {
         // radius always does); otherwise nothing of it is known to be visible from there.
         let at = self.index_of(fast_atan2(delta.y, delta.x));
         let reach_at = if self.fr[at].is_nan() { body } else { self.fr[at].max(body) };
-        if delta.x.hypot(delta.y) >= reach_at {
+        if hypot(delta.x, delta.y) >= reach_at {
             self.next_fr.fill(f64::NAN);
             return;
         }
@@ -164,9 +164,9 @@ impl Egocircle {
                 let (sa, ca) = self.fa[k].sin_cos();
                 (ca * self.fr[k], sa * self.fr[k])
             };
-            let mut r = x.hypot(y);
+            let mut r = hypot(x, y);
             if !self.px[k].is_nan() {
-                let rp = self.px[k].hypot(self.py[k]);
+                let rp = hypot(self.px[k], self.py[k]);
                 if rp < r {
                     (x, y, r) = (self.px[k], self.py[k], rp);
                 }
@@ -178,7 +178,7 @@ impl Egocircle {
             let a = fast_atan2(qy, qx);
             self.vx[k] = qx;
             self.vy[k] = qy;
-            self.vr[k] = qx.hypot(qy);
+            self.vr[k] = hypot(qx, qy);
             self.va[k] = a;
             self.vbin[k] = self.index_of(a) as u32;
         }
@@ -191,7 +191,7 @@ impl Egocircle {
             // The edge's nearest and farthest distance from the new origin bound every crossing.
             let len2 = ex * ex + ey * ey;
             let t = if len2 > 0.0 { (-(px * ex + py * ey) / len2).clamp(0.0, 1.0) } else { 0.0 };
-            let near = (px + t * ex).hypot(py + t * ey);
+            let near = hypot(px + t * ex, py + t * ey);
             let far = self.vr[k].max(self.vr[l]);
             if !(near.is_finite() && far.is_finite()) {
                 // Only a pose delta far beyond any real motion gets here; the bins it would
@@ -327,7 +327,7 @@ impl Egocircle {
         // A sensor at the base origin sees each beam in a fixed bin at its range.
         let centred = mx == 0.0 && my == 0.0;
         // Beyond this, a ray from the sensor is outside the egocircle whatever the mount offset.
-        let reach = self.max_depth + mx.hypot(my);
+        let reach = self.max_depth + hypot(mx, my);
         // How far a beam without a return shows free space: the sensor's range, within memory.
         let free_reach = (scan.range_max as f64).min(FREE_DEPTH_FACTOR * self.max_depth);
         let mut prev: Option<(usize, f64)> = None;
