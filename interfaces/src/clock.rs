@@ -724,9 +724,10 @@ impl LockstepMaster {
             self.ack_wake.wait(left.min(LOCKSTEP_POLL), |_| {})?;
             self.collect_acks()?;
         }
-        // Notifications of the acknowledgements taken while polling: consumed here, so that
-        // they do not end the next blocking wait at once.
-        self.ack_wake.poll(|_| {})?;
+        // The notifications of acknowledgements taken while polling stay pending on purpose:
+        // while one is pending, iceoryx2 sends no further ones (a participant's `notify` makes no
+        // system call), and draining them would cost one here per tick. They end the next
+        // blocking wait at once, which then re-checks and waits again.
         Ok(ParticipantSet::EMPTY)
     }
 
