@@ -8,7 +8,7 @@
 //! index settles exact ties, so the same inputs always give the same path.
 
 use super::GlobalError;
-use super::grid::{CostGrid, LETHAL, OBSTACLE, empty_vec, filled_vec};
+use super::grid::{CostGrid, empty_vec, filled_vec};
 
 /// Heap position of a cell that was expanded.
 const CLOSED: u32 = u32::MAX;
@@ -17,7 +17,7 @@ const NO_PARENT: u8 = u8::MAX;
 
 const SQRT_2: f32 = std::f32::consts::SQRT_2;
 /// The 8 neighbour steps: (dx, dy, length in cells). Orthogonal first: ties prefer them.
-const STEPS: [(i32, i32, f32); 8] = [
+pub(crate) const STEPS: [(i32, i32, f32); 8] = [
     (1, 0, 1.0),
     (0, 1, 1.0),
     (-1, 0, 1.0),
@@ -97,7 +97,7 @@ impl Search {
         let generation = self.generation;
         self.heap.clear();
         self.expanded = 0;
-        let (w, h) = (grid.width() as i64, grid.height() as i64);
+        let w = grid.width() as i64;
         let (gx, gy) = grid.coords(goal);
         let heuristic = |x: i64, y: i64| {
             let dx = (x - gx as i64).unsigned_abs() as f32;
@@ -121,30 +121,16 @@ impl Search {
             }
             let (cx, cy) = grid.coords(cur);
             let (cx, cy) = (cx as i64, cy as i64);
-            // Only a start in lethal space (or in an obstacle) is ever expanded from one.
-            let from_lethal = grid.level(cur) >= LETHAL;
-            let enterable = |i: usize| match grid.level(i) {
-                OBSTACLE => false,
-                LETHAL => from_lethal,
-                _ => true,
-            };
             let g_cur = self.g[cur];
-            for (step, &(dx, dy, len)) in STEPS.iter().enumerate() {
+            // The steps the grid allows out of this cell (bounds, obstacles, lethal space and
+            // corners; only a start in lethal space is ever expanded from one), in STEPS order.
+            let mut moves = grid.moves(cur);
+            while moves != 0 {
+                let step = moves.trailing_zeros() as usize;
+                moves &= moves - 1;
+                let (dx, dy, len) = STEPS[step];
                 let (nx, ny) = (cx + dx as i64, cy + dy as i64);
-                if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                    continue;
-                }
                 let next = (ny * w + nx) as usize;
-                if !enterable(next) {
-                    continue;
-                }
-                if dx != 0 && dy != 0 {
-                    let side_x = (cy * w + nx) as usize;
-                    let side_y = (ny * w + cx) as usize;
-                    if !enterable(side_x) || !enterable(side_y) {
-                        continue;
-                    }
-                }
                 let fresh = self.stamp[next] != generation;
                 if !fresh && self.heap_pos[next] == CLOSED {
                     continue;

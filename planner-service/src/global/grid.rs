@@ -13,6 +13,7 @@
 use interfaces::map::{OCCUPIED, OccupancyMap, UNKNOWN};
 
 use super::GlobalError;
+use super::astar::STEPS;
 use super::config::GlobalConfig;
 
 /// Cost level of an obstacle cell (never entered).
@@ -117,6 +118,11 @@ pub(crate) struct CostGrid {
     /// Step cost factor by cost level (lethal cells only when leaving lethal space).
     multiplier: [f32; 256],
     unknown_cost: f32,
+    /// Per cell, the cost factor of a step into it ([`CostGrid::multiplier`]), and the steps of
+    /// [`STEPS`] the search may take out of it (bit k for step k): kept with the levels, so that
+    /// an expansion reads one byte per cell instead of the levels of up to three cells per step.
+    step_cost: Vec<f32>,
+    moves: Vec<u8>,
 }
 
 /// A vector of `n` copies of `fill`, or an error instead of an abort when memory is short.
@@ -201,6 +207,8 @@ impl CostGrid {
             dirty: Some(CellRect { x0: 0, y0: 0, x1: width - 1, y1: height - 1 }),
             multiplier,
             unknown_cost: cfg.unknown_cost as f32,
+            step_cost: filled_vec(n, 0.0f32)?,
+            moves: filled_vec(n, 0u8)?,
         };
         grid.inflate_dirty();
         Ok(grid)
@@ -268,8 +276,68 @@ impl CostGrid {
     /// Step cost factor of entering cell `i` (infinite for an obstacle).
     #[inline]
     pub fn multiplier(&self, i: usize) -> f32 {
-        let m = self.multiplier[self.level[i] as usize];
-        if self.flags[i] & UNKNOWN_CELL != 0 { m + self.unknown_cost } else { m }
+        self.step_cost[i]
+    }
+
+    /// The steps the search may take out of cell `i` (bit k for [`STEPS`]`[k]`): into the grid,
+    /// never into an obstacle, into lethal space only from lethal space, and diagonally only
+    /// where it may enter both cells beside the step (no corner cutting).
+    #[inline]
+    pub fn moves(&self, i: usize) -> u8 {
+        self.moves[i]
+    }
+
+    /// Recomputes `step_cost` and `moves` on `rect` from the levels.
+    fn refresh_moves(&mut self, rect: CellRect) {
+        let (w, h) = (self.width, self.height);
+        for y in rect.y0..=rect.y1 {
+            for x in rect.x0..=rect.x1 {
+                let i = y * w + x;
+                let m = self.multiplier[self.level[i] as usize];
+                self.step_cost[i] = if self.flags[i] & UNKNOWN_CELL != 0 { m + self.unknown_cost } else { m };
+                self.moves[i] = if x > 0 && y > 0 && x + 1 < w && y + 1 < h && self.level[i] < LETHAL {
+                    // The common case, without branches: inside the grid, from a cell outside
+                    // lethal space, which may enter exactly the cells outside lethal space.
+                    let open = |j: usize| u8::from(self.level[j] < LETHAL);
+                    let (e, n, west, s) = (open(i + 1), open(i + w), open(i - 1), open(i - w));
+                    let (ne, nw, sw, se) = (open(i + w + 1), open(i + w - 1), open(i - w - 1), open(i - w + 1));
+                    // Bits in STEPS order: E, N, W, S, then NE, NW, SW, SE with their two sides.
+                    e | n << 1
+                        | west << 2
+                        | s << 3
+                        | (ne & e & n) << 4
+                        | (nw & west & n) << 5
+                        | (sw & west & s) << 6
+                        | (se & e & s) << 7
+                } else {
+                    self.moves_of(x, y)
+                };
+            }
+        }
+    }
+
+    /// The steps the search may take out of cell (`x`, `y`), by the rules of [`CostGrid::moves`].
+    fn moves_of(&self, x: usize, y: usize) -> u8 {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let from_lethal = self.level[y * self.width + x] >= LETHAL;
+        let enterable = |cx: i64, cy: i64| match self.level[(cy * w + cx) as usize] {
+            OBSTACLE => false,
+            LETHAL => from_lethal,
+            _ => true,
+        };
+        let (cx, cy) = (x as i64, y as i64);
+        let mut moves = 0u8;
+        for (step, &(dx, dy, _)) in STEPS.iter().enumerate() {
+            let (nx, ny) = (cx + dx as i64, cy + dy as i64);
+            if nx < 0 || ny < 0 || nx >= w || ny >= h || !enterable(nx, ny) {
+                continue;
+            }
+            if dx != 0 && dy != 0 && !(enterable(nx, cy) && enterable(cx, ny)) {
+                continue;
+            }
+            moves |= 1 << step;
+        }
+        moves
     }
 
     /// Recomputes the cost levels where obstacles changed since the last call.
@@ -296,6 +364,8 @@ impl CostGrid {
                 }
             }
         }
+        // A cell's moves depend on its neighbours' levels too.
+        self.refresh_moves(target.grown(1, w, h));
     }
 
     fn is_obstacle_at(&self, x: i64, y: i64) -> bool {
@@ -660,6 +730,39 @@ mod tests {
         assert!(level_at(&g, (0.35, 0.05)) > level_at(&g, (0.45, 0.05)));
         assert!(level_at(&g, (0.55, 0.05)) > 0, "0.45 m from the square: some cost");
         assert_eq!(level_at(&g, (0.65, 0.05)), 0, "0.55 m from the square: no cost");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// The moves kept with the levels are the rules applied to the levels, at the borders,
+        /// in lethal space and in obstacles too, after construction and after an update.
+        #[test]
+        fn kept_moves_follow_the_levels(
+            walls in proptest::collection::vec((0i64..24, 0i64..24), 0..40),
+            marks in proptest::collection::vec((0usize..24, 0usize..24), 0..20),
+        ) {
+            let mut map = OccupancyMap::new(24, 24, 0.1, 0.0, 0.0, interfaces::map::FREE);
+            for &(x, y) in &walls {
+                map.set(x, y, OCCUPIED);
+            }
+            let mut g = CostGrid::new(&cfg(), Some(&map), (0.0, 0.0)).unwrap();
+            let check = |g: &CostGrid| {
+                for i in 0..g.len() {
+                    let (x, y) = g.coords(i);
+                    prop_assert_eq!(g.moves(i), g.moves_of(x, y), "cell ({}, {})", x, y);
+                    let m = g.multiplier[g.level(i) as usize];
+                    let m = if g.flags(i) & UNKNOWN_CELL != 0 { m + g.unknown_cost } else { m };
+                    prop_assert_eq!(g.multiplier(i).to_bits(), m.to_bits());
+                }
+                Ok(())
+            };
+            check(&g)?;
+            for &(x, y) in &marks {
+                g.mark(x, y);
+            }
+            g.inflate_dirty();
+            check(&g)?;
+        }
     }
 
     #[test]
