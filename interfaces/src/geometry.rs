@@ -210,8 +210,8 @@ mod tests {
         assert_eq!(fast_atan2(0.0, 0.0), 0.0);
     }
 
-    /// The C library's hypot where it is glibc's on x86-64 (the same operations), else a
-    /// reference in higher precision.
+    /// The C library's hypot bit for bit where it is glibc's on x86-64 (the same operations),
+    /// elsewhere within two units in the last place of it.
     fn reference_hypot_matches(x: f64, y: f64) -> bool {
         let h = hypot(x, y);
         if cfg!(all(target_os = "linux", target_env = "gnu", target_arch = "x86_64")) {
