@@ -32,7 +32,7 @@ pub use sweep::ScanScratch;
 
 use crate::error::SimError;
 use distance::distance_transform;
-use sweep::{EdgeCell, edge_cells};
+use sweep::{FaceRun, face_runs};
 
 /// log2 of the block size of the acceleration grid \[cells\].
 pub const BLOCK_SHIFT: u32 = 3;
@@ -60,12 +60,12 @@ pub struct World {
     /// cells.
     ray_grid: Vec<u8>,
     has_obstacles: bool,
-    /// The sweep caster's cells (see [`World::cast_scan`]), grouped by tiles of
-    /// `2^EDGE_TILE_SHIFT` cells: tile `t` holds `edges[edge_start[t]..edge_start[t + 1]]`.
+    /// The sweep caster's face runs (see [`World::cast_scan`]), grouped by tiles of
+    /// `2^EDGE_TILE_SHIFT` cells: tile `t` holds `runs[run_start[t]..run_start[t + 1]]`.
     edge_tiles_w: i64,
     edge_tiles_h: i64,
-    edge_start: Vec<u32>,
-    edges: Vec<EdgeCell>,
+    run_start: Vec<u32>,
+    runs: Vec<FaceRun>,
 }
 
 impl World {
@@ -93,7 +93,7 @@ impl World {
         let ray_grid = edt.iter().map(|&d| if d.is_finite() { d.min(255.0).floor() as u8 } else { 255 }).collect();
         let (origin_x, origin_y) = map.origin();
         let res = map.resolution();
-        let (edge_tiles_w, edge_tiles_h, edge_start, edges) = edge_cells(&occ, width, height);
+        let (edge_tiles_w, edge_tiles_h, run_start, runs) = face_runs(&occ, width, height);
         Self {
             map,
             width,
@@ -110,8 +110,8 @@ impl World {
             has_obstacles,
             edge_tiles_w,
             edge_tiles_h,
-            edge_start,
-            edges,
+            run_start,
+            runs,
         }
     }
 

@@ -252,6 +252,35 @@ fn sweep_scans_equal_plain_traversal_on_the_bundled_worlds() {
 }
 
 #[test]
+fn sweep_scans_from_grid_corners_beside_obstacles_equal_the_traversal() {
+    // Cells of 0.5 m from the origin: the sensor's grid coordinates are exact, so rays start on
+    // the very lines of the faces beside it and zero crossing times meet the tie rules.
+    for (cx, cy) in [(-1, -1), (0, -1), (-1, 0), (0, 0), (1, 0), (0, 1), (-2, -1), (-1, 1), (1, 1)] {
+        for wall in [false, true] {
+            let mut m = empty(40, 40, 0.5);
+            m.set(13 + cx, 10 + cy, OCCUPIED);
+            if wall {
+                // A run of three cells through the one above.
+                for k in -1..=1 {
+                    m.set(13 + cx + k, 10 + cy, OCCUPIED);
+                    m.set(13 + cx, 10 + cy + k, OCCUPIED);
+                }
+            }
+            let w = World::from_map(m);
+            let (ox, oy) = (6.5, 5.0);
+            let n = 3600;
+            let inc = std::f64::consts::TAU / n as f64;
+            let dirs = scan_dirs(0.0, -std::f64::consts::PI, inc, n);
+            for max in [0.0, 8.0] {
+                assert_sweep_equals_plain(&w, ox, oy, -std::f64::consts::PI, inc, &dirs, max, "corner");
+                let axes = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)];
+                assert_sweep_equals_plain(&w, ox, oy, 0.0, std::f64::consts::FRAC_PI_2, &axes, max, "corner axes");
+            }
+        }
+    }
+}
+
+#[test]
 fn sweep_scans_handle_degenerate_input_like_the_traversal() {
     let mut m = empty(40, 40, 0.1);
     for i in 0..40 {
