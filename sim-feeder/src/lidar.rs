@@ -125,6 +125,21 @@ impl Lidar {
             &mut self.scratch,
             &mut self.hits,
         );
+        if self.noise.is_none() && self.dropout <= 0.0 {
+            // An exact lidar: the general loop below without its random draws, which
+            // vectorises (the benchmark's lidar; a scan is thousands of beams).
+            let range_min = self.range_min;
+            for (&hit, out) in self.hits.iter().zip(ranges.iter_mut()) {
+                *out = if hit.is_infinite() {
+                    f32::INFINITY
+                } else if hit < range_min {
+                    f32::NEG_INFINITY
+                } else {
+                    hit as f32
+                };
+            }
+            return;
+        }
         for (&hit, out) in self.hits.iter().zip(ranges.iter_mut()) {
             *out = if hit.is_infinite() {
                 f32::INFINITY
