@@ -159,8 +159,9 @@ impl World {
     /// reach a face, the distances come from `dirs`). Results are bit-identical to
     /// [`World::cast_plain`] ray by ray.
     ///
-    /// An angular sweep instead of one traversal per ray: every run of obstacle faces open
-    /// towards the origin and within range ([`FaceRun`]) is projected onto the beams whose angle
+    /// An angular sweep instead of one traversal per ray: every run of obstacle faces (occupied
+    /// cells side by side along a grid line within a tile, free on the same side) open towards
+    /// the origin and within range is projected onto the beams whose angle
     /// falls in its angular extent, and each of those beams takes the time at which the
     /// traversal would enter a cell through those faces (the same expressions of the same
     /// crossing times), minimum over the runs. The cell-by-cell traversal visits cell (cx, cy)
