@@ -130,26 +130,16 @@ impl Lidar {
             // vectorises (the benchmark's lidar; a scan is thousands of beams).
             let range_min = self.range_min;
             for (&hit, out) in self.hits.iter().zip(ranges.iter_mut()) {
-                *out = if hit.is_infinite() {
-                    f32::INFINITY
-                } else if hit < range_min {
-                    f32::NEG_INFINITY
-                } else {
-                    hit as f32
-                };
+                *out = reading(hit, range_min);
             }
             return;
         }
         for (&hit, out) in self.hits.iter().zip(ranges.iter_mut()) {
-            *out = if hit.is_infinite() {
-                f32::INFINITY
-            } else {
-                let r = match &self.noise {
-                    Some(n) => (hit + self.rng.sample(n)).clamp(0.0, self.range_max),
-                    None => hit,
-                };
-                if r < self.range_min { f32::NEG_INFINITY } else { r as f32 }
+            let r = match &self.noise {
+                Some(n) if !hit.is_infinite() => (hit + self.rng.sample(n)).clamp(0.0, self.range_max),
+                _ => hit,
             };
+            *out = reading(r, self.range_min);
             if self.dropout > 0.0 && self.drop_rng.random_bool(self.dropout) {
                 *out = f32::NAN;
             }
@@ -170,6 +160,19 @@ impl Lidar {
         out.beam_count = self.beams.len() as u32;
         let n = self.beams.len();
         self.scan(world, base, &mut out.ranges[..n]);
+    }
+}
+
+/// The REP-117 reading of a cast distance \[m\]: +inf without a return, -inf closer than the
+/// minimum range.
+#[inline]
+fn reading(hit: f64, range_min: f64) -> f32 {
+    if hit.is_infinite() {
+        f32::INFINITY
+    } else if hit < range_min {
+        f32::NEG_INFINITY
+    } else {
+        hit as f32
     }
 }
 
