@@ -2,13 +2,14 @@
 //!
 //! Per-cell state is valid only when the cell's stamp equals the current search generation, so a
 //! new search never clears the arrays. The open list is a 4-ary heap indexed by cell (decrease-key
-//! in place; half the levels of a binary heap, and a node's four children lie side by side in
-//! memory), so it never holds more entries than there are cells. Heap order is (f, h, cell): on
-//! equal f the cell nearer the goal goes first (fewer expansions on open floors), and the cell
-//! index settles exact ties, so the same inputs always give the same path.
+//! in place; half the levels of a binary heap), so it never holds more entries than there are
+//! cells. Heap order is (f, h, cell): on equal f the cell nearer the goal goes first (fewer
+//! expansions on open floors), and the cell index settles exact ties, so the same inputs always
+//! give the same path. That order is total (no two entries share a cell), so the sequence of
+//! expanded cells depends on it alone, not on how the heap arranges its entries.
 
 use super::GlobalError;
-use super::grid::{CostGrid, empty_vec, filled_vec};
+use super::grid::{CostGrid, filled_vec};
 
 /// Heap position of a cell that was expanded.
 const CLOSED: u32 = u32::MAX;
@@ -31,18 +32,72 @@ pub(crate) const STEPS: [(i32, i32, f32); 8] = [
 /// Children per node of the open list's heap.
 const ARITY: usize = 4;
 
-/// Open-list entry; the derived order compares f, then h, then the cell.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct Entry {
-    /// f = g + h above h, each as the bits of a non-negative f32 (which order like the values):
-    /// one comparison orders by f, then h.
-    fh: u64,
-    cell: u32,
+/// Open-list entry as one integer whose order is the heap's: f = g + h, then h, each as the bits
+/// of a non-negative f32 (which order like the values), then the cell.
+type Entry = u128;
+
+fn entry(f: f32, h: f32, cell: usize) -> Entry {
+    (u128::from(f.to_bits()) << 64) | (u128::from(h.to_bits()) << 32) | cell as u128
 }
 
-impl Entry {
-    fn new(f: f32, h: f32, cell: usize) -> Self {
-        Self { fh: (u64::from(f.to_bits()) << 32) | u64::from(h.to_bits()), cell: cell as u32 }
+fn entry_cell(e: Entry) -> usize {
+    e as u32 as usize
+}
+
+/// The heap's empty slots hold this: above every entry, so a node's children are compared as
+/// four without checking which exist.
+const VACANT: Entry = u128::MAX;
+
+/// The four children of one heap node, on one cache line.
+#[derive(Clone, Copy)]
+#[repr(C, align(64))]
+struct Siblings([Entry; ARITY]);
+
+/// The open list: a 4-ary min-heap of [`Entry`] in which node `i`'s children are `ARITY * i + 1`
+/// to `ARITY * i + ARITY`. Slot `i` is stored at `i + ARITY - 1`, so every node's children share
+/// one [`Siblings`], and every slot from `len` on is [`VACANT`].
+struct OpenList {
+    slots: Vec<Siblings>,
+    len: usize,
+}
+
+impl OpenList {
+    fn new(cells: usize) -> Result<Self, GlobalError> {
+        // Room for `cells` entries from slot ARITY - 1 on, plus the children (all vacant) of the
+        // last nodes.
+        let groups = (cells + ARITY - 1).div_ceil(ARITY) + 1;
+        Ok(Self { slots: filled_vec(groups, Siblings([VACANT; ARITY]))?, len: 0 })
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> Entry {
+        let p = i + ARITY - 1;
+        self.slots[p / ARITY].0[p % ARITY]
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, e: Entry) {
+        let p = i + ARITY - 1;
+        self.slots[p / ARITY].0[p % ARITY] = e;
+    }
+
+    /// Index and entry of the least child of node `i` (vacant if it has none).
+    #[inline]
+    fn least_child(&self, i: usize) -> (usize, Entry) {
+        // Children ARITY * i + 1 ..= ARITY * i + ARITY are the stored group i + 1.
+        let [a, b, c, d] = self.slots[i + 1].0;
+        // Selects without branches: which child is least is what a branch would mispredict.
+        let (ab, iab) = if b < a { (b, 1) } else { (a, 0) };
+        let (cd, icd) = if d < c { (d, 3) } else { (c, 2) };
+        let (m, k) = if cd < ab { (cd, icd) } else { (ab, iab) };
+        (ARITY * i + 1 + k, m)
+    }
+
+    fn clear(&mut self) {
+        for i in 0..self.len {
+            self.set(i, VACANT);
+        }
+        self.len = 0;
     }
 }
 
@@ -55,7 +110,7 @@ pub(crate) struct Search {
     heap_pos: Vec<u32>,
     /// Index into [`STEPS`] of the step that reached the cell.
     parent_step: Vec<u8>,
-    heap: Vec<Entry>,
+    heap: OpenList,
     generation: u32,
     expanded: u32,
 }
@@ -67,7 +122,7 @@ impl Search {
             stamp: filled_vec(cells, 0)?,
             heap_pos: filled_vec(cells, 0)?,
             parent_step: filled_vec(cells, NO_PARENT)?,
-            heap: empty_vec(cells)?,
+            heap: OpenList::new(cells)?,
             generation: 0,
             expanded: 0,
         })
@@ -110,10 +165,10 @@ impl Search {
         self.g[start] = 0.0;
         self.parent_step[start] = NO_PARENT;
         let (sx, sy) = grid.coords(start);
-        self.push(Entry::new(0.0, heuristic(sx as i64, sy as i64), start));
+        self.push(entry(0.0, heuristic(sx as i64, sy as i64), start));
 
-        while let Some(entry) = self.pop() {
-            let cur = entry.cell as usize;
+        while let Some(top) = self.pop() {
+            let cur = entry_cell(top);
             self.heap_pos[cur] = CLOSED;
             self.expanded += 1;
             if cur == goal {
@@ -143,13 +198,12 @@ impl Search {
                 self.g[next] = g_new;
                 self.parent_step[next] = step as u8;
                 let hn = heuristic(nx, ny);
-                let e = Entry::new(g_new + hn, hn, next);
+                let e = entry(g_new + hn, hn, next);
                 if fresh {
                     self.push(e);
                 } else {
                     let pos = self.heap_pos[next] as usize;
-                    self.heap[pos] = e;
-                    self.sift_up(pos);
+                    self.sift_up(pos, e);
                 }
             }
         }
@@ -178,62 +232,111 @@ impl Search {
 
     fn push(&mut self, e: Entry) {
         // Capacity is the number of cells and each cell is in the heap at most once.
-        let pos = self.heap.len();
-        self.heap.push(e);
-        self.heap_pos[e.cell as usize] = pos as u32;
-        self.sift_up(pos);
+        let pos = self.heap.len;
+        self.heap.len += 1;
+        self.sift_up(pos, e);
     }
 
+    /// Removes the least entry. The hole it leaves at the root is passed down along the least
+    /// children to the bottom, and the last entry goes in there and up: it mostly belongs near
+    /// the bottom, so this spares comparing it on every level on the way down.
     fn pop(&mut self) -> Option<Entry> {
-        let last = self.heap.pop()?;
-        if self.heap.is_empty() {
-            return Some(last);
+        let heap = &mut self.heap;
+        if heap.len == 0 {
+            return None;
         }
-        let top = std::mem::replace(&mut self.heap[0], last);
-        self.heap_pos[last.cell as usize] = 0;
-        self.sift_down(0);
+        let top = heap.get(0);
+        heap.len -= 1;
+        let last = heap.get(heap.len);
+        heap.set(heap.len, VACANT);
+        if heap.len == 0 {
+            return Some(top);
+        }
+        let mut hole = 0;
+        while ARITY * hole + 1 < heap.len {
+            let (child, c) = heap.least_child(hole);
+            heap.set(hole, c);
+            self.heap_pos[entry_cell(c)] = hole as u32;
+            hole = child;
+        }
+        self.sift_up(hole, last);
         Some(top)
     }
 
-    fn sift_up(&mut self, mut pos: usize) {
-        let e = self.heap[pos];
+    /// Puts `e` at `pos` (a hole, or `e`'s own slot with a larger entry) and moves it up.
+    fn sift_up(&mut self, mut pos: usize, e: Entry) {
         while pos > 0 {
             let parent = (pos - 1) / ARITY;
-            let p = self.heap[parent];
+            let p = self.heap.get(parent);
             if p <= e {
                 break;
             }
-            self.heap[pos] = p;
-            self.heap_pos[p.cell as usize] = pos as u32;
+            self.heap.set(pos, p);
+            self.heap_pos[entry_cell(p)] = pos as u32;
             pos = parent;
         }
-        self.heap[pos] = e;
-        self.heap_pos[e.cell as usize] = pos as u32;
+        self.heap.set(pos, e);
+        self.heap_pos[entry_cell(e)] = pos as u32;
     }
+}
 
-    fn sift_down(&mut self, mut pos: usize) {
-        let n = self.heap.len();
-        let e = self.heap[pos];
-        loop {
-            let first = ARITY * pos + 1;
-            if first >= n {
-                break;
-            }
-            let mut child = first;
-            for k in first + 1..(first + ARITY).min(n) {
-                if self.heap[k] < self.heap[child] {
-                    child = k;
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+
+    use proptest::prelude::*;
+
+    use super::*;
+
+    const CELLS: usize = 40;
+
+    proptest! {
+        /// Through any mix of pushes, decrease-keys and pops the open list pops what an ordered
+        /// set of the same entries would, and every cell's recorded position holds its entry.
+        #[test]
+        fn the_open_list_pops_in_entry_order(
+            ops in prop::collection::vec((0..CELLS, 0u32..300, 0u32..30, 0u8..3), 1..600),
+        ) {
+            let mut search = Search::new(CELLS).unwrap();
+            let mut reference = BTreeSet::new();
+            let mut queued: [Option<Entry>; CELLS] = [None; CELLS];
+            for (cell, f, h, op) in ops {
+                if op == 0 {
+                    let popped = search.pop();
+                    prop_assert_eq!(popped, reference.pop_first());
+                    if let Some(e) = popped {
+                        queued[entry_cell(e)] = None;
+                    }
+                } else {
+                    let e = entry(f as f32, h as f32, cell);
+                    match queued[cell] {
+                        None => search.push(e),
+                        Some(old) if e < old => {
+                            reference.remove(&old);
+                            search.sift_up(search.heap_pos[cell] as usize, e);
+                        }
+                        Some(_) => continue,
+                    }
+                    reference.insert(e);
+                    queued[cell] = Some(e);
+                }
+                prop_assert_eq!(search.heap.len, reference.len());
+                for e in &reference {
+                    prop_assert_eq!(search.heap.get(search.heap_pos[entry_cell(*e)] as usize), *e);
                 }
             }
-            let c = self.heap[child];
-            if c >= e {
-                break;
+            while let Some(e) = reference.pop_first() {
+                prop_assert_eq!(search.pop(), Some(e));
             }
-            self.heap[pos] = c;
-            self.heap_pos[c.cell as usize] = pos as u32;
-            pos = child;
+            prop_assert_eq!(search.pop(), None);
         }
-        self.heap[pos] = e;
-        self.heap_pos[e.cell as usize] = pos as u32;
+    }
+
+    #[test]
+    fn entries_order_by_f_then_h_then_cell() {
+        assert!(entry(1.0, 5.0, 9) < entry(2.0, 0.0, 0));
+        assert!(entry(1.0, 0.5, 9) < entry(1.0, 1.0, 0));
+        assert!(entry(1.0, 1.0, 3) < entry(1.0, 1.0, 4));
+        assert!(entry(f32::MAX, f32::MAX, u32::MAX as usize) < VACANT);
     }
 }

@@ -61,7 +61,7 @@ config_section! {
         pub replan_period: f64 = 1.0, left_open(0.0, 3600.0);
         /// Largest planning grid accepted [cells]; a larger known map or window is refused at
         /// start-up. Every cell takes [`BYTES_PER_CELL`](super::BYTES_PER_CELL) bytes. Default
-        /// 4 000 000 (200 x 200 m at 0.1 m, about 220 MB).
+        /// 4 000 000 (200 x 200 m at 0.1 m, about 230 MB).
         pub max_cells: u64 = 4_000_000, closed(1, MAX_CELLS_LIMIT);
     }
 }

@@ -10,7 +10,7 @@
 //! allocate, so the daemon's global thread (not the planning thread, which only exchanges
 //! requests and results with it) runs them with zero heap allocations. Memory is
 //! [`BYTES_PER_CELL`] per grid cell (the office map of the benchmark, 920 x 655 cells at 0.1 m,
-//! takes about 33 MB).
+//! takes about 35 MB).
 //!
 //! The navigator asks for a plan for a new goal, every [`GlobalConfig::replan_period`], and
 //! sooner (at most every quarter period) while the local planner finds no feasible gap; it feeds
@@ -35,9 +35,9 @@ use astar::Search;
 use grid::{CostGrid, LETHAL, empty_vec};
 
 /// Heap memory per planning cell \[bytes\]: layers (2), the step cost and allowed moves derived
-/// from them (5), A* state (g 4, stamp 4, heap position 4, parent 1, open-list entry 12), where in
+/// from them (5), A* state (g 4, stamp 4, heap position 4, parent 1, open-list entry 16), where in
 /// the cell its last return lay (2) and the path buffers (cell 4, world point 16).
-pub const BYTES_PER_CELL: usize = 54;
+pub const BYTES_PER_CELL: usize = 58;
 
 /// The planner could not be built.
 #[derive(Debug, Error)]
