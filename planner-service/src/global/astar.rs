@@ -101,13 +101,20 @@ impl OpenList {
     }
 }
 
+#[derive(Clone, Copy)]
+#[repr(C)]
+struct CellState {
+    stamp: u32,
+    heap_pos: u32,
+}
+
 /// A* state for one grid.
 pub(crate) struct Search {
     /// Cost from the start [cells, weighted].
     g: Vec<f32>,
-    stamp: Vec<u32>,
-    /// Index in `heap`, or [`CLOSED`].
-    heap_pos: Vec<u32>,
+    /// Per cell: the generation of its state, and its index in `heap` or [`CLOSED`]; side by
+    /// side, as a neighbour's test reads both.
+    cell: Vec<CellState>,
     /// Index into [`STEPS`] of the step that reached the cell.
     parent_step: Vec<u8>,
     heap: OpenList,
@@ -119,8 +126,7 @@ impl Search {
     pub fn new(cells: usize) -> Result<Self, GlobalError> {
         Ok(Self {
             g: filled_vec(cells, 0.0)?,
-            stamp: filled_vec(cells, 0)?,
-            heap_pos: filled_vec(cells, 0)?,
+            cell: filled_vec(cells, CellState { stamp: 0, heap_pos: 0 })?,
             parent_step: filled_vec(cells, NO_PARENT)?,
             heap: OpenList::new(cells)?,
             generation: 0,
@@ -146,7 +152,7 @@ impl Search {
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
             // Once every 2^32 searches: old stamps could alias the new generation.
-            self.stamp.fill(0);
+            self.cell.fill(CellState { stamp: 0, heap_pos: 0 });
             self.generation = 1;
         }
         let generation = self.generation;
@@ -161,7 +167,7 @@ impl Search {
             dx.max(dy) + (SQRT_2 - 1.0) * dx.min(dy)
         };
 
-        self.stamp[start] = generation;
+        self.cell[start].stamp = generation;
         self.g[start] = 0.0;
         self.parent_step[start] = NO_PARENT;
         let (sx, sy) = grid.coords(start);
@@ -169,7 +175,7 @@ impl Search {
 
         while let Some(top) = self.pop() {
             let cur = entry_cell(top);
-            self.heap_pos[cur] = CLOSED;
+            self.cell[cur].heap_pos = CLOSED;
             self.expanded += 1;
             if cur == goal {
                 return true;
@@ -186,15 +192,15 @@ impl Search {
                 let (dx, dy, len) = STEPS[step];
                 let (nx, ny) = (cx + dx as i64, cy + dy as i64);
                 let next = (ny * w + nx) as usize;
-                let fresh = self.stamp[next] != generation;
-                if !fresh && self.heap_pos[next] == CLOSED {
+                let fresh = self.cell[next].stamp != generation;
+                if !fresh && self.cell[next].heap_pos == CLOSED {
                     continue;
                 }
                 let g_new = g_cur + len * grid.multiplier(next);
                 if !fresh && g_new >= self.g[next] {
                     continue;
                 }
-                self.stamp[next] = generation;
+                self.cell[next].stamp = generation;
                 self.g[next] = g_new;
                 self.parent_step[next] = step as u8;
                 let hn = heuristic(nx, ny);
@@ -202,7 +208,7 @@ impl Search {
                 if fresh {
                     self.push(e);
                 } else {
-                    let pos = self.heap_pos[next] as usize;
+                    let pos = self.cell[next].heap_pos as usize;
                     self.sift_up(pos, e);
                 }
             }
@@ -256,7 +262,7 @@ impl Search {
         while ARITY * hole + 1 < heap.len {
             let (child, c) = heap.least_child(hole);
             heap.set(hole, c);
-            self.heap_pos[entry_cell(c)] = hole as u32;
+            self.cell[entry_cell(c)].heap_pos = hole as u32;
             hole = child;
         }
         self.sift_up(hole, last);
@@ -272,11 +278,11 @@ impl Search {
                 break;
             }
             self.heap.set(pos, p);
-            self.heap_pos[entry_cell(p)] = pos as u32;
+            self.cell[entry_cell(p)].heap_pos = pos as u32;
             pos = parent;
         }
         self.heap.set(pos, e);
-        self.heap_pos[entry_cell(e)] = pos as u32;
+        self.cell[entry_cell(e)].heap_pos = pos as u32;
     }
 }
 
@@ -313,7 +319,7 @@ mod tests {
                         None => search.push(e),
                         Some(old) if e < old => {
                             reference.remove(&old);
-                            search.sift_up(search.heap_pos[cell] as usize, e);
+                            search.sift_up(search.cell[cell].heap_pos as usize, e);
                         }
                         Some(_) => continue,
                     }
@@ -322,7 +328,7 @@ mod tests {
                 }
                 prop_assert_eq!(search.heap.len, reference.len());
                 for e in &reference {
-                    prop_assert_eq!(search.heap.get(search.heap_pos[entry_cell(*e)] as usize), *e);
+                    prop_assert_eq!(search.heap.get(search.cell[entry_cell(*e)].heap_pos as usize), *e);
                 }
             }
             while let Some(e) = reference.pop_first() {
