@@ -131,11 +131,14 @@ fn a_foxglove_client_receives_decodable_scans_gaps_and_status_of_a_live_lockstep
     ])))
     .unwrap();
 
-    // The run starts once subscribed, so that the client sees it from its first scan.
+    // The run starts once subscribed, so that the client sees it from its first scan. The bridge
+    // drains 4-sample buffers every 10 ms and lockstep does not wait for it, so what it forwards
+    // grows with the run's wall time, not its simulated time: 30 s simulated (the goal is 81 s
+    // away) last long enough for 20 of each at 200x and more.
     let scenarios = worlds.join("scenarios.csv");
     let mut run = td.command("sim-feeder");
     run.args(["run", "--attach", "--participants", "planner", "--robot", "holonomic", "--family", "sector"])
-        .args(["--seed", "0", "--timeout", "6"])
+        .args(["--seed", "0", "--timeout", "30"])
         .arg("--scenarios")
         .arg(&scenarios)
         .arg("--out")
