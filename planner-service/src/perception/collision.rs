@@ -4,7 +4,7 @@
 
 use interfaces::geometry::{fast_atan2, hypot};
 
-use super::egocircle::{Egocircle, LIMIT_BLOCK, NEAR_RANGE};
+use super::egocircle::{CLOSE_RANGE, Egocircle, LIMIT_BLOCK, NEAR_RANGE};
 use crate::geometry::{Pose, V2};
 use crate::pg::config::Footprint;
 
@@ -35,7 +35,8 @@ impl Egocircle {
         if rho <= radius + 1e-9 {
             // The disc contains the robot: every bearing, but only points up to rho + radius.
             if rho + radius <= NEAR_RANGE {
-                for &k in &self.near {
+                let list = if rho + radius <= CLOSE_RANGE { &self.close } else { &self.near };
+                for &k in list {
                     let k = k as usize;
                     if self.limit[k] - rho <= radius {
                         f(k);
@@ -110,6 +111,19 @@ impl Egocircle {
     /// nothing: no obstacle is known there.
     pub fn footprint_collides(&self, pose: &Pose, footprint: &Footprint, margin: f64) -> bool {
         self.check_pose(pose, footprint, margin, 0.0).1
+    }
+
+    /// Whether the footprint at `pose`, grown by `margin`, collides, and if it does, the
+    /// distance from its position to the nearest obstacle point within `cap` (`cap` if none):
+    /// `None` when clear. The answer of [`Egocircle::check_pose`] with `cap`, at the price of
+    /// the footprint's own check when clear, the usual case (the disc of `cap` may hold far more
+    /// bins than the footprint reaches).
+    pub fn contact(&self, pose: &Pose, footprint: &Footprint, margin: f64, cap: f64) -> Option<f64> {
+        if self.footprint_collides(pose, footprint, margin) {
+            Some(self.check_pose(pose, footprint, margin, cap).0)
+        } else {
+            None
+        }
     }
 
     /// One pass for a trajectory pose: the distance from its position to the nearest obstacle
@@ -290,6 +304,45 @@ mod tests {
             // Inside the ring with margin for the bins' polygonal approximation: free.
             if far < wall - 0.01 { prop_assert!(!collides); }
             if far > wall + 0.01 { prop_assert!(collides); }
+        }
+
+        /// The footprint check, pruned by bearing and known-free range (and close to the robot
+        /// by the lists of near and close bins), gives what its definition gives evaluated on
+        /// every bin, and [`Egocircle::contact`] the same answer; a carried free region (the
+        /// robot moved since the scan, with a narrow field of view) makes the limits irregular.
+        #[test]
+        fn the_disc_check_agrees_with_its_definition_on_every_bin(
+            ranges in proptest::collection::vec(0.25f64..3.0, 24),
+            fov in 0.5f64..6.3, x in -1.2f64..1.2, y in -1.2f64..1.2, cap in 0.0f64..1.2,
+            step in 0.0f64..0.15, turn in -0.5f64..0.5,
+        ) {
+            let mut e = Egocircle::new(512, 3.0);
+            e.set_self_radius(0.2, 0.05);
+            let scan = full_scan(3840, 5.0, |a| {
+                let k = ((a + PI) / (2.0 * PI) * 24.0) as usize % 24;
+                if a.abs() <= 0.5 * fov { ranges[k] as f32 } else { f32::NAN }
+            });
+            e.update(&Pose::default(), Some(&scan), 0.0);
+            e.update(&Pose::new(step, 0.0, turn), None, 0.0);
+            let (q, r) = (V2::new(x, y), 0.2);
+            let (mut best2, mut hit) = (cap * cap, false);
+            for k in 0..e.bins() {
+                if !e.px[k].is_nan() {
+                    let d2 = (e.px[k] - q.x) * (e.px[k] - q.x) + (e.py[k] - q.y) * (e.py[k] - q.y);
+                    best2 = best2.min(d2);
+                    hit |= d2 < r * r;
+                }
+                let (along, across) = (e.cos[k] * q.x + e.sin[k] * q.y, e.cos[k] * q.y - e.sin[k] * q.x);
+                let disc = r * r - across * across;
+                if disc >= 0.0 {
+                    let t_far = along + disc.sqrt();
+                    hit |= t_far > 0.0 && t_far > e.limit[k];
+                }
+            }
+            let pose = Pose::new(x, y, 0.0);
+            let fp = Footprint::Circle { radius: r };
+            prop_assert_eq!(e.check_pose(&pose, &fp, 0.0, cap), (best2.sqrt().min(cap), hit));
+            prop_assert_eq!(e.contact(&pose, &fp, 0.0, cap), hit.then(|| best2.sqrt().min(cap)));
         }
 
         /// The nearest-point query, pruned by bearing and range (and near the robot by the list

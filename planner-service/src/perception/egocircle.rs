@@ -102,6 +102,9 @@ pub struct Egocircle {
     pub(super) self_radius: f64,
     /// Bins whose `limit` is within [`NEAR_RANGE`], for queries close to the robot.
     pub(super) near: FixedVec<u32>,
+    /// Bins whose `limit` is within [`CLOSE_RANGE`]: the same for the footprint checks of a
+    /// trajectory's first poses, most of which `near` holds in vain among clutter.
+    pub(super) close: FixedVec<u32>,
     /// Bins holding a point within [`NEAR_RANGE`]: the nearest-point query from a position
     /// close to the robot needs these alone (with a narrow field of view most near bins are
     /// unobserved and hold none).
@@ -114,6 +117,11 @@ pub struct Egocircle {
 
 /// Queries whose disc lies within this range of the robot visit only the bins listed as near.
 pub(super) const NEAR_RANGE: f64 = 1.5;
+
+/// Queries whose disc lies within this range of the robot visit only the bins listed as close:
+/// a footprint check at a trajectory's start (its pose within the disc of the scoring's
+/// r_max, 0.3 m by default) reaches twice that.
+pub(super) const CLOSE_RANGE: f64 = 0.75;
 
 /// Bins per block of [`Egocircle::limit_min`].
 pub(super) const LIMIT_BLOCK: usize = 8;
@@ -187,6 +195,7 @@ impl Egocircle {
             body_radius: 0.0,
             self_radius: 0.0,
             near: FixedVec::with_capacity(bins),
+            close: FixedVec::with_capacity(bins),
             near_points: FixedVec::with_capacity(bins),
             view_centre: 0.0,
             view_half: PI,
@@ -356,6 +365,7 @@ impl Egocircle {
     pub(super) fn refresh_ranges(&mut self, inflation: f64) {
         let mut min_range = self.max_depth;
         self.near.clear();
+        self.close.clear();
         self.near_points.clear();
         for k in 0..self.n {
             let (x, y) = (self.px[k], self.py[k]);
@@ -368,6 +378,9 @@ impl Egocircle {
             self.limit[k] = limit;
             if limit <= NEAR_RANGE {
                 let _ = self.near.push(k as u32);
+            }
+            if limit <= CLOSE_RANGE {
+                let _ = self.close.push(k as u32);
             }
             if !x.is_nan() && r <= NEAR_RANGE {
                 let _ = self.near_points.push(k as u32);

@@ -1,5 +1,7 @@
 //! The arc guard: the last check on every command, in perception space.
 
+use core::cell::OnceCell;
+
 use super::Command;
 use crate::geometry::Pose;
 use crate::perception::Egocircle;
@@ -19,7 +21,8 @@ pub fn arc_guard(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
     }
     let fp = &cfg.robot.footprint;
     let margin = c.guard_margin;
-    let (d0, _) = ego.check_pose(&Pose::default(), fp, margin, 1.0);
+    // The clearance where the robot stands, needed only once a roll-out touches something.
+    let d0 = OnceCell::new();
     let safe = |k: f64| {
         let (vx, vy, w) = (cmd.v_x * k, cmd.v_y * k, cmd.omega);
         let steps = 8;
@@ -28,9 +31,10 @@ pub fn arc_guard(cmd: Command, ego: &Egocircle, cfg: &PgConfig) -> Command {
         for _ in 0..steps {
             let (s, co) = p.yaw.sin_cos();
             p = Pose::new(p.x + (co * vx - s * vy) * dt, p.y + (s * vx + co * vy) * dt, p.yaw + w * dt);
-            let (d, hit) = ego.check_pose(&p, fp, margin, 1.0);
             // Already too close: only moves that gain clearance are allowed.
-            if hit && d < d0 + 1e-4 {
+            if let Some(d) = ego.contact(&p, fp, margin, 1.0)
+                && d < *d0.get_or_init(|| ego.check_pose(&Pose::default(), fp, margin, 1.0).0) + 1e-4
+            {
                 return false;
             }
         }

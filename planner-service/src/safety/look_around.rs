@@ -63,12 +63,14 @@ impl LookAround {
             self.sign = -self.sign;
             self.amplitude *= 2.0;
         }
-        let (d0, hit0) = ego.check_pose(&Pose::default(), footprint, 0.0, 1.0);
+        let at_start = ego.contact(&Pose::default(), footprint, 0.0, 1.0);
         let turns_clear = |omega: f64| {
             (1..=4).all(|k| {
                 let p = Pose::new(0.0, 0.0, omega * 0.1 * k as f64);
-                let (d, hit) = ego.check_pose(&p, footprint, 0.0, 1.0);
-                !hit || (hit0 && d >= d0)
+                match ego.contact(&p, footprint, 0.0, 1.0) {
+                    None => true,
+                    Some(d) => at_start.is_some_and(|d0| d >= d0),
+                }
             })
         };
         for sign in [self.sign, -self.sign] {
