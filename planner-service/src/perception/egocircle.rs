@@ -129,6 +129,53 @@ pub(super) const LIMIT_BLOCK: usize = 8;
 /// Free space is remembered up to this multiple of the egocircle depth.
 pub(super) const FREE_DEPTH_FACTOR: f64 = 2.0;
 
+/// The egocircle's bins as angles: `n` bins `width` apart, bin 0 centred on -pi. A copy apart
+/// from the egocircle, so that a loop writing the egocircle's arrays can still map angles.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct BinGrid {
+    pub(super) n: usize,
+    pub(super) width: f64,
+}
+
+impl BinGrid {
+    /// Centre angle of bin `i` (any integer; wrapped).
+    #[inline]
+    pub(super) fn angle(self, i: isize) -> f64 {
+        -PI + self.wrap_index(i) as f64 * self.width
+    }
+
+    /// Bin index of `angle` for any N; an angle of exactly +pi maps to bin 0, never to N.
+    #[inline]
+    pub(super) fn index_of(self, angle: f64) -> usize {
+        let v = (angle + PI) / self.width + 0.5;
+        // Truncation is floor for the usual non-negative case, and much cheaper than round().
+        let k = if v >= 0.0 { v as isize } else { v.floor() as isize };
+        self.wrap_index(k)
+    }
+
+    /// `i` modulo N.
+    #[inline]
+    pub(super) fn wrap_index(self, i: isize) -> usize {
+        let n = self.n as isize;
+        // Almost every index is at most one turn off: avoid the division.
+        if (0..n).contains(&i) {
+            i as usize
+        } else if (-n..0).contains(&i) {
+            (i + n) as usize
+        } else if (n..2 * n).contains(&i) {
+            (i - n) as usize
+        } else {
+            i.rem_euclid(n) as usize
+        }
+    }
+
+    /// Bearing `angle` relative to the centre of bin `k`, within (-pi, pi] \[rad\].
+    #[inline]
+    pub(super) fn offset_in_bin(self, k: usize, angle: f64) -> f64 {
+        wrap_left_open(angle - self.angle(k as isize))
+    }
+}
+
 /// Directions and bins of a scan's beams, rebuilt only when the scan geometry changes (never
 /// for a given lidar), so that ingesting a scan needs no trigonometry.
 #[derive(Debug, Clone)]
@@ -139,6 +186,9 @@ pub(super) struct BeamTable {
     /// Bearing of each beam relative to the centre of its bin [rad].
     pub(super) offset: FixedVec<f64>,
     pub(super) bin: FixedVec<u32>,
+    /// Somewhere two consecutive beams fall in bins with bins between them (a lidar coarser
+    /// than the egocircle): only then does binning at the base origin cover bins between beams.
+    pub(super) skips_bins: bool,
 }
 
 impl Egocircle {
@@ -174,6 +224,7 @@ impl Egocircle {
                 sin: FixedVec::with_capacity(MAX_BEAMS),
                 offset: FixedVec::with_capacity(MAX_BEAMS),
                 bin: FixedVec::with_capacity(MAX_BEAMS),
+                skips_bins: true,
             },
             fr: vec![f64::NAN; bins],
             fa: (0..bins).map(angle).collect(),
@@ -229,10 +280,16 @@ impl Egocircle {
         self.bin_width
     }
 
+    /// The bins as angles.
+    #[inline]
+    pub(super) fn grid(&self) -> BinGrid {
+        BinGrid { n: self.n, width: self.bin_width }
+    }
+
     /// Centre angle of bin `i` (any integer; wrapped).
     #[inline]
     pub fn angle(&self, i: isize) -> f64 {
-        -PI + self.wrap_index(i) as f64 * self.bin_width
+        self.grid().angle(i)
     }
 
     /// Unit vector of bin `i`'s centre (any integer; wrapped).
@@ -245,26 +302,13 @@ impl Egocircle {
     /// Bin index of `angle` for any N; an angle of exactly +pi maps to bin 0, never to N.
     #[inline]
     pub fn index_of(&self, angle: f64) -> usize {
-        let v = (angle + PI) / self.bin_width + 0.5;
-        // Truncation is floor for the usual non-negative case, and much cheaper than round().
-        let k = if v >= 0.0 { v as isize } else { v.floor() as isize };
-        self.wrap_index(k)
+        self.grid().index_of(angle)
     }
 
     /// `i` modulo N.
     #[inline]
     pub fn wrap_index(&self, i: isize) -> usize {
-        let n = self.n as isize;
-        // Almost every index is at most one turn off: avoid the division.
-        if (0..n).contains(&i) {
-            i as usize
-        } else if (-n..0).contains(&i) {
-            (i + n) as usize
-        } else if (n..2 * n).contains(&i) {
-            (i - n) as usize
-        } else {
-            i.rem_euclid(n) as usize
-        }
+        self.grid().wrap_index(i)
     }
 
     /// Range of bin `i` (wrapped) \[m\]; `max_depth` when empty.
@@ -349,7 +393,7 @@ impl Egocircle {
     /// Bearing `angle` relative to the centre of bin `k`, within (-pi, pi] \[rad\].
     #[inline]
     pub(super) fn offset_in_bin(&self, k: usize, angle: f64) -> f64 {
-        wrap_left_open(angle - self.angle(k as isize))
+        self.grid().offset_in_bin(k, angle)
     }
 
     /// Removes every point and all knowledge of free space (as after start-up).

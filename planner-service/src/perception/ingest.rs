@@ -5,7 +5,7 @@ use interfaces::geometry::{fast_atan2, hypot};
 use interfaces::msg::{LaserScan, MAX_BEAMS};
 use interfaces::validate;
 
-use super::egocircle::{Egocircle, FREE_DEPTH_FACTOR};
+use super::egocircle::{BinGrid, Egocircle, FREE_DEPTH_FACTOR};
 use crate::geometry::Pose;
 
 /// A scan's point (free boundary) in a bin at the edge of the field of view replaces the one
@@ -264,38 +264,12 @@ impl Egocircle {
             let _ = self.beams.offset.push(self.offset_in_bin(bin as usize, a));
             let _ = self.beams.bin.push(bin);
         }
+        let grid = self.grid();
+        self.beams.skips_bins =
+            self.beams.bin.windows(2).any(|w| steps_to_cover(grid, w[0] as usize, w[1] as usize).is_some());
     }
 
-    fn mark_scan_point(&mut self, k: usize, x: f64, y: f64, range: f64) {
-        if range < self.scan_r[k] {
-            self.scan_px[k] = x;
-            self.scan_py[k] = y;
-            self.scan_r[k] = range;
-        }
-    }
-
-    /// A free-space boundary at `range` along `bearing`.
-    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: f64) {
-        if range < self.scan_fr[k] {
-            self.scan_fr[k] = range;
-            self.scan_fa[k] = bearing;
-            self.scan_fpend[k] = false;
-        }
-    }
-
-    /// A free-space boundary at the beam's point (`x`, `y`), `range` from the origin. Its
-    /// bearing is left to [`Egocircle::resolve_free_bearings`]: most beams of a bin are not its
-    /// nearest, and the bearing's atan2 is the dearest part of binning a beam.
-    fn mark_free_boundary_at(&mut self, k: usize, range: f64, x: f64, y: f64) {
-        if range < self.scan_fr[k] {
-            self.scan_fr[k] = range;
-            self.scan_fx[k] = x;
-            self.scan_fy[k] = y;
-            self.scan_fpend[k] = true;
-        }
-    }
-
-    /// The bearings of the boundary points [`Egocircle::mark_free_boundary_at`] kept.
+    /// The bearings of the boundary points [`ScanBins::mark_free_boundary_at`] kept.
     fn resolve_free_bearings(&mut self) {
         for k in 0..self.n {
             if self.scan_fpend[k] {
@@ -330,9 +304,34 @@ impl Egocircle {
         let reach = self.max_depth + hypot(mx, my);
         // How far a beam without a return shows free space: the sensor's range, within memory.
         let free_reach = (scan.range_max as f64).min(FREE_DEPTH_FACTOR * self.max_depth);
+        let (grid, n, max_depth) = (self.grid(), self.n, self.max_depth);
+        let Self { beams, cos, sin, .. } = self;
+        // The arrays the loop writes, as slices of the one length: the loop keeps their
+        // addresses in registers instead of reloading them from the egocircle after each store.
+        let mut bins = ScanBins {
+            px: &mut self.scan_px[..n],
+            py: &mut self.scan_py[..n],
+            r: &mut self.scan_r[..n],
+            fr: &mut self.scan_fr[..n],
+            fa: &mut self.scan_fa[..n],
+            fx: &mut self.scan_fx[..n],
+            fy: &mut self.scan_fy[..n],
+            fpend: &mut self.scan_fpend[..n],
+            observed: &mut self.observed[..n],
+            alo: &mut self.scan_alo[..n],
+            ahi: &mut self.scan_ahi[..n],
+        };
+        let (cos, sin) = (&cos[..n], &sin[..n]);
+        // Binned at the base origin, each beam has its bin in the table, and whether any bins
+        // lie between consecutive beams is known from the table alone.
+        let interpolate = !centred || beams.skips_bins;
+        let ranges = scan.valid_ranges();
+        let m = ranges.len();
+        let (beam_cos, beam_sin, beam_bin, beam_offset) =
+            (&beams.cos[..m], &beams.sin[..m], &beams.bin[..m], &beams.offset[..m]);
         let mut prev: Option<(usize, f64)> = None;
-        for (i, &r) in scan.valid_ranges().iter().enumerate() {
-            let (dc, ds) = (self.beams.cos[i], self.beams.sin[i]);
+        for (i, &r) in ranges.iter().enumerate() {
+            let (dc, ds) = (beam_cos[i], beam_sin[i]);
             let valid = validate::beam_is_valid(scan, r);
             if valid {
                 stats.valid_beams += 1;
@@ -358,48 +357,48 @@ impl Egocircle {
             };
             let point = valid || too_close;
             let (k, range, ex, ey, offset) = if centred {
-                (self.beams.bin[i] as usize, t, dc * t, ds * t, self.beams.offset[i])
+                (beam_bin[i] as usize, t, dc * t, ds * t, beam_offset[i])
             } else {
                 let (ex, ey) = (mx + dc * t, my + ds * t);
                 let a = fast_atan2(ey, ex);
-                let k = self.index_of(a);
-                (k, (ex * ex + ey * ey).sqrt(), ex, ey, self.offset_in_bin(k, a))
+                let k = grid.index_of(a);
+                (k, (ex * ex + ey * ey).sqrt(), ex, ey, grid.offset_in_bin(k, a))
             };
-            self.scan_alo[k] = self.scan_alo[k].min(offset);
-            self.scan_ahi[k] = self.scan_ahi[k].max(offset);
-            if point && range < self.max_depth {
-                self.mark_scan_point(k, ex, ey, range);
+            bins.alo[k] = bins.alo[k].min(offset);
+            bins.ahi[k] = bins.ahi[k].max(offset);
+            if point && range < max_depth {
+                bins.mark_point(k, ex, ey, range);
             }
             if point {
-                self.mark_free_boundary_at(k, range, ex, ey);
+                bins.mark_free_boundary_at(k, range, ex, ey);
             } else {
                 let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
-                self.mark_free_boundary_at(k, (fx * fx + fy * fy).sqrt(), fx, fy);
+                bins.mark_free_boundary_at(k, (fx * fx + fy * fy).sqrt(), fx, fy);
             }
-            self.observed[k] = true;
+            bins.observed[k] = true;
             // Bins between two consecutive beams (a lidar coarser than the egocircle) are
             // covered too; they take the nearer of the two readings along their own bearing,
             // which never invents free space.
             let this_range = if point { range } else { f64::INFINITY };
-            if let Some((pk, pr)) = prev {
-                let gap = if k >= pk { k - pk } else { k + self.n - pk };
-                if gap > 1 && gap < self.n / 4 {
-                    let near = pr.min(this_range);
-                    for s in 1..gap {
-                        let j = self.wrap_index(pk as isize + s as isize);
-                        self.observed[j] = true;
-                        // Covered across, between two beams.
-                        self.scan_alo[j] = -0.5 * self.bin_width;
-                        self.scan_ahi[j] = 0.5 * self.bin_width;
-                        if near < self.max_depth {
-                            let (x, y) = (self.cos[j] * near, self.sin[j] * near);
-                            self.mark_scan_point(j, x, y, near);
-                        }
-                        // Free space between two beams: as far as the nearer free boundary.
-                        let free = self.scan_fr[pk].min(self.scan_fr[k]);
-                        if free.is_finite() {
-                            self.mark_free_boundary(j, free, self.angle(j as isize));
-                        }
+            if let Some((pk, pr)) = prev
+                && interpolate
+                && let Some(gap) = steps_to_cover(grid, pk, k)
+            {
+                let near = pr.min(this_range);
+                for s in 1..gap {
+                    let j = grid.wrap_index(pk as isize + s as isize);
+                    bins.observed[j] = true;
+                    // Covered across, between two beams.
+                    bins.alo[j] = -0.5 * grid.width;
+                    bins.ahi[j] = 0.5 * grid.width;
+                    if near < max_depth {
+                        let (x, y) = (cos[j] * near, sin[j] * near);
+                        bins.mark_point(j, x, y, near);
+                    }
+                    // Free space between two beams: as far as the nearer free boundary.
+                    let free = bins.fr[pk].min(bins.fr[k]);
+                    if free.is_finite() {
+                        bins.mark_free_boundary(j, free, grid.angle(j as isize));
                     }
                 }
             }
@@ -407,6 +406,63 @@ impl Egocircle {
         }
         self.resolve_free_bearings();
         stats
+    }
+}
+
+/// The counter-clockwise steps from bin `from` to bin `to` of consecutive beams when bins lie
+/// between them that the binning covers: more than one step, less than a quarter turn.
+fn steps_to_cover(grid: BinGrid, from: usize, to: usize) -> Option<usize> {
+    let steps = if to >= from { to - from } else { to + grid.n - from };
+    (steps > 1 && steps < grid.n / 4).then_some(steps)
+}
+
+/// The per-bin arrays of the scan being binned ([`Egocircle::ingest_scan`]).
+struct ScanBins<'a> {
+    px: &'a mut [f64],
+    py: &'a mut [f64],
+    r: &'a mut [f64],
+    fr: &'a mut [f64],
+    fa: &'a mut [f64],
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    fpend: &'a mut [bool],
+    observed: &'a mut [bool],
+    alo: &'a mut [f64],
+    ahi: &'a mut [f64],
+}
+
+impl ScanBins<'_> {
+    /// An obstacle point at (`x`, `y`), `range` from the origin, unless bin `k` has a nearer one.
+    #[inline]
+    fn mark_point(&mut self, k: usize, x: f64, y: f64, range: f64) {
+        if range < self.r[k] {
+            self.px[k] = x;
+            self.py[k] = y;
+            self.r[k] = range;
+        }
+    }
+
+    /// A free-space boundary at `range` along `bearing`.
+    #[inline]
+    fn mark_free_boundary(&mut self, k: usize, range: f64, bearing: f64) {
+        if range < self.fr[k] {
+            self.fr[k] = range;
+            self.fa[k] = bearing;
+            self.fpend[k] = false;
+        }
+    }
+
+    /// A free-space boundary at the beam's point (`x`, `y`), `range` from the origin. Its
+    /// bearing is left to [`Egocircle::resolve_free_bearings`]: most beams of a bin are not its
+    /// nearest, and the bearing's atan2 is the dearest part of binning a beam.
+    #[inline]
+    fn mark_free_boundary_at(&mut self, k: usize, range: f64, x: f64, y: f64) {
+        if range < self.fr[k] {
+            self.fr[k] = range;
+            self.fx[k] = x;
+            self.fy[k] = y;
+            self.fpend[k] = true;
+        }
     }
 }
 
@@ -430,6 +486,17 @@ mod tests {
         }
         assert!((e.min_range() - 2.0).abs() < 1e-4);
         assert!((e.inflated_range(0) - 1.8).abs() < 1e-4);
+    }
+
+    #[test]
+    fn a_lidar_coarser_than_the_egocircle_covers_the_bins_between_its_beams() {
+        let mut e = Egocircle::new(512, 3.0);
+        // Four bins per beam, a wall 2 m away all round (the bins between the last beam and
+        // the first, across the scan's seam, are not covered).
+        e.update(&Pose::default(), Some(&full_scan(128, 5.0, |_| 2.0)), 0.0);
+        for i in 0..=508 {
+            assert!((e.range(i) - 2.0).abs() < 1e-4, "bin {i}: {}", e.range(i));
+        }
     }
 
     #[test]
