@@ -114,22 +114,26 @@ impl Egocircle {
     fn carry_points(&mut self, delta: &Pose) {
         let inv = delta.inverse();
         let (s, c) = inv.yaw.sin_cos();
-        self.next_px.fill(f64::NAN);
-        self.next_py.fill(f64::NAN);
-        self.next_r.fill(f64::INFINITY);
-        for k in 0..self.n {
-            if self.px[k].is_nan() {
+        let (grid, n, max_depth) = (self.grid(), self.n, self.max_depth);
+        // Slices of the one length, as in `ingest_scan`.
+        let (px, py) = (&self.px[..n], &self.py[..n]);
+        let (next_px, next_py, next_r) = (&mut self.next_px[..n], &mut self.next_py[..n], &mut self.next_r[..n]);
+        next_px.fill(f64::NAN);
+        next_py.fill(f64::NAN);
+        next_r.fill(f64::INFINITY);
+        for k in 0..n {
+            if px[k].is_nan() {
                 continue;
             }
-            let (x, y) = (self.px[k], self.py[k]);
+            let (x, y) = (px[k], py[k]);
             let (qx, qy) = (inv.x + c * x - s * y, inv.y + s * x + c * y);
             let r = (qx * qx + qy * qy).sqrt();
-            if r < self.max_depth {
-                let j = self.index_of(fast_atan2(qy, qx));
-                if r < self.next_r[j] {
-                    self.next_px[j] = qx;
-                    self.next_py[j] = qy;
-                    self.next_r[j] = r;
+            if r < max_depth {
+                let j = grid.index_of(fast_atan2(qy, qx));
+                if r < next_r[j] {
+                    next_px[j] = qx;
+                    next_py[j] = qy;
+                    next_r[j] = r;
                 }
             }
         }
@@ -155,44 +159,51 @@ impl Egocircle {
             self.next_fr.fill(f64::NAN);
             return;
         }
-        for k in 0..self.n {
+        let (grid, n) = (self.grid(), self.n);
+        // Slices of the one length, as in `ingest_scan`.
+        let (fr, fa, px, py, cos, sin) =
+            (&self.fr[..n], &self.fa[..n], &self.px[..n], &self.py[..n], &self.cos[..n], &self.sin[..n]);
+        let (vx, vy, vr, va, vbin) =
+            (&mut self.vx[..n], &mut self.vy[..n], &mut self.vr[..n], &mut self.va[..n], &mut self.vbin[..n]);
+        let (exit, next_fr, next_fa) = (&mut self.exit[..n], &mut self.next_fr[..n], &mut self.next_fa[..n]);
+        for k in 0..n {
             // The boundary point: the free space's end, or a nearer obstacle point, never inside
             // the body.
-            let (mut x, mut y) = if self.fr[k].is_nan() {
+            let (mut x, mut y) = if fr[k].is_nan() {
                 (0.0, 0.0)
             } else {
-                let (sa, ca) = self.fa[k].sin_cos();
-                (ca * self.fr[k], sa * self.fr[k])
+                let (sa, ca) = fa[k].sin_cos();
+                (ca * fr[k], sa * fr[k])
             };
             let mut r = hypot(x, y);
-            if !self.px[k].is_nan() {
-                let rp = hypot(self.px[k], self.py[k]);
+            if !px[k].is_nan() {
+                let rp = hypot(px[k], py[k]);
                 if rp < r {
-                    (x, y, r) = (self.px[k], self.py[k], rp);
+                    (x, y, r) = (px[k], py[k], rp);
                 }
             }
             if r < body {
-                (x, y) = if r > 1e-9 { (x * body / r, y * body / r) } else { (self.cos[k] * body, self.sin[k] * body) };
+                (x, y) = if r > 1e-9 { (x * body / r, y * body / r) } else { (cos[k] * body, sin[k] * body) };
             }
             let (qx, qy) = (inv.x + c * x - s * y, inv.y + s * x + c * y);
             let a = fast_atan2(qy, qx);
-            self.vx[k] = qx;
-            self.vy[k] = qy;
-            self.vr[k] = hypot(qx, qy);
-            self.va[k] = a;
-            self.vbin[k] = self.index_of(a) as u32;
+            vx[k] = qx;
+            vy[k] = qy;
+            vr[k] = hypot(qx, qy);
+            va[k] = a;
+            vbin[k] = grid.index_of(a) as u32;
         }
-        self.exit.fill(f64::INFINITY);
-        let n = self.n as isize;
-        for k in 0..self.n {
-            let l = if k + 1 == self.n { 0 } else { k + 1 };
-            let (px, py, qx, qy) = (self.vx[k], self.vy[k], self.vx[l], self.vy[l]);
+        exit.fill(f64::INFINITY);
+        let ni = n as isize;
+        for k in 0..n {
+            let l = if k + 1 == n { 0 } else { k + 1 };
+            let (px, py, qx, qy) = (vx[k], vy[k], vx[l], vy[l]);
             let (ex, ey) = (qx - px, qy - py);
             // The edge's nearest and farthest distance from the new origin bound every crossing.
             let len2 = ex * ex + ey * ey;
             let t = if len2 > 0.0 { (-(px * ex + py * ey) / len2).clamp(0.0, 1.0) } else { 0.0 };
             let near = hypot(px + t * ex, py + t * ey);
-            let far = self.vr[k].max(self.vr[l]);
+            let far = vr[k].max(vr[l]);
             if !(near.is_finite() && far.is_finite()) {
                 // Only a pose delta far beyond any real motion gets here; the bins it would
                 // have bounded stay unknown.
@@ -201,44 +212,44 @@ impl Egocircle {
             let cross_pe = px * ey - py * ex;
             // The bins between the edge's ends, the shorter way round (an edge not through the
             // origin subtends less than half a turn).
-            let (a, b) = (self.vbin[k] as isize, self.vbin[l] as isize);
+            let (a, b) = (vbin[k] as isize, vbin[l] as isize);
             let mut span = b - a;
-            if span > n / 2 {
-                span -= n;
-            } else if span < -n / 2 {
-                span += n;
+            if span > ni / 2 {
+                span -= ni;
+            } else if span < -ni / 2 {
+                span += ni;
             }
             let step = if span >= 0 { 1 } else { -1 };
             for i in 0..=span.abs() {
-                let j = self.wrap_index(a + i * step);
-                let den = self.cos[j] * ey - self.sin[j] * ex;
+                let j = grid.wrap_index(a + i * step);
+                let den = cos[j] * ey - sin[j] * ex;
                 let hit = if den.abs() > 1e-12 { cross_pe / den } else { near };
                 let hit = hit.max(near).min(far);
-                if hit < self.exit[j] {
-                    self.exit[j] = hit;
+                if hit < exit[j] {
+                    exit[j] = hit;
                 }
             }
         }
         // Each new bin: the nearest carried point landing in it, kept if it is where the ray
         // leaves the region (within a hair: the ray runs along the bin's centre, the point a
         // little beside it), else the exit point on the bin's centre ray.
-        self.next_fr.fill(f64::INFINITY);
-        for k in 0..self.n {
-            let j = self.vbin[k] as usize;
-            let r = self.vr[k];
-            if r < self.next_fr[j] && r <= self.exit[j] * 1.02 + 0.01 {
-                self.next_fr[j] = r;
-                self.next_fa[j] = self.va[k];
+        next_fr.fill(f64::INFINITY);
+        for k in 0..n {
+            let j = vbin[k] as usize;
+            let r = vr[k];
+            if r < next_fr[j] && r <= exit[j] * 1.02 + 0.01 {
+                next_fr[j] = r;
+                next_fa[j] = va[k];
             }
         }
-        for j in 0..self.n {
-            if !self.next_fr[j].is_finite() {
-                let exit = self.exit[j];
-                self.next_fr[j] = if exit.is_finite() { exit } else { f64::NAN };
-                self.next_fa[j] = self.angle(j as isize);
+        for j in 0..n {
+            if !next_fr[j].is_finite() {
+                let e = exit[j];
+                next_fr[j] = if e.is_finite() { e } else { f64::NAN };
+                next_fa[j] = grid.angle(j as isize);
             }
-            if self.next_fr[j] > free_depth {
-                self.next_fr[j] = free_depth;
+            if next_fr[j] > free_depth {
+                next_fr[j] = free_depth;
             }
         }
     }
