@@ -407,19 +407,23 @@ impl Egocircle {
     /// Recomputes the derived per-bin values (ranges, known-free limits, the near lists and the
     /// inflated copy) from the points and free boundaries.
     pub(super) fn refresh_ranges(&mut self, inflation: f64) {
-        let mut min_range = self.max_depth;
+        let (n, max_depth, self_radius) = (self.n, self.max_depth, self.self_radius);
+        let mut min_range = max_depth;
         self.near.clear();
         self.close.clear();
         self.near_points.clear();
-        for k in 0..self.n {
-            let (x, y) = (self.px[k], self.py[k]);
-            let r = if x.is_nan() { self.max_depth } else { (x * x + y * y).sqrt() };
-            self.range[k] = r;
-            self.reach[k] = if x.is_nan() { f64::INFINITY } else { r };
+        // Slices of the one length, so that the loop keeps their addresses in registers.
+        let (px, py, fr) = (&self.px[..n], &self.py[..n], &self.fr[..n]);
+        let (range, reach, limits) = (&mut self.range[..n], &mut self.reach[..n], &mut self.limit[..n]);
+        for k in 0..n {
+            let (x, y) = (px[k], py[k]);
+            let r = if x.is_nan() { max_depth } else { (x * x + y * y).sqrt() };
+            range[k] = r;
+            reach[k] = if x.is_nan() { f64::INFINITY } else { r };
             min_range = min_range.min(r);
-            let free = if self.fr[k].is_nan() { self.self_radius } else { self.fr[k].max(self.self_radius) };
+            let free = if fr[k].is_nan() { self_radius } else { fr[k].max(self_radius) };
             let limit = if x.is_nan() { free } else { r.min(free) };
-            self.limit[k] = limit;
+            limits[k] = limit;
             if limit <= NEAR_RANGE {
                 let _ = self.near.push(k as u32);
             }
