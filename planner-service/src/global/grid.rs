@@ -511,8 +511,10 @@ impl CostGrid {
         for _ in 0..=(end.0 - x).abs() + (end.1 - y).abs() {
             let is_end = (x, y) == end;
             let inside = x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height;
+            // Most cells hold no scan obstacle: the flag first, the geometry only for a mark.
             if inside
                 && !(is_end && keep_end)
+                && self.flags[self.index(x as usize, y as usize)] & DYNAMIC != 0
                 && self.ray_meets_hit(x as usize, y as usize, a, (dx, dy), len)
                 && self.clear(x as usize, y as usize)
             {
