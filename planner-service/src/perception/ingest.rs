@@ -169,20 +169,35 @@ impl Egocircle {
         for k in 0..n {
             // The boundary point: the free space's end, or a nearer obstacle point, never inside
             // the body.
-            let (mut x, mut y) = if fr[k].is_nan() {
-                (0.0, 0.0)
+            // Its norm r (the norms are `hypot`s) decides two comparisons. Where a squared norm
+            // decides them beyond doubt (`sure_less`), r is never computed: most bins.
+            let (mut x, mut y, mut r2, mut r) = if fr[k].is_nan() {
+                (0.0, 0.0, 0.0, Some(0.0))
             } else {
                 let (sa, ca) = fa[k].sin_cos();
-                (ca * fr[k], sa * fr[k])
+                (ca * fr[k], sa * fr[k], fr[k] * fr[k], None)
             };
-            let mut r = hypot(x, y);
             if !px[k].is_nan() {
-                let rp = hypot(px[k], py[k]);
-                if rp < r {
-                    (x, y, r) = (px[k], py[k], rp);
+                let (qx, qy) = (px[k], py[k]);
+                let p2 = qx * qx + qy * qy;
+                let nearer = match r.is_none().then(|| sure_less(p2, r2)).flatten() {
+                    Some(nearer) => nearer.then_some(None),
+                    None => {
+                        let rb = *r.get_or_insert_with(|| hypot(x, y));
+                        let rp = hypot(qx, qy);
+                        (rp < rb).then_some(Some(rp))
+                    }
+                };
+                if let Some(rp) = nearer {
+                    (x, y, r2, r) = (qx, qy, p2, rp);
                 }
             }
-            if r < body {
+            let inside = match r {
+                Some(r) => r < body,
+                None => sure_less(r2, body * body).unwrap_or_else(|| *r.insert(hypot(x, y)) < body),
+            };
+            if inside {
+                let r = r.unwrap_or_else(|| hypot(x, y));
                 (x, y) = if r > 1e-9 { (x * body / r, y * body / r) } else { (cos[k] * body, sin[k] * body) };
             }
             let (qx, qy) = (inv.x + c * x - s * y, inv.y + s * x + c * y);
@@ -417,6 +432,26 @@ impl Egocircle {
         }
         self.resolve_free_bearings();
         stats
+    }
+}
+
+/// Whether a < b, from their squares `a2` and `b2` with rounding errors of a few units in the
+/// last place (a and b being `hypot`s, or a range times a unit vector's norm): `None` unless
+/// the squares differ beyond doubt.
+#[inline]
+fn sure_less(a2: f64, b2: f64) -> Option<bool> {
+    // Far beyond the squares' relative errors (about 1e-15); tiny squares may have lost their
+    // relative precision to underflow.
+    const SURE: f64 = 1e-12;
+    const TINY: f64 = 1e-200;
+    if !(a2 > TINY && b2 > TINY) {
+        None
+    } else if a2 < b2 * (1.0 - SURE) {
+        Some(true)
+    } else if a2 > b2 * (1.0 + SURE) {
+        Some(false)
+    } else {
+        None
     }
 }
 
@@ -772,6 +807,39 @@ mod tests {
             for k in 0..bins as isize {
                 prop_assert!(e.range(k).is_finite() && e.range(k) > 0.0 && e.range(k) <= 3.0);
                 prop_assert!(e.inflated_range(k).is_finite());
+            }
+        }
+
+        /// Where `sure_less` answers, it gives the comparison of the norms themselves: of a
+        /// range times a unit vector (the free boundary) against a point's, and of either against
+        /// a radius, down to ties within a few units in the last place.
+        #[test]
+        fn a_sure_comparison_of_squares_is_the_comparison_of_the_norms(
+            range in 1e-3f64..10.0,
+            bearing in -PI..PI,
+            x in -10.0f64..10.0,
+            y in -10.0f64..10.0,
+            ulps in -8i64..8,
+        ) {
+            let (s, c) = bearing.sin_cos();
+            let (bx, by) = (c * range, s * range);
+            // A point at the boundary's own norm, give or take a few units in the last place:
+            // the ties the squares cannot decide.
+            let near = f64::from_bits((hypot(bx, by).to_bits() as i64 + ulps) as u64);
+            for (px, py) in [(x, y), (bx * near / range, by * near / range)] {
+                let p2 = px * px + py * py;
+                let apart = (hypot(px, py) - range).abs() > 1e-9 * range;
+                prop_assert!(!apart || sure_less(p2, range * range).is_some(), "undecided");
+                if let Some(less) = sure_less(p2, range * range) {
+                    prop_assert_eq!(less, hypot(px, py) < hypot(bx, by));
+                }
+                if let Some(less) = sure_less(range * range, p2) {
+                    prop_assert_eq!(less, hypot(bx, by) < hypot(px, py));
+                }
+                let radius = near;
+                if let Some(less) = sure_less(p2, radius * radius) {
+                    prop_assert_eq!(less, hypot(px, py) < radius);
+                }
             }
         }
     }
