@@ -82,18 +82,22 @@ pub fn detect(ego: &Egocircle, r_ins: f64, tau_alpha: f64, out: &mut FixedVec<Ga
         return false;
     };
     let width = 2.0 * r_ins;
+    let ranges = ego.ranges();
     let mut run_from: Option<usize> = None;
-    for k in 1..=n {
-        let i = (start + k) % n;
-        let p = (start + k - 1) % n;
-        let (free_p, free_i) = (ego.is_empty_bin(p as isize), ego.is_empty_bin(i as isize));
+    // Once round from `start`, each bin `i` with its predecessor `p` (no division per bin).
+    let mut i = start;
+    let mut free_i = false;
+    for _ in 0..n {
+        let (p, free_p) = (i, free_i);
+        i = if i + 1 == n { 0 } else { i + 1 };
+        free_i = ego.is_empty_bin(i as isize);
         let candidate = match (free_p, free_i) {
             (false, true) => {
                 run_from = Some(p);
                 None
             }
             (true, false) => run_from.take().map(|l| (l, i, false)),
-            (false, false) if (ego.range(i as isize) - ego.range(p as isize)).abs() > width => Some((p, i, true)),
+            (false, false) if (ranges[i] - ranges[p]).abs() > width => Some((p, i, true)),
             _ => None,
         };
         if let Some((l, r, jump)) = candidate {
@@ -118,7 +122,17 @@ pub fn detect(ego: &Egocircle, r_ins: f64, tau_alpha: f64, out: &mut FixedVec<Ga
 fn min_range_between(ego: &Egocircle, l: usize, r: usize) -> f64 {
     let n = ego.bins();
     let span = (r + n - l) % n;
-    (1..span).map(|s| ego.range((l + s) as isize)).fold(f64::INFINITY, f64::min)
+    if span <= 1 {
+        return f64::INFINITY;
+    }
+    // The bins l+1 .. l+span-1, wrapped: at most two runs.
+    let ranges = ego.ranges();
+    let (first, wrapped) = if l + span <= n {
+        (&ranges[l + 1..l + span], &ranges[..0])
+    } else {
+        (&ranges[l + 1..], &ranges[..l + span - n])
+    };
+    first.iter().chain(wrapped).copied().fold(f64::INFINITY, f64::min)
 }
 
 /// Swept gap prioritisation (paper: second pass): merges radial gaps with the gaps around them
