@@ -26,7 +26,7 @@ use interfaces::rt::{self, AllocWindow, CycleSample, CycleStats};
 use interfaces::{Domain, Ipc, IpcError, Publisher, ShutdownFlag, Subscriber, topics};
 use planner_service::config::{ClockMode, CycleTrigger, ServiceConfig};
 use planner_service::cycle::{self as glue, AllocCounts, CycleFigures, CycleInputs, PlannerCycle, ThreadGlobal};
-use planner_service::flight::FlightRecorder;
+use planner_service::flight::{FlightRecorder, IncidentGate, IncidentKind, prune_incident_logs};
 use planner_service::global::GlobalPlanner;
 use planner_service::nav::{GlobalRequest, GlobalResult, MAX_PATH_POINTS, NavEvent, NavOutput, run_global};
 use triple_buffer::triple_buffer;
@@ -110,6 +110,8 @@ struct Summary {
     heap_after_warmup: u64,
     pool_allocs: u64,
     state: Option<PlannerState>,
+    /// Incidents the flight recorder did not write (within `min_interval`, or no ring free).
+    incidents_not_written: u64,
 }
 
 /// The cycle's inputs straight from the subscribers, in the order [`PlannerCycle::step`] takes
@@ -222,6 +224,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
     let signal = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&signal))?;
     let incident_dir = fr.resolved_directory();
+    let keep_bytes = (fr.keep_mib * 1024.0 * 1024.0) as u64;
     let planner_args: Vec<String> = std::env::args().skip(1).collect();
     let domain_name = domain.name().to_owned();
 
@@ -234,7 +237,8 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             .clone();
         std::thread::Builder::new().name("pgap-log".into()).spawn_scoped(s, || log_thread(consumer, &threads_stop))?;
         std::thread::Builder::new().name("pgap-recorder".into()).spawn_scoped(s, || {
-            recorder_thread(ring_in, spare_out, &threads_stop, &incident_dir, &planner_args, &domain_name)
+            let to = IncidentDir { path: &incident_dir, keep_bytes };
+            recorder_thread(ring_in, spare_out, &threads_stop, &to, &planner_args, &domain_name)
         })?;
         let mut cycle = Cycle {
             cfg: &cfg,
@@ -269,6 +273,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
                 last_v_x: 0.0,
                 last_state: None,
                 sudden_stop_speed: fr.sudden_stop_speed,
+                gate: IncidentGate::new(fr.min_interval),
             },
         };
         let result = cycle.run(&shutdown);
@@ -283,6 +288,7 @@ pub fn run(cfg: ServiceConfig, global: GlobalPlanner, domain: Domain) -> Result<
             worst_us = cycle.stats.cycle.worst_ns / 1000,
             overruns = cycle.stats.cycle.overruns,
             heap_allocs_after_warmup = cycle.stats.cycle.heap_after_warmup,
+            incidents_not_written = cycle.flight.gate.not_written,
             "planner-service stopped"
         );
         result
@@ -379,6 +385,13 @@ struct Flight<'q> {
     last_v_x: f64,
     last_state: Option<PlannerState>,
     sudden_stop_speed: f64,
+    gate: IncidentGate,
+}
+
+/// Where the recorder writes incident logs, and how much of them it keeps there.
+struct IncidentDir<'a> {
+    path: &'a std::path::Path,
+    keep_bytes: u64,
 }
 
 impl Cycle<'_, '_> {
@@ -536,7 +549,7 @@ impl Cycle<'_, '_> {
         self.planner.nav_mut().drain_events(|e| {
             let _ = log.enqueue(Record::Nav(e));
         });
-        self.check_incident(out);
+        self.check_incident(now, out);
         if self.stats.last_state != Some(out.state) || now.saturating_sub(self.stats.last_summary_ns) >= 10_000_000_000
         {
             self.stats.last_state = Some(out.state);
@@ -548,14 +561,16 @@ impl Cycle<'_, '_> {
                 heap_after_warmup: self.stats.cycle.heap_after_warmup,
                 pool_allocs: self.stats.cycle.pool_allocs,
                 state: Some(out.state),
+                incidents_not_written: self.flight.gate.not_written,
             };
             self.queue(Record::Summary(summary));
         }
     }
 
     /// Hands the flight recorder's ring to the writer on an incident: a goal aborted, a sudden
-    /// stop from speed while navigating, or SIGUSR1. Recording goes on in the spare ring.
-    fn check_incident(&mut self, out: &NavOutput) {
+    /// stop from speed while navigating (each at most once per `min_interval`), or SIGUSR1.
+    /// Recording goes on in the spare ring.
+    fn check_incident(&mut self, now: u64, out: &NavOutput) {
         let f = &mut self.flight;
         let moving = f.last_v_x >= f.sudden_stop_speed;
         let braked = f.command.v_x == 0.0 && moving;
@@ -571,13 +586,23 @@ impl Cycle<'_, '_> {
         };
         f.last_state = Some(out.state);
         let Some(reason) = reason else { return };
+        let kind = match reason {
+            Incident::Aborted(_) => Some(IncidentKind::Aborted),
+            Incident::SuddenStop => Some(IncidentKind::SuddenStop),
+            Incident::Signal => None,
+        };
+        if kind.is_some_and(|k| !f.gate.admit(k, now)) {
+            return;
+        }
         let Some(ring) = f.active.take() else {
             // Both rings are with the writer: this incident overlaps the last one's window.
+            f.gate.lost();
             return;
         };
         let goal = self.planner.nav().active_goal();
         if let Err((ring, _, _)) = f.to_writer.enqueue((ring, reason, goal)) {
             f.active = Some(ring);
+            f.gate.lost();
             return;
         }
         f.active = f.from_writer.dequeue();
@@ -637,10 +662,11 @@ fn recorder_thread(
     mut rings: heapless::spsc::Consumer<'_, Handoff>,
     mut spares: heapless::spsc::Producer<'_, Box<FlightRecorder>>,
     stop: &AtomicBool,
-    dir: &std::path::Path,
+    to: &IncidentDir<'_>,
     planner_args: &[String],
     domain: &str,
 ) {
+    let dir = to.path;
     loop {
         while let Some((mut ring, reason, goal)) = rings.dequeue() {
             let mut header = interfaces::log::LogHeader::new("planner-service flight recorder", domain);
@@ -653,7 +679,14 @@ fn recorder_thread(
                 .and_then(|f| ring.write_log(std::io::BufWriter::new(f), &header, goal).map(|_| ()));
             match written {
                 Ok(()) => {
-                    tracing::warn!(path = %path.display(), cycles = ring.len(), "flight recorder log written")
+                    tracing::warn!(path = %path.display(), cycles = ring.len(), "flight recorder log written");
+                    match prune_incident_logs(dir, to.keep_bytes, &path) {
+                        Ok(0) => {}
+                        Ok(deleted) => {
+                            tracing::info!(deleted, "oldest incident logs deleted (flight_recorder.keep_mib)")
+                        }
+                        Err(e) => tracing::error!(dir = %dir.display(), "cannot prune the incident logs: {e}"),
+                    }
                 }
                 Err(e) => {
                     tracing::error!(path = %path.display(), "cannot write the flight recorder log: {e}")
@@ -754,6 +787,7 @@ fn log(r: Record) {
             heap_allocs_after_warmup = s.heap_after_warmup,
             pool_allocs = s.pool_allocs,
             state = s.state.map(|x| x.name()),
+            incidents_not_written = s.incidents_not_written,
             "cycle figures"
         ),
         Record::OdomPublishers(Some(live)) => tracing::error!(

@@ -32,7 +32,92 @@ interfaces::config_section! {
         /// An incident is also a stop from at least this forward speed to zero within one cycle
         /// while navigating (the planner had to brake: blocked, or the arc guard) [m/s].
         pub sudden_stop_speed: f64 = 0.15, left_open(0.0, 10.0);
+        /// Two logs of the same kind of incident (a goal aborted, a sudden stop) are written at
+        /// least this far apart [s]; the incidents in between are counted in the planner's
+        /// periodic log line, not written. A robot braking among clutter stops suddenly every
+        /// few seconds, each log holding the last `seconds`. A SIGUSR1 always writes. 0: every
+        /// incident writes.
+        pub min_interval: f64 = 60.0, closed(0.0, 86400.0);
+        /// Incident logs kept in `directory` at most [MiB]: after writing one, the recorder
+        /// deletes the oldest until the rest fit (the one just written is always kept).
+        pub keep_mib: f64 = 256.0, left_open(0.0, 1.0e6);
     }
+}
+
+/// The kinds of incident [`IncidentGate`] spaces apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IncidentKind {
+    /// A goal ended aborted.
+    Aborted,
+    /// A sudden stop from speed while navigating.
+    SuddenStop,
+}
+
+/// Which incidents get a log: at most one per kind within `min_interval`, counting the rest.
+#[derive(Debug, Clone)]
+pub struct IncidentGate {
+    min_interval_ns: u64,
+    /// When the last log of each kind was written [ns, the cycle clock].
+    last_ns: [Option<u64>; 2],
+    /// Incidents not written: within the interval, or while both rings were with the writer.
+    pub not_written: u64,
+}
+
+impl IncidentGate {
+    /// A gate writing one log per kind per `min_interval` \[s\].
+    pub fn new(min_interval: f64) -> Self {
+        Self { min_interval_ns: (min_interval * 1e9) as u64, last_ns: [None; 2], not_written: 0 }
+    }
+
+    /// Whether an incident of `kind` at `now_ns` may be written; if it may, it counts as
+    /// written at `now_ns` (call [`IncidentGate::lost`] if it then cannot be).
+    pub fn admit(&mut self, kind: IncidentKind, now_ns: u64) -> bool {
+        let last = &mut self.last_ns[kind as usize];
+        if last.is_some_and(|t| now_ns.saturating_sub(t) < self.min_interval_ns) {
+            self.not_written += 1;
+            return false;
+        }
+        *last = Some(now_ns);
+        true
+    }
+
+    /// An admitted incident could not be written after all (no ring free).
+    pub fn lost(&mut self) {
+        self.not_written += 1;
+    }
+}
+
+/// Deletes the oldest incident logs (`incident-<unix ns>-<reason>.pgaplog`) in `dir` until the
+/// rest hold at most `keep_bytes`, never `newest`; other files are left alone. Returns how many
+/// it deleted.
+pub fn prune_incident_logs(dir: &std::path::Path, keep_bytes: u64, newest: &std::path::Path) -> std::io::Result<usize> {
+    let mut logs = Vec::new();
+    for entry in std::fs::read_dir(dir)? {
+        let entry = entry?;
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let Some(stamp) = name.strip_prefix("incident-").filter(|_| name.ends_with(".pgaplog")) else { continue };
+        let created: u64 = stamp.split('-').next().and_then(|t| t.parse().ok()).unwrap_or(0);
+        let meta = entry.metadata()?;
+        if meta.is_file() {
+            logs.push((created, entry.path(), meta.len()));
+        }
+    }
+    logs.sort();
+    let mut total: u64 = logs.iter().map(|l| l.2).sum();
+    let mut deleted = 0;
+    for (_, path, len) in logs {
+        if total <= keep_bytes {
+            break;
+        }
+        if path == newest {
+            continue;
+        }
+        std::fs::remove_file(&path)?;
+        total -= len;
+        deleted += 1;
+    }
+    Ok(deleted)
 }
 
 impl FlightRecorderConfig {
@@ -244,7 +329,13 @@ mod tests {
 
     #[test]
     fn out_of_range_recorder_settings_name_the_field() {
-        let c = FlightRecorderConfig { seconds: 0.0, sudden_stop_speed: 10.5, ..Default::default() };
+        let c = FlightRecorderConfig {
+            seconds: 0.0,
+            sudden_stop_speed: 10.5,
+            min_interval: -1.0,
+            keep_mib: 0.0,
+            ..Default::default()
+        };
         let text: Vec<String> =
             interfaces::params::range_errors(&c, "flight_recorder").iter().map(ToString::to_string).collect();
         assert_eq!(
@@ -252,9 +343,57 @@ mod tests {
             [
                 "flight_recorder.seconds = 0 is out of range: must be within (0, 120]",
                 "flight_recorder.sudden_stop_speed = 10.5 is out of range: must be within (0, 10]",
+                "flight_recorder.min_interval = -1 is out of range: must be within [0, 86400]",
+                "flight_recorder.keep_mib = 0 is out of range: must be within (0, 1000000]",
             ]
         );
         assert!(interfaces::params::range_errors(&FlightRecorderConfig::default(), "").is_empty());
+    }
+
+    #[test]
+    fn one_log_per_kind_of_incident_within_the_interval() {
+        let s = 1_000_000_000u64;
+        let mut g = IncidentGate::new(60.0);
+        assert!(g.admit(IncidentKind::SuddenStop, 10 * s));
+        // Every few seconds among clutter: counted, not written, until the interval has passed
+        // since the last one written.
+        for t in [15, 40, 69] {
+            assert!(!g.admit(IncidentKind::SuddenStop, t * s), "{t} s");
+        }
+        // Another kind has its own interval.
+        assert!(g.admit(IncidentKind::Aborted, 20 * s));
+        assert!(g.admit(IncidentKind::SuddenStop, 70 * s));
+        g.lost();
+        assert_eq!(g.not_written, 4);
+        let mut every = IncidentGate::new(0.0);
+        assert!((0..5).all(|t| every.admit(IncidentKind::SuddenStop, t)));
+    }
+
+    #[test]
+    fn the_oldest_incident_logs_go_beyond_the_budget_and_the_newest_stays() {
+        let dir = std::env::temp_dir().join(format!("pgap-prune-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, len: usize| {
+            let p = dir.join(name);
+            std::fs::write(&p, vec![0u8; len]).unwrap();
+            p
+        };
+        // Names sort by creation time as numbers (9 digits before 10), not as text.
+        write("incident-900-sudden-stop.pgaplog", 400);
+        write("incident-1000-aborted-blocked.pgaplog", 300);
+        write("incident-1100-signal.pgaplog", 300);
+        write("notes.txt", 5000);
+        let newest = write("incident-1200-sudden-stop.pgaplog", 600);
+        assert_eq!(prune_incident_logs(&dir, 1000, &newest).unwrap(), 2);
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        left.sort();
+        assert_eq!(left, ["incident-1100-signal.pgaplog", "incident-1200-sudden-stop.pgaplog", "notes.txt"]);
+        // A budget below the newest log alone deletes all the others, never that one.
+        assert_eq!(prune_incident_logs(&dir, 10, &newest).unwrap(), 1);
+        assert!(newest.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
