@@ -12,62 +12,65 @@ impl Egocircle {
     /// Calls `f` with every bin whose point may lie within `radius` of `q` or whose ray may cross
     /// the disc of `radius` around `q` beyond its known free space (`rho` = |q|): the bins within
     /// the disc's angular span, and among those only the ones not farther than its far side.
-    #[inline]
-    fn for_bins_near(&self, q: V2, rho: f64, radius: f64, mut f: impl FnMut(usize)) {
+    #[inline(always)]
+    fn for_bins_near<T: BinTest>(&self, q: V2, rho: f64, radius: f64, t: &mut T) {
         // A bin whose known-free range (at most its obstacle's range) lies beyond the disc can
         // neither hold a point in the disc nor be crossed by it beyond what is known; a block of
         // bins whose least such range does is passed over whole.
-        let mut visit = |lo: usize, hi: usize| {
+        #[inline(always)]
+        fn visit<T: BinTest>(e: &Egocircle, (rho, radius): (f64, f64), t: &mut T, lo: usize, hi: usize) {
             let mut k = lo;
             while k < hi {
                 let block = k / LIMIT_BLOCK;
                 let end = ((block + 1) * LIMIT_BLOCK).min(hi);
-                if self.limit_min[block] - rho <= radius {
+                if e.limit_min[block] - rho <= radius {
                     for j in k..end {
-                        if self.limit[j] - rho <= radius {
-                            f(j);
+                        if e.limit[j] - rho <= radius {
+                            t.test(j);
                         }
                     }
                 }
                 k = end;
             }
-        };
-        if rho <= radius + 1e-9 {
+        }
+        let all = [(0, self.n), (0, 0)];
+        let runs = if rho <= radius + 1e-9 {
             // The disc contains the robot: every bearing, but only points up to rho + radius.
             if rho + radius <= NEAR_RANGE {
                 let list = if rho + radius <= CLOSE_RANGE { &self.close } else { &self.near };
                 for &k in list {
                     let k = k as usize;
                     if self.limit[k] - rho <= radius {
-                        f(k);
+                        t.test(k);
                     }
                 }
-            } else {
-                visit(0, self.n);
+                return;
             }
-            return;
-        }
-        let x = radius / rho;
-        // asin(x) by its series where that is enough (the extra bin below covers the error).
-        let half = if x < 0.7 { x * (1.0 + x * x * (1.0 / 6.0 + 0.1 * x * x)) } else { x.asin() };
-        // Rounded up, plus one bin: stored points lie up to half a bin off their bin's centre.
-        let w = (half / self.bin_width) as isize + 2;
-        let n = self.n as isize;
-        if 2 * w + 1 >= n {
-            visit(0, self.n);
-            return;
-        }
-        // The bins c - w ..= c + w, in that order, wrapped: at most two runs.
-        let c = self.index_of(fast_atan2(q.y, q.x)) as isize;
-        let (lo, hi) = (c - w, c + w + 1);
-        if lo < 0 {
-            visit((lo + n) as usize, self.n);
-            visit(0, hi as usize);
-        } else if hi > n {
-            visit(lo as usize, self.n);
-            visit(0, (hi - n) as usize);
+            all
         } else {
-            visit(lo as usize, hi as usize);
+            let x = radius / rho;
+            // asin(x) by its series where that is enough (the extra bin below covers the error).
+            let half = if x < 0.7 { x * (1.0 + x * x * (1.0 / 6.0 + 0.1 * x * x)) } else { x.asin() };
+            // Rounded up, plus one bin: stored points lie up to half a bin off their bin's centre.
+            let w = (half / self.bin_width) as isize + 2;
+            let n = self.n as isize;
+            if 2 * w + 1 >= n {
+                all
+            } else {
+                // The bins c - w ..= c + w, in that order, wrapped: at most two runs.
+                let c = self.index_of(fast_atan2(q.y, q.x)) as isize;
+                let (lo, hi) = (c - w, c + w + 1);
+                if lo < 0 {
+                    [((lo + n) as usize, self.n), (0, hi as usize)]
+                } else if hi > n {
+                    [(lo as usize, self.n), (0, (hi - n) as usize)]
+                } else {
+                    [(lo as usize, hi as usize), (0, 0)]
+                }
+            }
+        };
+        for (lo, hi) in runs {
+            visit(self, (rho, radius), t, lo, hi);
         }
     }
 
@@ -96,7 +99,7 @@ impl Egocircle {
                 }
             }
         } else {
-            self.for_bins_near(q, rho, cap, visit);
+            self.for_bins_near(q, rho, cap, &mut visit);
         }
         match best {
             Some(k) => (best2.sqrt(), Some(V2::new(self.px[k], self.py[k]))),
@@ -166,32 +169,9 @@ impl Egocircle {
         match *footprint {
             Footprint::Circle { radius } => {
                 let r = radius + margin;
-                let r2 = r * r;
-                self.for_bins_near(q, rho, cap.max(r), |k| {
-                    if !self.px[k].is_nan() {
-                        let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
-                        let d2 = dx * dx + dy * dy;
-                        best2 = best2.min(d2);
-                        if d2 < r2 {
-                            hit = true;
-                        }
-                    }
-                    if hit {
-                        return;
-                    }
-                    // Far intersection of the bin's bearing ray with the disc, against the
-                    // bin's known free space.
-                    let (c, s) = (self.cos[k], self.sin[k]);
-                    let along = c * q.x + s * q.y;
-                    let across = c * q.y - s * q.x;
-                    let disc = r2 - across * across;
-                    if disc >= 0.0 {
-                        let t_far = along + disc.sqrt();
-                        if t_far > 0.0 && t_far > free[k] {
-                            hit = true;
-                        }
-                    }
-                });
+                let mut disc = DiscTest { ego: self, q, r2: r * r, free, best2, hit };
+                self.for_bins_near(q, rho, cap.max(r), &mut disc);
+                (best2, hit) = (disc.best2, disc.hit);
             }
             Footprint::Rectangle { front, rear, half_width } => {
                 let (f, b, h) = (front + margin, rear + margin, half_width + margin);
@@ -199,7 +179,7 @@ impl Egocircle {
                 let (sy, cy) = pose.yaw.sin_cos();
                 // The robot's origin in the footprint's frame.
                 let o = V2::new(-(cy * q.x + sy * q.y), sy * q.x - cy * q.y);
-                self.for_bins_near(q, rho, cap.max(reach), |k| {
+                self.for_bins_near(q, rho, cap.max(reach), &mut |k: usize| {
                     if !self.px[k].is_nan() {
                         let (dx, dy) = (self.px[k] - q.x, self.py[k] - q.y);
                         best2 = best2.min(dx * dx + dy * dy);
@@ -224,6 +204,60 @@ impl Egocircle {
             }
         }
         (best2.sqrt().min(cap), hit)
+    }
+}
+
+/// What a query does with each bin [`Egocircle::for_bins_near`] visits. A trait rather than a
+/// closure so that the hot test (the disc's) is inlined into each of the visit's loops: called
+/// from them out of line, it kept its running minimum and hit flag in memory.
+trait BinTest {
+    fn test(&mut self, k: usize);
+}
+
+impl<F: FnMut(usize)> BinTest for F {
+    #[inline]
+    fn test(&mut self, k: usize) {
+        self(k)
+    }
+}
+
+/// The disc footprint's check of one bin ([`Egocircle::check_pose_against`]).
+struct DiscTest<'a> {
+    ego: &'a Egocircle,
+    q: V2,
+    r2: f64,
+    free: &'a [f64],
+    best2: f64,
+    hit: bool,
+}
+
+impl BinTest for DiscTest<'_> {
+    #[inline(always)]
+    fn test(&mut self, k: usize) {
+        let (e, q, r2) = (self.ego, self.q, self.r2);
+        if !e.px[k].is_nan() {
+            let (dx, dy) = (e.px[k] - q.x, e.py[k] - q.y);
+            let d2 = dx * dx + dy * dy;
+            self.best2 = self.best2.min(d2);
+            if d2 < r2 {
+                self.hit = true;
+            }
+        }
+        if self.hit {
+            return;
+        }
+        // Far intersection of the bin's bearing ray with the disc, against the bin's known
+        // free space.
+        let (c, s) = (e.cos[k], e.sin[k]);
+        let along = c * q.x + s * q.y;
+        let across = c * q.y - s * q.x;
+        let disc = r2 - across * across;
+        if disc >= 0.0 {
+            let t_far = along + disc.sqrt();
+            if t_far > 0.0 && t_far > self.free[k] {
+                self.hit = true;
+            }
+        }
     }
 }
 
