@@ -110,9 +110,10 @@ pub enum IntegrationEnd {
 }
 
 /// Integrates the field from `start` with forward Euler steps of `cfg.dt` for at most
-/// `cfg.horizon`, keeping a pose whenever it is `cfg.pose_spacing` from the last kept one
-/// (yaw towards the next kept pose). The first pose is `start`. Allocation-free: `out` keeps its
-/// capacity.
+/// `cfg.horizon`, keeping a pose whenever it is `cfg.pose_spacing` from the last kept one. The
+/// first pose is `start`. The poses' headings are left 0: [`set_headings`] gives them where they
+/// are needed (a trajectory switched to, a footprint that turns with the robot), an arctangent a
+/// pose. Allocation-free: `out` keeps its capacity.
 pub fn integrate(field: &GapField, start: V2, cfg: &TrajectoryConfig, out: &mut FixedVec<Pose>) -> IntegrationEnd {
     out.clear();
     let _ = out.push(Pose::new(start.x, start.y, 0.0));
@@ -148,7 +149,6 @@ pub fn integrate(field: &GapField, start: V2, cfg: &TrajectoryConfig, out: &mut 
     if (x - last).norm_squared() > 1e-8 && x.x.is_finite() && x.y.is_finite() {
         let _ = out.push(Pose::new(x.x, x.y, 0.0));
     }
-    set_headings(out.as_mut_slice());
     end
 }
 
@@ -225,6 +225,7 @@ mod tests {
         let mut out = FixedVec::with_capacity(400);
         let cfg = TrajectoryConfig { max_poses: 400, ..TrajectoryConfig::default() };
         let end = integrate(&f, V2::zeros(), &cfg, &mut out);
+        set_headings(out.as_mut_slice());
         assert!(matches!(end, IntegrationEnd::ReachedGoal | IntegrationEnd::PassedGap), "{end:?}");
         for w in out.windows(2).take(out.len().saturating_sub(2)) {
             let d = (w[1].pos() - w[0].pos()).norm();

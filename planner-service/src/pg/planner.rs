@@ -4,9 +4,9 @@
 
 use interfaces::msg::LaserScan;
 
-use super::config::PgConfig;
+use super::config::{Footprint, PgConfig};
 use super::control::{nearest_pose, track, track_guarded};
-use super::field::{GapField, integrate};
+use super::field::{GapField, integrate, set_headings};
 use super::gap::{self, Gap};
 use super::manipulation::{self, PlanGap};
 use super::score::{Score, score_with};
@@ -174,7 +174,9 @@ impl Planner {
         &self.gaps
     }
 
-    /// Trajectory `k` of the last cycle, robot frame at planning time.
+    /// Trajectory `k` of the last cycle, robot frame at planning time. Its poses' headings are
+    /// set only where the planner needed them: on the trajectory switched to, and on every one
+    /// for a rectangular footprint (0 otherwise).
     pub fn trajectory(&self, k: usize) -> &[Pose] {
         self.trajectories.get(k).map_or(&[], |t| t.as_slice())
     }
@@ -223,6 +225,8 @@ impl Planner {
 
         // One trajectory per gap, scored.
         let traj_cfg = &self.cfg.trajectory;
+        // Scoring a disc needs no headings; a rectangle turns with them.
+        let turns_with_robot = !matches!(self.cfg.robot.footprint, Footprint::Circle { .. });
         self.scores.clear();
         let mut best: Option<usize> = None;
         let mut feasible = 0u32;
@@ -230,6 +234,9 @@ impl Planner {
             let g = &self.gaps[k];
             let out = &mut self.trajectories[k];
             integrate(&GapField::new(g, traj_cfg.sigma), V2::zeros(), traj_cfg, out);
+            if turns_with_robot {
+                set_headings(out.as_mut_slice());
+            }
             let mut s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
             if !s.feasible && g.direct && g.through != g.goal {
                 // The straight way to the goal, visible at its own bearing, passes an obstacle
@@ -239,6 +246,9 @@ impl Planner {
                 g.goal = g.through;
                 g.direct = false;
                 integrate(&GapField::new(g, traj_cfg.sigma), V2::zeros(), traj_cfg, out);
+                if turns_with_robot {
+                    set_headings(out.as_mut_slice());
+                }
                 s = score_with(out, &self.ego, goal, &self.cfg, self.cfg.scoring.inflation_ratio);
             }
             let _ = self.scores.push(s);
@@ -308,6 +318,9 @@ impl Planner {
             Decision::Switched { gap } => {
                 self.look.end();
                 self.executing.clear();
+                if !turns_with_robot {
+                    set_headings(self.trajectories[gap].as_mut_slice());
+                }
                 for p in self.trajectories[gap].iter() {
                     let _ = self.executing.push(input.pose.compose(p));
                 }
