@@ -606,6 +606,9 @@ impl Cycle<'_, '_> {
             return;
         }
         f.active = f.from_writer.dequeue();
+        if let Some(k) = kind {
+            f.gate.written(k, now);
+        }
         let _ = self.log.enqueue(Record::Incident(reason));
     }
 

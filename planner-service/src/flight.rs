@@ -69,19 +69,22 @@ impl IncidentGate {
         Self { min_interval_ns: (min_interval * 1e9) as u64, last_ns: [None; 2], not_written: 0 }
     }
 
-    /// Whether an incident of `kind` at `now_ns` may be written; if it may, it counts as
-    /// written at `now_ns` (call [`IncidentGate::lost`] if it then cannot be).
+    /// Whether an incident of `kind` at `now_ns` gets a log: the last one written of its kind is
+    /// at least `min_interval` old. One that does not is counted.
     pub fn admit(&mut self, kind: IncidentKind, now_ns: u64) -> bool {
-        let last = &mut self.last_ns[kind as usize];
-        if last.is_some_and(|t| now_ns.saturating_sub(t) < self.min_interval_ns) {
+        let due = self.last_ns[kind as usize].is_none_or(|t| now_ns.saturating_sub(t) >= self.min_interval_ns);
+        if !due {
             self.not_written += 1;
-            return false;
         }
-        *last = Some(now_ns);
-        true
+        due
     }
 
-    /// An admitted incident could not be written after all (no ring free).
+    /// An admitted incident's log was handed to the writer: the interval starts again.
+    pub fn written(&mut self, kind: IncidentKind, now_ns: u64) {
+        self.last_ns[kind as usize] = Some(now_ns);
+    }
+
+    /// An incident could not be handed to the writer (no ring free).
     pub fn lost(&mut self) {
         self.not_written += 1;
     }
@@ -354,19 +357,29 @@ mod tests {
     fn one_log_per_kind_of_incident_within_the_interval() {
         let s = 1_000_000_000u64;
         let mut g = IncidentGate::new(60.0);
-        assert!(g.admit(IncidentKind::SuddenStop, 10 * s));
+        let write = |g: &mut IncidentGate, kind, t: u64| {
+            let admitted = g.admit(kind, t * s);
+            if admitted {
+                g.written(kind, t * s);
+            }
+            admitted
+        };
+        assert!(write(&mut g, IncidentKind::SuddenStop, 10));
         // Every few seconds among clutter: counted, not written, until the interval has passed
         // since the last one written.
         for t in [15, 40, 69] {
-            assert!(!g.admit(IncidentKind::SuddenStop, t * s), "{t} s");
+            assert!(!write(&mut g, IncidentKind::SuddenStop, t), "{t} s");
         }
         // Another kind has its own interval.
-        assert!(g.admit(IncidentKind::Aborted, 20 * s));
-        assert!(g.admit(IncidentKind::SuddenStop, 70 * s));
+        assert!(write(&mut g, IncidentKind::Aborted, 20));
+        assert!(write(&mut g, IncidentKind::SuddenStop, 70));
+        // One admitted but not handed over (no ring free) does not start the interval again.
+        assert!(g.admit(IncidentKind::Aborted, 90 * s));
         g.lost();
+        assert!(write(&mut g, IncidentKind::Aborted, 91));
         assert_eq!(g.not_written, 4);
         let mut every = IncidentGate::new(0.0);
-        assert!((0..5).all(|t| every.admit(IncidentKind::SuddenStop, t)));
+        assert!((0..5).all(|t| write(&mut every, IncidentKind::SuddenStop, t)));
     }
 
     #[test]
