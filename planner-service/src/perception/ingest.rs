@@ -180,15 +180,17 @@ impl Egocircle {
             if !px[k].is_nan() {
                 let (qx, qy) = (px[k], py[k]);
                 let p2 = qx * qx + qy * qy;
-                let nearer = match r.is_none().then(|| sure_less(p2, r2)).flatten() {
-                    Some(nearer) => nearer.then_some(None),
+                let decided = if r.is_none() { sure_less(p2, r2) } else { None };
+                // Whether the point is nearer, and its norm if that had to be computed.
+                let (nearer, rp) = match decided {
+                    Some(nearer) => (nearer, None),
                     None => {
                         let rb = *r.get_or_insert_with(|| hypot(x, y));
                         let rp = hypot(qx, qy);
-                        (rp < rb).then_some(Some(rp))
+                        (rp < rb, Some(rp))
                     }
                 };
-                if let Some(rp) = nearer {
+                if nearer {
                     (x, y, r2, r) = (qx, qy, p2, rp);
                 }
             }
