@@ -171,6 +171,22 @@ impl Domain {
     }
 }
 
+/// Where a private, short-lived domain (one simulated run, one test) puts its root: `/dev/shm`
+/// when that is a writable directory (memory, where iceoryx2 keeps the domain's shared memory
+/// anyway), else the temporary directory.
+///
+/// Every process joining a domain creates, syncs and at its exit deletes iceoryx2's small
+/// records below the root, a few per service it opens. On a disk file system (an ext4 `/tmp`)
+/// that is journal and inode-allocation work: a fifth of the CPU time a 60 to 90 s simulated
+/// run spends in the kernel, most of it while its processes start and stop, taken from the
+/// run beside it. A daemon's own domain stays where [`IpcConfig::root_path`] says.
+pub fn scratch_base() -> PathBuf {
+    let shm = Path::new("/dev/shm");
+    // SAFETY: a valid NUL-terminated path; access() only reads it.
+    let writable = || unsafe { libc::access(c"/dev/shm".as_ptr(), libc::W_OK | libc::X_OK) == 0 };
+    if shm.is_dir() && writable() { shm.to_path_buf() } else { std::env::temp_dir() }
+}
+
 fn default_base() -> PathBuf {
     match std::env::var_os("XDG_RUNTIME_DIR").filter(|v| !v.is_empty()) {
         Some(dir) => PathBuf::from(dir).join("pgap"),

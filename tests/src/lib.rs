@@ -109,7 +109,7 @@ impl TestDomain {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let tag: String = tag.chars().filter(|c| c.is_ascii_alphanumeric()).take(6).collect();
         let name = format!("t{}{tag}{n}", std::process::id());
-        let root = std::env::temp_dir().join("pgap-tests").join(&name);
+        let root = interfaces::domain::scratch_base().join("pgap-tests").join(&name);
         let domain = Domain::new(&name, root).expect("valid test domain");
         domain.remove_leftovers();
         Self { domain, children: Vec::new() }

@@ -174,12 +174,12 @@ fn prepare(args: &RunArgs, cfg: &SimConfig) -> Result<(Scenario, PathBuf, Sim)> 
     Ok((sc, known_map, sim))
 }
 
-/// A fresh domain for one run: a unique short name, its root under the temporary directory
-/// (unix socket paths are limited to about 100 bytes).
+/// A fresh domain for one run: a unique short name (unix socket paths are limited to about 100
+/// bytes), its root in memory where possible (`interfaces::domain::scratch_base`).
 fn private_domain() -> Result<Domain> {
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
     let name = format!("sf{:x}{:05x}", std::process::id(), nanos & 0xfffff);
-    let domain = Domain::new(&name, std::env::temp_dir().join(format!("pgap-{name}")))?;
+    let domain = Domain::new(&name, interfaces::domain::scratch_base().join(format!("pgap-{name}")))?;
     domain.remove_leftovers();
     Ok(domain)
 }
