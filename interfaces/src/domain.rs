@@ -226,6 +226,20 @@ mod tests {
     }
 
     #[test]
+    fn private_domains_go_to_memory_when_they_can() {
+        let base = scratch_base();
+        let d = Domain::new("pgap", base.join("pgap-scratch-check")).unwrap();
+        d.check_root().unwrap();
+        // SAFETY: a valid NUL-terminated path; access() only reads it.
+        let shm_usable = Path::new("/dev/shm").is_dir()
+            && unsafe { libc::access(c"/dev/shm".as_ptr(), libc::W_OK | libc::X_OK) == 0 };
+        assert_eq!(base == Path::new("/dev/shm"), shm_usable, "{}", base.display());
+        if !shm_usable {
+            assert_eq!(base, std::env::temp_dir());
+        }
+    }
+
+    #[test]
     fn roots_iceoryx2_cannot_use_are_rejected() {
         for bad in ["/run/a|b", "/run/a*", "/run/a\nb", "/run/a\u{1}"] {
             let err = Domain::new("pgap", bad).unwrap_err().to_string();
