@@ -177,9 +177,9 @@ impl Domain {
 ///
 /// Every process joining a domain creates, syncs and at its exit deletes iceoryx2's small
 /// records below the root, a few per service it opens. On a disk file system (an ext4 `/tmp`)
-/// that is journal and inode-allocation work: a fifth of the CPU time a 60 to 90 s simulated
-/// run spends in the kernel, most of it while its processes start and stop, taken from the
-/// run beside it. A daemon's own domain stays where [`IpcConfig::root_path`] says.
+/// that is inode allocation and journal work: a quarter of the kernel time of a bench of short
+/// simulated runs, most of it while processes start and stop, some of it on the CPU of the run
+/// beside them. A daemon's own domain stays where [`IpcConfig::root_path`] says.
 pub fn scratch_base() -> PathBuf {
     let shm = Path::new("/dev/shm");
     // SAFETY: a valid NUL-terminated path; access() only reads it.
