@@ -378,6 +378,9 @@ impl RunFace {
     /// (the traversal steps in y first on a tie). Without branches, so that it vectorises.
     #[inline(always)]
     fn sweep<const CLOSED: bool>(&self, best: &mut [f64], across: &[f64], along: &[f64]) {
+        // A ray that never moves along the axis stays in the origin's row: inside the run when
+        // the run reaches both ways from it.
+        let still = if self.reach_up && self.reach_down { f64::INFINITY } else { f64::NEG_INFINITY };
         for ((b, &c), &l) in best.iter_mut().zip(across).zip(along) {
             // The crossing time of the line, and the crossings into the first and out of the
             // last row (column) of the run the ray reaches, in its order: for a ray moving down
@@ -388,19 +391,20 @@ impl RunFace {
             let t = self.line * c;
             let (p, q) = (self.lo * l, self.hi * l);
             let first = if p < q { p } else { q };
+            // Both ends are computed and one selected, and `best` is stored unconditionally:
+            // branches on the beam's values would keep the loop from vectorising.
+            let up = if self.reach_up { q } else { f64::NEG_INFINITY };
+            let down = if self.reach_down { p } else { f64::NEG_INFINITY };
             let last = if l > 0.0 {
-                if self.reach_up { q } else { f64::NEG_INFINITY }
+                up
             } else if l < 0.0 {
-                if self.reach_down { p } else { f64::NEG_INFINITY }
-            } else if self.reach_up && self.reach_down {
-                f64::INFINITY
+                down
             } else {
-                f64::NEG_INFINITY
+                still
             };
             let within = if CLOSED { t <= last } else { t < last };
-            if (c * self.toward > 0.0) & (first <= t) & within & (t < *b) {
-                *b = t;
-            }
+            let enters = (c * self.toward > 0.0) & (first <= t) & within & (t < *b);
+            *b = if enters { t } else { *b };
         }
     }
 }
