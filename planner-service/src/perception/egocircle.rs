@@ -189,6 +189,17 @@ pub(super) struct BeamTable {
     /// Somewhere two consecutive beams fall in bins with bins between them (a lidar coarser
     /// than the egocircle): only then does binning at the base origin cover bins between beams.
     pub(super) skips_bins: bool,
+    /// The beams as runs of consecutive beams in one bin: each run's bin and the index one past
+    /// its last beam. Binning at the base origin runs over these, keeping a bin's nearest
+    /// point and free boundary in registers while its beams pass.
+    pub(super) runs: FixedVec<(u32, u32)>,
+    /// Where each beam without a return ends the free space it shows, from the base origin,
+    /// and that point's range, for the sensor range and mount of `clear_key` (bits of the reach,
+    /// the mount's x and y); rebuilt with the directions.
+    pub(super) clear_key: Option<(u64, u64, u64)>,
+    pub(super) clear_x: FixedVec<f64>,
+    pub(super) clear_y: FixedVec<f64>,
+    pub(super) clear_r: FixedVec<f64>,
 }
 
 impl Egocircle {
@@ -225,6 +236,11 @@ impl Egocircle {
                 offset: FixedVec::with_capacity(MAX_BEAMS),
                 bin: FixedVec::with_capacity(MAX_BEAMS),
                 skips_bins: true,
+                runs: FixedVec::with_capacity(MAX_BEAMS),
+                clear_key: None,
+                clear_x: FixedVec::with_capacity(MAX_BEAMS),
+                clear_y: FixedVec::with_capacity(MAX_BEAMS),
+                clear_r: FixedVec::with_capacity(MAX_BEAMS),
             },
             fr: vec![f64::NAN; bins],
             fa: (0..bins).map(angle).collect(),

@@ -295,6 +295,36 @@ impl Egocircle {
         let grid = self.grid();
         self.beams.skips_bins =
             self.beams.bin.windows(2).any(|w| steps_to_cover(grid, w[0] as usize, w[1] as usize).is_some());
+        self.beams.clear_key = None;
+        self.beams.runs.clear();
+        let bins = self.beams.bin.as_slice();
+        for (i, &bin) in bins.iter().enumerate() {
+            if bins.get(i + 1) != Some(&bin) {
+                // At most one run per beam, the capacity: no push is refused.
+                let _ = self.beams.runs.push((bin, i as u32 + 1));
+            }
+        }
+    }
+
+    /// Rebuilds the free-space ends of beams without a return if the reach or the mount differ
+    /// from the cached ones (the expressions of [`Egocircle::ingest_scan`]'s general loop).
+    fn prepare_clear(&mut self, free_reach: f64, (mx, my): (f64, f64)) {
+        let key = Some((free_reach.to_bits(), mx.to_bits(), my.to_bits()));
+        let b = &mut self.beams;
+        if b.clear_key == key {
+            return;
+        }
+        b.clear_key = key;
+        b.clear_x.clear();
+        b.clear_y.clear();
+        b.clear_r.clear();
+        for (&dc, &ds) in b.cos.iter().zip(b.sin.iter()) {
+            let (fx, fy) = (mx + dc * free_reach, my + ds * free_reach);
+            // As many as the directions, within the same capacity: no push is refused.
+            let _ = b.clear_x.push(fx);
+            let _ = b.clear_y.push(fy);
+            let _ = b.clear_r.push((fx * fx + fy * fy).sqrt());
+        }
     }
 
     /// The bearings of the boundary points [`ScanBins::mark_free_boundary_at`] kept.
@@ -308,6 +338,12 @@ impl Egocircle {
 
     /// Bins the scan into `scan_px/py` and marks the bins it covers in `observed`.
     fn ingest_scan(&mut self, scan: &LaserScan) -> ScanStats {
+        self.ingest_scan_with(scan, true)
+    }
+
+    /// [`Egocircle::ingest_scan`], binning a scan at the base origin run by run where
+    /// `by_runs` (the tests compare the two ways).
+    fn ingest_scan_with(&mut self, scan: &LaserScan, by_runs: bool) -> ScanStats {
         self.scan_px.fill(f64::NAN);
         self.scan_py.fill(f64::NAN);
         self.scan_r.fill(f64::INFINITY);
@@ -333,6 +369,7 @@ impl Egocircle {
         // How far a beam without a return shows free space: the sensor's range, within memory.
         let free_reach = (scan.range_max as f64).min(FREE_DEPTH_FACTOR * self.max_depth);
         let (grid, n, max_depth) = (self.grid(), self.n, self.max_depth);
+        self.prepare_clear(free_reach, (mx, my));
         let Self { beams, cos, sin, .. } = self;
         // The arrays the loop writes, as slices of the one length: the loop keeps their
         // addresses in registers instead of reloading them from the egocircle after each store.
@@ -357,6 +394,11 @@ impl Egocircle {
         let m = ranges.len();
         let (beam_cos, beam_sin, beam_bin, beam_offset) =
             (&beams.cos[..m], &beams.sin[..m], &beams.bin[..m], &beams.offset[..m]);
+        if by_runs && !interpolate {
+            let stats = bins.bin_runs_at_origin(scan, beams, max_depth);
+            self.resolve_free_bearings();
+            return stats;
+        }
         let mut prev: Option<(usize, f64)> = None;
         for (i, &r) in ranges.iter().enumerate() {
             let (dc, ds) = (beam_cos[i], beam_sin[i]);
@@ -480,6 +522,73 @@ struct ScanBins<'a> {
 }
 
 impl ScanBins<'_> {
+    /// Bins the beams of a sensor at the base origin (`mount`, zero) with no bins between
+    /// consecutive beams, as the general loop of [`Egocircle::ingest_scan`] does, one run of a
+    /// bin's beams at a time: a run keeps the index of its nearest return and of its nearest
+    /// free boundary in registers, and the points are computed for those two beams alone (the
+    /// same products of the same factors). Within a run as across runs, the first of equally near
+    /// beams wins, as there. The beams without a return end their free space at the points of
+    /// `beams.clear` (the same expressions, computed once per lidar).
+    fn bin_runs_at_origin(
+        &mut self,
+        scan: &LaserScan,
+        beams: &super::egocircle::BeamTable,
+        max_depth: f64,
+    ) -> ScanStats {
+        let ranges = scan.valid_ranges();
+        let m = ranges.len();
+        let (beam_cos, beam_sin, beam_offset) = (&beams.cos[..m], &beams.sin[..m], &beams.offset[..m]);
+        let (clear_x, clear_y, clear_r) = (&beams.clear_x[..m], &beams.clear_y[..m], &beams.clear_r[..m]);
+        // The readings as the general loop classifies them: with the range limits finite
+        // (`check_scan`), a comparison with them is false for NaN, and only +inf or a finite
+        // range beyond the maximum exceeds it.
+        let (lo, hi) = (scan.range_min, scan.range_max);
+        // A reading below the minimum range (-inf) is an obstacle at the minimum range.
+        let range_min = (lo as f64).max(0.0);
+        let mut valid_beams = 0;
+        let mut start = 0;
+        // Every beam's reading is taken apart into selects, not branches: a run mixes returns
+        // and beams without one, in no order a predictor could learn.
+        for &(bin, end) in beams.runs.as_slice() {
+            let (k, end) = (bin as usize, (end as usize).min(m));
+            let (mut alo, mut ahi, mut observed) = (self.alo[k], self.ahi[k], false);
+            let (mut pr, mut pi) = (self.r[k], usize::MAX);
+            let (mut fr, mut fi) = (self.fr[k], usize::MAX);
+            for i in start..end {
+                let r = ranges[i];
+                let valid = r >= lo && r <= hi;
+                let clear = r > hi;
+                let point = valid | (r == f32::NEG_INFINITY);
+                let usable = point | clear;
+                valid_beams += valid as u32;
+                observed |= usable;
+                let offset = beam_offset[i];
+                alo = if usable && offset < alo { offset } else { alo };
+                ahi = if usable && offset > ahi { offset } else { ahi };
+                let t = if valid { r as f64 } else { range_min };
+                let nearer = point & (t < max_depth) & (t < pr);
+                pr = if nearer { t } else { pr };
+                pi = if nearer { i } else { pi };
+                let br = if point { t } else { clear_r[i] };
+                let shorter = usable & (br < fr);
+                fr = if shorter { br } else { fr };
+                fi = if shorter { i } else { fi };
+            }
+            (self.alo[k], self.ahi[k]) = (alo, ahi);
+            self.observed[k] |= observed;
+            if pi != usize::MAX {
+                (self.px[k], self.py[k], self.r[k]) = (beam_cos[pi] * pr, beam_sin[pi] * pr, pr);
+            }
+            if fi != usize::MAX {
+                let (x, y) =
+                    if ranges[fi] > hi { (clear_x[fi], clear_y[fi]) } else { (beam_cos[fi] * fr, beam_sin[fi] * fr) };
+                (self.fx[k], self.fy[k], self.fr[k], self.fpend[k]) = (x, y, fr, true);
+            }
+            start = end;
+        }
+        ScanStats { valid_beams, invalid_beams: m as u32 - valid_beams }
+    }
+
     /// An obstacle point at (`x`, `y`), `range` from the origin, unless bin `k` has a nearer one.
     #[inline]
     fn mark_point(&mut self, k: usize, x: f64, y: f64, range: f64) {
@@ -810,6 +919,52 @@ mod tests {
                 prop_assert!(e.range(k).is_finite() && e.range(k) > 0.0 && e.range(k) <= 3.0);
                 prop_assert!(e.inflated_range(k).is_finite());
             }
+        }
+
+        /// Binning at the base origin run by run gives what the general loop gives, bit for bit:
+        /// every reading (returns, too close, no return, nothing said), one beam per bin or
+        /// several, equally near returns in one bin, and a scan whose ends share a bin.
+        #[test]
+        fn binning_by_runs_is_the_general_loop(
+            beams in 2usize..1200,
+            fov in 0.2f32..6.4,
+            ranges in proptest::collection::vec(prop_oneof![
+                Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), Just(0.01f32), Just(12.0f32),
+                Just(1.5f32), -1.0f32..11.0
+            ], 1200),
+            bins in prop_oneof![Just(512usize), 16usize..700],
+            mount_yaw in -0.5f32..0.5,
+        ) {
+            let mut s = LaserScan {
+                angle_min: -fov / 2.0,
+                angle_increment: fov / beams as f32,
+                range_min: 0.05,
+                range_max: 10.0,
+                beam_count: beams as u32,
+                mount_yaw,
+                ..LaserScan::EMPTY
+            };
+            s.ranges[..beams].copy_from_slice(&ranges[..beams]);
+            let (mut a, mut b) = (Egocircle::new(bins, 3.0), Egocircle::new(bins, 3.0));
+            let sa = a.ingest_scan_with(&s, true);
+            let sb = b.ingest_scan_with(&s, false);
+            // Only a lidar at least as fine as the egocircle is binned by runs.
+            prop_assume!(!a.beams.skips_bins);
+            prop_assert_eq!(sa, sb);
+            let bits = |e: &Egocircle| {
+                let f = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                (
+                    [f(&e.scan_px), f(&e.scan_py), f(&e.scan_r), f(&e.scan_fr), f(&e.scan_fa)],
+                    [f(&e.scan_alo), f(&e.scan_ahi)],
+                    e.observed.clone(),
+                )
+            };
+            let (ba, bb) = (bits(&a), bits(&b));
+            prop_assert_eq!(&ba.0, &bb.0);
+            // The covered bearings decide comparisons only, where -0.0 and 0.0 are one.
+            let same = |x: &[u64], y: &[u64]| x.iter().zip(y).all(|(&p, &q)| f64::from_bits(p) == f64::from_bits(q));
+            prop_assert!(same(&ba.1[0], &bb.1[0]) && same(&ba.1[1], &bb.1[1]));
+            prop_assert_eq!(&ba.2, &bb.2);
         }
 
         /// Where `sure_less` answers, it gives the comparison of the norms themselves: of a
