@@ -68,6 +68,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    interfaces::exit::require_cpu("driver-shim");
     match real_main() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => interfaces::exit::report("driver-shim", &e),

@@ -85,9 +85,61 @@ pub fn report(name: &str, error: &anyhow::Error) -> std::process::ExitCode {
     std::process::ExitCode::from(code_for(error.as_ref()))
 }
 
+/// The instruction-set extensions this build uses that the CPU lacks (or whose registers the
+/// operating system does not save), from the CPU's own report: an x86-64 build is for
+/// x86-64-v3 (`.cargo/config.toml`), whose AVX2, FMA and BMI instructions an older or
+/// Atom-class CPU does not have. Empty for a build for the baseline and on other architectures.
+pub fn missing_cpu_features() -> Vec<&'static str> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use core::arch::x86_64::{__cpuid, __cpuid_count, _xgetbv};
+        // `is_x86_feature_detected!` would answer from the build's own target features.
+        let leaf1 = __cpuid(1);
+        let leaf7 = __cpuid_count(7, 0);
+        let ext = __cpuid(0x8000_0001);
+        let osxsave = leaf1.ecx & (1 << 27) != 0;
+        // Safety: XGETBV is available where the CPU reports OSXSAVE, checked first.
+        let ymm_saved = osxsave && unsafe { _xgetbv(0) } & 0b110 == 0b110;
+        let want = [
+            ("AVX", leaf1.ecx & (1 << 28) != 0 && ymm_saved),
+            ("FMA", leaf1.ecx & (1 << 12) != 0),
+            ("MOVBE", leaf1.ecx & (1 << 22) != 0),
+            ("F16C", leaf1.ecx & (1 << 29) != 0),
+            ("AVX2", leaf7.ebx & (1 << 5) != 0),
+            ("BMI1", leaf7.ebx & (1 << 3) != 0),
+            ("BMI2", leaf7.ebx & (1 << 8) != 0),
+            ("LZCNT", ext.ecx & (1 << 5) != 0),
+        ];
+        want.iter().filter(|(_, has)| !has).map(|(name, _)| *name).collect()
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    Vec::new()
+}
+
+/// Ends the process with [`FAILURE`] and a message naming the missing extensions and the
+/// rebuild, where the CPU cannot run this build ([`missing_cpu_features`]): instead of an
+/// illegal instruction somewhere later. Every binary calls it first.
+pub fn require_cpu(name: &str) {
+    let missing = missing_cpu_features();
+    if !missing.is_empty() {
+        eprintln!(
+            "{name}: error: this build is for x86-64-v3 CPUs and this CPU lacks {}; build for it with \
+             RUSTFLAGS=\"-C target-cpu=x86-64\" cargo build --release (docs/DEPLOYMENT.md)",
+            missing.join(", ")
+        );
+        std::process::exit(i32::from(FAILURE));
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_build_machine_runs_its_own_build() {
+        // Tests run on the machine that built them, so it has what the build uses.
+        assert_eq!(missing_cpu_features(), Vec::<&str>::new());
+    }
 
     #[test]
     fn codes_are_distinct_and_fit_a_shell() {

@@ -73,6 +73,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    interfaces::exit::require_cpu("planner-service");
     interfaces::logging::init();
     match run() {
         Ok(code) => ExitCode::from(code),

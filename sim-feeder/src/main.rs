@@ -15,6 +15,7 @@ mod cli;
 static ALLOC: RtAllocator = RtAllocator;
 
 fn main() -> ExitCode {
+    interfaces::exit::require_cpu("sim-feeder");
     interfaces::logging::init();
     let args = cli::Cli::parse();
     match cli::main(args) {

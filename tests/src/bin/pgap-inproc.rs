@@ -50,6 +50,7 @@ struct Cli {
 }
 
 fn main() -> Result<()> {
+    interfaces::exit::require_cpu("pgap-inproc");
     let cli = Cli::parse();
     let preset = if cli.robot == "holonomic" { Preset::Holonomic } else { Preset::Nonholonomic };
     let planner = ServiceConfig::load(preset, None, &cli.sets)?;

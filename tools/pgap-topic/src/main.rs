@@ -258,6 +258,7 @@ struct Interrupted {
 }
 
 fn main() -> ExitCode {
+    interfaces::exit::require_cpu("pgap-topic");
     interfaces::logging::init();
     let cli = Cli::parse();
     match run(cli) {

@@ -63,6 +63,7 @@ fn load_config(cli: &Cli) -> Result<DriverConfig> {
 }
 
 fn main() -> ExitCode {
+    interfaces::exit::require_cpu("pgap-rplidar");
     let cli = Cli::parse();
     if cli.args.print_default_config {
         print!("{}", DriverConfig::default().annotated());
