@@ -892,6 +892,22 @@ mod tests {
         assert!((e.range(e.index_of(0.0) as isize) - 1.5).abs() < 1e-4);
     }
 
+    /// A scan of `ranges` over `fov` \[rad\] centred ahead of a sensor turned by `mount_yaw`, with
+    /// the range limits 0.05 m and 10 m.
+    fn scan_of(ranges: &[f32], fov: f32, mount_yaw: f32) -> LaserScan {
+        let mut s = LaserScan {
+            angle_min: -fov / 2.0,
+            angle_increment: fov / ranges.len() as f32,
+            range_min: 0.05,
+            range_max: 10.0,
+            beam_count: ranges.len() as u32,
+            mount_yaw,
+            ..LaserScan::EMPTY
+        };
+        s.ranges[..ranges.len()].copy_from_slice(ranges);
+        s
+    }
+
     proptest! {
         /// Any finite or non-finite scan of any size gives finite egocircle values.
         #[test]
@@ -904,15 +920,7 @@ mod tests {
             bins in 16usize..700,
         ) {
             let mut e = Egocircle::new(bins, 3.0);
-            let mut s = LaserScan {
-                angle_min: -fov / 2.0,
-                angle_increment: fov / beams as f32,
-                range_min: 0.05,
-                range_max: 10.0,
-                beam_count: beams as u32,
-                ..LaserScan::EMPTY
-            };
-            s.ranges[..beams].copy_from_slice(&ranges[..beams]);
+            let s = scan_of(&ranges[..beams], fov, 0.0);
             let st = e.update(&Pose::new(0.1, 0.0, 0.05), Some(&s), 0.2);
             prop_assert_eq!(st.valid_beams + st.invalid_beams, beams as u32);
             for k in 0..bins as isize {
@@ -935,16 +943,7 @@ mod tests {
             bins in prop_oneof![Just(512usize), 16usize..700],
             mount_yaw in -0.5f32..0.5,
         ) {
-            let mut s = LaserScan {
-                angle_min: -fov / 2.0,
-                angle_increment: fov / beams as f32,
-                range_min: 0.05,
-                range_max: 10.0,
-                beam_count: beams as u32,
-                mount_yaw,
-                ..LaserScan::EMPTY
-            };
-            s.ranges[..beams].copy_from_slice(&ranges[..beams]);
+            let s = scan_of(&ranges[..beams], fov, mount_yaw);
             let (mut a, mut b) = (Egocircle::new(bins, 3.0), Egocircle::new(bins, 3.0));
             let sa = a.ingest_scan_with(&s, true);
             let sb = b.ingest_scan_with(&s, false);
