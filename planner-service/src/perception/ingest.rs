@@ -522,13 +522,13 @@ struct ScanBins<'a> {
 }
 
 impl ScanBins<'_> {
-    /// Bins the beams of a sensor at the base origin (`mount`, zero) with no bins between
-    /// consecutive beams, as the general loop of [`Egocircle::ingest_scan`] does, one run of a
-    /// bin's beams at a time: a run keeps the index of its nearest return and of its nearest
-    /// free boundary in registers, and the points are computed for those two beams alone (the
-    /// same products of the same factors). Within a run as across runs, the first of equally near
-    /// beams wins, as there. The beams without a return end their free space at the points of
-    /// `beams.clear` (the same expressions, computed once per lidar).
+    /// Bins the beams of a sensor at the base origin with no bins between consecutive beams, as
+    /// the general loop of [`Egocircle::ingest_scan`] does, one run of a bin's beams at a time: a
+    /// run keeps the index of its nearest return and of its nearest free boundary in registers,
+    /// and the points are computed for those two beams alone (the same products of the same
+    /// factors). Within a run as across runs, the first of equally near beams wins, as there.
+    /// The beams without a return end their free space at `beams.clear_x`, `clear_y` (range
+    /// `clear_r`): the same expressions, computed once per lidar.
     fn bin_runs_at_origin(
         &mut self,
         scan: &LaserScan,
